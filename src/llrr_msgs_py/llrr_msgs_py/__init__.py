@@ -1,0 +1,1 @@
+"""Interface contract of the LLRR digital twin: names, topics, QoS and conversions."""

@@ -1,0 +1,1 @@
+"""LLRR digital twin: plant model, offline simulator, ROS 2 nodes and bag tools."""

@@ -1,0 +1,1 @@
+"""The plant model of the LLRR: numpy/scipy only, no ROS."""

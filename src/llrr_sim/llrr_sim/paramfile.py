@@ -1,0 +1,87 @@
+"""Read standard ROS 2 params files (``--params-file``) without ROS.
+
+The plant node and ``llrr-simulate`` read the same files, so one file serves both.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+PLANT_NODE_NAME = 'llrr_plant'
+
+
+class ParamsFileError(ValueError):
+    """A params file is missing, not YAML, or not in the ROS 2 params file layout."""
+
+
+def load_params_files(paths: Iterable[str | Path], node_name: str = PLANT_NODE_NAME
+                      ) -> dict[str, Any]:
+    """Merge the ``ros__parameters`` that apply to ``node_name`` from ``paths``, in order.
+
+    Sections apply when keyed ``/**``, ``node_name`` or ``<namespace>/node_name`` (wildcards
+    as in rcl: ``*`` and ``**``); later files and more specific keys override earlier ones,
+    as ``--params-file`` does. Nested keys are flattened with dots (``hip: {mass: 1}`` ->
+    ``hip.mass``).
+
+    :raises ParamsFileError: if a file cannot be read or has no ``ros__parameters``.
+    """
+    merged: dict[str, Any] = {}
+    for path in paths:
+        merged.update(_load_one(Path(path), node_name))
+    return merged
+
+
+def _load_one(path: Path, node_name: str) -> dict[str, Any]:
+    try:
+        document = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except OSError as error:
+        raise ParamsFileError(f'cannot read params file {path}: {error.strerror}') from None
+    except yaml.YAMLError as error:
+        raise ParamsFileError(f'params file {path} is not valid YAML: {error}') from None
+    if not isinstance(document, Mapping):
+        raise ParamsFileError(f'params file {path}: expected a mapping of node names')
+    found: dict[str, Any] = {}
+    matched = False
+    for key, section in sorted(document.items(), key=lambda item: _specificity(str(item[0]))):
+        if not _matches(str(key), node_name):
+            continue
+        if not isinstance(section, Mapping) or 'ros__parameters' not in section:
+            raise ParamsFileError(f'params file {path}: section {key!r} has no ros__parameters')
+        parameters = section['ros__parameters']
+        if not isinstance(parameters, Mapping):
+            raise ParamsFileError(f'params file {path}: {key!r}.ros__parameters is not a mapping')
+        found.update(_flatten(parameters))
+        matched = True
+    if not matched:
+        raise ParamsFileError(
+            f'params file {path}: no section for node {node_name!r} (nor /**)')
+    return found
+
+
+def _matches(key: str, node_name: str) -> bool:
+    pattern = key.lstrip('/')
+    if pattern in ('**', '*', node_name):
+        return True
+    parts = pattern.split('/')
+    if parts[-1] not in (node_name, '*', '**'):
+        return False
+    return len(parts) == 1 or parts[0] == '**' or all(p for p in parts)
+
+
+def _specificity(key: str) -> int:
+    return 0 if '*' in key else 1
+
+
+def _flatten(mapping: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in mapping.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat

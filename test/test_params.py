@@ -1,0 +1,76 @@
+import math
+from pathlib import Path
+
+import pytest
+
+from llrr_sim.model.errors import ParameterError
+from llrr_sim.model.params import PlantParams, from_flat, to_flat, unknown_names
+from llrr_sim.paramfile import ParamsFileError, load_params_files
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+
+
+def test_config_file_holds_the_papers_table_2():
+    values = load_params_files([CONFIG / 'llrr.yaml'])
+    params = from_flat(values)
+    assert params == PlantParams()
+    assert [j.mass for j in params.joints] == [3.2, 3.1, 0.25]
+    assert [j.length for j in params.joints] == [0.4, 0.48, 0.33]
+    assert [j.com_distance for j in params.joints] == [0.2, 0.24, 0.165]
+    assert unknown_names(values) == [
+        'command_timeout', 'integration_step', 'publish_rate', 'real_time_factor']
+
+
+def test_overlay_file_overrides_in_order():
+    values = load_params_files([CONFIG / 'llrr.yaml', CONFIG / 'paper_fig5.yaml'])
+    params = from_flat(values)
+    assert not params.limits_enabled
+    assert [j.initial_position for j in params.joints] == [0.0, 0.0, 0.0]
+    assert params.hip.mass == 3.2
+
+
+def test_flat_round_trip():
+    params = from_flat({'knee.mass': 2.5, 'gravity': [0.0, 0.0, 0.0]})
+    assert from_flat(to_flat(params)) == params
+    assert params.knee.mass == 2.5 and params.gravity == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(('values', 'message'), [
+    ({'hip.mass': -1.0}, "'hip.mass' = -1.0: must be > 0"),
+    ({'knee.length': 0.0}, "'knee.length' = 0.0: must be > 0"),
+    ({'ankle.resistance': math.nan}, "'ankle.resistance' = nan: must be finite"),
+    ({'hip.inductance': math.inf}, 'must be finite'),
+    ({'knee.com_distance': 0.5}, 'must lie within the link'),
+    ({'hip.com_distance': -0.1}, 'must be >= 0'),
+    ({'ankle.coulomb_friction': 1.0}, 'must not exceed static_friction'),
+    ({'hip.gear_ratio': 'nineteen'}, 'must be a number'),
+    ({'hip.mass': True}, 'must be a number'),
+    ({'gravity': [0.0, -9.81]}, 'exactly 3 components'),
+    ({'gravity': 'down'}, 'must be a list of 3 numbers'),
+    ({'limits_enabled': 'yes'}, 'must be a boolean'),
+    ({'supply_voltage': 0.0}, "'supply_voltage' = 0.0: must be > 0"),
+    ({'ankle.initial_position': 0.0}, 'while limits_enabled is true'),
+    ({'knee.position_min': 1.0, 'knee.position_max': 0.5}, 'must be below position_max'),
+])
+def test_invalid_values_are_refused_with_name_value_and_rule(values, message):
+    with pytest.raises(ParameterError, match='parameter') as caught:
+        from_flat(values)
+    assert message in str(caught.value)
+
+
+def test_initial_position_outside_limits_is_fine_when_limits_are_off():
+    params = from_flat({'ankle.initial_position': 0.0, 'limits_enabled': False})
+    assert params.ankle.initial_position == 0.0
+
+
+def test_params_file_errors_are_clear(tmp_path):
+    with pytest.raises(ParamsFileError, match='cannot read'):
+        load_params_files([tmp_path / 'missing.yaml'])
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('a: [1, 2\n')
+    with pytest.raises(ParamsFileError, match='not valid YAML'):
+        load_params_files([bad])
+    other = tmp_path / 'other.yaml'
+    other.write_text('some_node:\n  ros__parameters: {x: 1}\n')
+    with pytest.raises(ParamsFileError, match="no section for node 'llrr_plant'"):
+        load_params_files([other])
