@@ -1,0 +1,1 @@
+"""The offline simulator ``llrr-simulate``: params files, voltage inputs, CSV and plots."""

@@ -1,0 +1,197 @@
+"""``llrr-simulate``: run the plant offline on motor voltages; write a CSV and a PNG plot.
+
+Exit status: 0 on success, 2 when an input is wrong (an argument, a params file, a
+parameter value, a voltage or a profile), 1 when the run or writing its results fails.
+Every failure is one line on stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Final, NoReturn, TextIO
+
+import numpy as np
+
+from llrr_sim.model.errors import ParameterError
+from llrr_sim.model.params import JOINT_NAMES
+from llrr_sim.model.simulator import Trajectory, simulate
+from llrr_sim.paramfile import ParamsFileError
+from llrr_sim.simulate.errors import InputError
+from llrr_sim.simulate.output import write_csv
+from llrr_sim.simulate.plot import save_png, trajectory_figure
+from llrr_sim.simulate.profile import VoltageProfile, parse_voltage_steps, read_profile
+from llrr_sim.simulate.progress import ProgressLine
+from llrr_sim.simulate.settings import Settings, load_settings, parse_assignment
+
+PROG: Final = 'llrr-simulate'
+EXIT_FAILED: Final = 1
+EXIT_USAGE: Final = 2
+# 13 floats per sample are held in memory and written as text; beyond this a run is a
+# mistake (a rate meant in kHz) rather than a plan.
+MAX_SAMPLES: Final = 2_000_000
+# A run longer than this (wall seconds) shows progress on a terminal.
+PROGRESS_DELAY: Final = 0.5
+USER_ERRORS: Final = (InputError, ParameterError, ParamsFileError)
+
+EPILOG = """\
+parameters: the flat names of the plant node (hip.mass, knee.static_friction, gravity,
+  supply_voltage, limits_enabled, <joint>.initial_position, integration_step, ...);
+  files are merged in order, then --set overrides apply; values are YAML
+  (--set gravity=[0.0,0.0,0.0] --set limits_enabled=false --set hip.mass=2.0).
+voltage profile CSV: header time,hip,knee,ankle (s, V); times start at 0 and increase
+  strictly; each row's voltages are held until the next row's time (zero-order hold), the
+  last row until the end of the run.
+output CSV: time, then <joint>_position,_velocity,_current,_effort for hip, knee, ankle
+  (s, rad, rad/s, A, N m), one row per sample at t = k/rate from 0 to the duration.
+exit status: 0 ok, 2 wrong input, 1 the run or writing its output failed.
+"""
+
+
+class _UsageError(Exception):
+    """Raised instead of argparse's print-usage-and-exit, so main() reports one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(message)
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f'{text!r} must be a finite number > 0')
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``llrr-simulate``."""
+    parser = _Parser(prog=PROG, description=__doc__.split('\n\n')[0], epilog=EPILOG,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--params', nargs='+', default=[], metavar='FILE',
+                        help='ROS 2 params files of the plant node, later ones override '
+                             '(default: the paper\'s Table 2)')
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument('--voltage', nargs='+', metavar='JOINT=VOLTS',
+                        help='constant motor voltages from t = 0, e.g. hip=10 (others 0 V)')
+    source.add_argument('--profile', metavar='CSV', help='voltage profile file')
+    parser.add_argument('--duration', type=_positive, required=True, metavar='SECONDS',
+                        help='simulated time')
+    parser.add_argument('--rate', type=_positive, default=1000.0, metavar='HZ',
+                        help='output samples per second (default: 1000)')
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        dest='overrides', help='override one parameter (repeatable)')
+    parser.add_argument('--output', metavar='CSV', help='CSV file (default: standard output)')
+    parser.add_argument('--plot', metavar='PNG', help='also plot the run to this PNG file')
+    parser.add_argument('--progress', action='store_true',
+                        help='show progress on stderr even when it is not a terminal')
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``llrr-simulate`` with ``argv`` (default: the command line); return the exit code."""
+    try:
+        args = build_parser().parse_args(argv)
+    except _UsageError as error:
+        return _fail(f'{error} (see {PROG} --help)', EXIT_USAGE)
+    except SystemExit as done:  # --help
+        return done.code if isinstance(done.code, int) else 0
+    try:
+        run(args, stdout=sys.stdout, stderr=sys.stderr)
+    except USER_ERRORS as error:
+        return _fail(str(error), EXIT_USAGE)
+    except BrokenPipeError:
+        # The reader of standard output went away (| head); stop quietly.
+        sys.stdout = open(os.devnull, 'w')  # noqa: SIM115
+        return EXIT_FAILED
+    except OSError as error:
+        return _fail(f'{error.filename or "output"}: {error.strerror}', EXIT_FAILED)
+    except MemoryError:
+        return _fail('out of memory: shorten --duration or lower --rate', EXIT_FAILED)
+    except KeyboardInterrupt:
+        return _fail('interrupted', 130)
+    return 0
+
+
+def run(args: argparse.Namespace, *, stdout: TextIO, stderr: TextIO) -> Trajectory:
+    """Simulate as ``args`` ask, write the results; return the trajectory.
+
+    :raises InputError, ParameterError, ParamsFileError: for wrong input, before any work.
+    :raises OSError: if an output cannot be written.
+    """
+    settings = load_settings(args.params, [parse_assignment(item) for item in args.overrides])
+    voltage = read_profile(args.profile) if args.profile else parse_voltage_steps(args.voltage)
+    _check_samples(args.duration, args.rate)
+    for target in (args.output, args.plot):
+        if target:
+            _check_writable(Path(target))
+    for warning in (*settings.warnings, *_saturation_warnings(voltage, settings)):
+        print(f'{PROG}: warning: {warning}', file=stderr)
+
+    progress = None
+    if args.progress or stderr.isatty():
+        progress = ProgressLine(stderr, args.duration,
+                                delay=0.0 if args.progress else PROGRESS_DELAY)
+    trajectory = simulate(settings.params, voltage, args.duration, args.rate,
+                          integration_step=settings.integration_step, progress=progress)
+    if progress:
+        progress.finish()
+
+    if args.output:
+        with open(args.output, 'w', encoding='utf-8', newline='') as stream:
+            write_csv(trajectory, stream)
+    else:
+        write_csv(trajectory, stdout)
+        stdout.flush()
+    if args.plot:
+        title = f'{PROG}: {_describe(args.profile, voltage)}, {args.duration:g} s'
+        save_png(trajectory_figure(trajectory, title), args.plot)
+    return trajectory
+
+
+def _check_samples(duration: float, rate: float) -> None:
+    samples = math.floor(duration * rate) + 1
+    if samples > MAX_SAMPLES:
+        raise InputError(f'--duration {duration:g} s at --rate {rate:g} Hz gives {samples} '
+                         f'samples, more than {MAX_SAMPLES}; lower --rate')
+
+
+def _check_writable(path: Path) -> None:
+    # Fail before a long run, not after it.
+    if path.is_dir():
+        raise InputError(f'{path}: is a directory, not a file')
+    folder = path.parent
+    if not folder.is_dir():
+        raise InputError(f'{path}: folder {folder} does not exist')
+    if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise InputError(f'{path}: not writable')
+
+
+def _saturation_warnings(voltage: VoltageProfile, settings: Settings) -> list[str]:
+    limit = settings.params.supply_voltage
+    peaks = np.max(np.abs(voltage.volts), axis=0)
+    return [f'{joint} voltage {peak:g} V exceeds supply_voltage {limit:g} V; clamped'
+            for joint, peak in zip(JOINT_NAMES, peaks, strict=True) if peak > limit]
+
+
+def _describe(profile_path: str | None, voltage: VoltageProfile) -> str:
+    if profile_path:
+        return f'voltage profile {Path(profile_path).name}'
+    volts = voltage(0.0)
+    return ', '.join(f'{joint} {v:g} V' for joint, v in zip(JOINT_NAMES, volts, strict=True))
+
+
+def _fail(message: str, code: int) -> int:
+    print(f'{PROG}: error: {message}', file=sys.stderr)
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""Plant parameters and the integration step from params files and ``--set`` overrides.
+
+The simulator reads the plant node's params file, so besides the plant parameters
+(:func:`llrr_sim.model.params.known_names`) and ``integration_step`` it meets the node's own
+settings (:data:`NODE_SETTINGS`), which mean nothing offline and are ignored.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import yaml
+
+from llrr_sim.model.errors import ParameterError
+from llrr_sim.model.params import PlantParams, from_flat, known_names
+from llrr_sim.model.simulator import DEFAULT_INTEGRATION_STEP, validate_integration_step
+from llrr_sim.paramfile import load_params_files
+from llrr_sim.simulate.errors import InputError
+
+INTEGRATION_STEP: Final = 'integration_step'
+NODE_SETTINGS: Final = frozenset(
+    {'publish_rate', 'command_timeout', 'real_time_factor', 'use_sim_time'})
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything the parameters decide about a run."""
+
+    params: PlantParams
+    integration_step: float
+    warnings: tuple[str, ...] = ()
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """Split ``NAME=VALUE`` and type the value as YAML does (``[0, 0, 0]``, ``false``, ``2``).
+
+    Scalars YAML leaves as strings but that read as numbers (``1e-3``, ``nan``) become
+    floats, so exponent notation works and a non-finite value meets the parameter's rule
+    instead of a confusing type error.
+
+    :raises InputError: if ``text`` is not ``NAME=VALUE`` or the value is not YAML.
+    """
+    name, sep, raw = text.partition('=')
+    name = name.strip()
+    if not sep or not name:
+        raise InputError(f'--set expects NAME=VALUE, got {text!r}')
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError:
+        raise InputError(f'--set {name}: value {raw!r} is not valid YAML') from None
+    return name, _numbers_from_strings(value)
+
+
+def _numbers_from_strings(value: Any) -> Any:
+    if isinstance(value, list):
+        return [_numbers_from_strings(item) for item in value]
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def load_settings(params_files: Iterable[str | Path],
+                  overrides: Sequence[tuple[str, Any]] = ()) -> Settings:
+    """Merge ``params_files`` in order, then ``overrides``; build validated settings.
+
+    Without files the defaults apply (Table 2, :data:`DEFAULT_INTEGRATION_STEP`).
+    Unknown names in a file are reported as warnings (the file may serve newer nodes);
+    an unknown override is an error, since the user asked for something that does nothing.
+
+    :raises InputError: for an unknown override name.
+    :raises ParameterError: for an invalid value.
+    :raises llrr_sim.paramfile.ParamsFileError: for an unreadable or malformed file.
+    """
+    values = load_params_files(params_files)
+    warnings = [f'params file: {message}' for message in _unknown(values)]
+    for name, value in overrides:
+        if name in NODE_SETTINGS:
+            warnings.append(f'--set {name}: a plant-node setting, not used offline; ignored')
+        elif name not in _simulator_names():
+            raise InputError(f'--set {name}: unknown parameter{_suggestions(name)}')
+        values[name] = value
+    plant_values = {name: value for name, value in values.items() if name in known_names()}
+    return Settings(params=from_flat(plant_values),
+                    integration_step=_integration_step(values),
+                    warnings=tuple(warnings))
+
+
+def _simulator_names() -> frozenset[str]:
+    return known_names() | {INTEGRATION_STEP}
+
+
+def _unknown(values: dict[str, Any]) -> list[str]:
+    unknown = set(values) - _simulator_names() - NODE_SETTINGS
+    return [f'unknown parameter {name!r} ignored{_suggestions(name)}' for name in sorted(unknown)]
+
+
+def _suggestions(name: str) -> str:
+    candidates = sorted(_simulator_names() | NODE_SETTINGS)
+    close = difflib.get_close_matches(name, candidates, n=3, cutoff=0.6)
+    return f' (did you mean {", ".join(close)}?)' if close else ''
+
+
+def _integration_step(values: dict[str, Any]) -> float:
+    step = values.get(INTEGRATION_STEP, DEFAULT_INTEGRATION_STEP)
+    # bool is an int subclass; True is not a step.
+    if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step):
+        raise ParameterError(INTEGRATION_STEP, step, 'must be a finite number of seconds')
+    return validate_integration_step(float(step))
