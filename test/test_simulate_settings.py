@@ -1,0 +1,100 @@
+from pathlib import Path
+
+import pytest
+
+from llrr_sim.model.errors import ParameterError
+from llrr_sim.model.params import PlantParams
+from llrr_sim.model.simulator import DEFAULT_INTEGRATION_STEP
+from llrr_sim.paramfile import ParamsFileError
+from llrr_sim.simulate.errors import InputError
+from llrr_sim.simulate.settings import load_settings, parse_assignment
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+FIG5 = [CONFIG / 'llrr.yaml', CONFIG / 'paper_fig5.yaml']
+
+
+def test_without_files_the_defaults_apply():
+    settings = load_settings([])
+    assert settings.params == PlantParams()
+    assert settings.integration_step == DEFAULT_INTEGRATION_STEP
+    assert settings.warnings == ()
+
+
+def test_files_overlay_in_order_and_node_settings_are_ignored_silently():
+    settings = load_settings(FIG5)
+    assert not settings.params.limits_enabled
+    assert [j.initial_position for j in settings.params.joints] == [0.0, 0.0, 0.0]
+    assert settings.integration_step == 0.0005
+    assert settings.warnings == ()
+
+
+def test_overrides_are_typed_as_yaml_and_apply_after_the_files():
+    overrides = [parse_assignment(text) for text in (
+        'gravity=[0.0, 0.0, 0.0]', 'limits_enabled=false', 'hip.mass=2',
+        'integration_step=2.5e-4', 'knee.initial_position=-0.5')]
+    settings = load_settings([CONFIG / 'llrr.yaml'], overrides)
+    assert settings.params.gravity == (0.0, 0.0, 0.0)
+    assert settings.params.limits_enabled is False
+    assert settings.params.hip.mass == 2.0
+    assert settings.params.knee.initial_position == -0.5
+    assert settings.integration_step == 2.5e-4
+
+
+def test_an_unknown_override_is_refused_with_close_matches():
+    with pytest.raises(InputError, match=r'--set hip\.mas: unknown parameter '
+                                         r'\(did you mean hip\.mass'):
+        load_settings([], [('hip.mas', 2.0)])
+    with pytest.raises(InputError, match=r'unknown parameter$'):
+        load_settings([], [('colour', 'red')])
+
+
+def test_a_node_setting_override_is_ignored_with_a_warning():
+    settings = load_settings([], [('publish_rate', 50.0)])
+    assert settings.warnings == ('--set publish_rate: a plant-node setting, not used offline; '
+                                 'ignored',)
+
+
+def test_an_unknown_name_in_a_file_is_a_warning(tmp_path):
+    path = tmp_path / 'typo.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    knee:\n      mas: 2.0\n')
+    settings = load_settings([path])
+    assert settings.params == PlantParams()
+    assert settings.warnings == (
+        "params file: unknown parameter 'knee.mas' ignored (did you mean knee.mass?)",)
+
+
+@pytest.mark.parametrize(('overrides', 'message'), [
+    ([('hip.mass', -1.0)], "'hip.mass' = -1.0: must be > 0"),
+    ([('gravity', 0.0)], "'gravity' = 0.0: must be a list of 3 numbers"),
+    ([('ankle.resistance', float('nan'))], 'must be finite'),
+    ([('integration_step', 'fast')], "'integration_step' = 'fast'"),
+    ([('integration_step', True)], "'integration_step' = True"),
+    ([('integration_step', -1e-3)], "'integration_step' = -0.001"),
+])
+def test_invalid_values_are_refused_naming_the_parameter(overrides, message):
+    with pytest.raises(ParameterError) as caught:
+        load_settings([], overrides)
+    assert message in str(caught.value)
+
+
+def test_a_bad_params_file_is_refused(tmp_path):
+    with pytest.raises(ParamsFileError, match='cannot read params file'):
+        load_settings([tmp_path / 'missing.yaml'])
+
+
+def test_assignments_split_on_the_first_equals_sign():
+    assert parse_assignment('gravity=[0, 0, -9.81]') == ('gravity', [0, 0, -9.81])
+    assert parse_assignment(' hip.mass = 1e0') == ('hip.mass', 1.0)
+    assert parse_assignment('limits_enabled=off') == ('limits_enabled', False)
+    assert parse_assignment('hip.mass=nan')[1] != parse_assignment('hip.mass=nan')[1]
+
+
+@pytest.mark.parametrize(('text', 'message'), [
+    ('hip.mass', "--set expects NAME=VALUE, got 'hip.mass'"),
+    ('=2', "--set expects NAME=VALUE, got '=2'"),
+    ('gravity=[0, 0', "--set gravity: value '[0, 0' is not valid YAML"),
+])
+def test_bad_assignments_are_refused(text, message):
+    with pytest.raises(InputError) as caught:
+        parse_assignment(text)
+    assert str(caught.value) == message
