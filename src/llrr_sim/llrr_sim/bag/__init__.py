@@ -1,0 +1,5 @@
+"""rosbag2 (Jazzy, MCAP storage) bags: writing, reading, recovery and tools.
+
+File work lives here as plain functions and small classes; the recorder and replay nodes in
+:mod:`llrr_sim.nodes` only wrap them. Nothing in this package imports rclpy at module level.
+"""

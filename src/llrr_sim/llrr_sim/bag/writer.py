@@ -1,0 +1,254 @@
+"""Writing rosbag2 MCAP bags: one directory, ``<name>_<i>.mcap`` files and ``metadata.yaml``.
+
+Each MCAP file has profile ``ros2``, one ``ros2msg`` schema per type and one ``cdr`` channel
+per topic with the ``offered_qos_profiles`` and ``topic_type_hash`` metadata, like rosbag2's
+MCAP storage plugin. Before a file is finished, a ``rosbag2`` metadata record with the bag's
+serialized metadata is added. :meth:`BagWriter.flush` writes the open chunk and fsyncs, so a
+killed writer loses only what came after the last flush (see :mod:`llrr_sim.bag.recover`).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
+from mcap.writer import CompressionType, Writer
+
+from llrr_sim.bag import metadata, msgdefs
+from llrr_sim.bag.errors import BagError
+from llrr_sim.bag.metadata import BagInfo, FileInfo, TopicInfo
+from llrr_sim.bag.qos import QosDict, dump_profiles
+
+COMPRESSIONS = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
+                'lz4': CompressionType.LZ4}
+LIBRARY = 'llrr_sim bag writer'
+DEFAULT_CHUNK_SIZE = 1024 * 1024
+_RECORD_OVERHEAD = 31  # bytes of an MCAP message record besides its data
+
+
+@dataclass
+class _Topic:
+    info: TopicInfo
+    definition: str
+
+
+def rosbag2_metadata_record(info: BagInfo) -> dict[str, str]:
+    """Return the content of the ``rosbag2`` MCAP metadata record for ``info``."""
+    return {'serialized_metadata': metadata.dump(info), 'ROS_DISTRO': info.ros_distro}
+
+
+class McapFile:
+    """One open MCAP file of a bag, with its schemas and channels registered lazily."""
+
+    def __init__(self, path: Path, compression: str, chunk_size: int) -> None:
+        self.path = path
+        try:
+            self.stream: IO[bytes] = open(path, 'xb')  # noqa: SIM115 (closed in finish)
+        except OSError as exc:
+            raise BagError(f'cannot create {path}: {exc.strerror or exc}') from None
+        self.writer = Writer(self.stream, chunk_size=chunk_size,
+                             compression=COMPRESSIONS[compression])
+        self.writer.start(profile=Profile.ROS2, library=LIBRARY)
+        self.info = FileInfo(path=path.name)
+        self.written_bytes = 0
+        self.open_chunk_bytes = 0  # uncompressed bytes of messages added since last chunk
+        self._schemas: dict[str, int] = {}
+        self.channels: dict[int, int] = {}
+
+    def add_channel(self, index: int, topic: _Topic) -> int:
+        """Register ``topic`` (and its type's schema once) and return the channel id."""
+        type_name = topic.info.type
+        if type_name not in self._schemas:
+            self._schemas[type_name] = self.writer.register_schema(
+                name=type_name, encoding=SchemaEncoding.ROS2,
+                data=topic.definition.encode('utf-8'))
+        channel = self.writer.register_channel(
+            topic=topic.info.name, message_encoding=MessageEncoding.CDR,
+            schema_id=self._schemas[type_name],
+            metadata={'offered_qos_profiles': dump_profiles(topic.info.offered_qos_profiles),
+                      'topic_type_hash': topic.info.type_description_hash})
+        self.channels[index] = channel
+        return channel
+
+    def flush(self) -> None:
+        """Write the open chunk and make it durable."""
+        self.writer.flush()
+        os.fsync(self.stream.fileno())
+
+    def finish(self, record: dict[str, str]) -> None:
+        """Add the rosbag2 metadata record, write the summary and close the file."""
+        self.writer.add_metadata('rosbag2', record)
+        self.writer.finish()
+        self.stream.flush()
+        os.fsync(self.stream.fileno())
+        self.stream.close()
+
+
+class BagWriter:
+    """Writes pre-serialized CDR messages into a new rosbag2 MCAP bag directory.
+
+    :param bag_dir: the directory to create; it must not exist yet.
+    :param compression: MCAP chunk compression, ``none``, ``zstd`` or ``lz4``.
+    :param chunk_size: bytes of messages per MCAP chunk.
+    :param max_file_size: start a new file when the file plus its open chunk (counted
+        uncompressed) reaches this many bytes (0: never).
+    :param max_file_duration: start a new file when a message is this many nanoseconds after
+        the file's first one (0: never).
+    :param custom_data: free key-value pairs for ``metadata.yaml``.
+    :raises BagError: if the directory exists or cannot be created.
+    """
+
+    def __init__(self, bag_dir: Path | str, *, compression: str = 'none',
+                 chunk_size: int = DEFAULT_CHUNK_SIZE, max_file_size: int = 0,
+                 max_file_duration: int = 0, custom_data: dict[str, str] | None = None) -> None:
+        if compression not in COMPRESSIONS:
+            raise BagError(f'compression {compression!r} is not one of {sorted(COMPRESSIONS)}')
+        if chunk_size <= 0 or max_file_size < 0 or max_file_duration < 0:
+            raise BagError('chunk_size must be positive, split limits zero or positive')
+        self.bag_dir = Path(bag_dir)
+        try:
+            self.bag_dir.mkdir(parents=True)
+        except FileExistsError:
+            raise BagError(f'bag directory {self.bag_dir} already exists') from None
+        except OSError as exc:
+            raise BagError(f'cannot create bag directory {self.bag_dir}: '
+                           f'{exc.strerror or exc}') from None
+        self._compression = compression
+        self._chunk_size = chunk_size
+        self._max_file_size = max_file_size
+        self._max_file_duration = max_file_duration
+        self._topics: list[_Topic] = []
+        self._files: list[FileInfo] = []
+        self._custom_data = dict(custom_data or {})
+        self._file: McapFile | None = self._open_file()
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far."""
+        return sum(t.info.message_count for t in self._topics)
+
+    @property
+    def topics(self) -> list[TopicInfo]:
+        """The topics added so far, with their message counts."""
+        return [t.info for t in self._topics]
+
+    def info(self) -> BagInfo:
+        """Return the bag's metadata as of now."""
+        files = self._files + ([self._file.info] if self._file else [])
+        return BagInfo(files=list(files), topics=list(self.topics),
+                       custom_data=self._custom_data)
+
+    def _open_file(self) -> McapFile:
+        path = self.bag_dir / f'{self.bag_dir.name}_{len(self._files)}.mcap'
+        file = McapFile(path, self._compression, self._chunk_size)
+        for index, topic in enumerate(self._topics):
+            file.add_channel(index, topic)
+        return file
+
+    def _current(self) -> McapFile:
+        if self._file is None:
+            raise BagError(f'bag {self.bag_dir} is closed')
+        return self._file
+
+    def add_topic(self, name: str, type_name: str, offered_qos_profiles: list[QosDict], *,
+                  definition: str | None = None, type_hash: str | None = None) -> int:
+        """Add a topic and return its index for :meth:`write`.
+
+        :param definition: the ``ros2msg`` text; default: built from the installed ``.msg``.
+        :param type_hash: the ``RIHS01_`` hash; default: the installed one.
+        :raises UnknownMessageTypeError: if a default is needed and the type is not installed.
+        """
+        type_name = msgdefs.full_type_name(type_name)
+        if any(t.info.name == name for t in self._topics):
+            raise BagError(f'topic {name!r} is already in bag {self.bag_dir}')
+        topic = _Topic(
+            info=TopicInfo(name=name, type=type_name, offered_qos_profiles=offered_qos_profiles,
+                           type_description_hash=(type_hash if type_hash is not None
+                                                  else msgdefs.type_hash(type_name))),
+            definition=(definition if definition is not None
+                        else msgdefs.message_definition(type_name)))
+        self._topics.append(topic)
+        index = len(self._topics) - 1
+        self._guard(lambda: self._current().add_channel(index, topic))
+        return index
+
+    def write(self, topic: int, data: bytes, log_time: int, publish_time: int | None = None,
+              sequence: int = 0) -> None:
+        """Write one serialized message of topic index ``topic`` at ``log_time`` (ns).
+
+        :raises BagError: if the disk is full or the file cannot be written.
+        """
+        file = self._current()
+        if file.info.message_count and self._should_split(file, log_time):
+            file = self.split()
+        try:
+            file.writer.add_message(file.channels[topic], log_time, data,
+                                    log_time if publish_time is None else publish_time,
+                                    sequence & 0xFFFFFFFF)
+        except OSError as exc:
+            raise BagError(f'cannot write {file.path}: {exc.strerror or exc}') from None
+        file.open_chunk_bytes += len(data) + _RECORD_OVERHEAD
+        info = file.info
+        if info.message_count == 0 or log_time < info.starting_time:
+            end = info.starting_time + info.duration if info.message_count else log_time
+            info.starting_time = log_time
+            info.duration = end - log_time
+        else:
+            info.duration = max(info.duration, log_time - info.starting_time)
+        info.message_count += 1
+        self._topics[topic].info.message_count += 1
+
+    def _should_split(self, file: McapFile, log_time: int) -> bool:
+        if self._max_file_duration and (
+                log_time - file.info.starting_time >= self._max_file_duration):
+            return True
+        if self._max_file_size:
+            written = file.stream.tell()
+            if written != file.written_bytes:  # a chunk went out: the open one starts empty
+                file.written_bytes = written
+                file.open_chunk_bytes = 0
+            return written + file.open_chunk_bytes >= self._max_file_size
+        return False
+
+    def _guard(self, action: Any) -> Any:
+        try:
+            return action()
+        except OSError as exc:
+            path = self._file.path if self._file else self.bag_dir
+            raise BagError(f'cannot write {path}: {exc.strerror or exc}') from None
+
+    def flush(self) -> None:
+        """Write everything received so far to disk (ends the open chunk).
+
+        :raises BagError: if the disk is full or the file cannot be written.
+        """
+        self._guard(self._current().flush)
+
+    def split(self) -> McapFile:
+        """Finish the current file and continue in a new one; return the new file."""
+        file = self._current()
+        self._guard(lambda: file.finish(rosbag2_metadata_record(self.info())))
+        self._files.append(file.info)
+        self._file = None
+        self._file = self._guard(self._open_file)
+        return self._file
+
+    def close(self) -> BagInfo:
+        """Finish the last file, write ``metadata.yaml`` and return the bag's metadata."""
+        file = self._current()
+        info = self.info()
+        self._guard(lambda: file.finish(rosbag2_metadata_record(info)))
+        self._files.append(file.info)
+        self._file = None
+        metadata.write_metadata(self.bag_dir, info)
+        return info
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._file is not None:
+            self.close()
