@@ -1,0 +1,378 @@
+"""The plant simulator: the model API used by ``llrr-simulate`` and the plant node.
+
+:class:`Simulator` is the stepping object (reset, advance with a zero-order-hold voltage,
+sample); :func:`simulate` runs a whole voltage programme offline; :func:`simulate_drive` runs
+one motor + gearbox + friction without a link (the paper's Fig. 4). All three use the same
+compiled fixed-step integrator (:mod:`llrr_sim.model.integrator`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Final, Union
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from llrr_sim.model import hybrid, integrator
+from llrr_sim.model.errors import ParameterError
+from llrr_sim.model.packing import (
+    COM, GEAR, INDUCTANCE, KM, LENGTH, MASS, N_PLANT_COLUMNS, QMAX, QMIN, RESISTANCE, ROTOR,
+    SUPPLY, pack, pack_joint,
+)
+from llrr_sim.model.params import JointParams, PlantParams
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+VoltageSource = Union[Callable[[float], ArrayLike], ArrayLike]
+
+DEFAULT_INTEGRATION_STEP: Final = 1.0e-3
+MIN_INTEGRATION_STEP: Final = 1.0e-6
+MAX_INTEGRATION_STEP: Final = 2.0e-3
+# RK4 is stable on the real axis up to |lambda h| = 2.78; keep the electrical pole R/L inside.
+MAX_ELECTRICAL_STEP_FACTOR: Final = 2.0
+PROGRESS_STEPS: Final = 20000
+
+
+def validate_integration_step(step: float) -> float:
+    """Return ``step`` as a float if it is a usable integration step in seconds.
+
+    :raises ParameterError: unless ``MIN_INTEGRATION_STEP <= step <= MAX_INTEGRATION_STEP``.
+    """
+    if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step):
+        raise ParameterError('integration_step', step, 'must be a finite number of seconds')
+    if not MIN_INTEGRATION_STEP <= step <= MAX_INTEGRATION_STEP:
+        raise ParameterError('integration_step', step,
+                             f'must lie within [{MIN_INTEGRATION_STEP}, {MAX_INTEGRATION_STEP}] s')
+    return float(step)
+
+
+def _check_stable(joints: FloatArray, step: float) -> None:
+    for row in joints:
+        if step * row[RESISTANCE] / row[INDUCTANCE] > MAX_ELECTRICAL_STEP_FACTOR:
+            raise ParameterError(
+                'integration_step', step,
+                f'must be at most {MAX_ELECTRICAL_STEP_FACTOR} L/R = '
+                f'{MAX_ELECTRICAL_STEP_FACTOR * row[INDUCTANCE] / row[RESISTANCE]:.3g} s '
+                'for the fixed-step integrator to stay stable with these motors')
+
+
+@dataclass(frozen=True)
+class PlantSample:
+    """One output sample; all arrays have shape (3,), joints in order hip, knee, ankle."""
+
+    time: float
+    position: FloatArray
+    velocity: FloatArray
+    current: FloatArray
+    effort: FloatArray
+    motor_position: FloatArray
+    motor_velocity: FloatArray
+    friction_torque: FloatArray
+    stuck: BoolArray
+    at_limit: BoolArray
+    voltage: FloatArray
+    saturated: BoolArray
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Samples of a run: ``time`` (N,), every other array (N, joints).
+
+    ``effort`` is the motor's joint torque ``Kg Km i``; ``motor_position`` and
+    ``motor_velocity`` are ``Kg q`` and ``Kg qd``; ``stuck`` and ``at_limit`` say whether a
+    joint was held by static friction or by a hard stop at that sample.
+    """
+
+    time: FloatArray
+    position: FloatArray
+    velocity: FloatArray
+    current: FloatArray
+    effort: FloatArray
+    motor_position: FloatArray
+    motor_velocity: FloatArray
+    stuck: BoolArray
+    at_limit: BoolArray
+
+
+def _initial_state(params: PlantParams) -> FloatArray:
+    x = np.zeros(hybrid.N_STATE)
+    x[0:3] = [joint.initial_position for joint in params.joints]
+    x[3:6] = [joint.initial_velocity for joint in params.joints]
+    return x
+
+
+def _settled_modes(x: FloatArray, joints: FloatArray, plant: FloatArray) -> NDArray[np.int64]:
+    unknown = np.zeros(hybrid.N_JOINTS, dtype=np.int64)
+    return hybrid.resolve_modes(x, unknown, np.zeros(hybrid.N_JOINTS, dtype=np.bool_), joints,
+                                plant)
+
+
+def _clamp(voltage: ArrayLike, supply: float) -> tuple[FloatArray, BoolArray]:
+    volts = np.asarray(voltage, dtype=float)
+    if volts.shape != (hybrid.N_JOINTS,):
+        raise ValueError(f'voltages must have shape (3,), got {volts.shape}')
+    if not np.all(np.isfinite(volts)):
+        raise ValueError(f'voltages must be finite, got {volts.tolist()}')
+    clamped = np.clip(volts, -supply, supply)
+    return clamped, clamped != volts
+
+
+class Simulator:
+    """The plant stepped with a fixed integration step; deterministic.
+
+    :param params: plant parameters; the state starts at their initial positions and
+        velocities with zero currents.
+    :param integration_step: fixed step in seconds (:func:`validate_integration_step`).
+    :raises ParameterError: if the step is invalid or too large for the motors' L/R.
+    """
+
+    def __init__(self, params: PlantParams,
+                 integration_step: float = DEFAULT_INTEGRATION_STEP) -> None:
+        self._step = validate_integration_step(integration_step)
+        self._install(params)
+        self.reset()
+
+    @property
+    def params(self) -> PlantParams:
+        """The parameters in force."""
+        return self._params
+
+    @property
+    def integration_step(self) -> float:
+        """The fixed integration step in seconds."""
+        return self._step
+
+    @property
+    def steps(self) -> int:
+        """Integration steps taken since the last reset."""
+        return self._steps
+
+    @property
+    def time(self) -> float:
+        """Simulated seconds since the last reset, ``steps * integration_step``."""
+        return self._steps * self._step
+
+    @property
+    def impact_energy(self) -> float:
+        """Kinetic energy lost in hard-stop impacts since the last reset, J."""
+        return self._impact_energy
+
+    def reset(self) -> None:
+        """Return to the initial state of the parameters, at time 0."""
+        self._x = _initial_state(self._params)
+        self._modes = _settled_modes(self._x, self._joints, self._plant)
+        self._steps = 0
+        self._impact_energy = 0.0
+        self._voltage = np.zeros(hybrid.N_JOINTS)
+        self._saturated = np.zeros(hybrid.N_JOINTS, dtype=np.bool_)
+
+    def set_params(self, params: PlantParams) -> None:
+        """Use ``params`` from the next step on, keeping the state.
+
+        A joint outside new enabled limits is put on the nearest stop at rest; the modes of
+        the joints at rest are resolved again (friction or limits may have changed).
+        """
+        self._install(params)
+        if params.limits_enabled:
+            for j, joint in enumerate(params.joints):
+                if not joint.position_min <= self._x[j] <= joint.position_max:
+                    self._x[j] = min(max(self._x[j], joint.position_min), joint.position_max)
+                    self._x[3 + j] = 0.0
+        self._modes = _settled_modes(self._x, self._joints, self._plant)
+
+    def advance(self, voltages: ArrayLike, n_steps: int = 1) -> None:
+        """Integrate ``n_steps`` steps holding ``voltages`` (V, shape (3,)) constant.
+
+        Voltages beyond the supply are clamped to ``+-supply_voltage`` (see
+        :meth:`sample`'s ``saturated``).
+
+        :raises ValueError: if a voltage is not finite or ``n_steps`` is negative.
+        """
+        if n_steps < 0:
+            raise ValueError(f'n_steps must be >= 0, got {n_steps}')
+        self._voltage, self._saturated = _clamp(voltages, self._params.supply_voltage)
+        self._impact_energy += integrator.advance(self._x, self._modes, self._voltage,
+                                                  int(n_steps), self._step, self._joints,
+                                                  self._plant)
+        self._steps += int(n_steps)
+
+    def sample(self) -> PlantSample:
+        """Return the current outputs."""
+        x = self._x
+        _, torque = hybrid.accelerations(x, self._modes, self._joints, self._plant)
+        gear = self._joints[:, GEAR]
+        friction = _friction_part(torque, self._modes)
+        return PlantSample(
+            time=self.time, position=x[0:3].copy(), velocity=x[3:6].copy(),
+            current=x[6:9].copy(), effort=gear * self._joints[:, KM] * x[6:9],
+            motor_position=gear * x[0:3], motor_velocity=gear * x[3:6],
+            friction_torque=friction, stuck=self._modes == hybrid.STUCK,
+            at_limit=np.abs(self._modes) == hybrid.AT_MAX, voltage=self._voltage.copy(),
+            saturated=self._saturated.copy())
+
+    @property
+    def state(self) -> FloatArray:
+        """A copy of the state ``(q, qd, i)``, shape (9,)."""
+        return self._x.copy()
+
+    @property
+    def modes(self) -> NDArray[np.int64]:
+        """A copy of the joint modes (:mod:`llrr_sim.model.hybrid` constants)."""
+        return self._modes.copy()
+
+    def _install(self, params: PlantParams) -> None:
+        joints, plant = pack(params)
+        _check_stable(joints, self._step)
+        self._params, self._joints, self._plant = params, joints, plant
+
+
+def _friction_part(torque: FloatArray, modes: NDArray[np.int64]) -> FloatArray:
+    # At a stop the friction takes the pull-away part of the holding torque, the stop the rest.
+    friction = torque.copy()
+    friction[modes == hybrid.AT_MAX] = np.maximum(torque[modes == hybrid.AT_MAX], 0.0)
+    friction[modes == hybrid.AT_MIN] = np.minimum(torque[modes == hybrid.AT_MIN], 0.0)
+    return friction
+
+
+def _sample_steps(duration: float, rate: float, step: float) -> tuple[int, NDArray[np.int64]]:
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ValueError(f'duration must be a positive number of seconds, got {duration}')
+    if not (math.isfinite(rate) and rate > 0.0):
+        raise ValueError(f'rate must be a positive number of samples per second, got {rate}')
+    n_steps = round(duration / step)
+    n_samples = math.floor(duration * rate + 1e-9) + 1
+    sample_steps = np.rint(np.arange(n_samples) / (rate * step)).astype(np.int64)
+    sample_steps[-1] = min(sample_steps[-1], n_steps)
+    return n_steps, sample_steps
+
+
+def _voltage_table(voltage: VoltageSource, n_steps: int, step: float,
+                   supply: float) -> FloatArray:
+    if callable(voltage):
+        rows = [_clamp(voltage(k * step), supply)[0] for k in range(n_steps)]
+        return np.array(rows).reshape(n_steps, hybrid.N_JOINTS)
+    return np.tile(_clamp(voltage, supply)[0], (n_steps, 1))
+
+
+def _run(x: FloatArray, joints: FloatArray, plant: FloatArray, voltages: FloatArray,
+         sample_steps: NDArray[np.int64], step: float,
+         progress: Callable[[float], None] | None) -> tuple[FloatArray, NDArray[np.int64]]:
+    modes = _settled_modes(x, joints, plant)
+    if progress is None:
+        states, modes_log, _ = integrator.run(x, modes, voltages, step, sample_steps, joints,
+                                              plant)
+        return states, modes_log
+    chunks_states, chunks_modes = [], []
+    start = 0
+    for stop in range(PROGRESS_STEPS, len(voltages) + PROGRESS_STEPS, PROGRESS_STEPS):
+        stop = min(stop, len(voltages))
+        wanted = sample_steps[(sample_steps >= start + (start > 0)) & (sample_steps <= stop)]
+        states, modes_log, _ = integrator.run(x, modes, voltages[start:stop], step,
+                                              wanted - start, joints, plant)
+        chunks_states.append(states)
+        chunks_modes.append(modes_log)
+        start = stop
+        progress(stop * step)
+    return np.concatenate(chunks_states), np.concatenate(chunks_modes)
+
+
+def _trajectory(states: FloatArray, modes: NDArray[np.int64], times: FloatArray,
+                joints: FloatArray, n: int) -> Trajectory:
+    gear = joints[:n, GEAR]
+    return Trajectory(
+        time=times, position=states[:, 0:n], velocity=states[:, 3:3 + n],
+        current=states[:, 6:6 + n], effort=gear * joints[:n, KM] * states[:, 6:6 + n],
+        motor_position=gear * states[:, 0:n], motor_velocity=gear * states[:, 3:3 + n],
+        stuck=modes[:, :n] == hybrid.STUCK, at_limit=np.abs(modes[:, :n]) == hybrid.AT_MAX)
+
+
+def simulate(params: PlantParams, voltage: VoltageSource, duration: float, rate: float,
+             integration_step: float = DEFAULT_INTEGRATION_STEP,
+             progress: Callable[[float], None] | None = None) -> Trajectory:
+    """Simulate the plant from its initial state for ``duration`` seconds.
+
+    :param voltage: a callable ``t -> (3,)`` volts, evaluated at each integration step's
+        start time and held over the step, or a constant (3,) array. Clamped to the supply.
+    :param rate: output samples per second; samples are taken at ``t = k / rate`` for
+        ``k = 0 .. floor(duration * rate)``, each rounded to the nearest integration step
+        when ``1 / (rate * integration_step)`` is not an integer; ``time`` holds the
+        simulated time actually sampled (a multiple of the step). The run covers
+        ``round(duration / integration_step)`` steps.
+    :param progress: called with the simulated time every so many steps.
+    :raises ValueError: for a non-positive duration or rate, or non-finite voltages.
+    :raises ParameterError: for an invalid integration step.
+    """
+    step = validate_integration_step(integration_step)
+    joints, plant = pack(params)
+    _check_stable(joints, step)
+    n_steps, sample_steps = _sample_steps(duration, rate, step)
+    voltages = _voltage_table(voltage, n_steps, step, params.supply_voltage)
+    states, modes = _run(_initial_state(params), joints, plant, voltages, sample_steps, step,
+                         progress)
+    return _trajectory(states, modes, sample_steps * step, joints, hybrid.N_JOINTS)
+
+
+def drive_tables(joint: JointParams, load_inertia: float) -> tuple[FloatArray, FloatArray]:
+    """Return the packed tables of the single-drive test bench used by :func:`simulate_drive`.
+
+    Joint 1 carries ``joint``'s motor, gearbox and friction and a massless-looking load: a
+    rod of length ``joint.length`` with its centre of mass on the axis whose inertia
+    ``m l^2/12`` equals ``load_inertia``. Joints 2 and 3 are inert (no mass, no friction, no
+    torque: they stay stuck). No gravity, no limits.
+    """
+    if not (math.isfinite(load_inertia) and load_inertia >= 0.0):
+        raise ParameterError('load_inertia', load_inertia, 'must be a finite number >= 0')
+    if joint.gear_ratio ** 2 * joint.rotor_inertia + load_inertia <= 0.0:
+        raise ParameterError('load_inertia', load_inertia,
+                             'must be > 0 when the rotor inertia is 0')
+    drive = pack_joint(joint)
+    drive[MASS] = 12.0 * load_inertia / drive[LENGTH] ** 2
+    drive[COM] = 0.0
+    inert = np.zeros_like(drive)
+    inert[[LENGTH, GEAR, ROTOR, INDUCTANCE, RESISTANCE]] = 1.0
+    inert[QMIN], inert[QMAX] = -math.inf, math.inf
+    plant = np.zeros(N_PLANT_COLUMNS)
+    plant[SUPPLY] = math.inf
+    return np.array([drive, inert, inert]), plant
+
+
+def simulate_drive(joint: JointParams, voltage: float | Callable[[float], float],
+                   duration: float, rate: float, *, load_inertia: float = 0.0,
+                   integration_step: float = DEFAULT_INTEGRATION_STEP) -> Trajectory:
+    """Simulate one DC motor + gearbox + friction driving no link (the paper's Fig. 4).
+
+    The drive starts at rest with zero current, joint-side inertia ``Kg^2 Im +
+    load_inertia``, no gravity and no hard stops, and runs through the same fixed-step
+    integrator as :func:`simulate`. Useful analytic values: stall torque ``Kg Km U / R``;
+    break-away needs ``Kg Km U / R > Fs``; steady speed ``(U - R Fc/(Kg Km)) / (R b/(Kg Km)
+    + Ke Kg)`` (1.464 rad/s at 10 V with Table 2).
+
+    :param joint: the joint whose motor, gearbox and friction are used (e.g.
+        ``PlantParams().hip``); its link mass, length and limits are ignored.
+    :param voltage: volts, constant or a callable ``t -> volts`` held over each step; not
+        clamped (no supply limit on this bench).
+    :param duration: seconds; :param rate: samples per second (as for :func:`simulate`).
+    :return: a :class:`Trajectory` whose per-joint arrays have shape (N, 1); plot
+        ``motor_position`` (``theta_m = Kg q``) for Fig. 4.
+    :raises ValueError, ParameterError: as :func:`simulate`, or for a bad ``load_inertia``.
+    """
+    step = validate_integration_step(integration_step)
+    joints, plant = drive_tables(joint, load_inertia)
+    _check_stable(joints, step)
+    n_steps, sample_steps = _sample_steps(duration, rate, step)
+
+    def three(t: float) -> FloatArray:
+        return np.array((float(voltage(t) if callable(voltage) else voltage), 0.0, 0.0))
+
+    voltages = _voltage_table(three if callable(voltage) else three(0.0), n_steps, step,
+                              math.inf)
+    states, modes = _run(np.zeros(hybrid.N_STATE), joints, plant, voltages, sample_steps, step,
+                         None)
+    return _trajectory(states, modes, sample_steps * step, joints, 1)
+
+
+__all__ = ['DEFAULT_INTEGRATION_STEP', 'PlantSample', 'Simulator', 'Trajectory', 'simulate',
+           'simulate_drive', 'validate_integration_step']
