@@ -112,7 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout = open(os.devnull, 'w')  # noqa: SIM115
         return EXIT_FAILED
     except OSError as error:
-        return _fail(f'{error.filename or "output"}: {error.strerror}', EXIT_FAILED)
+        return _fail(f'{error.filename or "standard output"}: {error.strerror}', EXIT_FAILED)
     except MemoryError:
         return _fail('out of memory: shorten --duration or lower --rate', EXIT_FAILED)
     except KeyboardInterrupt:
@@ -132,21 +132,28 @@ def run(args: argparse.Namespace, *, stdout: TextIO, stderr: TextIO) -> Trajecto
     for target in (args.output, args.plot):
         if target:
             _check_writable(Path(target))
-    for warning in (*settings.warnings, *_saturation_warnings(voltage, settings)):
+    for warning in (*settings.warnings, *_saturation_warnings(voltage, settings),
+                    *_grid_warnings(args.rate, settings.integration_step)):
         print(f'{PROG}: warning: {warning}', file=stderr)
 
     progress = None
     if args.progress or stderr.isatty():
         progress = ProgressLine(stderr, args.duration,
                                 delay=0.0 if args.progress else PROGRESS_DELAY)
-    trajectory = simulate(settings.params, voltage, args.duration, args.rate,
+    # A constant input as an array spares one profile look-up per integration step.
+    source = voltage.volts[0] if len(voltage.times) == 1 else voltage
+    trajectory = simulate(settings.params, source, args.duration, args.rate,
                           integration_step=settings.integration_step, progress=progress)
     if progress:
         progress.finish()
 
     if args.output:
-        with open(args.output, 'w', encoding='utf-8', newline='') as stream:
-            write_csv(trajectory, stream)
+        try:
+            with open(args.output, 'w', encoding='utf-8', newline='') as stream:
+                write_csv(trajectory, stream)
+        except OSError as error:
+            # A failed flush on close carries no file name.
+            raise OSError(error.errno, error.strerror, args.output) from None
     else:
         write_csv(trajectory, stdout)
         stdout.flush()
@@ -181,6 +188,14 @@ def _saturation_warnings(voltage: VoltageProfile, settings: Settings) -> list[st
             for joint, peak in zip(JOINT_NAMES, peaks, strict=True) if peak > limit]
 
 
+def _grid_warnings(rate: float, step: float) -> list[str]:
+    steps_per_sample = 1.0 / (rate * step)
+    if abs(steps_per_sample - round(steps_per_sample)) <= 1e-9 * steps_per_sample:
+        return []
+    return [f'--rate {rate:g} Hz is not a whole number of integration steps '
+            f'({step:g} s); sample times are rounded to the step grid (see the time column)']
+
+
 def _describe(profile_path: str | None, voltage: VoltageProfile) -> str:
     if profile_path:
         return f'voltage profile {Path(profile_path).name}'
@@ -189,7 +204,9 @@ def _describe(profile_path: str | None, voltage: VoltageProfile) -> str:
 
 
 def _fail(message: str, code: int) -> int:
-    print(f'{PROG}: error: {message}', file=sys.stderr)
+    # Some messages (YAML parser errors) span lines; the contract is one line.
+    one_line = ' '.join(line.strip() for line in message.splitlines() if line.strip())
+    print(f'{PROG}: error: {one_line}', file=sys.stderr)
     return code
 
 

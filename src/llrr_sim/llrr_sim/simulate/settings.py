@@ -8,7 +8,6 @@ settings (:data:`NODE_SETTINGS`), which mean nothing offline and are ignored.
 from __future__ import annotations
 
 import difflib
-import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,7 +15,6 @@ from typing import Any, Final
 
 import yaml
 
-from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import PlantParams, from_flat, known_names
 from llrr_sim.model.simulator import DEFAULT_INTEGRATION_STEP, validate_integration_step
 from llrr_sim.paramfile import load_params_files
@@ -109,8 +107,4 @@ def _suggestions(name: str) -> str:
 
 
 def _integration_step(values: dict[str, Any]) -> float:
-    step = values.get(INTEGRATION_STEP, DEFAULT_INTEGRATION_STEP)
-    # bool is an int subclass; True is not a step.
-    if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step):
-        raise ParameterError(INTEGRATION_STEP, step, 'must be a finite number of seconds')
-    return validate_integration_step(float(step))
+    return validate_integration_step(values.get(INTEGRATION_STEP, DEFAULT_INTEGRATION_STEP))
