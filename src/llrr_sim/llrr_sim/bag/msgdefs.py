@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 import json
 import re
+import sys
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -41,14 +42,20 @@ def split_type_name(type_name: str) -> tuple[str, str]:
 
 
 def _share_dir(package: str, type_name: str) -> Path:
+    """Return ``share/<package>`` from the ament index, or beside this Python if unset."""
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
     try:
         return Path(get_package_share_directory(package))
+    except OSError:  # AMENT_PREFIX_PATH unset: the pip-installed ROS wheels live in sys.prefix
+        fallback = Path(sys.prefix) / 'share' / package
+        if fallback.is_dir():
+            return fallback
     except (PackageNotFoundError, LookupError, ValueError):
-        raise UnknownMessageTypeError(
-            f'message type {type_name!r}: package {package!r} is not installed '
-            '(is AMENT_PREFIX_PATH set?)') from None
+        pass
+    raise UnknownMessageTypeError(
+        f'message type {type_name!r}: package {package!r} is not installed '
+        '(is AMENT_PREFIX_PATH set?)')
 
 
 @cache

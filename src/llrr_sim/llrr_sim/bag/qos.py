@@ -29,7 +29,7 @@ _POLICIES = {
 _DURATIONS = ('deadline', 'lifespan', 'liveliness_lease_duration')
 # Endpoint depth is not discoverable; replay publishers keep this many messages for slow peers.
 REPLAY_DEPTH = 1000
-RECORD_DEPTH = 1000
+RECORD_DEPTH = 10000
 
 
 def _duration(nanoseconds: int) -> dict[str, int]:

@@ -10,6 +10,7 @@ killed writer loses only what came after the last flush (see :mod:`llrr_sim.bag.
 from __future__ import annotations
 
 import os
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -57,6 +58,7 @@ class McapFile:
         self.open_chunk_bytes = 0  # uncompressed bytes of messages added since last chunk
         self._schemas: dict[str, int] = {}
         self.channels: dict[int, int] = {}
+        self._syncing: threading.Thread | None = None
 
     def add_channel(self, index: int, topic: _Topic) -> int:
         """Register ``topic`` (and its type's schema once) and return the channel id."""
@@ -74,12 +76,22 @@ class McapFile:
         return channel
 
     def flush(self) -> None:
-        """Write the open chunk and make it durable."""
+        """Write the open chunk to the OS now and fsync it in the background.
+
+        After this a killed process loses nothing written before (the kernel holds it); the
+        fsync for power loss runs in a thread so the caller does not stall (it releases the
+        GIL), one at a time.
+        """
         self.writer.flush()
-        os.fsync(self.stream.fileno())
+        if self._syncing is None or not self._syncing.is_alive():
+            self._syncing = threading.Thread(target=os.fsync, args=(self.stream.fileno(),),
+                                             daemon=True)
+            self._syncing.start()
 
     def finish(self, record: dict[str, str]) -> None:
         """Add the rosbag2 metadata record, write the summary and close the file."""
+        if self._syncing is not None:
+            self._syncing.join()
         self.writer.add_metadata('rosbag2', record)
         self.writer.finish()
         self.stream.flush()
