@@ -1,0 +1,124 @@
+"""Conversions between model arrays (joint order :data:`JOINT_NAMES`) and standard messages."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from numpy.typing import ArrayLike, NDArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from llrr_msgs_py.names import JOINT_NAMES
+
+#: Rows of the ``telemetry`` message, each holding one value per joint (hip, knee, ankle).
+#: Flags are 0.0 or 1.0. ``command`` is the voltage held for the next integration step
+#: (0 after a watchdog timeout), ``voltage`` the one applied in the last step (clamped).
+TELEMETRY_FIELDS: Final = (
+    'friction_torque', 'stuck', 'at_limit', 'command', 'voltage', 'saturated')
+
+_NS_PER_S: Final = 1_000_000_000
+
+
+class MessageError(ValueError):
+    """A message does not carry what the contract requires."""
+
+
+@dataclass(frozen=True)
+class JointArrays:
+    """One ``JointState`` as arrays in contract joint order; empty fields are ``None``."""
+
+    time: float
+    position: NDArray[np.float64] | None
+    velocity: NDArray[np.float64] | None
+    effort: NDArray[np.float64] | None
+
+
+def stamp(seconds: float) -> Time:
+    """Return ``seconds`` (>= 0) as a ``builtin_interfaces/Time``, rounded to the nanosecond."""
+    total = round(seconds * _NS_PER_S)
+    return Time(sec=total // _NS_PER_S, nanosec=total % _NS_PER_S)
+
+
+def seconds(time: Time) -> float:
+    """Return a ``builtin_interfaces/Time`` in seconds."""
+    return float(time.sec) + time.nanosec / _NS_PER_S
+
+
+def _joint_vector(name: str, values: ArrayLike) -> list[float]:
+    array = np.asarray(values, dtype=np.float64)
+    if array.shape != (len(JOINT_NAMES),):
+        raise MessageError(f'{name} must have shape (3,), got {array.shape}')
+    return [float(v) for v in array]
+
+
+def joint_state(time: float, position: ArrayLike, velocity: ArrayLike, effort: ArrayLike,
+                *, frame_id: str = '') -> JointState:
+    """Return a ``JointState`` named hip, knee, ankle, stamped with ``time`` (seconds)."""
+    msg = JointState()
+    msg.header.stamp = stamp(time)
+    msg.header.frame_id = frame_id
+    msg.name = list(JOINT_NAMES)
+    msg.position = _joint_vector('position', position)
+    msg.velocity = _joint_vector('velocity', velocity)
+    msg.effort = _joint_vector('effort', effort)
+    return msg
+
+
+def joint_arrays(msg: JointState) -> JointArrays:
+    """Return the arrays of ``msg`` in contract joint order, whatever order it names them in.
+
+    :raises MessageError: if a joint is missing or a field's length differs from the names.
+    """
+    names = list(msg.name)
+    missing = [j for j in JOINT_NAMES if j not in names]
+    if missing:
+        raise MessageError(f'joint_states lacks joint(s) {", ".join(missing)}')
+    order = [names.index(j) for j in JOINT_NAMES]
+
+    def pick(field: str, values: Sequence[float]) -> NDArray[np.float64] | None:
+        if len(values) == 0:
+            return None
+        if len(values) != len(names):
+            raise MessageError(f'joint_states {field} has {len(values)} values for '
+                               f'{len(names)} names')
+        return np.asarray(values, dtype=np.float64)[order]
+
+    return JointArrays(seconds(msg.header.stamp), pick('position', msg.position),
+                       pick('velocity', msg.velocity), pick('effort', msg.effort))
+
+
+def telemetry(rows: Mapping[str, ArrayLike]) -> Float64MultiArray:
+    """Return a ``Float64MultiArray`` of :data:`TELEMETRY_FIELDS` x joints (row-major).
+
+    :raises MessageError: if a field is missing or not one value per joint.
+    """
+    missing = [f for f in TELEMETRY_FIELDS if f not in rows]
+    if missing:
+        raise MessageError(f'telemetry lacks field(s) {", ".join(missing)}')
+    msg = Float64MultiArray()
+    n_joints = len(JOINT_NAMES)
+    msg.layout.dim = [
+        MultiArrayDimension(label='field', size=len(TELEMETRY_FIELDS),
+                            stride=len(TELEMETRY_FIELDS) * n_joints),
+        MultiArrayDimension(label='joint', size=n_joints, stride=n_joints),
+    ]
+    msg.data = [v for f in TELEMETRY_FIELDS for v in _joint_vector(f, rows[f])]
+    return msg
+
+
+def telemetry_rows(msg: Float64MultiArray) -> dict[str, NDArray[np.float64]]:
+    """Return the rows of a ``telemetry`` message by field name.
+
+    :raises MessageError: if the layout is not :data:`TELEMETRY_FIELDS` x joints.
+    """
+    shape = tuple(d.size for d in msg.layout.dim)
+    expected = (len(TELEMETRY_FIELDS), len(JOINT_NAMES))
+    if shape != expected or len(msg.data) != expected[0] * expected[1]:
+        raise MessageError(f'telemetry layout {shape} with {len(msg.data)} values; '
+                           f'expected {expected}')
+    table = np.asarray(msg.data, dtype=np.float64).reshape(expected)
+    return dict(zip(TELEMETRY_FIELDS, table, strict=True))

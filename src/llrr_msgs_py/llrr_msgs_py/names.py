@@ -1,0 +1,46 @@
+"""Joint, topic and service names of the LLRR interface (no ROS imports).
+
+Topic names are relative, so they resolve in the node's namespace (``-r __ns:=/llrr``) and
+can be remapped; ``/clock`` and ``/diagnostics`` are absolute by ROS convention. Service
+names starting with ``~/`` are private to the plant node (``/llrr_plant/reset``).
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+#: Joint order of every array and message: the chain from the pelvis to the foot.
+JOINT_NAMES: Final = ('hip', 'knee', 'ankle')
+
+#: Default node name of the plant (and of a real driver standing in for it).
+PLANT_NODE: Final = 'llrr_plant'
+
+JOINT_STATES: Final = 'joint_states'
+MOTOR_STATES: Final = 'motor_states'
+TELEMETRY: Final = 'telemetry'
+ROBOT_DESCRIPTION: Final = 'robot_description'
+DIAGNOSTICS: Final = '/diagnostics'
+CLOCK: Final = '/clock'
+
+RESET_SERVICE: Final = '~/reset'
+PAUSE_SERVICE: Final = '~/pause'
+RESUME_SERVICE: Final = '~/resume'
+STEP_SERVICE: Final = '~/step'
+#: Integer parameter of the plant node: integration steps one call of ``~/step`` advances.
+STEP_COUNT_PARAMETER: Final = 'step_count'
+
+
+def voltage_topic(joint: str) -> str:
+    """Return the command topic of ``joint`` (``'hip/voltage'``).
+
+    :raises ValueError: if ``joint`` is not one of :data:`JOINT_NAMES`.
+    """
+    if joint not in JOINT_NAMES:
+        raise ValueError(f'unknown joint {joint!r}; expected one of {", ".join(JOINT_NAMES)}')
+    return f'{joint}/voltage'
+
+
+def private_service(node_name: str, service: str, namespace: str = '/') -> str:
+    """Return the absolute name of a private service (``'~/reset'``) of ``node_name``."""
+    prefix = namespace.rstrip('/')
+    return f'{prefix}/{node_name}/{service.removeprefix("~/")}'

@@ -1,0 +1,1 @@
+"""ROS 2 nodes of the digital twin: plant, recorder, replayer."""
