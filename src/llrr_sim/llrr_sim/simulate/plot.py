@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Final
+from typing import Final, Protocol
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from llrr_sim.model.params import JOINT_NAMES
-from llrr_sim.model.simulator import Trajectory
 from llrr_sim.simulate.output import QUANTITIES
 
 AXIS_LABELS: Final = {
@@ -17,11 +17,22 @@ AXIS_LABELS: Final = {
     'velocity': 'joint speed dq/dt [rad/s]',
     'current': 'motor current i [A]',
     'effort': 'motor torque Kg Km i [N m]',
+    'friction_torque': 'bearing torque:\nfriction or holding [N m]',
 }
+
+
+class Samples(Protocol):
+    """Sampled outputs: ``time`` (N,) and, per plotted quantity, an (N, 3) attribute."""
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times, s."""
+
+
 JOINT_COLOURS: Final = dict(zip(JOINT_NAMES, ('tab:blue', 'tab:orange', 'tab:green'), strict=True))
 
 
-def trajectory_figure(trajectory: Trajectory, title: str,
+def trajectory_figure(trajectory: Samples, title: str,
                       quantities: Sequence[str] = QUANTITIES) -> Figure:
     """Return a figure with one panel per quantity, sharing the time axis."""
     figure = Figure(figsize=(8.0, 2.2 * len(quantities) + 0.8), layout='constrained')
