@@ -130,8 +130,13 @@ def publisher_qos(recorded: list[QosDict]) -> Any:
     compatibility, else the ROS default (reliable, volatile); history is always keep-last.
     """
     from rclpy.duration import Duration
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile
-    from rclpy.qos import ReliabilityPolicy
+    from rclpy.qos import (
+        DurabilityPolicy,
+        HistoryPolicy,
+        LivelinessPolicy,
+        QoSProfile,
+        ReliabilityPolicy,
+    )
 
     usable = [p for p in recorded if 'unknown' not in (p['reliability'], p['durability'])]
     if not usable or len({_compatibility_key(p) for p in usable}) != 1:

@@ -21,8 +21,14 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from llrr_sim.bag.errors import BagError, BagFormatError
-from llrr_sim.bag.metadata import (METADATA_FILE, BagInfo, FileInfo, TopicInfo, read_metadata,
-                                   write_metadata)
+from llrr_sim.bag.metadata import (
+    METADATA_FILE,
+    BagInfo,
+    FileInfo,
+    TopicInfo,
+    read_metadata,
+    write_metadata,
+)
 from llrr_sim.bag.qos import normalize_profiles
 from llrr_sim.bag.reader import open_mcap
 from llrr_sim.bag.writer import LIBRARY

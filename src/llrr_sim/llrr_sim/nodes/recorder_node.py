@@ -28,7 +28,6 @@ from types import FrameType
 from typing import Any, Final
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -36,6 +35,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from llrr_sim.bag import msgdefs
 from llrr_sim.bag.errors import BagError, UnknownMessageTypeError
+from llrr_sim.bag.nodeparams import declare
 from llrr_sim.bag.qos import profile_to_dict, subscription_qos
 from llrr_sim.bag.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, BagWriter
 
@@ -88,8 +88,6 @@ class RecorderNode(Node):
         :raises BagError: if a parameter is invalid or the bag cannot be created.
         """
         super().__init__('llrr_recorder', **kwargs)
-        for name, default, description in _PARAMETERS:
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
         self.config = self._read_config()
         self.writer = BagWriter(
             self.config.bag_path, compression=self.config.compression,
@@ -107,8 +105,8 @@ class RecorderNode(Node):
                                f'({", ".join(sorted(self._wanted)) or "all topics"})')
 
     def _read_config(self) -> RecorderConfig:
-        value = {name: self.get_parameter(name).value for name, _, _ in _PARAMETERS}
-        topics = tuple(t for t in value['topics'] if t)
+        value = declare(self, _PARAMETERS)
+        topics = tuple(value['topics'])
         if value['compression'] not in COMPRESSIONS:
             raise BagError(f'parameter compression = {value["compression"]!r}: '
                            f'expected one of {", ".join(COMPRESSIONS)}')
