@@ -19,7 +19,8 @@ def _size(num_bytes: int) -> str:
 
 def _time(nanoseconds: int) -> str:
     stamp = datetime.fromtimestamp(nanoseconds / 1e9)
-    return f'{stamp:%b %d %Y %H:%M:%S}.{nanoseconds % 10**9 // 10**6:03d} ({nanoseconds / 1e9:.9f})'
+    milliseconds = nanoseconds % 10**9 // 10**6
+    return f'{stamp:%b %d %Y %H:%M:%S}.{milliseconds:03d} ({nanoseconds / 1e9:.9f})'
 
 
 def describe(bag_dir: Path | str) -> str:

@@ -1,0 +1,219 @@
+"""The bag format: what BagWriter writes is a Jazzy rosbag2 MCAP bag, checked by rosbags."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+from pathlib import Path
+
+import pytest
+import yaml
+from bag_helpers import (
+    FLOAT64,
+    JOINT_STATE,
+    RELIABLE,
+    deserialize,
+    float64_cdr,
+    joint_state_cdr,
+    read_with_rosbags,
+)
+from mcap.reader import make_reader
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from llrr_sim.bag import msgdefs
+from llrr_sim.bag.errors import BagError, BagFormatError, UnknownMessageTypeError
+from llrr_sim.bag.metadata import read_metadata
+from llrr_sim.bag.qos import dump_profiles, normalize_profiles
+from llrr_sim.bag.reader import BagReader
+from llrr_sim.bag.recover import recover
+from llrr_sim.bag.writer import BagWriter
+
+START = 1_700_000_000_000_000_000
+SHARE = Path(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0]) / 'share'
+
+
+def write_bag(path: Path, count: int = 300, **options: object) -> list[tuple[str, int, bytes]]:
+    """Write joint states every ms and a voltage every 10 ms; return what was written."""
+    written = []
+    with BagWriter(path, **options) as writer:  # type: ignore[arg-type]
+        states = writer.add_topic('/joint_states', JOINT_STATE, [RELIABLE])
+        volts = writer.add_topic('/hip/voltage', FLOAT64, [RELIABLE, RELIABLE])
+        for i in range(count):
+            data = joint_state_cdr(i)
+            writer.write(states, data, START + i * 10**6, START + i * 10**6 - 1000)
+            written.append(('/joint_states', START + i * 10**6, data))
+            if i % 10 == 0:
+                data = float64_cdr(i / 10)
+                writer.write(volts, data, START + i * 10**6 + 500)
+                written.append(('/hip/voltage', START + i * 10**6 + 500, data))
+    return written
+
+
+def test_definition_is_built_like_rosbag2_and_parses_to_the_installed_type():
+    text = msgdefs.message_definition(JOINT_STATE)
+    root = (SHARE / 'sensor_msgs/msg/JointState.msg').read_text()
+    assert text.startswith(root)
+    separator = '\n' + '=' * 80 + '\nMSG: '
+    assert re.findall(r'^MSG: (\S+)$', text, re.M) == ['std_msgs/Header',
+                                                       'builtin_interfaces/Time']
+    assert text.count(separator) == 2
+    assert text.split(separator)[2] == 'builtin_interfaces/Time\n' + (
+        SHARE / 'builtin_interfaces/msg/Time.msg').read_text()
+    # An independent parser rebuilds the type from our text; its REP-2011 hash is the one
+    # installed, so the text defines exactly the installed type.
+    store = get_typestore(Stores.EMPTY)
+    store.register(get_types_from_msg(text, JOINT_STATE))
+    assert store.hash_rihs01(JOINT_STATE) == msgdefs.type_hash(JOINT_STATE)
+    assert msgdefs.type_hash(JOINT_STATE) == get_typestore(Stores.ROS2_JAZZY).hash_rihs01(
+        JOINT_STATE)
+
+
+@pytest.mark.parametrize('compression', ['none', 'zstd', 'lz4'])
+def test_rosbags_reads_every_message_with_type_definition_and_same_bytes(tmp_path, compression):
+    bag = tmp_path / 'run'
+    written = write_bag(bag, compression=compression, chunk_size=4096)
+    connections, messages = read_with_rosbags(bag)
+    assert sorted(messages) == sorted(written)
+    by_topic = {c.topic: c for c in connections}
+    assert by_topic['/joint_states'].msgtype == JOINT_STATE
+    assert by_topic['/hip/voltage'].msgtype == FLOAT64
+    assert by_topic['/joint_states'].msgdef.data == msgdefs.message_definition(JOINT_STATE)
+    assert by_topic['/joint_states'].digest == msgdefs.type_hash(JOINT_STATE)
+    assert len(by_topic['/hip/voltage'].ext.offered_qos_profiles) == 2
+    assert deserialize(messages[-1][2] if messages[-1][0] == '/joint_states'
+                       else messages[-2][2], JOINT_STATE).position[0] == 299
+
+
+def test_metadata_yaml_agrees_with_the_mcap_summaries(tmp_path):
+    bag = tmp_path / 'split'
+    written = write_bag(bag, count=2000, max_file_size=40_000)
+    info = read_metadata(bag)
+    data = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert data['version'] == 9 and data['storage_identifier'] == 'mcap'
+    assert data['ros_distro'] == 'jazzy'
+    assert data['relative_file_paths'] == [f'split_{i}.mcap' for i in range(len(info.files))]
+    assert len(info.files) >= 3
+    assert data['message_count'] == len(written)
+    assert data['starting_time']['nanoseconds_since_epoch'] == START
+    assert data['duration']['nanoseconds'] == max(t for _, t, _ in written) - START
+    topic = data['topics_with_message_count'][0]['topic_metadata']
+    assert topic['offered_qos_profiles'] == [RELIABLE]
+    assert topic['type_description_hash'].startswith('RIHS01_')
+    counts = {'/joint_states': 0, '/hip/voltage': 0}
+    for entry in data['files']:
+        with open(bag / entry['path'], 'rb') as stream:
+            reader = make_reader(stream)
+            assert reader.get_header().profile == 'ros2'
+            summary = reader.get_summary()
+            stats = summary.statistics
+            assert stats.message_count == entry['message_count']
+            assert stats.message_start_time == entry['starting_time']['nanoseconds_since_epoch']
+            assert stats.message_end_time - stats.message_start_time == (
+                entry['duration']['nanoseconds'])
+            assert {s.encoding for s in summary.schemas.values()} == {'ros2msg'}
+            for channel_id, channel in summary.channels.items():
+                assert channel.message_encoding == 'cdr'
+                assert normalize_profiles(channel.metadata['offered_qos_profiles']) == (
+                    info.topics[0].offered_qos_profiles if channel.topic == '/joint_states'
+                    else [RELIABLE, RELIABLE])
+                assert channel.metadata['topic_type_hash'] == msgdefs.type_hash(
+                    summary.schemas[channel.schema_id].name)
+                counts[channel.topic] += stats.channel_message_counts.get(channel_id, 0)
+            records = [m for m in reader.iter_metadata() if m.name == 'rosbag2']
+            assert len(records) == 1
+            serialized = yaml.safe_load(records[0].metadata['serialized_metadata'])
+            assert serialized['version'] == 9 and entry['path'] in serialized['relative_file_paths']
+    assert counts == {t['topic_metadata']['name']: t['message_count']
+                      for t in data['topics_with_message_count']}
+
+
+def test_split_by_duration_starts_a_file_per_interval(tmp_path):
+    write_bag(tmp_path / 'd', count=1000, max_file_duration=250 * 10**6)
+    files = read_metadata(tmp_path / 'd').files
+    assert [f.message_count for f in files] == [275, 275, 275, 275]
+    assert all(f.duration < 250 * 10**6 for f in files)
+
+
+def test_our_reader_returns_messages_in_log_time_order_across_files(tmp_path):
+    written = write_bag(tmp_path / 'b', count=1000, max_file_size=20_000)
+    with BagReader(tmp_path / 'b') as reader:
+        got = [(m.topic, m.log_time, m.data) for m in reader.messages()]
+        assert [m.publish_time for m in reader.messages(['/joint_states'])][:2] == [
+            START - 1000, START + 10**6 - 1000]
+    assert got == sorted(written, key=lambda m: m[1])
+
+
+def test_reader_plays_a_bag_written_by_rosbags(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.metadata import parse_qos
+
+    bag = tmp_path / 'foreign'
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection('/joint_states', JOINT_STATE,
+                                           typestore=get_typestore(Stores.ROS2_JAZZY),
+                                           offered_qos_profiles=parse_qos([RELIABLE]))
+        for i in range(50):
+            writer.write(connection, START + i, joint_state_cdr(i))
+    with BagReader(bag) as reader:
+        assert reader.topics['/joint_states'].offered_qos_profiles == [RELIABLE]
+        assert [m.data for m in reader.messages()] == [joint_state_cdr(i) for i in range(50)]
+
+
+def test_qos_of_version_8_bags_reads_as_version_9():
+    v8 = ('- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n  deadline:\n'
+          '    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 0\n    nsec: 0\n'
+          '  liveliness: 1\n  liveliness_lease_duration:\n    sec: 0\n    nsec: 0\n'
+          '  avoid_ros_namespace_conventions: false')
+    (profile,) = normalize_profiles(v8)
+    assert profile['history'] == 'unknown' and profile['reliability'] == 'reliable'
+    assert profile['durability'] == 'volatile' and profile['liveliness'] == 'automatic'
+    assert profile['deadline'] == RELIABLE['deadline']  # Foxy's Fast DDS "infinite"
+    assert normalize_profiles(dump_profiles([RELIABLE])) == [RELIABLE]
+    with pytest.raises(BagFormatError, match='offered_qos_profiles'):
+        normalize_profiles([{'history': 'keep_last'}])
+
+
+def test_recover_saves_everything_up_to_the_last_flush(tmp_path):
+    bag = tmp_path / 'killed'
+    pid = os.fork()
+    if pid == 0:  # the child writes, flushes after 700 messages, and dies mid-chunk
+        writer = BagWriter(bag, compression='zstd')
+        topic = writer.add_topic('/joint_states', JOINT_STATE, [RELIABLE])
+        for i in range(1000):
+            writer.write(topic, joint_state_cdr(i), START + i)
+            if i == 699:
+                writer.flush()
+        os.kill(os.getpid(), signal.SIGKILL)
+    os.waitpid(pid, 0)
+    with pytest.raises(BagError, match='llrr bag recover'):
+        BagReader(bag)
+    report = recover(bag)
+    assert report.rewritten == ['killed_0.mcap'] and report.messages_recovered == 700
+    _, messages = read_with_rosbags(bag)
+    assert [data for _, _, data in messages] == [joint_state_cdr(i) for i in range(700)]
+    assert recover(bag).rewritten == []  # a valid bag is left alone
+
+
+def test_bad_input_raises_clear_errors(tmp_path):
+    with pytest.raises(BagError, match='does not exist'):
+        BagReader(tmp_path / 'missing')
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(BagError, match='no metadata.yaml'):
+        BagReader(tmp_path / 'empty')
+    write_bag(tmp_path / 'cut')
+    mcap_file = tmp_path / 'cut' / 'cut_0.mcap'
+    mcap_file.write_bytes(mcap_file.read_bytes()[:-300])
+    with pytest.raises(BagFormatError, match='not a complete MCAP file'):
+        BagReader(tmp_path / 'cut')
+    with pytest.raises(UnknownMessageTypeError, match='nope_msgs'):
+        BagWriter(tmp_path / 'unknown').add_topic('/x', 'nope_msgs/msg/Nope', [])
+    with pytest.raises(UnknownMessageTypeError, match='package/msg/Type'):
+        msgdefs.message_definition('not a type')
+    (tmp_path / 'file').write_text('')
+    with pytest.raises(BagError, match='cannot create bag directory'):
+        BagWriter(tmp_path / 'file' / 'bag')
+    with pytest.raises(BagError, match='already exists'):
+        BagWriter(tmp_path / 'cut')
+    with pytest.raises(BagError, match='compression'):
+        BagWriter(tmp_path / 'c', compression='gzip')
