@@ -106,6 +106,9 @@ def sampled_run(params: PlantParams, integration_step: float, volts: Sequence[fl
     """Run ``params`` from their initial state holding ``volts``; sample at ``rate``."""
     simulator = Simulator(params, integration_step)
     steps_per_sample = round(1.0 / (rate * integration_step))
+    if steps_per_sample < 1 or abs(steps_per_sample * rate * integration_step - 1.0) > 1e-9:
+        raise ValueError(f'a {rate:g} Hz sample rate is not a whole number of '
+                         f'{integration_step:g} s steps')
     samples = [simulator.sample()]
     for _ in range(round(duration * rate)):
         simulator.advance(volts, steps_per_sample)
@@ -197,6 +200,7 @@ def fig5(docs: Path, gravity: bool) -> dict[str, object]:
                                 label=f'static friction +-Fs = {static:g} N m'
                                 if sign > 0 else None)
     figure.axes[-1].legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize='small')
+    figure.set_figwidth(9.5)  # room for the legend beside the last panel
     save_png(figure, docs / f'fig5_gravity_{label}.png')
 
     moved = np.any(run.position != 0.0, axis=0)
