@@ -54,7 +54,7 @@ class VoltageProfile:
     @classmethod
     def constant(cls, volts: npt.ArrayLike) -> VoltageProfile:
         """Return the profile holding ``volts`` (3,) from time 0 on."""
-        return cls([0.0], [volts])
+        return cls([0.0], np.reshape(volts, (1, len(JOINT_NAMES))))
 
     @property
     def times(self) -> np.ndarray:
@@ -69,7 +69,8 @@ class VoltageProfile:
     def __call__(self, time: float) -> np.ndarray:
         """Return the voltages (3,) applying at ``time`` >= 0."""
         row = np.searchsorted(self._times, time + TIME_TOLERANCE, side='right') - 1
-        return self._volts[max(int(row), 0)]
+        volts: np.ndarray = self._volts[max(int(row), 0)]
+        return volts
 
 
 def parse_voltage_steps(items: Iterable[str]) -> VoltageProfile:
