@@ -38,7 +38,9 @@ MAX_SAMPLES: Final = 2_000_000
 PROGRESS_DELAY: Final = 0.5
 USER_ERRORS: Final = (InputError, ParameterError, ParamsFileError)
 
-EPILOG = """\
+DESCRIPTION: Final = ('Run the LLRR plant offline on motor voltages; write its outputs as CSV '
+                      'and optionally a PNG plot.')
+EPILOG: Final = """\
 parameters: the flat names of the plant node (hip.mass, knee.static_friction, gravity,
   supply_voltage, limits_enabled, <joint>.initial_position, integration_step, ...);
   files are merged in order, then --set overrides apply; values are YAML
@@ -73,7 +75,7 @@ def _positive(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``llrr-simulate``."""
-    parser = _Parser(prog=PROG, description=__doc__.split('\n\n')[0], epilog=EPILOG,
+    parser = _Parser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--params', nargs='+', default=[], metavar='FILE',
                         help='ROS 2 params files of the plant node, later ones override '
