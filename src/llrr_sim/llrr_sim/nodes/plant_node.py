@@ -285,10 +285,11 @@ class PlantNode(Node):
         values = [KeyValue(key=j, value='timed out: 0 V' if out else 'commanded')
                   for j, out in zip(names.JOINT_NAMES, timed_out, strict=True)]
         values.append(KeyValue(key='rejected non-finite', value=str(self._stats.rejected)))
-        level, message = ((DiagnosticStatus.WARN, 'no command within command_timeout: '
-                           + ', '.join(j for j, o in zip(names.JOINT_NAMES, timed_out, strict=True) if o))
-                          if timed_out.any() else (DiagnosticStatus.OK, 'all joints commanded'))
-        return _status('watchdog', level, message, values)
+        if not timed_out.any():
+            return _status('watchdog', DiagnosticStatus.OK, 'all joints commanded', values)
+        late = [j for j, out in zip(names.JOINT_NAMES, timed_out, strict=True) if out]
+        return _status('watchdog', DiagnosticStatus.WARN,
+                       'no command within command_timeout: ' + ', '.join(late), values)
 
     def _rate_status(self, now_ns: int) -> DiagnosticStatus:
         wanted = self._config.node.real_time_factor

@@ -16,7 +16,11 @@ from typing import Any, Final
 from llrr_msgs_py.names import STEP_COUNT_PARAMETER
 from llrr_sim.model import params as model_params
 from llrr_sim.model.errors import ParameterError
-from llrr_sim.model.simulator import DEFAULT_INTEGRATION_STEP, validate_integration_step
+from llrr_sim.model.simulator import (
+    DEFAULT_INTEGRATION_STEP,
+    Simulator,
+    validate_integration_step,
+)
 
 #: Largest wall-clock publish period the node's timer uses; keeps the watchdog and the
 #: paused re-publishing responsive at tiny real-time factors.
@@ -149,4 +153,7 @@ def build_config(values: Mapping[str, Any]) -> PlantConfig:
     """
     plant = model_params.from_flat(values)
     node = NodeSettings(**{k: v for k, v in values.items() if k in _NODE_NAMES})
+    # The simulator refuses motors too fast for the integration step; ask it up front so a
+    # runtime change is refused instead of failing inside the running node.
+    Simulator(plant, node.integration_step)
     return PlantConfig(plant, node)
