@@ -41,7 +41,7 @@ from llrr_sim.bag.qos import publisher_qos
 from llrr_sim.bag.reader import BagMessage, BagReader
 
 #: Messages the background reader may decode ahead of the playing thread.
-READ_AHEAD: Final = 1000
+READ_AHEAD: Final = 100_000
 #: GIL switch interval of the replayer in seconds (Python's default 5 ms is a timing error).
 SWITCH_INTERVAL: Final = 0.0002
 #: Seconds to wait at the end for reliable subscribers to acknowledge the last messages.
@@ -90,28 +90,39 @@ def read_ahead(messages: Iterator[BagMessage], stop: Callable[[], bool],
     """Yield ``messages``, read by a background thread up to ``depth`` messages ahead.
 
     Decoding an MCAP chunk takes tens of milliseconds; in the playing thread that would delay
-    the messages behind it. The thread holds the GIL while decoding, so the interpreter's
-    switch interval is shortened to let the playing thread in on time.
+    the messages behind it. The first message is yielded once the buffer is full (or holds
+    the whole selection), so a bag of up to ``depth`` messages plays without the reader
+    competing for the GIL; for longer bags the switch interval is shortened so the playing
+    thread gets the GIL back quickly.
     """
     sys.setswitchinterval(SWITCH_INTERVAL)
     buffer: queue.Queue[BagMessage | BaseException | None] = queue.Queue(maxsize=depth)
+    ready = threading.Event()
+
+    def put(item: BagMessage | BaseException | None) -> bool:
+        while not stop():
+            try:
+                buffer.put(item, timeout=0.1)
+            except queue.Full:
+                ready.set()
+                continue
+            return True
+        return False
 
     def fill() -> None:
         try:
             for message in messages:
-                while not stop():
-                    try:
-                        buffer.put(message, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop():
+                if not put(message):
                     return
-            buffer.put(None)
+            put(None)
         except BagError as error:
-            buffer.put(error)
+            put(error)
+        finally:
+            ready.set()
 
     threading.Thread(target=fill, daemon=True, name='bag-read-ahead').start()
+    while not stop() and not ready.wait(timeout=0.1):
+        pass
     while not stop():
         try:
             item = buffer.get(timeout=0.1)
@@ -195,15 +206,15 @@ class ReplayNode(Node):
         """Play the selected messages once with the recorded timing (until ``stop()``)."""
         rate = self.config.rate
         first = self.reader.info.starting_time + int(self.config.start_offset * 1e9)
-        clock_period = 1e9 / self.config.clock_rate if self.config.clock_rate else 0.0
-        next_clock = float(first)
+        clock_period = round(1e9 / self.config.clock_rate) if self.config.clock_rate else 0
+        next_clock = first
         messages = read_ahead(self._messages(), stop)
         pending = next(messages, None)  # the first chunk is decoded before the clock starts
         t0 = time.monotonic()
         for message in itertools.chain([pending] if pending else [], messages):
             while self.clock_publisher is not None and next_clock <= message.log_time:
                 wait_until(t0 + (next_clock - first) / 1e9 / rate, stop)
-                self._publish_clock(int(next_clock))
+                self._publish_clock(next_clock)
                 next_clock += clock_period
             wait_until(t0 + (message.log_time - first) / 1e9 / rate, stop)
             if stop():

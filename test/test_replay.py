@@ -1,0 +1,169 @@
+"""``llrr-replay`` as a separate process: same messages and timing, options, bad input."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from bag_helpers import FLOAT64, JOINT_STATE, RELIABLE, float64_cdr, joint_state_cdr
+from rosharness import Harness, fresh_domain, node_process, ros_env, script
+
+from llrr_sim.bag.reader import BagReader
+from llrr_sim.bag.writer import BagWriter
+
+pytestmark = pytest.mark.ros
+START = 1_700_000_000_000_000_000
+
+
+def replay(bag, *params):
+    return [script('llrr-replay'), '--ros-args', '-p', f'bag_path:={bag}',
+            *[arg for p in params for arg in ('-p', p)]]
+
+
+def recorder(bag, topics):
+    return [script('llrr-recorder'), '--ros-args', '-p', f'bag_path:={bag}',
+            '-p', f'topics:={topics}']
+
+
+def messages_by_topic(bag):
+    with BagReader(bag) as reader:
+        found = {}
+        for m in reader.messages():
+            found.setdefault(m.topic, []).append(m)
+        return found
+
+
+def test_record_replay_record_gives_the_same_messages_and_timing(tmp_path):
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    domain, first, second = fresh_domain(), tmp_path / 'first', tmp_path / 'second'
+    topics = "['/joint_states', '/hip/voltage']"
+    rng = np.random.default_rng(7)
+    # Irregular intervals (0.5..1.5 ms) so that a replayer ignoring the timing would show.
+    gaps = rng.uniform(0.5e-3, 1.5e-3, 1200)
+    with node_process(recorder(first, topics), domain) as rec, Harness(domain) as harness:
+        states = harness.node.create_publisher(JointState, '/joint_states', QoSProfile(depth=10))
+        volts = harness.node.create_publisher(Float64, '/hip/voltage', QoSProfile(depth=10))
+        harness.spin_until(lambda: states.get_subscription_count() and
+                           volts.get_subscription_count(), timeout=30)
+        harness.spin_for(0.3)
+        due = time.monotonic()
+        for i, gap in enumerate(gaps):
+            due += gap
+            time.sleep(max(0.0, due - time.monotonic()))
+            states.publish(joint_state_cdr(i))
+            if i % 20 == 0:
+                volts.publish(float64_cdr(i / 20))
+        rec.send_signal(signal.SIGINT)
+        assert rec.wait(timeout=30) == 0
+    with node_process(recorder(second, topics), domain) as rec:
+        player = subprocess.run(replay(first, 'wait_for_subscribers:=1'), env=ros_env(domain),
+                                capture_output=True, text=True, timeout=60)
+        assert player.returncode == 0, player.stderr
+        rec.send_signal(signal.SIGINT)
+        assert rec.wait(timeout=30) == 0
+    original, again = messages_by_topic(first), messages_by_topic(second)
+    assert len(original['/joint_states']) == 1200 and len(original['/hip/voltage']) == 60
+    for topic in original:
+        assert [m.data for m in again[topic]] == [m.data for m in original[topic]]
+    merged = sorted((m.log_time, m.data) for ms in original.values() for m in ms)
+    replayed = sorted((m.log_time, m.data) for ms in again.values() for m in ms)
+    t_original = np.array([t for t, _ in merged], dtype=np.int64)
+    t_again = np.array([t for t, _ in replayed], dtype=np.int64)
+    deviation = np.abs((t_again - t_again[0]) - (t_original - t_original[0])) / 1e6  # ms
+    # Typical deviation is tens of microseconds; a shared 2-core machine preempts a process
+    # now and then for a few ms (a bare time.sleep loop shows the same), hence the quantile.
+    assert np.median(deviation) < 0.3, np.median(deviation)
+    assert np.quantile(deviation, 0.95) < 1.0, np.quantile(deviation, 0.95)
+
+
+@pytest.fixture
+def bag(tmp_path):
+    """Joint states every ms for 1 s, a hip voltage every 10 ms."""
+    path = tmp_path / 'bag'
+    with BagWriter(path) as writer:
+        states = writer.add_topic('/joint_states', JOINT_STATE, [RELIABLE])
+        volts = writer.add_topic('/hip/voltage', FLOAT64, [RELIABLE])
+        for i in range(1000):
+            writer.write(states, joint_state_cdr(i), START + i * 10**6)
+            if i % 10 == 0:
+                writer.write(volts, float64_cdr(i), START + i * 10**6)
+    return path
+
+
+def test_topic_selection_offset_rate_remapping_and_clock(bag):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    domain = fresh_domain()
+    with Harness(domain) as harness:
+        states, clocks = [], []
+        harness.node.create_subscription(
+            JointState, '/replayed/joint_states',
+            lambda m: states.append((time.monotonic(), m.header.stamp)), QoSProfile(depth=1000))
+        harness.node.create_subscription(Clock, '/clock', clocks.append, QoSProfile(
+            depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
+        argv = replay(bag, "topics:=['joint_states']", 'start_offset:=0.5', 'rate:=2',
+                      'clock_rate:=100.0', 'wait_for_subscribers:=1')
+        with node_process([*argv, '-r', '/joint_states:=/replayed/joint_states'],
+                          domain) as player:
+            harness.spin_until(lambda: player.poll() is not None, timeout=60)
+            harness.spin_for(0.3)
+        assert player.returncode == 0
+        assert harness.node.count_publishers('/hip/voltage') == 0
+    assert [s.nanosec // 10**6 for _, s in states] == list(range(500, 1000))
+    elapsed = states[-1][0] - states[0][0]
+    assert elapsed == pytest.approx(0.4995 / 2, abs=0.05)
+    ticks = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in clocks]) - START
+    assert ticks[0] == 500 * 10**6 and np.all(np.diff(ticks) == 10**7)
+    assert ticks[-1] == 990 * 10**6
+
+
+def test_loop_plays_again_until_interrupted(bag, tmp_path):
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import Float64
+
+    domain = fresh_domain()
+    with Harness(domain) as harness:
+        volts = []
+        harness.node.create_subscription(Float64, '/hip/voltage', volts.append,
+                                         QoSProfile(depth=1000))
+        argv = replay(bag, 'loop:=true', "topics:=['/hip/voltage']", 'start_offset:=0.9',
+                      'wait_for_subscribers:=1')
+        with node_process(argv, domain) as player:
+            harness.spin_until(lambda: len(volts) >= 35, timeout=30)
+            player.send_signal(signal.SIGINT)
+            assert player.wait(timeout=30) == 0
+    values = [m.data for m in volts[:35]]
+    assert values == ([float(v) for v in range(900, 1000, 10)] * 4)[:35]
+
+
+@pytest.mark.parametrize('case', ['missing', 'no-path', 'topic', 'unknown-type', 'truncated'])
+def test_bad_input_exits_1_with_a_clear_message(tmp_path, bag, case):
+    params = {'missing': [f'bag_path:={tmp_path}/nope'], 'no-path': [],
+              'topic': [f'bag_path:={bag}', "topics:=['/nope']"],
+              'unknown-type': [f'bag_path:={tmp_path}/fake'],
+              'truncated': [f'bag_path:={bag}']}[case]
+    expected = {'missing': 'does not exist', 'no-path': 'bag_path is required',
+                'topic': 'topics not in', 'unknown-type': 'fake_msgs/msg/Nope',
+                'truncated': 'not a complete MCAP file'}[case]
+    if case == 'unknown-type':
+        with BagWriter(tmp_path / 'fake') as writer:
+            topic = writer.add_topic('/x', 'fake_msgs/msg/Nope', [], definition='int8 a\n',
+                                     type_hash='RIHS01_' + '0' * 64)
+            writer.write(topic, b'\x00\x01\x00\x00\x07', START)
+    if case == 'truncated':
+        data = (bag / 'bag_0.mcap').read_bytes()
+        (bag / 'bag_0.mcap').write_bytes(data[:len(data) - 100])
+    argv = [script('llrr-replay'), '--ros-args', *[a for p in params for a in ('-p', p)]]
+    result = subprocess.run(argv, capture_output=True, text=True, timeout=60,
+                            env=ros_env(fresh_domain()))
+    assert result.returncode == 1
+    assert result.stderr.startswith('llrr-replay: error: ') and expected in result.stderr
+    assert 'Traceback' not in result.stderr
