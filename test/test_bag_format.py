@@ -123,7 +123,8 @@ def test_metadata_yaml_agrees_with_the_mcap_summaries(tmp_path):
             records = [m for m in reader.iter_metadata() if m.name == 'rosbag2']
             assert len(records) == 1
             serialized = yaml.safe_load(records[0].metadata['serialized_metadata'])
-            assert serialized['version'] == 9 and entry['path'] in serialized['relative_file_paths']
+            assert serialized['version'] == 9
+            assert entry['path'] in serialized['relative_file_paths']
     assert counts == {t['topic_metadata']['name']: t['message_count']
                       for t in data['topics_with_message_count']}
 

@@ -9,8 +9,14 @@ import time
 
 import numpy as np
 import pytest
-from bag_helpers import FLOAT64, JOINT_STATE, deserialize, float64_cdr, joint_state_cdr
-from bag_helpers import read_with_rosbags
+from bag_helpers import (
+    FLOAT64,
+    JOINT_STATE,
+    deserialize,
+    float64_cdr,
+    joint_state_cdr,
+    read_with_rosbags,
+)
 from rosharness import Harness, fresh_domain, node_process, ros_env, script
 
 from llrr_sim.bag import msgdefs
