@@ -16,9 +16,21 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from llrr_sim.model.dynamics import bias, mass_matrix
+from llrr_sim.model.dynamics import WORK_ROWS, mass_and_bias, mass_matrix
 from llrr_sim.model.packing import (
-    COULOMB, GEAR, GX, GZ, INDUCTANCE, KE, KM, LIMITS, QMAX, QMIN, RESISTANCE, ROTOR, STATIC,
+    COULOMB,
+    GEAR,
+    GX,
+    GZ,
+    INDUCTANCE,
+    KE,
+    KM,
+    LIMITS,
+    QMAX,
+    QMIN,
+    RESISTANCE,
+    ROTOR,
+    STATIC,
     VISCOUS,
 )
 
@@ -42,6 +54,22 @@ def is_free(mode: int) -> bool:
     return mode == SLIP_POS or mode == SLIP_NEG
 
 
+# Workspace rows after the dynamics rows: total inertia (3), Cholesky factor (3), bias h,
+# right-hand side, free flags (1.0 / 0.0), spare accelerations.
+INERTIA_ROW: Final = WORK_ROWS + 3 * N_JOINTS
+LOW_ROW: Final = INERTIA_ROW + N_JOINTS
+H_ROW: Final = LOW_ROW + N_JOINTS
+RHS_ROW: Final = H_ROW + 1
+FREE_ROW: Final = RHS_ROW + 1
+PLANT_WORK_ROWS: Final = FREE_ROW + 2
+
+
+@njit(cache=True)
+def plant_workspace() -> FloatArray:
+    """Return the scratch array of :func:`accelerations_into`."""
+    return np.zeros((PLANT_WORK_ROWS, 3))
+
+
 @njit(cache=True)
 def total_inertia(q: FloatArray, joints: FloatArray) -> FloatArray:
     """Return ``M(q) + diag(Kg^2 Im)``: links plus the rotors seen through the gearboxes."""
@@ -52,43 +80,64 @@ def total_inertia(q: FloatArray, joints: FloatArray) -> FloatArray:
 
 
 @njit(cache=True)
-def solve_masked(matrix: FloatArray, rhs: FloatArray, free: NDArray[np.bool_]) -> FloatArray:
+def solve_masked_into(matrix: FloatArray, rhs: FloatArray, free: FloatArray, low: FloatArray,
+                      x: FloatArray) -> None:
     """Solve ``matrix[F, F] x[F] = rhs[F]`` for the free set F; ``x`` is exactly 0 elsewhere.
 
     Cholesky on the symmetric positive definite block (a held joint's row and column are
-    replaced by the identity, so its unknown is exactly ``0 / 1``).
+    replaced by the identity, so its unknown is exactly ``0 / 1``); ``low`` is scratch.
     """
     n = rhs.shape[0]
-    a = np.zeros((n, n))
-    b = np.zeros(n)
-    for r in range(n):
-        if free[r]:
-            b[r] = rhs[r]
-            for c in range(n):
-                if free[c]:
-                    a[r, c] = matrix[r, c]
-        else:
-            a[r, r] = 1.0
-    low = np.zeros((n, n))
     for r in range(n):
         for c in range(r + 1):
-            s = a[r, c]
+            if free[r] > 0.0 and free[c] > 0.0:
+                s = matrix[r, c]
+            else:
+                s = 1.0 if r == c else 0.0
             for k in range(c):
                 s -= low[r, k] * low[c, k]
             low[r, c] = np.sqrt(s) if r == c else s / low[c, c]
-    y = np.zeros(n)
     for r in range(n):
-        s = b[r]
+        s = rhs[r] if free[r] > 0.0 else 0.0
         for k in range(r):
-            s -= low[r, k] * y[k]
-        y[r] = s / low[r, r]
-    x = np.zeros(n)
+            s -= low[r, k] * x[k]
+        x[r] = s / low[r, r]
     for r in range(n - 1, -1, -1):
-        s = y[r]
+        s = x[r]
         for k in range(r + 1, n):
             s -= low[k, r] * x[k]
         x[r] = s / low[r, r]
-    return x
+
+
+@njit(cache=True)
+def accelerations_into(x: FloatArray, modes: IntArray, joints: FloatArray, plant: FloatArray,
+                       work: FloatArray, qdd: FloatArray, torque: FloatArray) -> None:
+    """Write the accelerations and joint torques of :func:`accelerations` into the outputs."""
+    q = x[0:3]
+    qd = x[3:6]
+    inertia = work[INERTIA_ROW:INERTIA_ROW + N_JOINTS]
+    h = work[H_ROW]
+    rhs = work[RHS_ROW]
+    free = work[FREE_ROW]
+    mass_and_bias(q, qd, joints, plant[GX:GZ + 1], work, inertia, h)
+    for j in range(N_JOINTS):
+        inertia[j, j] += joints[j, GEAR] ** 2 * joints[j, ROTOR]
+        motor = joints[j, GEAR] * joints[j, KM] * x[6 + j]
+        if is_free(modes[j]):
+            free[j] = 1.0
+            torque[j] = -modes[j] * joints[j, COULOMB] - joints[j, VISCOUS] * qd[j]
+        else:
+            free[j] = 0.0
+            torque[j] = 0.0
+        rhs[j] = motor - h[j] + torque[j]
+    solve_masked_into(inertia, rhs, free, work[LOW_ROW:LOW_ROW + N_JOINTS], qdd)
+    for j in range(N_JOINTS):
+        if free[j] == 0.0:
+            motor = joints[j, GEAR] * joints[j, KM] * x[6 + j]
+            applied = h[j] - motor
+            for k in range(N_JOINTS):
+                applied += inertia[j, k] * qdd[k]
+            torque[j] = applied
 
 
 @njit(cache=True)
@@ -100,47 +149,35 @@ def accelerations(x: FloatArray, modes: IntArray, joints: FloatArray,
     holding torque of a held one (friction plus hard stop), i.e. what the joint bearing
     applies so that ``(M + diag(Kg^2 Im)) qdd + h = Kg Km i + joint_torque``.
     """
-    q = x[0:3]
-    qd = x[3:6]
-    inertia = total_inertia(q, joints)
-    h = bias(q, qd, joints, plant[GX:GZ + 1])
-    free = np.empty(N_JOINTS, dtype=np.bool_)
-    torque = np.zeros(N_JOINTS)
-    rhs = np.empty(N_JOINTS)
-    for j in range(N_JOINTS):
-        free[j] = is_free(modes[j])
-        motor = joints[j, GEAR] * joints[j, KM] * x[6 + j]
-        if free[j]:
-            torque[j] = -modes[j] * joints[j, COULOMB] - joints[j, VISCOUS] * qd[j]
-        rhs[j] = motor - h[j] + torque[j]
-    qdd = solve_masked(inertia, rhs, free)
-    for j in range(N_JOINTS):
-        if not free[j]:
-            motor = joints[j, GEAR] * joints[j, KM] * x[6 + j]
-            torque[j] = np.dot(inertia[j], qdd) + h[j] - motor
+    qdd = np.empty(N_JOINTS)
+    torque = np.empty(N_JOINTS)
+    accelerations_into(x, modes, joints, plant, plant_workspace(), qdd, torque)
     return qdd, torque
 
 
 @njit(cache=True)
-def current_rate(x: FloatArray, voltage: FloatArray, joints: FloatArray) -> FloatArray:
-    """Return ``di/dt = (U - R i - Ke Kg qd) / L`` (eq. (22) in current; omega = Kg qd)."""
-    rate = np.empty(N_JOINTS)
+def derivative_into(x: FloatArray, voltage: FloatArray, modes: IntArray, joints: FloatArray,
+                    plant: FloatArray, work: FloatArray, dx: FloatArray,
+                    torque: FloatArray) -> None:
+    """Write ``dx/dt`` of the 9-state plant in the given modes (and the joint torques)."""
+    accelerations_into(x, modes, joints, plant, work, dx[3:6], torque)
     for j in range(N_JOINTS):
+        dx[j] = x[3 + j]
         back_emf = joints[j, KE] * joints[j, GEAR] * x[3 + j]
-        rate[j] = (voltage[j] - joints[j, RESISTANCE] * x[6 + j] - back_emf) / joints[
+        dx[6 + j] = (voltage[j] - joints[j, RESISTANCE] * x[6 + j] - back_emf) / joints[
             j, INDUCTANCE]
-    return rate
 
 
 @njit(cache=True)
 def derivative(x: FloatArray, voltage: FloatArray, modes: IntArray, joints: FloatArray,
                plant: FloatArray) -> FloatArray:
-    """Return ``dx/dt`` of the 9-state plant in the given modes."""
-    qdd, _ = accelerations(x, modes, joints, plant)
+    """Return ``dx/dt``: ``qd``, ``qdd`` and ``di/dt = (U - R i - Ke Kg qd) / L``.
+
+    The last is eq. (22) written in current, with omega the motor speed ``Kg qd``.
+    """
     dx = np.empty(N_STATE)
-    dx[0:3] = x[3:6]
-    dx[3:6] = qdd
-    dx[6:9] = current_rate(x, voltage, joints)
+    derivative_into(x, voltage, modes, joints, plant, plant_workspace(), dx,
+                    np.empty(N_JOINTS))
     return dx
 
 
@@ -273,21 +310,21 @@ def resolve_modes(x: FloatArray, modes: IntArray, forbid_hold: NDArray[np.bool_]
 def impact(x: FloatArray, modes: IntArray, joint: int, joints: FloatArray) -> float:
     """Stop ``joint`` dead (plastic impact at a hard stop); return the kinetic energy lost.
 
-    The other slipping joints take the momentum-consistent velocity change
-    ``M[F, F] dqd_F = M[F, joint] qd_joint`` (impulse only at the held joints); held joints
-    stay at rest.
+    The other moving joints take the momentum-consistent velocity change
+    ``M[F, F] dqd_F = M[F, joint] qd_joint`` (impulses only at the held joints and the stop);
+    held joints stay at rest.
     """
-    q = x[0:3]
     qd = x[3:6].copy()
-    inertia = total_inertia(q, joints)
+    inertia = total_inertia(x[0:3], joints)
     energy_before = 0.5 * qd @ inertia @ qd
-    free = np.empty(N_JOINTS, dtype=np.bool_)
+    free = np.zeros(N_JOINTS)
     for j in range(N_JOINTS):
-        free[j] = is_free(modes[j]) and j != joint and qd[j] != 0.0
-    change = solve_masked(inertia, inertia[:, joint] * qd[joint], free)
-    for j in range(N_JOINTS):
-        if free[j]:
-            qd[j] += change[j]
+        if is_free(modes[j]) and j != joint and qd[j] != 0.0:
+            free[j] = 1.0
+    change = np.empty(N_JOINTS)
+    solve_masked_into(inertia, inertia[:, joint] * qd[joint], free,
+                      np.empty((N_JOINTS, N_JOINTS)), change)
+    qd += change * free
     qd[joint] = 0.0
     x[3:6] = qd
     return energy_before - 0.5 * qd @ inertia @ qd

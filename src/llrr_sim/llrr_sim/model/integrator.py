@@ -6,7 +6,7 @@ crossing is found by the Illinois variant of regula falsi, each trial re-integra
 step of that fraction from the step start; the state just past the crossing is taken, the
 event applied (:func:`~llrr_sim.model.hybrid.handle_events`) and the rest of the step
 integrated in the new modes, as often as events occur. Held joints have zero derivatives, so
-their positions stay bit-identical. No data-dependent randomness or threads: deterministic.
+their positions stay bit-identical. No randomness, no threads: deterministic.
 """
 
 from __future__ import annotations
@@ -17,8 +17,18 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from llrr_sim.model.hybrid import N_JOINTS, N_STATE, derivative, accelerations, event_values
-from llrr_sim.model.hybrid import handle_events, is_free
+from llrr_sim.model.hybrid import (
+    FREE_ROW,
+    N_JOINTS,
+    N_STATE,
+    accelerations_into,
+    derivative_into,
+    event_values,
+    handle_events,
+    is_free,
+    plant_workspace,
+)
+from llrr_sim.model.packing import GEAR, INDUCTANCE, KE, RESISTANCE
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -26,42 +36,78 @@ IntArray = NDArray[np.int64]
 MAX_EVENTS_PER_STEP: Final = 64
 # Events are located to this fraction of a step (1e-13 s at a 1 ms step).
 LOCATION_TOLERANCE: Final = 1.0e-10
+# Scratch rows (length 9): k1..k4, stage, trial, located states, derivative at the trial
+# state, joint torques at the start and at the trial state (first 3 entries), k1-valid flag.
+K1, K2, K3, K4, STAGE, TRIAL, LOCATED, K_END, TORQUE, TORQUE_END, FLAGS = range(11)
+SCRATCH_ROWS: Final = 11
+
+
+@njit(cache=True)
+def scratch_space() -> FloatArray:
+    """Return the scratch array of :func:`step` (the derivative cache starts invalid)."""
+    return np.zeros((SCRATCH_ROWS, N_STATE))
+
+
+@njit(cache=True)
+def rk4_from_k1(x: FloatArray, voltage: FloatArray, modes: IntArray, dt: float,
+                joints: FloatArray, plant: FloatArray, work: FloatArray, scratch: FloatArray,
+                out: FloatArray) -> None:
+    """Write the state after one classical Runge-Kutta step of ``dt`` in fixed modes.
+
+    ``scratch[K1]`` must hold the derivative at ``x`` (it is reused by every trial step of
+    the event location).
+    """
+    torque = scratch[LOCATED, 0:N_JOINTS]
+    stage = scratch[STAGE]
+    for r in range(3):
+        weight = 1.0 if r == 2 else 0.5
+        for s in range(N_STATE):
+            stage[s] = x[s] + weight * dt * scratch[K1 + r, s]
+        derivative_into(stage, voltage, modes, joints, plant, work, scratch[K2 + r], torque)
+    for s in range(N_STATE):
+        out[s] = x[s] + dt / 6.0 * (scratch[K1, s] + 2.0 * scratch[K2, s]
+                                    + 2.0 * scratch[K3, s] + scratch[K4, s])
 
 
 @njit(cache=True)
 def rk4(x: FloatArray, voltage: FloatArray, modes: IntArray, dt: float, joints: FloatArray,
         plant: FloatArray) -> FloatArray:
-    """Return the state after one classical Runge-Kutta step of ``dt`` in fixed modes."""
-    k1 = derivative(x, voltage, modes, joints, plant)
-    k2 = derivative(x + 0.5 * dt * k1, voltage, modes, joints, plant)
-    k3 = derivative(x + 0.5 * dt * k2, voltage, modes, joints, plant)
-    k4 = derivative(x + dt * k3, voltage, modes, joints, plant)
-    return x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """Return the state after one RK4 step of ``dt`` in fixed modes (for tests)."""
+    work = plant_workspace()
+    scratch = scratch_space()
+    derivative_into(x, voltage, modes, joints, plant, work, scratch[K1],
+                    scratch[TORQUE, 0:N_JOINTS])
+    out = np.empty(N_STATE)
+    rk4_from_k1(x, voltage, modes, dt, joints, plant, work, scratch, out)
+    return out
 
 
 @njit(cache=True)
-def _events_at(x: FloatArray, modes: IntArray, joints: FloatArray,
-               plant: FloatArray) -> FloatArray:
-    held = False
+def _events_at(x: FloatArray, modes: IntArray, joints: FloatArray, plant: FloatArray,
+               work: FloatArray, torque: FloatArray) -> FloatArray:
     for j in range(N_JOINTS):
-        held = held or not is_free(modes[j])
-    torque = accelerations(x, modes, joints, plant)[1] if held else np.zeros(N_JOINTS)
+        if not is_free(modes[j]):
+            accelerations_into(x, modes, joints, plant, work, work[FREE_ROW + 1], torque)
+            break
     return event_values(x, modes, torque, joints, plant)
 
 
 @njit(cache=True)
 def _locate(x0: FloatArray, voltage: FloatArray, modes: IntArray, dt: float, event: int,
-            g_start: float, g_end: float, joints: FloatArray, plant: FloatArray) -> float:
+            g_start: float, g_end: float, joints: FloatArray, plant: FloatArray,
+            work: FloatArray, scratch: FloatArray) -> float:
     """Return a step fraction just past the crossing of ``event`` (its function < 0 there)."""
     low, high = 0.0, 1.0
     g_low, g_high = g_start, g_end
     side = 0
+    located = scratch[LOCATED]
+    torque = np.zeros(N_JOINTS)
     while high - low > LOCATION_TOLERANCE:
         fraction = (low * g_high - high * g_low) / (g_high - g_low)
         if not low < fraction < high:
             fraction = 0.5 * (low + high)
-        g = _events_at(rk4(x0, voltage, modes, fraction * dt, joints, plant), modes, joints,
-                       plant)[event]
+        rk4_from_k1(x0, voltage, modes, fraction * dt, joints, plant, work, scratch, located)
+        g = _events_at(located, modes, joints, plant, work, torque)[event]
         if g < 0.0:
             high, g_high = fraction, g
             if side == -1:
@@ -76,31 +122,56 @@ def _locate(x0: FloatArray, voltage: FloatArray, modes: IntArray, dt: float, eve
 
 
 @njit(cache=True)
+def _start_derivative(x: FloatArray, voltage: FloatArray, modes: IntArray,
+                      joints: FloatArray, plant: FloatArray, work: FloatArray,
+                      scratch: FloatArray) -> None:
+    # k1 and the holding torques at x; after an event-free step they are those computed at
+    # the previous trial state, and only the voltage-dependent current rates are redone.
+    if scratch[FLAGS, 0] == 1.0:
+        for j in range(N_JOINTS):
+            back_emf = joints[j, KE] * joints[j, GEAR] * x[3 + j]
+            scratch[K1, 6 + j] = (voltage[j] - joints[j, RESISTANCE] * x[6 + j]
+                                  - back_emf) / joints[j, INDUCTANCE]
+    else:
+        derivative_into(x, voltage, modes, joints, plant, work, scratch[K1],
+                        scratch[TORQUE, 0:N_JOINTS])
+
+
+@njit(cache=True)
 def step(x: FloatArray, modes: IntArray, voltage: FloatArray, h: float, joints: FloatArray,
-         plant: FloatArray) -> float:
+         plant: FloatArray, work: FloatArray, scratch: FloatArray) -> float:
     """Advance ``x`` and ``modes`` in place by ``h``; return the energy lost in impacts."""
     remaining = h
     lost = 0.0
-    fired = np.zeros(2 * N_JOINTS, dtype=np.bool_)
+    trial = scratch[TRIAL]
     for _ in range(MAX_EVENTS_PER_STEP):
-        g_start = _events_at(x, modes, joints, plant)
-        trial = rk4(x, voltage, modes, remaining, joints, plant)
-        g_end = _events_at(trial, modes, joints, plant)
+        _start_derivative(x, voltage, modes, joints, plant, work, scratch)
+        g_start = event_values(x, modes, scratch[TORQUE, 0:N_JOINTS], joints, plant)
+        rk4_from_k1(x, voltage, modes, remaining, joints, plant, work, scratch, trial)
+        derivative_into(trial, voltage, modes, joints, plant, work, scratch[K_END],
+                        scratch[TORQUE_END, 0:N_JOINTS])
+        g_end = event_values(trial, modes, scratch[TORQUE_END, 0:N_JOINTS], joints, plant)
         first, first_fraction = -1, 2.0
         for e in range(2 * N_JOINTS):
             if g_start[e] >= 0.0 and g_end[e] < 0.0:
                 fraction = _locate(x, voltage, modes, remaining, e, g_start[e], g_end[e],
-                                   joints, plant)
+                                   joints, plant, work, scratch)
                 if fraction < first_fraction:
                     first, first_fraction = e, fraction
         if first < 0:
             x[:] = trial
+            scratch[K1] = scratch[K_END]
+            scratch[TORQUE] = scratch[TORQUE_END]
+            scratch[FLAGS, 0] = 1.0
             return lost
-        x[:] = rk4(x, voltage, modes, first_fraction * remaining, joints, plant)
-        fired[:] = False
+        rk4_from_k1(x, voltage, modes, first_fraction * remaining, joints, plant, work,
+                    scratch, trial)
+        x[:] = trial
+        fired = np.zeros(2 * N_JOINTS, dtype=np.bool_)
         fired[first] = True
         new_modes, impact_loss = handle_events(x, modes, fired, joints, plant)
         modes[:] = new_modes
+        scratch[FLAGS, 0] = 0.0
         lost += impact_loss
         remaining -= first_fraction * remaining
         if remaining <= 0.0:
@@ -116,6 +187,8 @@ def run(x: FloatArray, modes: IntArray, voltages: FloatArray, h: float, sample_s
     Return the states and modes recorded after the steps listed in ``sample_steps`` (0 means
     before the first step; ascending) and the impact energy lost.
     """
+    work = plant_workspace()
+    scratch = scratch_space()
     n_samples = sample_steps.shape[0]
     states = np.empty((n_samples, N_STATE))
     mode_log = np.empty((n_samples, N_JOINTS), dtype=np.int64)
@@ -126,7 +199,7 @@ def run(x: FloatArray, modes: IntArray, voltages: FloatArray, h: float, sample_s
         mode_log[sample] = modes
         sample += 1
     for k in range(voltages.shape[0]):
-        lost += step(x, modes, voltages[k], h, joints, plant)
+        lost += step(x, modes, voltages[k], h, joints, plant, work, scratch)
         while sample < n_samples and sample_steps[sample] == k + 1:
             states[sample] = x
             mode_log[sample] = modes
@@ -138,7 +211,9 @@ def run(x: FloatArray, modes: IntArray, voltages: FloatArray, h: float, sample_s
 def advance(x: FloatArray, modes: IntArray, voltage: FloatArray, n_steps: int, h: float,
             joints: FloatArray, plant: FloatArray) -> float:
     """Integrate ``n_steps`` steps with a constant voltage, in place; return impact loss."""
+    work = plant_workspace()
+    scratch = scratch_space()
     lost = 0.0
     for _ in range(n_steps):
-        lost += step(x, modes, voltage, h, joints, plant)
+        lost += step(x, modes, voltage, h, joints, plant, work, scratch)
     return lost

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from llrr_sim.model.packing import ALPHA, COM, D, LENGTH, THETA_OFFSET, pack
+from llrr_sim.model.packing import ALPHA, COM, LENGTH, THETA_OFFSET, D, pack
 from llrr_sim.model.params import PlantParams
 
 FloatArray = NDArray[np.float64]
@@ -21,8 +21,11 @@ FloatArray = NDArray[np.float64]
 @njit(cache=True)
 def chain_frames(q: FloatArray, joints: FloatArray) -> tuple[FloatArray, FloatArray,
                                                            FloatArray]:
-    """Return ``(rotations, origins, coms)``: ``rotations[i]`` is R_i (n+1, 3, 3) with R_0 = I,
-    ``origins[i]`` is o_i (n+1, 3), ``coms[i]`` the centre of mass of link i+1 (n, 3)."""
+    """Return ``(rotations, origins, coms)`` of the chain at ``q``.
+
+    ``rotations[i]`` is R_i (n+1, 3, 3) with R_0 = I, ``origins[i]`` is o_i (n+1, 3),
+    ``coms[i]`` the centre of mass of link i+1 (n, 3).
+    """
     n = q.shape[0]
     rotations = np.zeros((n + 1, 3, 3))
     origins = np.zeros((n + 1, 3))
@@ -46,7 +49,7 @@ def chain_frames(q: FloatArray, joints: FloatArray) -> tuple[FloatArray, FloatAr
 
 
 def joint_frames(params: PlantParams, q: FloatArray) -> FloatArray:
-    """Return the homogeneous transforms ``A_0 = I, A_1, ..., A_n`` (eq. (2)), shape (n+1, 4, 4)."""
+    """Return the transforms ``A_0 = I, A_1, ..., A_n`` of eq. (2), shape (n+1, 4, 4)."""
     joints, _ = pack(params)
     rotations, origins, _ = chain_frames(np.asarray(q, dtype=float), joints)
     frames = np.zeros((len(origins), 4, 4))

@@ -49,7 +49,8 @@ def mass_matrix(q: FloatArray, joints: FloatArray) -> FloatArray:
     translational, rotational = jacobians(q, joints)
     inertias = _link_inertias(q, joints)
     return sum((joints[i, MASS] * jt.T @ jt + jr.T @ inertia @ jr
-                for i, (jt, jr, inertia) in enumerate(zip(translational, rotational, inertias))),
+                for i, (jt, jr, inertia) in enumerate(zip(translational, rotational, inertias,
+                                                               strict=True))),
                np.zeros((len(q), len(q))))
 
 

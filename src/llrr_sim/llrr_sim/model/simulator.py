@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Final, Union
+from typing import Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -19,14 +19,27 @@ from numpy.typing import ArrayLike, NDArray
 from llrr_sim.model import hybrid, integrator
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.packing import (
-    COM, GEAR, INDUCTANCE, KM, LENGTH, MASS, N_PLANT_COLUMNS, QMAX, QMIN, RESISTANCE, ROTOR,
-    SUPPLY, pack, pack_joint,
+    COM,
+    GEAR,
+    INDUCTANCE,
+    KM,
+    LENGTH,
+    MASS,
+    N_PLANT_COLUMNS,
+    QMAX,
+    QMIN,
+    RESISTANCE,
+    ROTOR,
+    STATIC,
+    SUPPLY,
+    pack,
+    pack_joint,
 )
 from llrr_sim.model.params import JointParams, PlantParams
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-VoltageSource = Union[Callable[[float], ArrayLike], ArrayLike]
+VoltageSource = Callable[[float], ArrayLike] | ArrayLike
 
 DEFAULT_INTEGRATION_STEP: Final = 1.0e-3
 MIN_INTEGRATION_STEP: Final = 1.0e-6
@@ -332,7 +345,8 @@ def drive_tables(joint: JointParams, load_inertia: float) -> tuple[FloatArray, F
     drive[MASS] = 12.0 * load_inertia / drive[LENGTH] ** 2
     drive[COM] = 0.0
     inert = np.zeros_like(drive)
-    inert[[LENGTH, GEAR, ROTOR, INDUCTANCE, RESISTANCE]] = 1.0
+    # Unit rotor, motor and static friction, no load: an inert joint held at rest.
+    inert[[LENGTH, GEAR, ROTOR, INDUCTANCE, RESISTANCE, STATIC]] = 1.0
     inert[QMIN], inert[QMAX] = -math.inf, math.inf
     plant = np.zeros(N_PLANT_COLUMNS)
     plant[SUPPLY] = math.inf

@@ -1,0 +1,48 @@
+"""Stored energies and power flows of the plant, for the energy balance.
+
+Stored: kinetic ``1/2 qd^T (M + diag(Kg^2 Im)) qd``, potential ``-sum m_i g . r_ci`` and
+magnetic ``1/2 L i^2``. Flows: electrical input ``U i``, resistive loss ``R i^2``, friction
+loss ``-tau_f qd`` and the conversion loss ``(Ke - Km) i omega`` (motor speed
+``omega = Kg qd``): with Table 2's ``Ke != Km`` the back-EMF absorbs ``Ke i omega`` while the
+shaft delivers only ``Km i omega``. Impacts at hard stops lose kinetic energy too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from llrr_sim.model.hybrid import total_inertia
+from llrr_sim.model.kinematics import chain_frames
+from llrr_sim.model.packing import GEAR, GX, GZ, INDUCTANCE, KE, KM, MASS, RESISTANCE
+
+FloatArray = NDArray[np.float64]
+
+
+def stored_energy(x: FloatArray, joints: FloatArray, plant: FloatArray) -> float:
+    """Return kinetic + potential + magnetic energy of state ``x``, J."""
+    q, qd, current = x[0:3], x[3:6], x[6:9]
+    kinetic = 0.5 * qd @ total_inertia(q, joints) @ qd
+    coms = chain_frames(np.ascontiguousarray(q), joints)[2]
+    potential = -float(np.sum(joints[:, MASS] * (coms @ plant[GX:GZ + 1])))
+    magnetic = 0.5 * float(np.sum(joints[:, INDUCTANCE] * current ** 2))
+    return float(kinetic) + potential + magnetic
+
+
+@njit(cache=True)
+def power_flows(x: FloatArray, voltage: FloatArray, torque: FloatArray,
+                joints: FloatArray) -> FloatArray:
+    """Return ``(input, resistive, friction, conversion)`` powers, W.
+
+    ``torque`` is the joint torque of :func:`~llrr_sim.model.hybrid.accelerations`
+    (friction while slipping; no power while held).
+    """
+    flows = np.zeros(4)
+    for j in range(3):
+        qd, current = x[3 + j], x[6 + j]
+        flows[0] += voltage[j] * current
+        flows[1] += joints[j, RESISTANCE] * current ** 2
+        flows[2] -= torque[j] * qd
+        flows[3] += (joints[j, KE] - joints[j, KM]) * current * joints[j, GEAR] * qd
+    return flows

@@ -1,0 +1,55 @@
+"""Shared helpers of the model tests: random DH chains and Pinocchio models built from them."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+
+from llrr_sim.model.packing import ALPHA, COM, LENGTH, MASS, THETA_OFFSET, D
+from llrr_sim.model.params import JointParams, PlantParams
+
+
+def random_plant(rng: np.random.Generator, **plant: object) -> PlantParams:
+    """Return a plant with a random general DH table, masses and link geometry."""
+    joints = []
+    for _ in range(3):
+        length = rng.uniform(0.1, 0.6)
+        joints.append(JointParams(
+            mass=rng.uniform(0.2, 4.0), length=length, com_distance=rng.uniform(0.0, length),
+            dh_alpha=rng.uniform(-np.pi, np.pi), dh_d=rng.uniform(-0.3, 0.3),
+            dh_theta_offset=rng.uniform(-np.pi, np.pi)))
+    gravity = tuple(rng.normal(0.0, 5.0, 3))
+    return PlantParams(hip=joints[0], knee=joints[1], ankle=joints[2], gravity=gravity,
+                       limits_enabled=False, **plant)  # type: ignore[arg-type]
+
+
+def planar_plant(**changes: object) -> PlantParams:
+    """Return Table 2 with the limits off and the given plant-level changes."""
+    return dataclasses.replace(PlantParams(limits_enabled=False), **changes)  # type: ignore
+
+
+def pinocchio_model(joints: np.ndarray, gravity: np.ndarray) -> pin.Model:
+    """Build the DH chain in Pinocchio: body i's frame is DH frame i-1 turned by Rz(theta_i).
+
+    Body i's placement in body i-1 is ``Tz(d) Tx(a) Rx(alpha)`` of row i-1 followed by the
+    angle offset of row i; its rod's centre of mass sits at ``(c, 0, d)`` with inertia
+    ``diag(0, 1, 1) m l^2 / 12`` about it.
+    """
+    model = pin.Model()
+    parent = 0
+    for i, row in enumerate(joints):
+        placement = pin.SE3(pin.utils.rotate('z', row[THETA_OFFSET]), np.zeros(3))
+        if i > 0:
+            prev = joints[i - 1]
+            to_prev = pin.SE3(pin.utils.rotate('x', prev[ALPHA]),
+                              np.array((prev[LENGTH], 0.0, prev[D])))
+            placement = to_prev * placement
+        parent = model.addJoint(parent, pin.JointModelRZ(), placement, f'joint{i}')
+        rod = row[MASS] * row[LENGTH] ** 2 / 12.0
+        inertia = pin.Inertia(row[MASS], np.array((row[COM], 0.0, row[D])),
+                              np.diag((0.0, rod, rod)))
+        model.appendBodyToJoint(parent, inertia, pin.SE3.Identity())
+    model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
+    return model

@@ -1,0 +1,141 @@
+"""M, V (as C qd), G and forward dynamics against Pinocchio and the literal definitions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from model_helpers import pinocchio_model, random_plant
+
+from llrr_sim.model import dynamics, hybrid, lagrange
+from llrr_sim.model.kinematics import chain_frames, foot_tip
+from llrr_sim.model.packing import GEAR, ROTOR, pack
+from llrr_sim.model.params import PlantParams
+
+N_STATES = 1000
+TOL = 1e-10
+
+
+def _states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return (rng.uniform(-np.pi, np.pi, (n, 3)), rng.uniform(-5.0, 5.0, (n, 3)),
+            rng.uniform(-20.0, 20.0, (n, 3)))
+
+
+def _plants() -> list[PlantParams]:
+    rng = np.random.default_rng(20261214)
+    return [PlantParams(limits_enabled=False)] + [random_plant(rng) for _ in range(4)]
+
+
+@pytest.mark.parametrize('plant', _plants(), ids=['table2', 'dh1', 'dh2', 'dh3', 'dh4'])
+def test_mass_bias_gravity_match_pinocchio(plant: PlantParams) -> None:
+    joints, packed = pack(plant)
+    gravity = np.asarray(plant.gravity)
+    model = pinocchio_model(joints, gravity)
+    data = model.createData()
+    rng = np.random.default_rng(7)
+    q_all, qd_all, _ = _states(rng, N_STATES // 5)
+    for q, qd in zip(q_all, qd_all, strict=True):
+        mass = dynamics.mass_matrix(q, joints)
+        reference_mass = pin.crba(model, data, q)
+        reference_mass = np.triu(reference_mass) + np.triu(reference_mass, 1).T
+        scale = max(1.0, np.abs(reference_mass).max())
+        np.testing.assert_allclose(mass, reference_mass, rtol=0, atol=TOL * scale)
+        h = dynamics.bias(q, qd, joints, gravity)
+        np.testing.assert_allclose(h, pin.rnea(model, data, q, qd, np.zeros(3)), rtol=0,
+                                   atol=TOL * max(1.0, np.abs(h).max()))
+        np.testing.assert_allclose(dynamics.gravity_torque(q, joints, gravity),
+                                   pin.computeGeneralizedGravity(model, data, q), rtol=0,
+                                   atol=TOL * scale * 10)
+
+
+@pytest.mark.parametrize('plant', _plants()[:3], ids=['table2', 'dh1', 'dh2'])
+def test_christoffel_form_matches_pinocchio_and_is_skew(plant: PlantParams) -> None:
+    joints, _ = pack(plant)
+    gravity = np.asarray(plant.gravity)
+    model = pinocchio_model(joints, gravity)
+    data = model.createData()
+    rng = np.random.default_rng(11)
+    eps = 1e-6
+    for q, qd in zip(*_states(rng, 60)[:2], strict=True):
+        np.testing.assert_allclose(lagrange.mass_matrix(q, joints),
+                                   dynamics.mass_matrix(q, joints), rtol=0, atol=TOL)
+        coriolis = lagrange.coriolis_matrix(q, qd, joints)
+        pin.computeCoriolisMatrix(model, data, q, qd)
+        np.testing.assert_allclose(coriolis @ qd, data.C @ qd, rtol=0, atol=TOL * 10)
+        np.testing.assert_allclose(lagrange.velocity_coupling(q, qd, joints)
+                                   + lagrange.gravity_vector(q, joints, gravity),
+                                   dynamics.bias(q, qd, joints, gravity), rtol=0, atol=TOL * 10)
+        dm = lagrange.mass_matrix_derivatives(q, joints)
+        mdot = np.einsum('kij,k->ij', dm, qd)
+        np.testing.assert_allclose(mdot - 2 * coriolis, -(mdot - 2 * coriolis).T, atol=TOL)
+        # The analytic dM/dq against a central difference of M (an independent check).
+        for k in range(3):
+            step = np.zeros(3)
+            step[k] = eps
+            numeric = (lagrange.mass_matrix(q + step, joints)
+                       - lagrange.mass_matrix(q - step, joints)) / (2 * eps)
+            np.testing.assert_allclose(dm[k], numeric, atol=1e-7)
+
+
+@pytest.mark.parametrize('plant', _plants(), ids=['table2', 'dh1', 'dh2', 'dh3', 'dh4'])
+def test_forward_dynamics_matches_pinocchio_aba(plant: PlantParams) -> None:
+    """All joints slipping: qdd of the plant equals ABA with armature and the same torques."""
+    joints, packed = pack(plant)
+    model = pinocchio_model(joints, np.asarray(plant.gravity))
+    model.armature = joints[:, GEAR] ** 2 * joints[:, ROTOR]
+    data = model.createData()
+    rng = np.random.default_rng(3)
+    q_all, qd_all, i_all = _states(rng, N_STATES // 5)
+    for q, qd, current in zip(q_all, qd_all, i_all, strict=True):
+        modes = np.where(qd >= 0, hybrid.SLIP_POS, hybrid.SLIP_NEG).astype(np.int64)
+        qdd, friction = hybrid.accelerations(np.concatenate((q, qd, current)), modes, joints,
+                                             packed)
+        np.testing.assert_allclose(friction, -modes * 0.8 - 1.2 * qd, rtol=0, atol=1e-14)
+        tau = 19.0 * 0.08 * current + friction
+        expected = pin.aba(model, data, q, qd, tau)
+        np.testing.assert_allclose(qdd, expected, rtol=0,
+                                   atol=TOL * max(1.0, np.abs(expected).max()))
+
+
+def test_paper_frames_and_foot_tip() -> None:
+    """Eq. (3)-(5): q = 0 stretches the leg along x; tip = sum of l_i (cos, sin) of sums."""
+    plant = PlantParams(limits_enabled=False)
+    np.testing.assert_allclose(foot_tip(plant, np.zeros(3)), (1.21, 0.0, 0.0), atol=1e-15)
+    q = np.array((0.3, -0.7, 1.1))
+    angles = np.cumsum(q)
+    lengths = np.array((0.4, 0.48, 0.33))
+    expected = (lengths @ np.cos(angles), lengths @ np.sin(angles), 0.0)
+    np.testing.assert_allclose(foot_tip(plant, q), expected, atol=1e-15)
+    joints, _ = pack(plant)
+    rotations, _, coms = chain_frames(q, joints)
+    np.testing.assert_allclose(rotations[3][:2, :2], [[np.cos(angles[2]), -np.sin(angles[2])],
+                                                      [np.sin(angles[2]), np.cos(angles[2])]],
+                               atol=1e-15)
+    # eq. (12): r_c2 = l1 (cos q1, sin q1) + a2 (cos q12, sin q12)
+    np.testing.assert_allclose(coms[1][:2], 0.4 * np.array((np.cos(angles[0]),
+                                                            np.sin(angles[0])))
+                               + 0.24 * np.array((np.cos(angles[1]), np.sin(angles[1]))),
+                               atol=1e-15)
+
+
+def test_printed_m33_and_g_agree_where_the_paper_is_right() -> None:
+    """m33 = (a3^2 + l3^2/12) m3 and eq. (17) hold; the printed m11 does not (erratum)."""
+    plant = PlantParams(limits_enabled=False)
+    joints, _ = pack(plant)
+    q = np.array((0.4, -0.9, 0.5))
+    mass = dynamics.mass_matrix(q, joints)
+    assert mass[2, 2] == pytest.approx((0.165 ** 2 + 0.33 ** 2 / 12) * 0.25, abs=1e-15)
+    c1, c12, c123 = np.cos(np.cumsum(q))
+    g = 9.81
+    printed_g = (3.2 * g * 0.2 * c1 + 3.1 * g * (0.4 * c1 + 0.24 * c12)
+                 + 0.25 * g * (0.4 * c1 + 0.48 * c12 + 0.165 * c123),
+                 3.1 * g * 0.24 * c12 + 0.25 * g * (0.48 * c12 + 0.165 * c123),
+                 0.25 * g * 0.165 * c123)
+    np.testing.assert_allclose(dynamics.gravity_torque(q, joints, np.array((0, -9.81, 0))),
+                               printed_g, atol=1e-13)
+    a1, a2, a3, l1, l2 = 0.2, 0.24, 0.165, 0.4, 0.48
+    m1, m2 = 3.2, 3.1
+    printed_m11 = (a1 ** 2 * m1 + (a2 ** 2 + l2 ** 2 + 2 * a2 * l1 * np.cos(q[0])) * m2
+                   + (a3 ** 2 + l1 ** 2 + l2 ** 2 + 2 * l1 * l2 * np.cos(q[1])
+                      + 2 * a3 * l1 * np.cos(q[1] + q[2]) + 2 * a3 * l1 * np.cos(q[2])) * m2)
+    assert abs(printed_m11 - mass[0, 0]) > 0.1
