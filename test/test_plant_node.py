@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -20,25 +19,8 @@ STEP = 0.0005
 HIP_STEP = {'hip': 10.0, 'knee': 0.0, 'ankle': 0.0}
 
 
-def _simulator_module():
-    try:
-        from llrr_sim.model import simulator
-    except ImportError:  # the MODEL engineer's module has not landed yet
-        import standin_model as simulator
-    return simulator
-
-
 def plant_argv(*ros_args: str) -> list[str]:
-    try:
-        import llrr_sim.model.simulator  # noqa: F401
-        command = [script('llrr-plant')]
-    except ImportError:
-        here = Path(__file__).parent
-        command = [sys.executable, '-c',
-                   f'import sys; sys.path.insert(0, {str(here)!r}); import standin_model; '
-                   'standin_model.install(); from llrr_sim.nodes.plant_node import main; '
-                   'sys.exit(main())']
-    return [*command, '--ros-args', *ros_args]
+    return [script('llrr-plant'), '--ros-args', *ros_args]
 
 
 def params_args(*files: Path, **overrides: object) -> list[str]:
@@ -144,12 +126,12 @@ def running_plant(log: Path, *ros_args: str) -> Iterator[PlantProbe]:
 
 def reference(files, voltage, duration, **changes):
     from llrr_sim.model.params import from_flat
+    from llrr_sim.model.simulator import simulate
     from llrr_sim.paramfile import load_params_files
 
     values = load_params_files(files)
     values.update(changes)
-    simulator = _simulator_module()
-    return simulator.simulate(from_flat(values), np.array(voltage), duration, 100.0, STEP)
+    return simulate(from_flat(values), np.array(voltage), duration, 100.0, STEP)
 
 
 def assert_matches(states: list, expected) -> None:

@@ -1,0 +1,183 @@
+"""``llrr demo``: the paper's voltage-step experiment through the twin's topics.
+
+Starts ``llrr-plant`` (paused at its initial state) and ``llrr-recorder`` as subprocesses,
+holds 10 V on the hip and 0 V on knee and ankle, resumes the plant, lets it run paced to the
+wall clock for ``--duration`` simulated seconds, pauses it, stops both processes, plots the
+bag and prints where bag and plot are.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import IO, Any, Final, TextIO
+
+from llrr_sim.cli.client import ClientError, PlantClient, Session
+
+DEFAULT_PARAMS: Final = ('config/llrr.yaml', 'config/paper_fig5.yaml')
+#: Domain ids the demo picks from when ROS_DOMAIN_ID is unset.
+DOMAIN_RANGE: Final = (150, 230)
+_STOP_TIMEOUT: Final = 15.0
+
+
+class DemoError(RuntimeError):
+    """The demo could not run; the message says which step failed."""
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """Where the demo left its output."""
+
+    bag: Path
+    plot: Path
+    final_time: float
+
+
+def network_defaults(environ: dict[str, str] | os._Environ[str]) -> int:
+    """Keep DDS on this machine and on a domain of our own unless the caller chose; return it."""
+    environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if 'ROS_DOMAIN_ID' not in environ:
+        environ['ROS_DOMAIN_ID'] = str(random.randint(*DOMAIN_RANGE))
+    try:
+        return int(environ['ROS_DOMAIN_ID'])
+    except ValueError:
+        raise DemoError(f'ROS_DOMAIN_ID={environ["ROS_DOMAIN_ID"]!r} is not a number') from None
+
+
+def _script(name: str) -> str:
+    path = Path(sys.executable).with_name(name)
+    if not path.exists():
+        raise DemoError(f'{name} is not installed beside {sys.executable}')
+    return str(path)
+
+
+@contextmanager
+def _process(argv: Sequence[str], log: IO[bytes]) -> Iterator[subprocess.Popen[bytes]]:
+    proc = subprocess.Popen(list(argv), stdout=log, stderr=subprocess.STDOUT)
+    try:
+        yield proc
+    finally:
+        stop(proc)
+
+
+def stop(proc: subprocess.Popen[bytes]) -> int:
+    """Stop ``proc`` with SIGINT (SIGKILL after a timeout); return its exit status."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=_STOP_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+def run_demo(args: argparse.Namespace, out: TextIO) -> DemoResult:
+    """Run the experiment; return where the bag and the plot are.
+
+    :raises DemoError: if a file is missing, a process dies or the plant does not answer.
+    """
+    params = [Path(p) for p in args.params]
+    missing = [str(p) for p in params if not p.is_file()]
+    if missing:
+        raise DemoError(f'params file(s) not found: {", ".join(missing)} (run from the '
+                        'repository root or pass --params)')
+    stamp = datetime.now(UTC).strftime('%Y%m%d-%H%M%S')
+    bag = Path(args.bag) if args.bag else Path('bags') / f'demo-{stamp}'
+    if bag.exists():
+        raise DemoError(f'{bag} exists already; choose another --bag')
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    domain = network_defaults(os.environ)
+    print(f'llrr demo: ROS_DOMAIN_ID={domain}, '
+          f'ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]}',
+          file=out)
+    plant_argv = [_script('llrr-plant'), '--ros-args',
+                  *(a for p in params for a in ('--params-file', str(p))),
+                  '-p', 'start_paused:=true']
+    recorder_argv = [_script('llrr-recorder'), '--ros-args', '-p', f'bag_path:={bag}']
+    log_path = bag.with_name(bag.name + '.log')
+    with ExitStack() as stack:
+        log = stack.enter_context(log_path.open('wb'))
+        plant = stack.enter_context(_process(plant_argv, log))
+        recorder = stack.enter_context(_process(recorder_argv, log))
+        try:
+            final_time = _experiment(args, out, (plant, recorder))
+        except ClientError as error:
+            raise DemoError(f'{error} (logs: {log_path})') from None
+        if stop(recorder) != 0:
+            raise DemoError(f'the recorder failed (logs: {log_path})')
+    from llrr_sim.bag.plot import plot_bag
+
+    plot = plot_bag(bag, bag / 'plot.png')
+    return DemoResult(bag, plot, final_time)
+
+
+def _experiment(args: argparse.Namespace, out: TextIO,
+                processes: tuple[subprocess.Popen[bytes], ...]) -> float:
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from llrr_msgs_py import names
+    from llrr_msgs_py.conversions import joint_arrays, telemetry_rows
+    from llrr_msgs_py.qos import STATE_QOS
+
+    volts = {'hip': args.volts, 'knee': 0.0, 'ankle': 0.0}
+    latest = _Latest()
+    with Session('llrr_demo') as session:
+        node = session.node
+        node.create_subscription(JointState, names.JOINT_STATES,
+                                 lambda m: setattr(latest, 'state', joint_arrays(m)), STATE_QOS)
+        node.create_subscription(Float64MultiArray, names.TELEMETRY,
+                                 lambda m: setattr(latest, 'telemetry', telemetry_rows(m)),
+                                 STATE_QOS)
+        client = PlantClient(node, session.executor, timeout=args.timeout)
+
+        def until(predicate: Callable[[], bool], what: str, timeout: float | None = None
+                  ) -> None:
+            def check() -> bool:
+                for proc in processes:
+                    if proc.poll() is not None:
+                        raise ClientError(f'{Path(str(proc.args[0])).name} exited early')
+                return predicate()
+            client.spin_until(check, timeout, what)
+
+        until(lambda: node.count_subscribers(names.JOINT_STATES) >= 2 and
+              node.count_subscribers(names.TELEMETRY) >= 2,
+              'the plant and the recorder to come up')
+        client.wait_for_command_subscribers()
+        node.create_timer(0.02, lambda: client.publish_voltages(volts))
+        until(lambda: latest.commanded(list(volts.values())), 'the plant to hold the command')
+        print(f'llrr demo: {args.volts:g} V on the hip, 0 V on knee and ankle, '
+              f'{args.duration:g} s ...', file=out)
+        client.trigger(names.RESUME_SERVICE)
+        until(lambda: latest.time() >= args.duration - 1e-9, f'simulated time {args.duration} s',
+              timeout=args.duration * 3 + args.timeout)
+        client.trigger(names.PAUSE_SERVICE)
+        assert latest.state is not None
+        print(f'llrr demo: t = {latest.state.time:.3f} s, q = ' + ', '.join(
+            f'{j} {q:+.4f}' for j, q in zip(names.JOINT_NAMES, latest.state.position,
+                                            strict=True)) + ' rad', file=out)
+        return latest.state.time
+
+
+class _Latest:
+    """The newest joint state and telemetry the demo received."""
+
+    def __init__(self) -> None:
+        self.state: Any = None
+        self.telemetry: dict[str, Any] | None = None
+
+    def commanded(self, volts: list[float]) -> bool:
+        return self.telemetry is not None and list(self.telemetry['command']) == volts
+
+    def time(self) -> float:
+        return -1.0 if self.state is None else float(self.state.time)

@@ -1,0 +1,154 @@
+"""``llrr``: drive the twin from a shell on a pip install (no ros2cli needed).
+
+Every sub-command is a function ``(args, out) -> None`` raising one of the errors in
+:data:`_USER_ERRORS` with a one-line message; :func:`main` prints it and exits with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+from llrr_msgs_py.names import JOINT_NAMES, JOINT_STATES, MOTOR_STATES, PLANT_NODE, TELEMETRY
+from llrr_sim.cli import actions
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not value > 0.0 or value == float('inf'):
+        raise argparse.ArgumentTypeError(f'{text} must be a positive finite number')
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a whole number') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'{text} must be at least 1')
+    return value
+
+
+def _demo(args: argparse.Namespace, out: TextIO) -> None:
+    from llrr_sim.cli.demo import run_demo
+
+    result = run_demo(args, out)
+    print(f'bag:  {result.bag}\nplot: {result.plot}\n'
+          f'(llrr bag info {result.bag}; llrr bag export {result.bag})', file=out)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the parser of the ``llrr`` command."""
+    parser = argparse.ArgumentParser(
+        prog='llrr', description='Drive the LLRR digital twin over ROS 2 topics and services '
+        '(uses ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE).')
+    parser.add_argument('--node', default=PLANT_NODE, help='plant node name (default %(default)s)')
+    parser.add_argument('--namespace', '-n', default='/',
+                        help='namespace of the plant and its topics (default /)')
+    parser.add_argument('--timeout', type=_positive, default=10.0,
+                        help='seconds to wait for the plant (default %(default)s)')
+    commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+
+    pub = commands.add_parser('pub', help='hold a voltage on one joint, or play a CSV profile')
+    pub.add_argument('joint', nargs='?', choices=JOINT_NAMES)
+    pub.add_argument('volts', nargs='?', type=float)
+    pub.add_argument('--profile', type=Path, help='CSV time,hip,knee,ankle (as llrr-simulate)')
+    pub.add_argument('--rate', type=_positive, default=20.0,
+                     help='re-send rate in Hz, keeps the watchdog fed (default %(default)s)')
+    pub.add_argument('--duration', type=_positive,
+                     help='seconds to publish (default: until Ctrl-C; profile: its length)')
+    pub.set_defaults(func=actions.publish)
+
+    echo = commands.add_parser('echo', help='print joint states (one line per message)')
+    echo.add_argument('--count', type=_count, help='stop after N messages')
+    echo.add_argument('--topic', default=JOINT_STATES,
+                      choices=(JOINT_STATES, MOTOR_STATES, TELEMETRY))
+    echo.set_defaults(func=actions.echo)
+
+    param = commands.add_parser('param', help='set or get a plant parameter')
+    param_commands = param.add_subparsers(dest='param_command', required=True,
+                                          metavar='ACTION')
+    param_set = param_commands.add_parser('set', help='NAME VALUE (YAML: 5, true, [0, 0, 0])')
+    param_set.add_argument('name')
+    param_set.add_argument('value')
+    param_set.set_defaults(func=actions.param_set)
+    param_get = param_commands.add_parser('get', help='NAME...')
+    param_get.add_argument('names', nargs='+')
+    param_get.set_defaults(func=actions.param_get)
+
+    for service, text in (('reset', 'back to the initial state, t = 0'),
+                          ('pause', 'stop simulated time'), ('resume', 'run paced again')):
+        commands.add_parser(service, help=text).set_defaults(
+            func=actions.trigger(f'~/{service}'))
+    step = commands.add_parser('step', help='advance the paused plant by N integration steps')
+    step.add_argument('count', type=_count)
+    step.set_defaults(func=actions.step)
+
+    demo = commands.add_parser('demo', help="run the paper's voltage-step experiment into a "
+                               'bag under bags/ and plot it')
+    demo.add_argument('--duration', type=_positive, default=3.0,
+                      help='simulated seconds (default %(default)s)')
+    demo.add_argument('--volts', type=float, default=10.0,
+                      help='hip voltage step (default %(default)s)')
+    demo.add_argument('--params', nargs='+', default=list(_demo_params()),
+                      help='params files (default: config/llrr.yaml config/paper_fig5.yaml)')
+    demo.add_argument('--bag', help='bag directory to create (default bags/demo-<time>)')
+    demo.set_defaults(func=_demo)
+    _register_bag_tools(commands)
+    return parser
+
+
+def _demo_params() -> tuple[str, ...]:
+    from llrr_sim.cli.demo import DEFAULT_PARAMS
+
+    return DEFAULT_PARAMS
+
+
+def _register_bag_tools(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    try:
+        from llrr_sim.bag.cli import register
+    except ImportError:  # the bag tools are optional for the rest of the command
+        return
+    register(commands)
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    from llrr_sim.bag.errors import BagError
+    from llrr_sim.cli.client import ClientError
+    from llrr_sim.cli.demo import DemoError
+    from llrr_sim.model.errors import ParameterError
+    from llrr_sim.simulate.errors import InputError
+
+    return (ClientError, DemoError, BagError, ParameterError, InputError, OSError)
+
+
+def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
+    """Run ``llrr``; return the exit status (0 ok, 1 failed, 130 interrupted; usage: 2)."""
+    args = build_parser().parse_args(argv)
+    stream = out or sys.stdout
+    try:
+        status: Any = args.func(args, stream) if args.command != 'bag' else args.func(args)
+    except KeyboardInterrupt:
+        return 0 if args.command in ('pub', 'echo') else 130
+    except _user_errors() as error:
+        print(f'llrr {args.command}: error: {error}', file=sys.stderr)
+        return 1
+    except Exception as error:  # a bug: still one line, the traceback on request
+        if os.environ.get('LLRR_DEBUG'):
+            raise
+        print(f'llrr {args.command}: internal error: {type(error).__name__}: {error} '
+              '(LLRR_DEBUG=1 shows the traceback)', file=sys.stderr)
+        return 1
+    return int(status or 0)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

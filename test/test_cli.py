@@ -1,0 +1,140 @@
+"""The ``llrr`` command as a user runs it: separate processes against a running plant."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+
+import numpy as np
+import pytest
+from bag_helpers import deserialize, read_with_rosbags
+from rosharness import CONFIG, ROOT, fresh_domain, node_process, ros_env, script
+from test_plant_node import FIG5_FILES, STEP, params_args, plant_argv, reference
+
+pytestmark = pytest.mark.ros
+
+
+def llrr(domain: int, *args: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
+    result = subprocess.run([script('llrr'), '--timeout', '10', *args], capture_output=True,
+                            text=True, timeout=timeout, env=ros_env(domain), cwd=ROOT)
+    assert 'Traceback' not in result.stderr, result.stderr
+    return result
+
+
+def times_echoed(output: str) -> list[float]:
+    return [float(t) for t in re.findall(r'^t=([0-9.]+)', output, re.MULTILINE)]
+
+
+@pytest.fixture(scope='module')
+def plant_domain(tmp_path_factory):
+    domain = fresh_domain()
+    log = tmp_path_factory.mktemp('cli') / 'plant.log'
+    with node_process(plant_argv(*params_args(*FIG5_FILES, start_paused='true')), domain,
+                      log=log):
+        yield domain
+
+
+def test_param_set_get_and_refusal(plant_domain):
+    done = llrr(plant_domain, 'param', 'set', 'hip.mass', '5')  # an int for a double
+    assert done.returncode == 0, done.stderr
+    assert llrr(plant_domain, 'param', 'get', 'hip.mass').stdout.strip() == 'hip.mass = 5.0'
+    refused = llrr(plant_domain, 'param', 'set', 'knee.length', '-0.1')
+    assert refused.returncode == 1
+    assert refused.stderr.strip() == ("llrr param: error: llrr_plant refused knee.length: "
+                                      "parameter 'knee.length' = -0.1: must be > 0")
+    unknown = llrr(plant_domain, 'param', 'set', 'hip.mas', '5')
+    assert unknown.returncode == 1 and "no parameter 'hip.mas'" in unknown.stderr
+    llrr(plant_domain, 'param', 'set', 'hip.mass', '3.2')
+
+
+def test_step_reset_resume_pause_and_echo(plant_domain):
+    assert llrr(plant_domain, 'reset').returncode == 0
+    stepped = llrr(plant_domain, 'step', '100')
+    assert stepped.returncode == 0 and 'stepping 100 integration steps' in stepped.stdout
+    echoed = llrr(plant_domain, 'echo', '--count', '3')
+    assert echoed.returncode == 0
+    assert times_echoed(echoed.stdout) == [100 * STEP] * 3  # paused: republished, not advanced
+    assert len(echoed.stdout.splitlines()) == 3 and 'position=[' in echoed.stdout
+    assert llrr(plant_domain, 'resume').returncode == 0
+    refused = llrr(plant_domain, 'step', '10')
+    assert refused.returncode == 1 and 'not paused' in refused.stderr
+    assert llrr(plant_domain, 'pause').returncode == 0
+    later = times_echoed(llrr(plant_domain, 'echo', '--count', '2').stdout)
+    assert later[0] == later[1] > 100 * STEP
+
+
+def test_pub_holds_a_voltage_the_plant_applies(plant_domain):
+    llrr(plant_domain, 'reset')
+    with subprocess.Popen([script('llrr'), 'pub', 'knee', '-4'], env=ros_env(plant_domain),
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as pub:
+        try:
+            for _ in range(20):
+                rows = llrr(plant_domain, 'echo', '--topic', 'telemetry', '--count', '1').stdout
+                if 'command=[+0.000000 -4.000000 +0.000000]' in rows:
+                    break
+            else:
+                pytest.fail(f'the plant never held -4 V on the knee: {rows}')
+        finally:
+            pub.send_signal(signal.SIGINT)  # Ctrl-C ends "until Ctrl-C" cleanly
+            _, stderr = pub.communicate(timeout=20)
+    assert pub.returncode == 0 and stderr == ''
+
+
+def test_pub_profile_reads_the_simulators_csv(tmp_path, plant_domain):
+    profile = tmp_path / 'profile.csv'
+    profile.write_text('time,hip,knee,ankle\n0,1,2,3\n0.2,0,0,0\n')
+    done = llrr(plant_domain, 'pub', '--profile', str(profile), '--rate', '50')
+    assert done.returncode == 0, done.stderr
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('time,hip,knee\n0,1,2\n')
+    refused = llrr(plant_domain, 'pub', '--profile', str(bad))
+    assert refused.returncode == 1 and refused.stderr.startswith('llrr pub: error: ')
+
+
+def test_no_plant_is_a_one_line_error():
+    result = subprocess.run([script('llrr'), '--timeout', '1', 'reset'], capture_output=True,
+                            text=True, timeout=30, env=ros_env(fresh_domain()))
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines() == [
+        'llrr reset: error: timed out waiting for service /llrr_plant/reset '
+        '(is llrr_plant running on this ROS_DOMAIN_ID?)']
+
+
+def test_demo_records_the_papers_step_as_the_offline_simulator_predicts(tmp_path):
+    bag = tmp_path / 'bags' / 'demo'
+    domain = fresh_domain()
+    result = subprocess.run(
+        [script('llrr'), 'demo', '--duration', '0.5', '--bag', str(bag)], capture_output=True,
+        text=True, timeout=90, env=ros_env(domain), cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    assert f'bag:  {bag}' in result.stdout and f'plot: {bag / "plot.png"}' in result.stdout
+    assert (bag / 'plot.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    _, messages = read_with_rosbags(bag)
+    states = [deserialize(raw, 'sensor_msgs/msg/JointState')
+              for topic, _, raw in messages if topic == '/joint_states']
+    by_step = {round((s.header.stamp.sec + s.header.stamp.nanosec * 1e-9) / STEP):
+               np.array(s.position) for s in states}
+    expected = reference([CONFIG / 'llrr.yaml', CONFIG / 'paper_fig5.yaml'],
+                         [10.0, 0.0, 0.0], 0.5)
+    steps = [round(t / STEP) for t in expected.time]
+    assert all(k in by_step for k in steps), 'the bag misses samples of the run'
+    np.testing.assert_allclose([by_step[k] for k in steps], expected.position, atol=1e-3)
+    assert abs(expected.position[-1, 0]) > 0.05
+
+
+def test_demo_refuses_an_existing_bag(tmp_path):
+    result = subprocess.run([script('llrr'), 'demo', '--bag', str(tmp_path)],
+                            capture_output=True, text=True, timeout=30,
+                            env=ros_env(fresh_domain()), cwd=ROOT)
+    assert result.returncode == 1
+    assert result.stderr.strip() == f'llrr demo: error: {tmp_path} exists already; ' \
+        'choose another --bag'
+
+
+def test_usage_errors_exit_2_without_traceback():
+    result = subprocess.run([script('llrr'), 'pub', 'elbow', '1'], capture_output=True,
+                            text=True, timeout=30)
+    assert result.returncode == 2 and "invalid choice: 'elbow'" in result.stderr
+    assert 'Traceback' not in result.stderr
+
