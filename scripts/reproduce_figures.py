@@ -10,7 +10,8 @@ Fig. 5: the full plant from rest at q = 0 (config/llrr.yaml + config/paper_fig5.
 stops off), 10 V on the hip motor only, with gravity and without. The holding torques the
 knee and ankle would need to stay at zero are measured by running the model once more with
 their static friction raised out of reach (:data:`UNREACHABLE_FRICTION`): the model then
-reports, as their bearing torque, exactly the torque that holds them.
+reports, as their bearing torque, exactly the torque that holds them. The model's reference
+solver (adaptive, event-located) runs Fig. 5 too, as a check of the fixed-step integrator.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from llrr_sim.model.params import JOINT_NAMES, JointParams, PlantParams
+from llrr_sim.model.reference import reference_simulate
 from llrr_sim.model.simulator import Simulator, simulate_drive
 from llrr_sim.simulate.plot import save_png, trajectory_figure
 from llrr_sim.simulate.settings import load_settings
@@ -190,6 +192,8 @@ def fig5(docs: Path, gravity: bool) -> dict[str, object]:
     held_all = sampled_run(with_friction(params, JOINT_NAMES, UNREACHABLE_FRICTION),
                            step, FIG5_VOLTS, DURATION, FIG5_RATE)
 
+    reference = reference_simulate(params, np.array(FIG5_VOLTS), DURATION, FIG5_RATE)
+
     label = 'on' if gravity else 'off'
     figure = trajectory_figure(
         run, f'Fig. 5: 10 V on the hip motor only, from rest at q = 0, gravity {label}',
@@ -207,6 +211,8 @@ def fig5(docs: Path, gravity: bool) -> dict[str, object]:
     first_motion = [float(run.time[np.argmax(run.position[:, j] != 0.0)]) if moved[j] else None
                     for j in range(3)]
     return {
+        'max_position_difference_to_reference': np.abs(
+            run.position - reference.position).max(axis=0).tolist(),
         'holding_all_t0': held_all.friction_torque[0].tolist(),
         'holding_all_end': held_all.friction_torque[-1].tolist(),
         'outer_demand_peak': np.abs(held_outer.friction_torque).max(axis=0).tolist(),
