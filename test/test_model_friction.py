@@ -1,0 +1,140 @@
+"""Friction and motor: steady speeds, break-away, sticking, several joints held at once."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from llrr_sim.model import hybrid, lagrange
+from llrr_sim.model.packing import pack
+from llrr_sim.model.params import PlantParams
+from llrr_sim.model.reference import reference_drive
+from llrr_sim.model.simulator import Simulator, simulate, simulate_drive
+
+HIP = PlantParams().hip
+KG, KM, KE, R, L = 19.0, 0.08, 0.287, 1.2, 0.0026
+FS, FC, B = 0.9, 0.8, 1.2
+
+
+def steady_speed(volts: float) -> float:
+    """Joint speed where Kg Km i = Fc + b w with i = (U - Ke Kg w) / R."""
+    return (volts - R * FC / (KG * KM)) / (R * B / (KG * KM) + KE * KG)
+
+
+@pytest.mark.parametrize('volts', [10.0, 5.0, 3.0])
+def test_steady_speed_matches_the_analytic_value(volts: float) -> None:
+    fixed = simulate_drive(HIP, volts, 1.0, 100)
+    reference = reference_drive(HIP, volts, 1.0, 100)
+    expected = steady_speed(volts)
+    assert steady_speed(10.0) == pytest.approx(1.464, abs=5e-4)
+    assert fixed.velocity[-1, 0] == pytest.approx(expected, rel=1e-9)
+    assert reference.velocity[-1, 0] == pytest.approx(expected, rel=1e-9)
+    np.testing.assert_allclose(fixed.motor_velocity[-1, 0], KG * expected, rtol=1e-9)
+    np.testing.assert_allclose(fixed.current[-1, 0], (volts - KE * KG * expected) / R,
+                               rtol=1e-8)
+
+
+@pytest.mark.parametrize('volts', [1.0, 3.0])
+def test_break_away_exactly_when_the_motor_torque_reaches_fs(volts: float) -> None:
+    """Held at rest, i(t) = U/R (1 - exp(-t R/L)); it slips when Kg Km i(t) = Fs."""
+    t_break = -L / R * math.log(1.0 - FS * R / (KG * KM * volts))
+    reference = reference_drive(HIP, volts, 0.02, 1000)
+    assert reference.events[0][0] == pytest.approx(t_break, abs=1e-10)
+    fixed = simulate_drive(HIP, volts, 0.02, 1e5, integration_step=1e-5)
+    before = fixed.time < t_break - 1e-5
+    after = fixed.time > t_break + 1e-5
+    assert np.all(fixed.position[before, 0] == 0.0) and np.all(fixed.stuck[before, 0])
+    assert np.all(fixed.position[after, 0] > 0.0) and not np.any(fixed.stuck[after, 0])
+    assert KG * KM * fixed.current[before, 0][-1] < FS < KG * KM * fixed.current[after, 0][0]
+
+
+def test_below_break_away_voltage_the_drive_never_moves() -> None:
+    threshold = FS * R / (KG * KM)
+    assert threshold == pytest.approx(0.7105, abs=1e-4)
+    held = simulate_drive(HIP, 0.999 * threshold, 1.0, 1000)
+    assert np.all(held.position == 0.0) and np.all(held.stuck)
+    moving = simulate_drive(HIP, 1.001 * threshold, 1.0, 1000)
+    assert moving.position[-1, 0] > 0.0 and not moving.stuck[-1, 0]
+
+
+def _consistent_modes_by_brute_force(x: np.ndarray, params: PlantParams) -> list[tuple]:
+    """Every consistent assignment at rest, from the literal Lagrange terms and numpy."""
+    joints, plant = pack(params)
+    q, current = x[0:3], x[6:9]
+    inertia = lagrange.mass_matrix(q, joints) + np.diag(
+        [j.gear_ratio ** 2 * j.rotor_inertia for j in params.joints])
+    applied = (np.array([j.gear_ratio * j.torque_constant for j in params.joints]) * current
+               - lagrange.gravity_vector(q, joints, np.asarray(params.gravity)))
+    found = []
+    for modes in itertools.product((0, 1, -1), repeat=3):
+        free = [j for j in range(3) if modes[j] != 0]
+        friction = np.array([-m * joint.coulomb_friction
+                             for m, joint in zip(modes, params.joints, strict=True)])
+        qdd = np.zeros(3)
+        if free:
+            qdd[free] = np.linalg.solve(inertia[np.ix_(free, free)], (applied + friction)[free])
+        holding = inertia @ qdd - applied
+        ok = all((abs(holding[j]) <= params.joints[j].static_friction) if modes[j] == 0
+                 else modes[j] * qdd[j] > 0 for j in range(3))
+        if ok:
+            found.append(modes)
+    return found
+
+
+@pytest.mark.parametrize('seed', range(40))
+def test_mode_resolution_picks_the_consistent_assignment_with_most_stuck_joints(
+        seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    params = dataclasses.replace(PlantParams(limits_enabled=False),
+                                 gravity=(0.0, rng.uniform(-2.0, 0.0), 0.0))
+    x = np.zeros(9)
+    x[0:3] = rng.uniform(-np.pi, np.pi, 3)
+    x[6:9] = rng.uniform(-1.0, 1.0, 3)
+    joints, plant = pack(params)
+    modes = hybrid.resolve_modes(x, np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.bool_),
+                                 joints, plant)
+    consistent = _consistent_modes_by_brute_force(x, params)
+    assert consistent, 'the friction model always has a consistent assignment here'
+    most_stuck = max(sum(m == 0 for m in c) for c in consistent)
+    assert tuple(modes) in consistent
+    assert sum(m == 0 for m in modes) == most_stuck
+
+
+def test_several_joints_sticking_at_once_stay_held_without_creep() -> None:
+    """Without gravity, drive all three joints, switch off: all stick and stay bit-still."""
+    params = dataclasses.replace(PlantParams(limits_enabled=False), gravity=(0.0, 0.0, 0.0))
+    sim = Simulator(params)
+    sim.advance([6.0, -6.0, 4.0], 300)
+    assert not np.any(sim.sample().stuck)
+    sim.advance([0.0, 0.0, 0.0], 500)
+    held = sim.sample()
+    assert np.all(held.stuck) and np.all(held.velocity == 0.0)
+    assert np.all(np.abs(held.friction_torque) <= FS)
+    sim.advance([0.3, -0.3, 0.2], 2000)
+    later = sim.sample()
+    assert np.all(later.stuck)
+    assert np.array_equal(later.position, held.position)
+
+
+def test_gravity_fig5_knee_falls_while_gravity_off_it_stays_stuck() -> None:
+    """The paper claims knee and ankle stay at 0 under 10 V hip.
+
+    With gravity the whole leg falls (the hip's 12.7 N m stall torque holds less than the
+    28.3 N m of the stretched leg, the knee's 8.9 N m exceeds Fs). Without gravity the ankle
+    stays exactly at 0, but the hip's start jerks the knee (reaction torque above Fs) until
+    it sticks again a few centiradians away.
+    """
+    base = PlantParams(limits_enabled=False)
+    start = dataclasses.replace(base, hip=dataclasses.replace(base.hip, initial_position=0.0),
+                                ankle=dataclasses.replace(base.ankle, initial_position=0.0))
+    with_gravity = simulate(start, [10.0, 0.0, 0.0], 0.5, 100)
+    assert with_gravity.position[-1, 0] < -0.4 and with_gravity.position[-1, 1] < -0.3
+    without = simulate(dataclasses.replace(start, gravity=(0.0, 0.0, 0.0)), [10.0, 0.0, 0.0],
+                       2.0, 100)
+    assert np.all(without.position[:, 2] == 0.0) and np.all(without.stuck[:, 2])
+    assert without.position[-1, 0] > 2.0
+    assert 0.01 < -without.position[-1, 1] < 0.1 and without.stuck[-1, 1]

@@ -1,0 +1,142 @@
+"""Fixed-step integrator against the reference solver, determinism and the Simulator API."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from llrr_sim.model.errors import ParameterError
+from llrr_sim.model.params import PlantParams
+from llrr_sim.model.reference import ReferenceTrajectory, reference_drive, reference_simulate
+from llrr_sim.model.simulator import (
+    DEFAULT_INTEGRATION_STEP,
+    Simulator,
+    Trajectory,
+    simulate,
+    simulate_drive,
+    validate_integration_step,
+)
+
+FIG5_VOLTS = (10.0, 0.0, 0.0)
+ACCURACY = 1e-4
+
+
+def fig5_params(gravity: bool) -> PlantParams:
+    """10 V hip from rest at q = 0 (leg stretched horizontally), limits off."""
+    base = PlantParams(limits_enabled=False)
+    return dataclasses.replace(
+        base, hip=dataclasses.replace(base.hip, initial_position=0.0),
+        ankle=dataclasses.replace(base.ankle, initial_position=0.0),
+        gravity=base.gravity if gravity else (0.0, 0.0, 0.0))
+
+
+@pytest.fixture(scope='module', params=[True, False], ids=['gravity', 'no_gravity'])
+def fig5(request: pytest.FixtureRequest) -> tuple[Trajectory, ReferenceTrajectory]:
+    params = fig5_params(request.param)
+    return (simulate(params, FIG5_VOLTS, 2.0, 1000),
+            reference_simulate(params, FIG5_VOLTS, 2.0, 1000))
+
+
+def _assert_stuck_where_the_reference_is(fixed: Trajectory, reference: ReferenceTrajectory,
+                                         step: float) -> None:
+    near_event = np.zeros(len(fixed.time), dtype=bool)
+    for t_event, _ in reference.events:
+        near_event |= np.abs(fixed.time - t_event) <= 2 * step
+    assert np.array_equal(fixed.stuck[~near_event], reference.stuck[~near_event])
+    for j in range(fixed.position.shape[1]):
+        always = reference.stuck[:, j].all()
+        if always:
+            assert np.all(fixed.position[:, j] == reference.position[0, j])
+            assert np.all(reference.position[:, j] == reference.position[0, j])
+
+
+def test_fig5_fixed_step_matches_reference(fig5: tuple[Trajectory, ReferenceTrajectory]
+                                           ) -> None:
+    fixed, reference = fig5
+    assert np.abs(fixed.position - reference.position).max() <= ACCURACY
+    _assert_stuck_where_the_reference_is(fixed, reference, DEFAULT_INTEGRATION_STEP)
+    # A joint that sticks stays bit-still in both.
+    for j in range(3):
+        held = fixed.stuck[:, j]
+        if held.any():
+            first = np.argmax(held)
+            if held[first:].all():
+                assert np.all(fixed.position[first:, j] == fixed.position[first, j])
+
+
+@pytest.mark.parametrize('volts', [10.0, 5.0, 3.0])
+def test_fig4_drive_fixed_step_matches_reference(volts: float) -> None:
+    joint = PlantParams().hip
+    fixed = simulate_drive(joint, volts, 2.0, 1000)
+    reference = reference_drive(joint, volts, 2.0, 1000)
+    assert np.abs(fixed.position[:, 0] - reference.position[:, 0]).max() <= ACCURACY
+    assert fixed.position.shape == (2001, 1)
+    np.testing.assert_allclose(fixed.motor_position[:, 0], 19.0 * fixed.position[:, 0])
+
+
+def test_hard_stop_holds_the_joint_and_matches_reference() -> None:
+    """Hip driven up from hanging reaches its 30 deg stop, stays there, then pulls away."""
+    params = dataclasses.replace(PlantParams(), gravity=(0.0, 0.0, 0.0))
+    fixed = simulate(params, (10.0, 0.0, 0.0), 2.0, 1000)
+    reference = reference_simulate(params, (10.0, 0.0, 0.0), 2.0, 1000)
+    top = params.hip.position_max
+    assert fixed.at_limit[-1, 0] and fixed.position[-1, 0] == top
+    assert reference.position[-1, 0] == top
+    assert reference.impact_energy[-1] > 0.0
+    assert np.abs(fixed.position - reference.position).max() <= ACCURACY
+    assert np.all(fixed.position[:, 0] <= top)
+    sim = Simulator(params)
+    sim.advance((10.0, 0.0, 0.0), 2000)
+    assert sim.sample().at_limit[0] and sim.impact_energy > 0.0
+    sim.advance((-10.0, 0.0, 0.0), 50)
+    assert not sim.sample().at_limit[0] and sim.sample().position[0] < top
+
+
+def test_fixed_step_is_bit_identical_and_chunking_does_not_matter() -> None:
+    params = PlantParams()
+    volts = (12.0, -3.0, 1.0)
+    first = simulate(params, volts, 1.0, 100)
+    second = simulate(params, volts, 1.0, 100)
+    for name in ('position', 'velocity', 'current'):
+        assert np.array_equal(getattr(first, name), getattr(second, name))
+    sim = Simulator(params)
+    for _ in range(100):
+        sim.advance(volts, 10)
+    assert sim.steps == 1000 and sim.time == 1000 * DEFAULT_INTEGRATION_STEP
+    assert np.array_equal(sim.sample().position, first.position[-1])
+    sim.reset()
+    assert sim.steps == 0 and np.array_equal(sim.sample().position, first.position[0])
+
+
+def test_voltage_callable_is_held_per_step_and_clamped() -> None:
+    params = PlantParams()
+    ramp = simulate(params, lambda t: (30.0 * (t > 0.1), 0.0, 0.0), 0.3, 100)
+    constant = simulate(params, (0.0, 0.0, 0.0), 0.3, 100)
+    assert np.array_equal(ramp.position[:11], constant.position[:11])
+    clamped = simulate(params, (24.0, 0.0, 0.0), 0.3, 100)
+    over = simulate(params, (30.0, 0.0, 0.0), 0.3, 100)
+    assert np.array_equal(clamped.position, over.position)
+    sim = Simulator(params)
+    sim.advance((30.0, -100.0, 5.0))
+    sample = sim.sample()
+    assert sample.voltage.tolist() == [24.0, -24.0, 5.0]
+    assert sample.saturated.tolist() == [True, True, False]
+    with pytest.raises(ValueError, match='finite'):
+        sim.advance((np.nan, 0.0, 0.0))
+
+
+def test_sample_times_and_bad_inputs() -> None:
+    params = PlantParams()
+    trajectory = simulate(params, (0.0, 0.0, 0.0), 0.05, 300)
+    assert trajectory.time[0] == 0.0 and trajectory.time[-1] == pytest.approx(0.05)
+    np.testing.assert_allclose(trajectory.time, np.rint(np.arange(16) / 0.3) * 1e-3)
+    for step in (0.0, -1e-3, 1.0, float('nan')):
+        with pytest.raises(ParameterError, match='integration_step'):
+            validate_integration_step(step)
+    with pytest.raises(ValueError, match='duration'):
+        simulate(params, (0.0, 0.0, 0.0), -1.0, 100)
+    with pytest.raises(ParameterError, match='L/R'):
+        Simulator(dataclasses.replace(params, hip=dataclasses.replace(
+            params.hip, inductance=1e-5)))
