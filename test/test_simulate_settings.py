@@ -28,6 +28,13 @@ def test_files_overlay_in_order_and_node_settings_are_ignored_silently():
     assert settings.warnings == ()
 
 
+def test_every_setting_of_the_plant_node_is_ignored_silently(tmp_path):
+    path = tmp_path / 'node.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    start_paused: true\n    step_count: 5\n'
+                    '    use_sim_time: false\n    publish_rate: 50.0\n')
+    assert load_settings([path]).warnings == ()
+
+
 def test_overrides_are_typed_as_yaml_and_apply_after_the_files():
     overrides = [parse_assignment(text) for text in (
         'gravity=[0.0, 0.0, 0.0]', 'limits_enabled=false', 'hip.mass=2',

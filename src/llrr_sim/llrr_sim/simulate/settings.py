@@ -7,6 +7,7 @@ settings (:data:`NODE_SETTINGS`), which mean nothing offline and are ignored.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -17,12 +18,16 @@ import yaml
 
 from llrr_sim.model.params import PlantParams, from_flat, known_names
 from llrr_sim.model.simulator import DEFAULT_INTEGRATION_STEP, validate_integration_step
+from llrr_sim.nodes.settings import NodeSettings
 from llrr_sim.paramfile import load_params_files
 from llrr_sim.simulate.errors import InputError
 
 INTEGRATION_STEP: Final = 'integration_step'
+# The plant node's own settings, read from its settings class so the two cannot drift, and
+# the parameter every ROS node has.
 NODE_SETTINGS: Final = frozenset(
-    {'publish_rate', 'command_timeout', 'real_time_factor', 'use_sim_time'})
+    {field.name for field in dataclasses.fields(NodeSettings)} - {INTEGRATION_STEP}
+    | {'use_sim_time'})
 
 
 @dataclass(frozen=True)
