@@ -1,0 +1,90 @@
+"""The plant node's ROS-free parts: pacing, command hold, parameter specs and validation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from llrr_sim.model.errors import ParameterError
+from llrr_sim.model.params import flat_defaults
+from llrr_sim.nodes.commands import CommandHold, Verdict
+from llrr_sim.nodes.pacing import Pacer
+from llrr_sim.nodes.settings import PARAMETER_SPECS, build_config
+
+MS = 1_000_000
+
+
+def test_pacer_owes_whole_steps_and_catches_up_late_ticks():
+    pacer = Pacer(0.0005, 1.0, now_ns=5 * MS, steps=0)
+    assert pacer.owed(5 * MS, 0) == 0
+    assert pacer.owed(6 * MS - 1, 0) == 1  # 0.9999 ms: one whole step, not two
+    assert pacer.owed(15 * MS, 0) == 20
+    assert pacer.owed(115 * MS, 20) == 220 - 20  # a 100 ms late tick is caught up
+    pacer.rebase(200 * MS, 220, real_time_factor=2.0)
+    assert pacer.owed(210 * MS, 220) == 40
+
+
+def test_pacer_never_drifts_over_a_long_irregular_run():
+    rng = np.random.default_rng(1)
+    pacer = Pacer(0.001, 1.0, now_ns=0, steps=0)
+    now, steps = 0, 0
+    while now < 60_000 * MS:
+        now += int(rng.uniform(0.2, 30.0) * MS)
+        steps += pacer.owed(now, steps)
+    assert steps == now // MS  # 1 ms steps: exactly the whole milliseconds elapsed
+    assert 0.0 <= pacer.lag(now, steps) < 0.001
+
+
+def test_full_speed_owes_nothing_by_the_clock():
+    assert Pacer(0.001, 0.0, now_ns=0, steps=0).owed(10**12, 0) == 0
+
+
+def test_command_hold_watchdog_rejection_and_clamp_report():
+    hold = CommandHold(timeout=0.5, supply_voltage=24.0)
+    np.testing.assert_array_equal(hold.timed_out(0.0), [True, True, True])  # nothing yet
+    assert hold.receive(0, 10.0, now=1.0) is Verdict.ACCEPTED
+    assert hold.receive(1, -1e9, now=1.0) is Verdict.OVER_SUPPLY
+    assert hold.receive(0, math.nan, now=1.2) is Verdict.REJECTED
+    assert hold.receive(0, math.inf, now=1.2) is Verdict.REJECTED
+    np.testing.assert_array_equal(hold.held(1.4), [10.0, -1e9, 0.0])
+    np.testing.assert_array_equal(hold.held(1.6), [0.0, 0.0, 0.0])  # rejected ones don't feed
+    hold.timeout = 0.0
+    np.testing.assert_array_equal(hold.held(100.0), [10.0, -1e9, 0.0])
+
+
+def test_every_model_field_is_a_declared_parameter_once():
+    declared = [spec.name for spec in PARAMETER_SPECS]
+    assert len(declared) == len(set(declared))
+    assert set(flat_defaults()) <= set(declared)
+    node = set(declared) - set(flat_defaults())
+    assert node == {'integration_step', 'publish_rate', 'command_timeout', 'real_time_factor',
+                    'start_paused', 'step_count'}
+    specs = {spec.name: spec for spec in PARAMETER_SPECS}
+    assert specs['hip.viscous_friction'].lower_bound == 0.0
+    assert specs['hip.mass'].lower_bound is None  # > 0 is the callback's, not a range's
+    assert specs['integration_step'].read_only and not specs['hip.mass'].read_only
+    assert specs['knee.mass'].unit == 'kg' and 'link mass' in specs['knee.mass'].description
+
+
+@pytest.mark.parametrize(('change', 'message'), [
+    ({'publish_rate': 300.0}, 'must be a whole number of integration steps'),
+    ({'publish_rate': 3000.0}, 'must be a whole number'),
+    ({'command_timeout': -1.0}, "'command_timeout' = -1.0: must be >= 0"),
+    ({'real_time_factor': math.inf}, 'must be finite'),
+    ({'step_count': 0}, 'must be an integer >= 1'),
+    ({'hip.inductance': 1e-5}, 'L/R'),  # too fast a motor for the integration step
+])
+def test_build_config_refuses(change, message):
+    values = {**flat_defaults(), 'integration_step': 0.0005, **change}
+    with pytest.raises(ParameterError, match=message):
+        build_config(values)
+
+
+def test_build_config_applies_node_settings():
+    config = build_config({**flat_defaults(), 'integration_step': 0.0005,
+                           'publish_rate': 1000.0, 'real_time_factor': 2.0})
+    assert config.node.steps_per_publish == 2
+    assert config.node.tick_period == pytest.approx(0.0005)
+    assert build_config({'real_time_factor': 0.0}).node.tick_period == 0.001
