@@ -1,12 +1,12 @@
-"""Rigid-body dynamics of the chain, eq. (9)-(17), compiled for the hot path.
+"""Rigid-body dynamics of the 3-joint chain, eq. (9)-(17), compiled for the hot path.
 
 ``M(q)`` is eq. (10) evaluated from the COM Jacobians of eq. (11)-(13); the bias
-``h(q, qd) = V(q, qd) + G(q)`` comes from a recursive Newton-Euler pass (O(n)) instead of the
+``h(q, qd) = V(q, qd) + G(q)`` comes from a recursive Newton-Euler pass instead of the
 Christoffel sums of eq. (15): the tests prove both equal :mod:`llrr_sim.model.lagrange` (the
-literal definitions) and Pinocchio to 1e-10. The rod's inertia about its centre of mass is
-``m l^2/12 (I - x_i x_i^T)``, i.e. ``R_i diag(0, 1, 1) R_i^T m l^2/12`` of eq. (11).
-Written with 3-tuples (:mod:`llrr_sim.model.vec3`) and one workspace array: about 0.2 us
-for M and h together.
+literal definitions, any number of joints) and Pinocchio to 1e-10. The rod's inertia about
+its centre of mass is ``m l^2/12 (I - x_i x_i^T)``, i.e. ``R_i diag(0, 1, 1) R_i^T m l^2/12``
+of eq. (11). Written for exactly three joints with 3-tuples (:mod:`llrr_sim.model.vec3`):
+no heap allocation, about 0.2 us for M and h together.
 """
 
 from __future__ import annotations
@@ -15,175 +15,145 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from llrr_sim.model.packing import ALPHA, COM, LENGTH, MASS, THETA_OFFSET, D
+from llrr_sim.model.packing import COM, COS_ALPHA, LENGTH, MASS, SIN_ALPHA, THETA_OFFSET, D
 from llrr_sim.model.vec3 import Vec, add, cross, dot, scale, sub
 
 FloatArray = NDArray[np.float64]
-
-# Workspace rows: axes z_0..z_3, x_1..x_3 (row AXIS_X + i - 1), origins o_0..o_3, COMs of
-# links 1-3.
-AXIS_Z = 0
-AXIS_X = 4
-ORIGIN = 7
-COM_ROW = 11
-WORK_ROWS = 14
-
-
-@njit(cache=True, inline='always')
-def _row(work: FloatArray, r: int) -> Vec:
-    return (work[r, 0], work[r, 1], work[r, 2])
-
-
-@njit(cache=True, inline='always')
-def _put(work: FloatArray, r: int, v: Vec) -> None:
-    work[r, 0], work[r, 1], work[r, 2] = v
+Frame = tuple[Vec, Vec, Vec, Vec, Vec]
+Matrix3 = tuple[float, float, float, float, float, float]
 
 
 @njit(cache=True)
-def frames(q: FloatArray, joints: FloatArray, work: FloatArray) -> None:
-    """Fill ``work`` with the joint axes, link x axes, origins and centres of mass."""
-    x_axis: Vec = (1.0, 0.0, 0.0)
-    y_axis: Vec = (0.0, 1.0, 0.0)
-    z_axis: Vec = (0.0, 0.0, 1.0)
-    origin: Vec = (0.0, 0.0, 0.0)
-    _put(work, AXIS_Z, z_axis)
-    _put(work, ORIGIN, origin)
-    for i in range(q.shape[0]):
-        theta = q[i] + joints[i, THETA_OFFSET]
-        ct, st = np.cos(theta), np.sin(theta)
-        ca, sa = np.cos(joints[i, ALPHA]), np.sin(joints[i, ALPHA])
-        new_x = add(scale(ct, x_axis), scale(st, y_axis))
-        turned_y = sub(scale(ct, y_axis), scale(st, x_axis))
-        y_axis = add(scale(ca, turned_y), scale(sa, z_axis))
-        new_z = sub(scale(ca, z_axis), scale(sa, turned_y))
-        length = joints[i, LENGTH]
-        origin_new = add(origin, add(scale(joints[i, D], z_axis), scale(length, new_x)))
-        _put(work, COM_ROW + i, sub(origin_new, scale(length - joints[i, COM], new_x)))
-        x_axis, z_axis, origin = new_x, new_z, origin_new
-        _put(work, AXIS_X + i, x_axis)
-        _put(work, AXIS_Z + i + 1, z_axis)
-        _put(work, ORIGIN + i + 1, origin)
+def _next_frame(q: float, joints: FloatArray, i: int, x_axis: Vec, y_axis: Vec, z_axis: Vec,
+                origin: Vec) -> Frame:
+    # R_i = R_{i-1} Rz(theta) Rx(alpha); o_i = o_{i-1} + d z_{i-1} + a x_i.
+    theta = q + joints[i, THETA_OFFSET]
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = joints[i, COS_ALPHA], joints[i, SIN_ALPHA]
+    new_x = add(scale(ct, x_axis), scale(st, y_axis))
+    turned_y = sub(scale(ct, y_axis), scale(st, x_axis))
+    new_y = add(scale(ca, turned_y), scale(sa, z_axis))
+    new_z = sub(scale(ca, z_axis), scale(sa, turned_y))
+    length = joints[i, LENGTH]
+    new_origin = add(origin, add(scale(joints[i, D], z_axis), scale(length, new_x)))
+    com = sub(new_origin, scale(length - joints[i, COM], new_x))
+    return new_x, new_y, new_z, new_origin, com
 
 
-@njit(cache=True, inline='always')
-def rod_inertia(joints: FloatArray, i: int) -> float:
-    """Return ``m_i l_i^2 / 12``, the rod's inertia about a transverse axis through its COM."""
+@njit(cache=True)
+def frames(q: FloatArray, joints: FloatArray) -> tuple[Frame, Frame, Frame]:
+    """Return, per link i = 1..3, ``(x_i, y_i, z_i, o_i, r_ci)`` in the base frame."""
+    f1 = _next_frame(q[0], joints, 0, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0),
+                     (0.0, 0.0, 0.0))
+    f2 = _next_frame(q[1], joints, 1, f1[0], f1[1], f1[2], f1[3])
+    f3 = _next_frame(q[2], joints, 2, f2[0], f2[1], f2[2], f2[3])
+    return f1, f2, f3
+
+
+@njit(cache=True)
+def _rod(joints: FloatArray, i: int) -> float:
     return joints[i, MASS] * joints[i, LENGTH] ** 2 / 12.0
 
 
 @njit(cache=True)
-def mass_from_frames(work: FloatArray, joints: FloatArray, inertia: FloatArray) -> None:
-    """Write the link inertia matrix ``M(q)`` of eq. (10) (no rotors) into ``inertia``."""
-    n = inertia.shape[0]
-    inertia[:, :] = 0.0
-    for i in range(n):
-        mass = joints[i, MASS]
-        rod = rod_inertia(joints, i)
-        x_axis = _row(work, AXIS_X + i)
-        com = _row(work, COM_ROW + i)
-        for a in range(i + 1):
-            z_a = _row(work, AXIS_Z + a)
-            lin_a = cross(z_a, sub(com, _row(work, ORIGIN + a)))
-            xa = dot(x_axis, z_a)
-            for b in range(a + 1):
-                z_b = _row(work, AXIS_Z + b)
-                lin_b = cross(z_b, sub(com, _row(work, ORIGIN + b)))
-                rot = dot(z_a, z_b) - xa * dot(x_axis, z_b)
-                inertia[a, b] += mass * dot(lin_a, lin_b) + rod * rot
-    for a in range(n):
-        for b in range(a):
-            inertia[b, a] = inertia[a, b]
+def _term(joints: FloatArray, i: int, x_axis: Vec, lin_a: Vec, lin_b: Vec, z_a: Vec,
+          z_b: Vec) -> float:
+    # m J_T^T J_T + J_R^T I J_R entry (a, b) of link i, with I = rod (1 - x x^T).
+    rotation = dot(z_a, z_b) - dot(x_axis, z_a) * dot(x_axis, z_b)
+    return joints[i, MASS] * dot(lin_a, lin_b) + _rod(joints, i) * rotation
 
 
 @njit(cache=True)
-def rnea_from_frames(qd: FloatArray, qdd: FloatArray | None, work: FloatArray,
-                     joints: FloatArray, gravity: FloatArray, tau: FloatArray) -> None:
-    """Write ``M qdd + V + G`` (recursive Newton-Euler, base frame) into ``tau``.
+def mass_entries(joints: FloatArray, f1: Frame, f2: Frame, f3: Frame) -> Matrix3:
+    """Return ``(M00, M01, M02, M11, M12, M22)`` of eq. (10), links only."""
+    z0: Vec = (0.0, 0.0, 1.0)
+    o0: Vec = (0.0, 0.0, 0.0)
+    x1, z1, o1, c1 = f1[0], f1[2], f1[3], f1[4]
+    x2, z2, o2, c2 = f2[0], f2[2], f2[3], f2[4]
+    x3, c3 = f3[0], f3[4]
+    l10 = cross(z0, sub(c1, o0))
+    l20, l21 = cross(z0, sub(c2, o0)), cross(z1, sub(c2, o1))
+    l30, l31, l32 = cross(z0, sub(c3, o0)), cross(z1, sub(c3, o1)), cross(z2, sub(c3, o2))
+    m00 = (_term(joints, 0, x1, l10, l10, z0, z0) + _term(joints, 1, x2, l20, l20, z0, z0)
+           + _term(joints, 2, x3, l30, l30, z0, z0))
+    m01 = _term(joints, 1, x2, l20, l21, z0, z1) + _term(joints, 2, x3, l30, l31, z0, z1)
+    m02 = _term(joints, 2, x3, l30, l32, z0, z2)
+    m11 = _term(joints, 1, x2, l21, l21, z1, z1) + _term(joints, 2, x3, l31, l31, z1, z1)
+    m12 = _term(joints, 2, x3, l31, l32, z1, z2)
+    m22 = _term(joints, 2, x3, l32, l32, z2, z2)
+    return m00, m01, m02, m11, m12, m22
 
-    ``qdd`` None means zero accelerations (the bias ``h``).
+
+@njit(cache=True)
+def _forward(w: Vec, dw: Vec, origin_acc: Vec, z: Vec, qd: float, qdd: float, base: Vec,
+             frame: Frame) -> tuple[Vec, Vec, Vec, Vec]:
+    # Angular velocity and acceleration of the link, then its COM and tip accelerations.
+    dw = add(dw, add(scale(qdd, z), scale(qd, cross(w, z))))
+    w = add(w, scale(qd, z))
+    arm = sub(frame[4], base)
+    com_acc = add(origin_acc, add(cross(dw, arm), cross(w, cross(w, arm))))
+    link = sub(frame[3], base)
+    tip_acc = add(origin_acc, add(cross(dw, link), cross(w, cross(w, link))))
+    return w, dw, com_acc, tip_acc
+
+
+@njit(cache=True)
+def _backward(joints: FloatArray, i: int, force: Vec, moment: Vec, w: Vec, dw: Vec,
+              com_acc: Vec, base: Vec, frame: Frame) -> tuple[Vec, Vec]:
+    # Force and moment (about the link's joint) that the joint transmits to link i.
+    x_axis = frame[0]
+    rod = _rod(joints, i)
+    i_alpha = scale(rod, sub(dw, scale(dot(x_axis, dw), x_axis)))
+    i_omega = scale(rod, sub(w, scale(dot(x_axis, w), x_axis)))
+    link_force = scale(joints[i, MASS], com_acc)
+    moment = add(add(moment, cross(sub(frame[3], base), force)),
+                 add(cross(sub(frame[4], base), link_force), add(i_alpha, cross(w, i_omega))))
+    return add(force, link_force), moment
+
+
+@njit(cache=True)
+def rnea(qd: Vec, qdd: Vec, joints: FloatArray, gravity: FloatArray, f1: Frame, f2: Frame,
+         f3: Frame) -> Vec:
+    """Return ``M qdd + V + G`` by recursive Newton-Euler in the base frame.
+
+    ``gravity``'s first three entries are the gravity vector.
     """
-    n = qd.shape[0]
-    w: Vec = (0.0, 0.0, 0.0)
-    dw: Vec = (0.0, 0.0, 0.0)
-    origin_acc: Vec = (-gravity[0], -gravity[1], -gravity[2])
-    # Link rows reuse the workspace after the frames: omega, alpha, COM acceleration.
-    omega, alpha, acc = WORK_ROWS, WORK_ROWS + n, WORK_ROWS + 2 * n
-    for i in range(n):
-        z = _row(work, AXIS_Z + i)
-        dw = add(dw, scale(qd[i], cross(w, z)))
-        if qdd is not None:
-            dw = add(dw, scale(qdd[i], z))
-        w = add(w, scale(qd[i], z))
-        base = _row(work, ORIGIN + i)
-        arm = sub(_row(work, COM_ROW + i), base)
-        _put(work, acc + i, add(origin_acc, add(cross(dw, arm), cross(w, cross(w, arm)))))
-        link = sub(_row(work, ORIGIN + i + 1), base)
-        origin_acc = add(origin_acc, add(cross(dw, link), cross(w, cross(w, link))))
-        _put(work, omega + i, w)
-        _put(work, alpha + i, dw)
-    force: Vec = (0.0, 0.0, 0.0)
-    moment: Vec = (0.0, 0.0, 0.0)
-    for i in range(n - 1, -1, -1):
-        x_axis = _row(work, AXIS_X + i)
-        rod = rod_inertia(joints, i)
-        w = _row(work, omega + i)
-        dw = _row(work, alpha + i)
-        # I_i v = rod (v - x (x . v)) for the slender rod.
-        i_alpha = scale(rod, sub(dw, scale(dot(x_axis, dw), x_axis)))
-        i_omega = scale(rod, sub(w, scale(dot(x_axis, w), x_axis)))
-        link_force = scale(joints[i, MASS], _row(work, acc + i))
-        base = _row(work, ORIGIN + i)
-        moment = add(add(moment, cross(sub(_row(work, ORIGIN + i + 1), base), force)),
-                     add(cross(sub(_row(work, COM_ROW + i), base), link_force),
-                         add(i_alpha, cross(w, i_omega))))
-        force = add(force, link_force)
-        tau[i] = dot(_row(work, AXIS_Z + i), moment)
-
-
-@njit(cache=True)
-def workspace(n: int) -> FloatArray:
-    """Return a workspace for :func:`frames` and :func:`rnea_from_frames` of ``n`` joints."""
-    return np.zeros((WORK_ROWS + 3 * n, 3))
-
-
-@njit(cache=True)
-def mass_and_bias(q: FloatArray, qd: FloatArray, joints: FloatArray, gravity: FloatArray,
-                  work: FloatArray, inertia: FloatArray, h: FloatArray) -> None:
-    """Write ``M(q)`` into ``inertia`` and ``h = V(q, qd) + G(q)`` into ``h``."""
-    frames(q, joints, work)
-    mass_from_frames(work, joints, inertia)
-    rnea_from_frames(qd, None, work, joints, gravity, h)
+    z0: Vec = (0.0, 0.0, 1.0)
+    o0: Vec = (0.0, 0.0, 0.0)
+    zero: Vec = (0.0, 0.0, 0.0)
+    start: Vec = (-gravity[0], -gravity[1], -gravity[2])
+    w1, dw1, a1, t1 = _forward(zero, zero, start, z0, qd[0], qdd[0], o0, f1)
+    w2, dw2, a2, t2 = _forward(w1, dw1, t1, f1[2], qd[1], qdd[1], f1[3], f2)
+    w3, dw3, a3, _ = _forward(w2, dw2, t2, f2[2], qd[2], qdd[2], f2[3], f3)
+    force3, moment3 = _backward(joints, 2, zero, zero, w3, dw3, a3, f2[3], f3)
+    force2, moment2 = _backward(joints, 1, force3, moment3, w2, dw2, a2, f1[3], f2)
+    _, moment1 = _backward(joints, 0, force2, moment2, w1, dw1, a1, o0, f1)
+    return dot(z0, moment1), dot(f1[2], moment2), dot(f2[2], moment3)
 
 
 @njit(cache=True)
 def mass_matrix(q: FloatArray, joints: FloatArray) -> FloatArray:
     """Return the link inertia matrix ``M(q)`` of eq. (10) (no rotor inertia)."""
-    work = workspace(q.shape[0])
-    frames(q, joints, work)
-    inertia = np.empty((q.shape[0], q.shape[0]))
-    mass_from_frames(work, joints, inertia)
-    return inertia
+    m00, m01, m02, m11, m12, m22 = mass_entries(joints, *frames(q, joints))
+    return np.array(((m00, m01, m02), (m01, m11, m12), (m02, m12, m22)))
 
 
 @njit(cache=True)
 def inverse_dynamics(q: FloatArray, qd: FloatArray, qdd: FloatArray, joints: FloatArray,
                      gravity: FloatArray) -> FloatArray:
     """Return ``M(q) qdd + V(q, qd) + G(q)``."""
-    work = workspace(q.shape[0])
-    frames(q, joints, work)
-    tau = np.empty(q.shape[0])
-    rnea_from_frames(qd, qdd, work, joints, gravity, tau)
-    return tau
+    f1, f2, f3 = frames(q, joints)
+    return np.array(rnea((qd[0], qd[1], qd[2]), (qdd[0], qdd[1], qdd[2]), joints, gravity,
+                         f1, f2, f3))
 
 
 @njit(cache=True)
 def bias(q: FloatArray, qd: FloatArray, joints: FloatArray, gravity: FloatArray) -> FloatArray:
     """Return ``h = V(q, qd) + G(q)``."""
-    return inverse_dynamics(q, qd, np.zeros(q.shape[0]), joints, gravity)
+    return inverse_dynamics(q, qd, np.zeros(3), joints, gravity)
 
 
 @njit(cache=True)
 def gravity_torque(q: FloatArray, joints: FloatArray, gravity: FloatArray) -> FloatArray:
     """Return ``G(q)`` of eq. (16)."""
-    zero = np.zeros(q.shape[0])
-    return inverse_dynamics(q, zero, zero, joints, gravity)
+    return inverse_dynamics(q, np.zeros(3), np.zeros(3), joints, gravity)

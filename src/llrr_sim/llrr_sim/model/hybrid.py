@@ -16,12 +16,10 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from llrr_sim.model.dynamics import WORK_ROWS, mass_and_bias, mass_matrix
+from llrr_sim.model.dynamics import Matrix3, frames, mass_entries, mass_matrix, rnea
 from llrr_sim.model.packing import (
     COULOMB,
     GEAR,
-    GX,
-    GZ,
     INDUCTANCE,
     KE,
     KM,
@@ -33,6 +31,7 @@ from llrr_sim.model.packing import (
     STATIC,
     VISCOUS,
 )
+from llrr_sim.model.vec3 import Vec
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -54,22 +53,6 @@ def is_free(mode: int) -> bool:
     return mode == SLIP_POS or mode == SLIP_NEG
 
 
-# Workspace rows after the dynamics rows: total inertia (3), Cholesky factor (3), bias h,
-# right-hand side, free flags (1.0 / 0.0), spare accelerations.
-INERTIA_ROW: Final = WORK_ROWS + 3 * N_JOINTS
-LOW_ROW: Final = INERTIA_ROW + N_JOINTS
-H_ROW: Final = LOW_ROW + N_JOINTS
-RHS_ROW: Final = H_ROW + 1
-FREE_ROW: Final = RHS_ROW + 1
-PLANT_WORK_ROWS: Final = FREE_ROW + 2
-
-
-@njit(cache=True)
-def plant_workspace() -> FloatArray:
-    """Return the scratch array of :func:`accelerations_into`."""
-    return np.zeros((PLANT_WORK_ROWS, 3))
-
-
 @njit(cache=True)
 def total_inertia(q: FloatArray, joints: FloatArray) -> FloatArray:
     """Return ``M(q) + diag(Kg^2 Im)``: links plus the rotors seen through the gearboxes."""
@@ -80,64 +63,64 @@ def total_inertia(q: FloatArray, joints: FloatArray) -> FloatArray:
 
 
 @njit(cache=True)
-def solve_masked_into(matrix: FloatArray, rhs: FloatArray, free: FloatArray, low: FloatArray,
-                      x: FloatArray) -> None:
-    """Solve ``matrix[F, F] x[F] = rhs[F]`` for the free set F; ``x`` is exactly 0 elsewhere.
+def solve_masked(a: Matrix3, b: Vec, free0: bool, free1: bool, free2: bool) -> Vec:
+    """Solve ``A[F, F] x[F] = b[F]`` for the free set F; ``x`` is exactly 0 elsewhere.
 
-    Cholesky on the symmetric positive definite block (a held joint's row and column are
-    replaced by the identity, so its unknown is exactly ``0 / 1``); ``low`` is scratch.
+    ``a`` holds ``(A00, A01, A02, A11, A12, A22)`` of a symmetric positive definite matrix.
+    Cholesky with a held joint's row and column replaced by the identity, so its unknown is
+    exactly ``0 / 1``.
     """
-    n = rhs.shape[0]
-    for r in range(n):
-        for c in range(r + 1):
-            if free[r] > 0.0 and free[c] > 0.0:
-                s = matrix[r, c]
-            else:
-                s = 1.0 if r == c else 0.0
-            for k in range(c):
-                s -= low[r, k] * low[c, k]
-            low[r, c] = np.sqrt(s) if r == c else s / low[c, c]
-    for r in range(n):
-        s = rhs[r] if free[r] > 0.0 else 0.0
-        for k in range(r):
-            s -= low[r, k] * x[k]
-        x[r] = s / low[r, r]
-    for r in range(n - 1, -1, -1):
-        s = x[r]
-        for k in range(r + 1, n):
-            s -= low[k, r] * x[k]
-        x[r] = s / low[r, r]
+    a00 = a[0] if free0 else 1.0
+    a11 = a[3] if free1 else 1.0
+    a22 = a[5] if free2 else 1.0
+    a01 = a[1] if free0 and free1 else 0.0
+    a02 = a[2] if free0 and free2 else 0.0
+    a12 = a[4] if free1 and free2 else 0.0
+    b0 = b[0] if free0 else 0.0
+    b1 = b[1] if free1 else 0.0
+    b2 = b[2] if free2 else 0.0
+    l00 = np.sqrt(a00)
+    l10 = a01 / l00
+    l20 = a02 / l00
+    l11 = np.sqrt(a11 - l10 * l10)
+    l21 = (a12 - l20 * l10) / l11
+    l22 = np.sqrt(a22 - l20 * l20 - l21 * l21)
+    y0 = b0 / l00
+    y1 = (b1 - l10 * y0) / l11
+    y2 = (b2 - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    return x0, x1, x2
 
 
 @njit(cache=True)
 def accelerations_into(x: FloatArray, modes: IntArray, joints: FloatArray, plant: FloatArray,
-                       work: FloatArray, qdd: FloatArray, torque: FloatArray) -> None:
+                       qdd: FloatArray, torque: FloatArray) -> None:
     """Write the accelerations and joint torques of :func:`accelerations` into the outputs."""
-    q = x[0:3]
-    qd = x[3:6]
-    inertia = work[INERTIA_ROW:INERTIA_ROW + N_JOINTS]
-    h = work[H_ROW]
-    rhs = work[RHS_ROW]
-    free = work[FREE_ROW]
-    mass_and_bias(q, qd, joints, plant[GX:GZ + 1], work, inertia, h)
+    f1, f2, f3 = frames(x, joints)
+    m00, m01, m02, m11, m12, m22 = mass_entries(joints, f1, f2, f3)
+    m00 += joints[0, GEAR] ** 2 * joints[0, ROTOR]
+    m11 += joints[1, GEAR] ** 2 * joints[1, ROTOR]
+    m22 += joints[2, GEAR] ** 2 * joints[2, ROTOR]
+    h = rnea((x[3], x[4], x[5]), (0.0, 0.0, 0.0), joints, plant, f1, f2, f3)
     for j in range(N_JOINTS):
-        inertia[j, j] += joints[j, GEAR] ** 2 * joints[j, ROTOR]
-        motor = joints[j, GEAR] * joints[j, KM] * x[6 + j]
         if is_free(modes[j]):
-            free[j] = 1.0
-            torque[j] = -modes[j] * joints[j, COULOMB] - joints[j, VISCOUS] * qd[j]
+            torque[j] = -modes[j] * joints[j, COULOMB] - joints[j, VISCOUS] * x[3 + j]
         else:
-            free[j] = 0.0
             torque[j] = 0.0
-        rhs[j] = motor - h[j] + torque[j]
-    solve_masked_into(inertia, rhs, free, work[LOW_ROW:LOW_ROW + N_JOINTS], qdd)
-    for j in range(N_JOINTS):
-        if free[j] == 0.0:
-            motor = joints[j, GEAR] * joints[j, KM] * x[6 + j]
-            applied = h[j] - motor
-            for k in range(N_JOINTS):
-                applied += inertia[j, k] * qdd[k]
-            torque[j] = applied
+        qdd[j] = joints[j, GEAR] * joints[j, KM] * x[6 + j] - h[j] + torque[j]
+    free0, free1, free2 = is_free(modes[0]), is_free(modes[1]), is_free(modes[2])
+    a0, a1, a2 = solve_masked((m00, m01, m02, m11, m12, m22), (qdd[0], qdd[1], qdd[2]),
+                              free0, free1, free2)
+    qdd[0], qdd[1], qdd[2] = a0, a1, a2
+    # Holding torque of a held joint: (M qdd)_j + h_j - Kg Km i_j.
+    if not free0:
+        torque[0] = m00 * a0 + m01 * a1 + m02 * a2 + h[0] - joints[0, GEAR] * joints[0, KM] * x[6]
+    if not free1:
+        torque[1] = m01 * a0 + m11 * a1 + m12 * a2 + h[1] - joints[1, GEAR] * joints[1, KM] * x[7]
+    if not free2:
+        torque[2] = m02 * a0 + m12 * a1 + m22 * a2 + h[2] - joints[2, GEAR] * joints[2, KM] * x[8]
 
 
 @njit(cache=True)
@@ -151,16 +134,15 @@ def accelerations(x: FloatArray, modes: IntArray, joints: FloatArray,
     """
     qdd = np.empty(N_JOINTS)
     torque = np.empty(N_JOINTS)
-    accelerations_into(x, modes, joints, plant, plant_workspace(), qdd, torque)
+    accelerations_into(x, modes, joints, plant, qdd, torque)
     return qdd, torque
 
 
 @njit(cache=True)
 def derivative_into(x: FloatArray, voltage: FloatArray, modes: IntArray, joints: FloatArray,
-                    plant: FloatArray, work: FloatArray, dx: FloatArray,
-                    torque: FloatArray) -> None:
+                    plant: FloatArray, dx: FloatArray, torque: FloatArray) -> None:
     """Write ``dx/dt`` of the 9-state plant in the given modes (and the joint torques)."""
-    accelerations_into(x, modes, joints, plant, work, dx[3:6], torque)
+    accelerations_into(x, modes, joints, plant, dx[3:6], torque)
     for j in range(N_JOINTS):
         dx[j] = x[3 + j]
         back_emf = joints[j, KE] * joints[j, GEAR] * x[3 + j]
@@ -176,8 +158,7 @@ def derivative(x: FloatArray, voltage: FloatArray, modes: IntArray, joints: Floa
     The last is eq. (22) written in current, with omega the motor speed ``Kg qd``.
     """
     dx = np.empty(N_STATE)
-    derivative_into(x, voltage, modes, joints, plant, plant_workspace(), dx,
-                    np.empty(N_JOINTS))
+    derivative_into(x, voltage, modes, joints, plant, dx, np.empty(N_JOINTS))
     return dx
 
 
@@ -321,10 +302,12 @@ def impact(x: FloatArray, modes: IntArray, joint: int, joints: FloatArray) -> fl
     for j in range(N_JOINTS):
         if is_free(modes[j]) and j != joint and qd[j] != 0.0:
             free[j] = 1.0
-    change = np.empty(N_JOINTS)
-    solve_masked_into(inertia, inertia[:, joint] * qd[joint], free,
-                      np.empty((N_JOINTS, N_JOINTS)), change)
-    qd += change * free
+    a = (inertia[0, 0], inertia[0, 1], inertia[0, 2], inertia[1, 1], inertia[1, 2],
+         inertia[2, 2])
+    push = inertia[:, joint] * qd[joint]
+    change = solve_masked(a, (push[0], push[1], push[2]), free[0] > 0.0, free[1] > 0.0,
+                          free[2] > 0.0)
+    qd += np.array(change) * free
     qd[joint] = 0.0
     x[3:6] = qd
     return energy_before - 0.5 * qd @ inertia @ qd

@@ -18,7 +18,6 @@ from numba import njit
 from numpy.typing import NDArray
 
 from llrr_sim.model.hybrid import (
-    FREE_ROW,
     N_JOINTS,
     N_STATE,
     accelerations_into,
@@ -26,7 +25,6 @@ from llrr_sim.model.hybrid import (
     event_values,
     handle_events,
     is_free,
-    plant_workspace,
 )
 from llrr_sim.model.packing import GEAR, INDUCTANCE, KE, RESISTANCE
 
@@ -37,9 +35,10 @@ MAX_EVENTS_PER_STEP: Final = 64
 # Events are located to this fraction of a step (1e-13 s at a 1 ms step).
 LOCATION_TOLERANCE: Final = 1.0e-10
 # Scratch rows (length 9): k1..k4, stage, trial, located states, derivative at the trial
-# state, joint torques at the start and at the trial state (first 3 entries), k1-valid flag.
-K1, K2, K3, K4, STAGE, TRIAL, LOCATED, K_END, TORQUE, TORQUE_END, FLAGS = range(11)
-SCRATCH_ROWS: Final = 11
+# state, joint torques at the start and at the trial state (first 3 entries), k1-valid flag,
+# spare accelerations.
+K1, K2, K3, K4, STAGE, TRIAL, LOCATED, K_END, TORQUE, TORQUE_END, FLAGS, SPARE = range(12)
+SCRATCH_ROWS: Final = 12
 
 
 @njit(cache=True)
@@ -50,7 +49,7 @@ def scratch_space() -> FloatArray:
 
 @njit(cache=True)
 def rk4_from_k1(x: FloatArray, voltage: FloatArray, modes: IntArray, dt: float,
-                joints: FloatArray, plant: FloatArray, work: FloatArray, scratch: FloatArray,
+                joints: FloatArray, plant: FloatArray, scratch: FloatArray,
                 out: FloatArray) -> None:
     """Write the state after one classical Runge-Kutta step of ``dt`` in fixed modes.
 
@@ -63,7 +62,7 @@ def rk4_from_k1(x: FloatArray, voltage: FloatArray, modes: IntArray, dt: float,
         weight = 1.0 if r == 2 else 0.5
         for s in range(N_STATE):
             stage[s] = x[s] + weight * dt * scratch[K1 + r, s]
-        derivative_into(stage, voltage, modes, joints, plant, work, scratch[K2 + r], torque)
+        derivative_into(stage, voltage, modes, joints, plant, scratch[K2 + r], torque)
     for s in range(N_STATE):
         out[s] = x[s] + dt / 6.0 * (scratch[K1, s] + 2.0 * scratch[K2, s]
                                     + 2.0 * scratch[K3, s] + scratch[K4, s])
@@ -73,21 +72,20 @@ def rk4_from_k1(x: FloatArray, voltage: FloatArray, modes: IntArray, dt: float,
 def rk4(x: FloatArray, voltage: FloatArray, modes: IntArray, dt: float, joints: FloatArray,
         plant: FloatArray) -> FloatArray:
     """Return the state after one RK4 step of ``dt`` in fixed modes (for tests)."""
-    work = plant_workspace()
     scratch = scratch_space()
-    derivative_into(x, voltage, modes, joints, plant, work, scratch[K1],
+    derivative_into(x, voltage, modes, joints, plant, scratch[K1],
                     scratch[TORQUE, 0:N_JOINTS])
     out = np.empty(N_STATE)
-    rk4_from_k1(x, voltage, modes, dt, joints, plant, work, scratch, out)
+    rk4_from_k1(x, voltage, modes, dt, joints, plant, scratch, out)
     return out
 
 
 @njit(cache=True)
 def _events_at(x: FloatArray, modes: IntArray, joints: FloatArray, plant: FloatArray,
-               work: FloatArray, torque: FloatArray) -> FloatArray:
+               scratch: FloatArray, torque: FloatArray) -> FloatArray:
     for j in range(N_JOINTS):
         if not is_free(modes[j]):
-            accelerations_into(x, modes, joints, plant, work, work[FREE_ROW + 1], torque)
+            accelerations_into(x, modes, joints, plant, scratch[SPARE, 0:N_JOINTS], torque)
             break
     return event_values(x, modes, torque, joints, plant)
 
@@ -95,7 +93,7 @@ def _events_at(x: FloatArray, modes: IntArray, joints: FloatArray, plant: FloatA
 @njit(cache=True)
 def _locate(x0: FloatArray, voltage: FloatArray, modes: IntArray, dt: float, event: int,
             g_start: float, g_end: float, joints: FloatArray, plant: FloatArray,
-            work: FloatArray, scratch: FloatArray) -> float:
+            scratch: FloatArray) -> float:
     """Return a step fraction just past the crossing of ``event`` (its function < 0 there)."""
     low, high = 0.0, 1.0
     g_low, g_high = g_start, g_end
@@ -106,8 +104,8 @@ def _locate(x0: FloatArray, voltage: FloatArray, modes: IntArray, dt: float, eve
         fraction = (low * g_high - high * g_low) / (g_high - g_low)
         if not low < fraction < high:
             fraction = 0.5 * (low + high)
-        rk4_from_k1(x0, voltage, modes, fraction * dt, joints, plant, work, scratch, located)
-        g = _events_at(located, modes, joints, plant, work, torque)[event]
+        rk4_from_k1(x0, voltage, modes, fraction * dt, joints, plant, scratch, located)
+        g = _events_at(located, modes, joints, plant, scratch, torque)[event]
         if g < 0.0:
             high, g_high = fraction, g
             if side == -1:
@@ -123,8 +121,7 @@ def _locate(x0: FloatArray, voltage: FloatArray, modes: IntArray, dt: float, eve
 
 @njit(cache=True)
 def _start_derivative(x: FloatArray, voltage: FloatArray, modes: IntArray,
-                      joints: FloatArray, plant: FloatArray, work: FloatArray,
-                      scratch: FloatArray) -> None:
+                      joints: FloatArray, plant: FloatArray, scratch: FloatArray) -> None:
     # k1 and the holding torques at x; after an event-free step they are those computed at
     # the previous trial state, and only the voltage-dependent current rates are redone.
     if scratch[FLAGS, 0] == 1.0:
@@ -133,29 +130,29 @@ def _start_derivative(x: FloatArray, voltage: FloatArray, modes: IntArray,
             scratch[K1, 6 + j] = (voltage[j] - joints[j, RESISTANCE] * x[6 + j]
                                   - back_emf) / joints[j, INDUCTANCE]
     else:
-        derivative_into(x, voltage, modes, joints, plant, work, scratch[K1],
+        derivative_into(x, voltage, modes, joints, plant, scratch[K1],
                         scratch[TORQUE, 0:N_JOINTS])
 
 
 @njit(cache=True)
 def step(x: FloatArray, modes: IntArray, voltage: FloatArray, h: float, joints: FloatArray,
-         plant: FloatArray, work: FloatArray, scratch: FloatArray) -> float:
+         plant: FloatArray, scratch: FloatArray) -> float:
     """Advance ``x`` and ``modes`` in place by ``h``; return the energy lost in impacts."""
     remaining = h
     lost = 0.0
     trial = scratch[TRIAL]
     for _ in range(MAX_EVENTS_PER_STEP):
-        _start_derivative(x, voltage, modes, joints, plant, work, scratch)
+        _start_derivative(x, voltage, modes, joints, plant, scratch)
         g_start = event_values(x, modes, scratch[TORQUE, 0:N_JOINTS], joints, plant)
-        rk4_from_k1(x, voltage, modes, remaining, joints, plant, work, scratch, trial)
-        derivative_into(trial, voltage, modes, joints, plant, work, scratch[K_END],
+        rk4_from_k1(x, voltage, modes, remaining, joints, plant, scratch, trial)
+        derivative_into(trial, voltage, modes, joints, plant, scratch[K_END],
                         scratch[TORQUE_END, 0:N_JOINTS])
         g_end = event_values(trial, modes, scratch[TORQUE_END, 0:N_JOINTS], joints, plant)
         first, first_fraction = -1, 2.0
         for e in range(2 * N_JOINTS):
             if g_start[e] >= 0.0 and g_end[e] < 0.0:
                 fraction = _locate(x, voltage, modes, remaining, e, g_start[e], g_end[e],
-                                   joints, plant, work, scratch)
+                                   joints, plant, scratch)
                 if fraction < first_fraction:
                     first, first_fraction = e, fraction
         if first < 0:
@@ -164,8 +161,8 @@ def step(x: FloatArray, modes: IntArray, voltage: FloatArray, h: float, joints: 
             scratch[TORQUE] = scratch[TORQUE_END]
             scratch[FLAGS, 0] = 1.0
             return lost
-        rk4_from_k1(x, voltage, modes, first_fraction * remaining, joints, plant, work,
-                    scratch, trial)
+        rk4_from_k1(x, voltage, modes, first_fraction * remaining, joints, plant, scratch,
+                    trial)
         x[:] = trial
         fired = np.zeros(2 * N_JOINTS, dtype=np.bool_)
         fired[first] = True
@@ -187,7 +184,6 @@ def run(x: FloatArray, modes: IntArray, voltages: FloatArray, h: float, sample_s
     Return the states and modes recorded after the steps listed in ``sample_steps`` (0 means
     before the first step; ascending) and the impact energy lost.
     """
-    work = plant_workspace()
     scratch = scratch_space()
     n_samples = sample_steps.shape[0]
     states = np.empty((n_samples, N_STATE))
@@ -199,7 +195,7 @@ def run(x: FloatArray, modes: IntArray, voltages: FloatArray, h: float, sample_s
         mode_log[sample] = modes
         sample += 1
     for k in range(voltages.shape[0]):
-        lost += step(x, modes, voltages[k], h, joints, plant, work, scratch)
+        lost += step(x, modes, voltages[k], h, joints, plant, scratch)
         while sample < n_samples and sample_steps[sample] == k + 1:
             states[sample] = x
             mode_log[sample] = modes
@@ -211,9 +207,8 @@ def run(x: FloatArray, modes: IntArray, voltages: FloatArray, h: float, sample_s
 def advance(x: FloatArray, modes: IntArray, voltage: FloatArray, n_steps: int, h: float,
             joints: FloatArray, plant: FloatArray) -> float:
     """Integrate ``n_steps`` steps with a constant voltage, in place; return impact loss."""
-    work = plant_workspace()
     scratch = scratch_space()
     lost = 0.0
     for _ in range(n_steps):
-        lost += step(x, modes, voltage, h, joints, plant, work, scratch)
+        lost += step(x, modes, voltage, h, joints, plant, scratch)
     return lost

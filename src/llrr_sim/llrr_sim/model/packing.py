@@ -6,6 +6,7 @@ constants below are the only place that knows the layout.
 
 from __future__ import annotations
 
+import math
 from typing import Final
 
 import numpy as np
@@ -30,7 +31,9 @@ ROTOR: Final = 13
 GEAR: Final = 14
 QMIN: Final = 15
 QMAX: Final = 16
-N_JOINT_COLUMNS: Final = 17
+COS_ALPHA: Final = 17
+SIN_ALPHA: Final = 18
+N_JOINT_COLUMNS: Final = 19
 
 GX: Final = 0
 GY: Final = 1
@@ -60,6 +63,8 @@ def pack_joint(joint: JointParams) -> NDArray[np.float64]:
     row[GEAR] = joint.gear_ratio
     row[QMIN] = joint.position_min
     row[QMAX] = joint.position_max
+    row[COS_ALPHA] = math.cos(joint.dh_alpha)
+    row[SIN_ALPHA] = math.sin(joint.dh_alpha)
     return row
 
 
