@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -218,3 +219,20 @@ def test_bad_input_raises_clear_errors(tmp_path):
         BagWriter(tmp_path / 'cut')
     with pytest.raises(BagError, match='compression'):
         BagWriter(tmp_path / 'c', compression='gzip')
+
+
+def test_a_full_disk_is_a_clear_error(tmp_path):
+    disk = tmp_path / 'disk'
+    disk.mkdir()
+    mounted = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=64k', 'tmpfs', str(disk)],
+                             capture_output=True)
+    if mounted.returncode:
+        pytest.skip('needs root to mount a small tmpfs')
+    try:
+        writer = BagWriter(disk / 'bag', chunk_size=4096)
+        topic = writer.add_topic('/joint_states', JOINT_STATE, [RELIABLE])
+        with pytest.raises(BagError, match='No space left on device'):
+            for i in range(10_000):
+                writer.write(topic, joint_state_cdr(i), START + i)
+    finally:
+        subprocess.run(['umount', '-l', str(disk)], check=True)
