@@ -1,0 +1,208 @@
+"""Benchmark of the plant node at 1 kHz against a bare rclpy 1 kHz timer, in one run.
+
+    python bench/bench_ros_plant_node.py [--duration 60]
+
+Each target runs as its own process on its own DDS domain (LOCALHOST), one after the other:
+1. ``bare``: a node whose 1 kHz timer publishes a JointState stamped ``ticks * 1 ms`` and
+   echoes the last hip command in ``effort[0]``;
+2. ``plant``: ``llrr-plant`` with integration_step 1 ms, publish_rate 1000 Hz, rtf 1.
+This process subscribes to their joint_states and measures, over the run: achieved rate,
+drift of the stamps (simulated time) against the wall clock, receive-period jitter, the
+latency from a hip voltage command to the first state reflecting it (plant: ``telemetry``
+row ``voltage``; bare: ``effort[0]``), and the target's CPU use from /proc. Not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMAND_PERIOD = 0.2
+VOLTS = (0.0, 3.0)
+
+
+def run_bare() -> None:
+    """The baseline node: 1 kHz timer, one JointState per tick."""
+    import rclpy
+    from llrr_msgs_py.qos import COMMAND_QOS, STATE_QOS
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    rclpy.init()
+    node = rclpy.create_node('bare_timer')
+    publisher = node.create_publisher(JointState, 'joint_states', STATE_QOS)
+    state = {'ticks': 0, 'command': 0.0}
+    node.create_subscription(Float64, 'hip/voltage',
+                             lambda m: state.update(command=m.data), COMMAND_QOS)
+
+    def tick() -> None:
+        state['ticks'] += 1
+        msg = JointState(name=['hip', 'knee', 'ankle'], position=[0.0] * 3,
+                         velocity=[0.0] * 3, effort=[state['command'], 0.0, 0.0])
+        msg.header.stamp.sec, ns = divmod(state['ticks'] * 1_000_000, 1_000_000_000)
+        msg.header.stamp.nanosec = ns
+        publisher.publish(msg)
+
+    node.create_timer(0.001, tick)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+@dataclass
+class Measurement:
+    """What the bench process saw of one target."""
+
+    receive: list[float] = field(default_factory=list)
+    stamps: list[float] = field(default_factory=list)
+    sent: list[tuple[float, float]] = field(default_factory=list)
+    reacted: list[float] = field(default_factory=list)
+    cpu_seconds: float = 0.0
+    wall_seconds: float = 0.0
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def measure(argv: list[str], duration: float, reacts_on_telemetry: bool) -> Measurement:
+    """Run ``argv`` on a fresh domain for ``duration`` s of measurement."""
+    domain = random.randint(150, 230)
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain))
+    os.environ.update(env)
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL)
+    try:
+        return _observe(proc, domain, duration, reacts_on_telemetry)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=20)
+
+
+def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float,
+             reacts_on_telemetry: bool) -> Measurement:
+    from llrr_msgs_py.conversions import seconds, telemetry_rows
+    from llrr_msgs_py.qos import STATE_QOS
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from llrr_sim.cli.client import PlantClient, Session
+
+    result = Measurement()
+    recording = {'on': False}
+    pending: dict[str, float | None] = {'volts': None, 'sent': None}
+
+    def reacted(value: float) -> None:
+        if pending['sent'] is not None and value == pending['volts']:
+            result.reacted.append(time.monotonic() - pending['sent'])
+            pending['sent'] = None
+
+    def on_state(msg: JointState) -> None:
+        if recording['on']:
+            result.receive.append(time.monotonic())
+            result.stamps.append(seconds(msg.header.stamp))
+            if not reacts_on_telemetry:
+                reacted(msg.effort[0])
+
+    with Session('bench', domain=domain) as session:
+        node = session.node
+        node.create_subscription(JointState, 'joint_states', on_state, STATE_QOS)
+        if reacts_on_telemetry:
+            node.create_subscription(
+                Float64MultiArray, 'telemetry',
+                lambda m: reacted(float(telemetry_rows(m)['voltage'][0])), STATE_QOS)
+        client = PlantClient(node, session.executor, timeout=30.0)
+        client.spin_until(lambda: node.count_publishers('joint_states') > 0, what='target')
+        client.spin_until(lambda: client._voltage['hip'].get_subscription_count() > 0,
+                          what='target subscribing hip/voltage')
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:  # warm-up: discovery, JIT, caches
+            session.executor.spin_once(timeout_sec=0.01)
+        recording['on'] = True
+        cpu0, wall0 = _cpu_seconds(proc.pid), time.monotonic()
+        next_command, index = wall0, 0
+        while time.monotonic() - wall0 < duration:
+            now = time.monotonic()
+            if now >= next_command:
+                index += 1
+                volts = VOLTS[index % 2]
+                pending.update(volts=volts, sent=time.monotonic())
+                client.publish_voltages({'hip': volts, 'knee': 0.0, 'ankle': 0.0})
+                next_command += COMMAND_PERIOD
+            session.executor.spin_once(timeout_sec=0.005)
+        result.cpu_seconds = _cpu_seconds(proc.pid) - cpu0
+        result.wall_seconds = time.monotonic() - wall0
+    return result
+
+
+def summarize(name: str, m: Measurement, nominal: float) -> dict[str, float]:
+    """Return the numbers of one target."""
+    receive, stamps = np.array(m.receive), np.array(m.stamps)
+    periods = np.diff(receive) * 1e3
+    offset = stamps - receive
+    window = max(1, int(nominal))  # one second of samples at each end
+    drift = (np.median(offset[-window:]) - np.median(offset[:window])) * 1e3
+    latency = np.array(m.reacted) * 1e3
+    return {
+        'rate_hz': (len(receive) - 1) / (receive[-1] - receive[0]),
+        'rate_pct': 100 * (len(receive) - 1) / (receive[-1] - receive[0]) / nominal,
+        'drift_ms': float(drift),
+        'period_p50_ms': float(np.percentile(periods, 50)),
+        'period_p99_ms': float(np.percentile(periods, 99)),
+        'period_max_ms': float(periods.max()),
+        'latency_p50_ms': float(np.percentile(latency, 50)) if len(latency) else float('nan'),
+        'latency_p99_ms': float(np.percentile(latency, 99)) if len(latency) else float('nan'),
+        'cpu_pct': 100 * m.cpu_seconds / m.wall_seconds,
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--duration', type=float, default=60.0, help='seconds per target')
+    parser.add_argument('--role', choices=('bench', 'bare'), default='bench',
+                        help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.role == 'bare':
+        run_bare()
+        return 0
+    os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    bare = measure([sys.executable, __file__, '--role', 'bare'], args.duration, False)
+    plant_argv = [str(Path(sys.executable).with_name('llrr-plant')), '--ros-args',
+                  '--params-file', str(ROOT / 'config' / 'llrr.yaml'),
+                  '-p', 'integration_step:=0.001', '-p', 'publish_rate:=1000.0',
+                  '-p', 'command_timeout:=0.0', '-p', 'real_time_factor:=1.0']
+    plant = measure(plant_argv, args.duration, True)
+    rows = {'bare 1 kHz timer': summarize('bare', bare, 1000.0),
+            'llrr-plant 1 kHz': summarize('plant', plant, 1000.0)}
+    keys = list(next(iter(rows.values())))
+    print(f'{"":18}' + ''.join(f'{k:>16}' for k in keys))
+    for name, row in rows.items():
+        print(f'{name:18}' + ''.join(f'{row[k]:16.3f}' for k in keys))
+    b, p = rows['bare 1 kHz timer'], rows['llrr-plant 1 kHz']
+    print(f'{"plant / bare":18}' + ''.join(
+        f'{p[k] / b[k]:16.3f}' if b[k] else f'{"-":>16}' for k in keys))
+    print(f'targets: rate >= 99.5 %: {p["rate_pct"] >= 99.5}; |drift| < 1 ms over '
+          f'{args.duration:g} s: {abs(p["drift_ms"]) < 1.0}; CPU below bare: '
+          f'{p["cpu_pct"] < b["cpu_pct"]}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
