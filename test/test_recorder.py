@@ -17,9 +17,11 @@ from bag_helpers import (
     joint_state_cdr,
     read_with_rosbags,
 )
+from mcap.reader import make_reader
 from rosharness import Harness, fresh_domain, node_process, ros_env, script
 
 from llrr_sim.bag import msgdefs
+from llrr_sim.bag.metadata import read_metadata
 from llrr_sim.bag.reader import BagReader
 
 pytestmark = pytest.mark.ros
@@ -149,3 +151,30 @@ def test_bad_parameters_exit_1_with_a_clear_message(tmp_path, param, message):
     assert result.returncode == 1
     assert result.stderr.startswith('llrr-recorder: error: ') and message in result.stderr
     assert 'Traceback' not in result.stderr
+
+
+def test_max_duration_stops_by_itself_and_splits_compress(tmp_path):
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import Float64
+
+    domain, bag = fresh_domain(), tmp_path / 'timed'
+    argv = recorder(bag, 'max_duration:=3', 'max_bag_duration:=0.4', 'compression:=zstd',
+                    "topics:=['volts']")
+    with node_process(argv, domain) as proc, Harness(domain) as harness:
+        volts = harness.node.create_publisher(Float64, 'volts', QoSProfile(depth=10))
+        wait_subscribed(harness, volts)
+        sent = 0
+        while proc.poll() is None and sent < 10_000:
+            volts.publish(float64_cdr(sent))
+            sent += 1
+            time.sleep(0.002)
+        assert proc.wait(timeout=30) == 0
+    info = read_metadata(bag)
+    assert len(info.files) >= 3 and all(f.duration < 0.4e9 for f in info.files)
+    with open(bag / info.files[0].path, 'rb') as stream:
+        chunks = make_reader(stream).get_summary().chunk_indexes
+    assert chunks and {c.compression for c in chunks} == {'zstd'}
+    _, messages = read_with_rosbags(bag)
+    assert len(messages) == info.message_count > 300
+    values = [deserialize(d, FLOAT64).data for _, _, d in messages]
+    assert values == list(map(float, range(len(values))))

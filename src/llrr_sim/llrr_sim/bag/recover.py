@@ -116,7 +116,8 @@ def metadata_from_mcap(bag_dir: Path, paths: list[Path]) -> BagInfo:
 def recover(bag_dir: Path | str) -> RecoveryReport:
     """Make ``bag_dir`` a valid bag again; finished files and metadata are left as they are.
 
-    :raises BagError: if the directory does not exist or holds no MCAP file.
+    :raises BagError: if the directory does not exist, holds no MCAP file, or the repaired
+        file cannot be written.
     :raises BagFormatError: if a file is not MCAP at all (wrong magic).
     """
     bag_dir = Path(bag_dir)
@@ -137,9 +138,14 @@ def recover(bag_dir: Path | str) -> RecoveryReport:
             if path.stat().st_size and head.read(8) != b'\x89MCAP0\r\n':
                 raise BagFormatError(f'{path}: not an MCAP file')
         fixed = path.with_name(path.name + '.recovering')
-        recovered += _salvage(path, fixed)
-        os.replace(path, path.with_name(path.name + '.truncated'))
-        os.replace(fixed, path)
+        try:
+            recovered += _salvage(path, fixed)
+            os.replace(path, path.with_name(path.name + '.truncated'))
+            os.replace(fixed, path)
+        except OSError as exc:
+            fixed.unlink(missing_ok=True)
+            raise BagError(f'cannot write the recovered {fixed}: {exc.strerror or exc} '
+                           '(free some space or copy the bag elsewhere)') from None
         rewritten.append(path.name)
     if rewritten or not (bag_dir / METADATA_FILE).is_file():
         info = metadata_from_mcap(bag_dir, paths)

@@ -212,7 +212,8 @@ def _take_remaining(executor: SingleThreadedExecutor, node: RecorderNode) -> Non
 def main(args: Sequence[str] | None = None) -> int:
     """Record until SIGINT/SIGTERM or ``max_duration``; errors exit with status 1."""
     context = Context()
-    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=None if args is None else list(args), context=context,
+               signal_handler_options=SignalHandlerOptions.NO)
     stop: list[int] = []
 
     def request_stop(signum: int, frame: FrameType | None) -> None:
@@ -233,9 +234,16 @@ def main(args: Sequence[str] | None = None) -> int:
         while not stop and not node.finished:
             executor.spin_once(timeout_sec=0.1)
         _take_remaining(executor, node)
-        node.close()
     except (BagError, UnknownMessageTypeError) as error:
         print(f'llrr-recorder: error: {error}', file=sys.stderr)
+        status = 1
+    try:
+        node.close()
+    except BagError as error:  # e.g. the disk is still full: what was flushed is recoverable
+        if not status:
+            print(f'llrr-recorder: error: {error}', file=sys.stderr)
+        print(f'llrr-recorder: the bag is not finished; run: llrr bag recover '
+              f'{node.config.bag_path}', file=sys.stderr)
         status = 1
     finally:
         executor.shutdown()

@@ -148,6 +148,9 @@ class ReplayNode(Node):
         self.config = self._read_config()
         self.reader = BagReader(self.config.bag_path)
         try:
+            if self.config.start_offset * 1e9 > self.reader.info.duration:
+                raise BagError(f'start_offset {self.config.start_offset} s is beyond the end '
+                               f'of the bag ({self.reader.info.duration / 1e9:.3f} s)')
             self.topics = self._select_topics()
             self.publishers_by_topic = {
                 name: self.create_publisher(
@@ -238,7 +241,8 @@ class ReplayNode(Node):
 def main(args: Sequence[str] | None = None) -> int:
     """Play the bag (again and again with ``loop``); errors exit with status 1."""
     context = Context()
-    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=None if args is None else list(args), context=context,
+               signal_handler_options=SignalHandlerOptions.NO)
     stop_requests: list[int] = []
 
     def request_stop(signum: int, frame: FrameType | None) -> None:
