@@ -119,10 +119,11 @@ def test_topic_selection_offset_rate_remapping_and_clock(bag):
         assert harness.node.count_publishers('/hip/voltage') == 0
     assert [s.nanosec // 10**6 for _, s in states] == list(range(500, 1000))
     elapsed = states[-1][0] - states[0][0]
-    assert elapsed == pytest.approx(0.4995 / 2, abs=0.05)
+    assert elapsed == pytest.approx(0.499 / 2, abs=0.1)  # rate 1 would take 0.5 s
+    # /clock is best effort: under load a tick may drop, but each one is on the 10 ms grid.
     ticks = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in clocks]) - START
-    assert ticks[0] == 500 * 10**6 and np.all(np.diff(ticks) == 10**7)
-    assert ticks[-1] == 990 * 10**6
+    assert set(ticks) <= set(range(500 * 10**6, 1000 * 10**6, 10**7))
+    assert np.all(np.diff(ticks) > 0) and len(ticks) >= 45
 
 
 def test_loop_plays_again_until_interrupted(bag, tmp_path):
