@@ -140,3 +140,15 @@ def test_sample_times_and_bad_inputs() -> None:
     with pytest.raises(ParameterError, match='L/R'):
         Simulator(dataclasses.replace(params, hip=dataclasses.replace(
             params.hip, inductance=1e-5)))
+
+
+def test_batch_equals_single_runs_bit_for_bit() -> None:
+    base = PlantParams()
+    plants = [dataclasses.replace(base, hip=dataclasses.replace(base.hip, mass=m))
+              for m in (2.5, 3.2, 4.0)]
+    batch = simulate_batch(plants, (8.0, -6.0, 3.0), 0.5, 100)
+    for params, trajectory in zip(plants, batch, strict=True):
+        single = simulate(params, (8.0, -6.0, 3.0), 0.5, 100)
+        assert np.array_equal(trajectory.position, single.position)
+        assert np.array_equal(trajectory.stuck, single.stuck)
+    assert not np.array_equal(batch[0].position, batch[2].position)

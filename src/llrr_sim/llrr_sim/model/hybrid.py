@@ -173,15 +173,15 @@ def holding_interval(mode: int, static: float) -> tuple[float, float]:
 
 
 @njit(cache=True)
-def event_values(x: FloatArray, modes: IntArray, torque: FloatArray, joints: FloatArray,
-                 plant: FloatArray) -> FloatArray:
-    """Return the 6 event functions, each >= 0 while the modes stay valid.
+def event_values_into(x: FloatArray, modes: IntArray, torque: FloatArray, joints: FloatArray,
+                      plant: FloatArray, values: FloatArray) -> None:
+    """Write the 6 event functions into ``values``, each >= 0 while the modes stay valid.
 
     Entry j: a slipping joint's ``s qd`` (velocity reaches zero) or a held joint's margin to
     its holding limit (break-away or release from a stop); entry 3 + j: a slipping joint's
     distance to the hard stop it moves towards (when limits are enabled).
     """
-    values = np.full(2 * N_JOINTS, NO_EVENT)
+    values[:] = NO_EVENT
     limits = plant[LIMITS] > 0.0
     for j in range(N_JOINTS):
         mode = modes[j]
@@ -193,6 +193,14 @@ def event_values(x: FloatArray, modes: IntArray, torque: FloatArray, joints: Flo
         else:
             low, high = holding_interval(mode, joints[j, STATIC])
             values[j] = min(high - torque[j], torque[j] - low)
+
+
+@njit(cache=True)
+def event_values(x: FloatArray, modes: IntArray, torque: FloatArray, joints: FloatArray,
+                 plant: FloatArray) -> FloatArray:
+    """Return the event functions of :func:`event_values_into`."""
+    values = np.empty(2 * N_JOINTS)
+    event_values_into(x, modes, torque, joints, plant, values)
     return values
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 from typing import Final
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numpy.typing import NDArray
 
 from llrr_sim.model.hybrid import (
@@ -23,6 +23,7 @@ from llrr_sim.model.hybrid import (
     accelerations_into,
     derivative_into,
     event_values,
+    event_values_into,
     handle_events,
     is_free,
 )
@@ -36,9 +37,10 @@ MAX_EVENTS_PER_STEP: Final = 64
 LOCATION_TOLERANCE: Final = 1.0e-10
 # Scratch rows (length 9): k1..k4, stage, trial, located states, derivative at the trial
 # state, joint torques at the start and at the trial state (first 3 entries), k1-valid flag,
-# spare accelerations.
-K1, K2, K3, K4, STAGE, TRIAL, LOCATED, K_END, TORQUE, TORQUE_END, FLAGS, SPARE = range(12)
-SCRATCH_ROWS: Final = 12
+# spare accelerations, stage joint torques, event functions at the start and the trial state.
+(K1, K2, K3, K4, STAGE, TRIAL, LOCATED, K_END, TORQUE, TORQUE_END, FLAGS, SPARE,
+ TORQUE_STAGE, G_START, G_END) = range(15)
+SCRATCH_ROWS: Final = 15
 
 
 @njit(cache=True)
@@ -56,7 +58,7 @@ def rk4_from_k1(x: FloatArray, voltage: FloatArray, modes: IntArray, dt: float,
     ``scratch[K1]`` must hold the derivative at ``x`` (it is reused by every trial step of
     the event location).
     """
-    torque = scratch[LOCATED, 0:N_JOINTS]
+    torque = scratch[TORQUE_STAGE, 0:N_JOINTS]
     stage = scratch[STAGE]
     for r in range(3):
         weight = 1.0 if r == 2 else 0.5
@@ -143,11 +145,13 @@ def step(x: FloatArray, modes: IntArray, voltage: FloatArray, h: float, joints: 
     trial = scratch[TRIAL]
     for _ in range(MAX_EVENTS_PER_STEP):
         _start_derivative(x, voltage, modes, joints, plant, scratch)
-        g_start = event_values(x, modes, scratch[TORQUE, 0:N_JOINTS], joints, plant)
+        g_start = scratch[G_START, 0:2 * N_JOINTS]
+        event_values_into(x, modes, scratch[TORQUE, 0:N_JOINTS], joints, plant, g_start)
         rk4_from_k1(x, voltage, modes, remaining, joints, plant, scratch, trial)
         derivative_into(trial, voltage, modes, joints, plant, scratch[K_END],
                         scratch[TORQUE_END, 0:N_JOINTS])
-        g_end = event_values(trial, modes, scratch[TORQUE_END, 0:N_JOINTS], joints, plant)
+        g_end = scratch[G_END, 0:2 * N_JOINTS]
+        event_values_into(trial, modes, scratch[TORQUE_END, 0:N_JOINTS], joints, plant, g_end)
         first, first_fraction = -1, 2.0
         for e in range(2 * N_JOINTS):
             if g_start[e] >= 0.0 and g_end[e] < 0.0:
@@ -212,3 +216,22 @@ def advance(x: FloatArray, modes: IntArray, voltage: FloatArray, n_steps: int, h
     for _ in range(n_steps):
         lost += step(x, modes, voltage, h, joints, plant, scratch)
     return lost
+
+
+@njit(cache=True, parallel=True)
+def run_batch(x: FloatArray, modes: IntArray, voltages: FloatArray, h: float,
+              sample_steps: IntArray, joints: FloatArray, plant: FloatArray
+              ) -> tuple[FloatArray, IntArray]:
+    """Run :func:`run` for each of ``B`` plants in parallel threads, in place.
+
+    ``x`` (B, 9), ``modes`` (B, 3), ``voltages`` (B, steps, 3), ``joints`` (B, 3, columns),
+    ``plant`` (B, columns). Each simulation is the same sequential computation as
+    :func:`run`, so results do not depend on the thread count.
+    """
+    batch = x.shape[0]
+    states = np.empty((batch, sample_steps.shape[0], N_STATE))
+    mode_log = np.empty((batch, sample_steps.shape[0], N_JOINTS), dtype=np.int64)
+    for b in prange(batch):
+        states[b], mode_log[b], _ = run(x[b], modes[b], voltages[b], h, sample_steps,
+                                        joints[b], plant[b])
+    return states, mode_log

@@ -9,7 +9,7 @@ compiled fixed-step integrator (:mod:`llrr_sim.model.integrator`).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -328,6 +328,32 @@ def simulate(params: PlantParams, voltage: VoltageSource, duration: float, rate:
     return _trajectory(states, modes, sample_steps * step, joints, hybrid.N_JOINTS)
 
 
+def simulate_batch(plants: Sequence[PlantParams], voltage: ArrayLike, duration: float,
+                   rate: float, integration_step: float = DEFAULT_INTEGRATION_STEP
+                   ) -> list[Trajectory]:
+    """Simulate several parameter sets at once (threads over the sets; e.g. studies).
+
+    :param voltage: constant volts, shape (3,) for all sets or (len(plants), 3).
+    :return: one :class:`Trajectory` per set, bit-identical to :func:`simulate` of that set.
+    """
+    step = validate_integration_step(integration_step)
+    n_steps, sample_steps = _sample_steps(duration, rate, step)
+    volts = np.broadcast_to(np.asarray(voltage, dtype=float), (len(plants), hybrid.N_JOINTS))
+    tables = [pack(params) for params in plants]
+    for joints, _ in tables:
+        _check_stable(joints, step)
+    x = np.array([_initial_state(params) for params in plants])
+    joints = np.array([t[0] for t in tables])
+    plant = np.array([t[1] for t in tables])
+    modes = np.array([_settled_modes(x[b], joints[b], plant[b]) for b in range(len(plants))])
+    voltages = np.array([_voltage_table(volts[b], n_steps, step, p.supply_voltage)
+                         for b, p in enumerate(plants)])
+    states, mode_log = integrator.run_batch(x, modes, voltages, step, sample_steps, joints,
+                                            plant)
+    return [_trajectory(states[b], mode_log[b], sample_steps * step, joints[b], hybrid.N_JOINTS)
+            for b in range(len(plants))]
+
+
 def drive_tables(joint: JointParams, load_inertia: float) -> tuple[FloatArray, FloatArray]:
     """Return the packed tables of the single-drive test bench used by :func:`simulate_drive`.
 
@@ -389,4 +415,4 @@ def simulate_drive(joint: JointParams, voltage: float | Callable[[float], float]
 
 
 __all__ = ['DEFAULT_INTEGRATION_STEP', 'PlantSample', 'Simulator', 'Trajectory', 'simulate',
-           'simulate_drive', 'validate_integration_step']
+           'simulate_batch', 'simulate_drive', 'validate_integration_step']
