@@ -15,6 +15,7 @@ from llrr_sim.model.simulator import (
     Simulator,
     Trajectory,
     simulate,
+    simulate_batch,
     simulate_drive,
     validate_integration_step,
 )
