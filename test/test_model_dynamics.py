@@ -139,3 +139,38 @@ def test_printed_m33_and_g_agree_where_the_paper_is_right() -> None:
                    + (a3 ** 2 + l1 ** 2 + l2 ** 2 + 2 * l1 * l2 * np.cos(q[1])
                       + 2 * a3 * l1 * np.cos(q[1] + q[2]) + 2 * a3 * l1 * np.cos(q[2])) * m2)
     assert abs(printed_m11 - mass[0, 0]) > 0.1
+
+
+def test_corrected_printed_expansions_match_the_implementation() -> None:
+    """Eq. (14) and (15) with the typos of docs/model.md fixed equal M and V exactly."""
+    plant = PlantParams(limits_enabled=False)
+    joints, _ = pack(plant)
+    m1, m2, m3 = 3.2, 3.1, 0.25
+    l1, l2, l3 = 0.4, 0.48, 0.33
+    a1, a2, a3 = 0.2, 0.24, 0.165
+    i1, i2, i3 = m1 * l1 ** 2 / 12, m2 * l2 ** 2 / 12, m3 * l3 ** 2 / 12
+    rng = np.random.default_rng(5)
+    for q, qd in zip(rng.uniform(-3, 3, (50, 3)), rng.uniform(-4, 4, (50, 3)), strict=True):
+        c2, c3, c23 = np.cos(q[1]), np.cos(q[2]), np.cos(q[1] + q[2])
+        m11 = (a1 ** 2 * m1 + i1 + (a2 ** 2 + l1 ** 2 + 2 * a2 * l1 * c2) * m2 + i2
+               + (a3 ** 2 + l1 ** 2 + l2 ** 2 + 2 * l1 * l2 * c2 + 2 * a3 * l1 * c23
+                  + 2 * a3 * l2 * c3) * m3 + i3)
+        m12 = ((a2 ** 2 + a2 * l1 * c2) * m2 + i2
+               + (a3 ** 2 + l2 ** 2 + 2 * a3 * l2 * c3 + a3 * l1 * c23 + l1 * l2 * c2) * m3 + i3)
+        m13 = (a3 ** 2 + a3 * l1 * c23 + a3 * l2 * c3) * m3 + i3
+        m22 = a2 ** 2 * m2 + i2 + (a3 ** 2 + l2 ** 2 + 2 * a3 * l2 * c3) * m3 + i3
+        m23 = (a3 ** 2 + a3 * l2 * c3) * m3 + i3
+        m33 = (a3 ** 2 + l3 ** 2 / 12) * m3
+        expected = np.array(((m11, m12, m13), (m12, m22, m23), (m13, m23, m33)))
+        np.testing.assert_allclose(dynamics.mass_matrix(q, joints), expected, atol=1e-14)
+        s2, s3, s23 = np.sin(q[1]), np.sin(q[2]), np.sin(q[1] + q[2])
+        big_a = l1 * (m2 * a2 + m3 * l2) * s2
+        big_b = m3 * a3 * l1 * s23
+        big_c = m3 * a3 * l2 * s3
+        w1, w2, w3 = qd
+        v = (-(big_a + big_b) * (2 * w1 * w2 + w2 ** 2)
+             - (big_b + big_c) * (2 * w1 * w3 + 2 * w2 * w3 + w3 ** 2),
+             (big_a + big_b) * w1 ** 2 - big_c * (2 * w1 * w3 + 2 * w2 * w3 + w3 ** 2),
+             (big_b + big_c) * w1 ** 2 + big_c * (2 * w1 * w2 + w2 ** 2))
+        np.testing.assert_allclose(lagrange.velocity_coupling(q, qd, joints), v, atol=1e-12)
+        np.testing.assert_allclose(dynamics.bias(q, qd, joints, np.zeros(3)), v, atol=1e-12)
