@@ -82,3 +82,14 @@ def test_bad_input_exits_1_with_a_message_and_no_traceback(bag, tmp_path, case):
     assert result.returncode == 1
     assert result.stderr.startswith(f'llrr bag {argv[0]}: error: ')
     assert 'Traceback' not in result.stderr
+
+
+def test_telemetry_is_matched_to_joint_states_by_index_despite_reception_bursts():
+    from llrr_sim.bag.plot import _index_offset
+
+    states = [i * 10_000_000 for i in range(400)]  # 100 Hz
+    # Telemetry recorded from the 7th sample on, some of it received in a 12 ms late burst.
+    telemetry = [t + 50_000 + (12_000_000 if 100 <= i < 120 else 0)
+                 for i, t in enumerate(states[7:])]
+    assert _index_offset(telemetry, states) == 7
+    assert _index_offset(states, telemetry) == -7

@@ -2,8 +2,15 @@
 
 Topics are found by the contract's names in any namespace: ``joint_states`` (position,
 velocity), ``motor_states`` (effort = motor current), ``telemetry`` (row ``voltage``, the
-voltage applied) or, without telemetry, the commands ``<joint>/voltage``. The time axis is
-the log time since the start of the bag, shared by all topics.
+voltage applied) or, without telemetry, the commands ``<joint>/voltage``.
+
+The time axis is the plant's simulated time when the bag has joint states (a paused or
+stepped plant is plotted as it evolved): joint and motor states by their stamps, commands at
+the stamp of the joint state received last before them. Telemetry has no stamp; the plant
+publishes one per joint state, so the two recorded sequences are matched by index, shifted
+by the offset that best agrees with their log times (reception order across topics is not
+reliable while a stepped plant publishes in bursts). Without joint states the axis is the
+log time since the start of the bag.
 """
 
 from __future__ import annotations
@@ -20,35 +27,68 @@ from llrr_sim.bag.reader import BagReader
 Series = dict[str, tuple[list[float], list[list[float]]]]
 
 
-def _collect(bag_dir: Path | str) -> tuple[Series, list[str]]:
+def _collect(bag_dir: Path | str) -> tuple[Series, list[str], bool]:
     from llrr_msgs_py import names
-    from llrr_msgs_py.conversions import telemetry_rows
+    from llrr_msgs_py.conversions import seconds, telemetry_rows
 
     series: Series = {k: ([], []) for k in ('position', 'velocity', 'current', 'voltage')}
     commands: dict[str, tuple[list[float], list[float]]] = {}
+    telemetry: list[tuple[int, float, Any]] = []
+    state_log: list[int] = []
     with BagReader(bag_dir) as reader:
         start = reader.info.starting_time
-        wanted = [t for t in reader.topics if t.rsplit('/', 1)[-1] in (
-            names.JOINT_STATES, names.MOTOR_STATES, names.TELEMETRY)
-            or t.endswith('/voltage')]
+        leaves = {t: t.rsplit('/', 1)[-1] for t in reader.topics}
+        wanted = [t for t, leaf in leaves.items() if leaf in (
+            names.JOINT_STATES, names.MOTOR_STATES, names.TELEMETRY) or t.endswith('/voltage')]
+        sim_time = any(leaves[t] == names.JOINT_STATES for t in wanted)
+        now: float | None = None if sim_time else 0.0
         for message, msg in decoded(reader.messages(wanted)):
-            t = (message.log_time - start) / 1e9
-            leaf = message.topic.rsplit('/', 1)[-1]
+            leaf = leaves[message.topic]
+            if not sim_time:
+                now = (message.log_time - start) / 1e9
             if leaf == names.JOINT_STATES:
-                _append(series['position'], t, msg.position)
-                _append(series['velocity'], t, msg.velocity)
+                now = seconds(msg.header.stamp)
+                state_log.append(message.log_time)
+                _append(series['position'], now, msg.position)
+                _append(series['velocity'], now, msg.velocity)
             elif leaf == names.MOTOR_STATES:
-                _append(series['current'], t, msg.effort)
+                _append(series['current'], seconds(msg.header.stamp) if sim_time else now,
+                        msg.effort)
+            elif now is None:
+                continue  # before the first joint state there is no simulated time yet
             elif leaf == names.TELEMETRY:
-                _append(series['voltage'], t, telemetry_rows(msg)['voltage'])
+                telemetry.append((message.log_time, now, telemetry_rows(msg)['voltage']))
             else:
                 joint = message.topic.rstrip('/').split('/')[-2]
                 times, values = commands.setdefault(joint, ([], []))
-                times.append(t)
+                times.append(now)
                 values.append(float(msg.data))
+    if telemetry and sim_time:
+        offset = _index_offset([t for t, _, _ in telemetry], state_log)
+        stamps = series['position'][0]
+        for i, (_, _, volts) in enumerate(telemetry):
+            if 0 <= i + offset < len(stamps):
+                _append(series['voltage'], stamps[i + offset], volts)
+    else:
+        for _, now, volts in telemetry:
+            _append(series['voltage'], now, volts)
     if not series['voltage'][0] and commands:
         series['voltage'] = _hold_commands(commands, names.JOINT_NAMES)
-    return series, list(names.JOINT_NAMES)
+    return series, list(names.JOINT_NAMES), sim_time
+
+
+def _index_offset(log_a: list[int], log_b: list[int], search: int = 500) -> int:
+    """Return ``k`` for which ``log_a[i]`` and ``log_b[i + k]`` agree best (median gap)."""
+    a, b = np.asarray(log_a, dtype=np.int64), np.asarray(log_b, dtype=np.int64)
+    best, best_gap = 0, np.inf
+    for k in range(-min(search, len(a) - 1), min(search, len(b) - 1) + 1):
+        lo, hi = max(0, -k), min(len(a), len(b) - k)
+        if hi - lo < min(len(a), len(b)) // 2:
+            continue
+        gap = float(np.median(np.abs(a[lo:hi] - b[lo + k:hi + k])))
+        if gap < best_gap:
+            best, best_gap = k, gap
+    return best
 
 
 def _append(target: tuple[list[float], list[list[float]]], t: float, values: Any) -> None:
@@ -82,7 +122,7 @@ def plot_bag(bag_dir: Path | str, out: Path | str) -> Path:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    series, joints = _collect(bag_dir)
+    series, joints, sim_time = _collect(bag_dir)
     if not any(times for times, _ in series.values()):
         raise BagError(f'{bag_dir}: no joint_states, motor_states, telemetry or voltage topics')
     labels = {'position': 'position [rad]', 'velocity': 'velocity [rad/s]',
@@ -99,7 +139,8 @@ def plot_bag(bag_dir: Path | str, out: Path | str) -> Path:
             ax.text(0.5, 0.5, 'not recorded', ha='center', va='center', transform=ax.transAxes)
         ax.set_ylabel(labels[key])
         ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel('time since start of bag [s]')
+    axes[-1].set_xlabel('simulated time (joint_states stamps) [s]' if sim_time
+                        else 'time since start of bag [s]')
     fig.suptitle(Path(bag_dir).name)
     fig.tight_layout()
     out = Path(out)
