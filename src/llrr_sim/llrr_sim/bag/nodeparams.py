@@ -22,6 +22,8 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
     elif isinstance(default, float) and isinstance(value, (int, float)):
         return float(value)
     elif isinstance(default, list):
+        if value is None:  # '[]' on the command line has no element type
+            return []
         if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
             return [v for v in value if v]
         if isinstance(value, str):  # a single topic given without brackets
