@@ -236,3 +236,24 @@ def test_a_full_disk_is_a_clear_error(tmp_path):
                 writer.write(topic, joint_state_cdr(i), START + i)
     finally:
         subprocess.run(['umount', '-l', str(disk)], check=True)
+
+
+def test_reads_version_8_metadata_as_iron_and_jazzy_rosbag2_wrote_it(tmp_path):
+    bag = tmp_path / 'v8'
+    written = write_bag(bag, count=20)
+    data = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    info = data['rosbag2_bagfile_information']
+    info['version'] = 8
+    for topic in info['topics_with_message_count']:  # v8: a string with integer policies
+        topic['topic_metadata']['offered_qos_profiles'] = (
+            '- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n  deadline:\n'
+            '    sec: 9223372036\n    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n'
+            '    nsec: 854775807\n  liveliness: 1\n  liveliness_lease_duration:\n'
+            '    sec: 9223372036\n    nsec: 854775807\n  avoid_ros_namespace_conventions: false')
+    info['custom_data'] = None
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump(data))
+    with BagReader(bag) as reader:
+        (profile,) = reader.topics['/joint_states'].offered_qos_profiles
+        assert profile == {**RELIABLE, 'history': 'unknown', 'depth': 0}
+        assert sorted((m.topic, m.log_time, m.data) for m in reader.messages()) == sorted(
+            written)
