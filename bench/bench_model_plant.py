@@ -39,12 +39,20 @@ DURATION = 10.0
 
 
 def best_of(repeats: int, run: Callable[[], object]) -> tuple[float, object]:
+    """Return the best wall time of ``repeats`` runs (the machine is shared) and a result."""
     best, result = math.inf, None
     for _ in range(repeats):
         start = time.perf_counter()
         result = run()
         best = min(best, time.perf_counter() - start)
     return best, result
+
+
+def cpu_time(run: Callable[[], object]) -> float:
+    """Return the process CPU time of one run (less sensitive to other users' load)."""
+    start = time.process_time()
+    run()
+    return time.process_time() - start
 
 
 def motor_current(params: PlantParams, current: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -168,7 +176,9 @@ def main() -> None:
         error = np.abs(np.asarray(position) - reference.position).max()
         print(f'{name:36s} {wall:9.4f} {duration / wall:12.0f} {wall / ours_time:9.1f} '
               f'{error:15.2e}')
-    print(f'target: >= 500 x real time; ours {duration / ours_time:.0f} x')
+    print(f'target: >= 500 x real time; ours {duration / ours_time:.0f} x (wall), '
+          f'{duration / cpu_time(lambda: simulate(params, VOLTS, duration, RATE)):.0f} x '
+          '(CPU time)')
 
     print('\ncost vs simulated duration (ours):')
     for span in (1.0, 2.0, 5.0, 10.0, 20.0):

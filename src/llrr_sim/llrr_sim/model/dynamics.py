@@ -52,7 +52,7 @@ def frames(q: FloatArray, joints: FloatArray) -> tuple[Frame, Frame, Frame]:
 
 @njit(cache=True)
 def _rod(joints: FloatArray, i: int) -> float:
-    return joints[i, MASS] * joints[i, LENGTH] ** 2 / 12.0
+    return float(joints[i, MASS] * joints[i, LENGTH] ** 2 / 12.0)
 
 
 @njit(cache=True)
@@ -60,7 +60,7 @@ def _term(joints: FloatArray, i: int, x_axis: Vec, lin_a: Vec, lin_b: Vec, z_a: 
           z_b: Vec) -> float:
     # m J_T^T J_T + J_R^T I J_R entry (a, b) of link i, with I = rod (1 - x x^T).
     rotation = dot(z_a, z_b) - dot(x_axis, z_a) * dot(x_axis, z_b)
-    return joints[i, MASS] * dot(lin_a, lin_b) + _rod(joints, i) * rotation
+    return float(joints[i, MASS] * dot(lin_a, lin_b) + _rod(joints, i) * rotation)
 
 
 @njit(cache=True)

@@ -318,7 +318,7 @@ def impact(x: FloatArray, modes: IntArray, joint: int, joints: FloatArray) -> fl
     qd += np.array(change) * free
     qd[joint] = 0.0
     x[3:6] = qd
-    return energy_before - 0.5 * qd @ inertia @ qd
+    return float(energy_before - 0.5 * qd @ inertia @ qd)
 
 
 @njit(cache=True)

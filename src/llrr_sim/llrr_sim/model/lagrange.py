@@ -94,12 +94,14 @@ def coriolis_matrix(q: FloatArray, qd: FloatArray, joints: FloatArray) -> FloatA
     dm = mass_matrix_derivatives(q, joints)
     christoffel = 0.5 * (np.einsum('kij->ijk', dm) + np.einsum('jik->ijk', dm)
                          - np.einsum('ijk->ijk', dm))
-    return np.einsum('ijk,k->ij', christoffel, np.asarray(qd, dtype=float))
+    coriolis: FloatArray = np.einsum('ijk,k->ij', christoffel, np.asarray(qd, dtype=float))
+    return coriolis
 
 
 def velocity_coupling(q: FloatArray, qd: FloatArray, joints: FloatArray) -> FloatArray:
     """Return ``V(q, qd) = C(q, qd) qd`` of eq. (15)."""
-    return coriolis_matrix(q, qd, joints) @ np.asarray(qd, dtype=float)
+    coupling: FloatArray = coriolis_matrix(q, qd, joints) @ np.asarray(qd, dtype=float)
+    return coupling
 
 
 def gravity_vector(q: FloatArray, joints: FloatArray, gravity: FloatArray) -> FloatArray:

@@ -18,7 +18,7 @@ from typing import Final
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
+from scipy.integrate import solve_ivp  # type: ignore[import-untyped]
 
 from llrr_sim.model import hybrid
 from llrr_sim.model.energy import power_flows, stored_energy
@@ -54,7 +54,7 @@ class ReferenceTrajectory:
     @property
     def stuck(self) -> NDArray[np.bool_]:
         """Whether each joint is held by static friction at each sample."""
-        return self.modes == hybrid.STUCK
+        return np.asarray(self.modes == hybrid.STUCK, dtype=np.bool_)
 
 
 @njit(cache=True)

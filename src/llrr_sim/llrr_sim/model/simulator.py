@@ -292,6 +292,10 @@ def _run(x: FloatArray, joints: FloatArray, plant: FloatArray, voltages: FloatAr
     return np.concatenate(chunks_states), np.concatenate(chunks_modes)
 
 
+def _times(sample_steps: NDArray[np.int64], step: float) -> FloatArray:
+    return np.asarray(sample_steps * step, dtype=np.float64)
+
+
 def _trajectory(states: FloatArray, modes: NDArray[np.int64], times: FloatArray,
                 joints: FloatArray, n: int) -> Trajectory:
     gear = joints[:n, GEAR]
@@ -325,7 +329,7 @@ def simulate(params: PlantParams, voltage: VoltageSource, duration: float, rate:
     voltages = _voltage_table(voltage, n_steps, step, params.supply_voltage)
     states, modes = _run(_initial_state(params), joints, plant, voltages, sample_steps, step,
                          progress)
-    return _trajectory(states, modes, sample_steps * step, joints, hybrid.N_JOINTS)
+    return _trajectory(states, modes, _times(sample_steps, step), joints, hybrid.N_JOINTS)
 
 
 def simulate_batch(plants: Sequence[PlantParams], voltage: ArrayLike, duration: float,
@@ -350,7 +354,8 @@ def simulate_batch(plants: Sequence[PlantParams], voltage: ArrayLike, duration: 
                          for b, p in enumerate(plants)])
     states, mode_log = integrator.run_batch(x, modes, voltages, step, sample_steps, joints,
                                             plant)
-    return [_trajectory(states[b], mode_log[b], sample_steps * step, joints[b], hybrid.N_JOINTS)
+    times = _times(sample_steps, step)
+    return [_trajectory(states[b], mode_log[b], times, joints[b], hybrid.N_JOINTS)
             for b in range(len(plants))]
 
 
@@ -411,7 +416,7 @@ def simulate_drive(joint: JointParams, voltage: float | Callable[[float], float]
                               math.inf)
     states, modes = _run(np.zeros(hybrid.N_STATE), joints, plant, voltages, sample_steps, step,
                          None)
-    return _trajectory(states, modes, sample_steps * step, joints, 1)
+    return _trajectory(states, modes, _times(sample_steps, step), joints, 1)
 
 
 __all__ = ['DEFAULT_INTEGRATION_STEP', 'PlantSample', 'Simulator', 'Trajectory', 'simulate',
