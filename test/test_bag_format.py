@@ -14,6 +14,7 @@ from bag_helpers import (
     FLOAT64,
     JOINT_STATE,
     RELIABLE,
+    TYPESTORE,
     deserialize,
     float64_cdr,
     joint_state_cdr,
@@ -257,3 +258,33 @@ def test_reads_version_8_metadata_as_iron_and_jazzy_rosbag2_wrote_it(tmp_path):
         assert profile == {**RELIABLE, 'history': 'unknown', 'depth': 0}
         assert sorted((m.topic, m.log_time, m.data) for m in reader.messages()) == sorted(
             written)
+
+
+def test_foxglove_decoder_reads_every_message_from_our_schema_text(tmp_path):
+    """Foxglove's own ros2msg parser (mcap_ros2) decodes nested types from our definitions."""
+    from mcap_ros2.decoder import DecoderFactory
+
+    types = TYPESTORE.types
+    status = types['diagnostic_msgs/msg/DiagnosticStatus'](
+        level=1, name='watchdog', message='late', hardware_id='',
+        values=[types['diagnostic_msgs/msg/KeyValue'](key='hip', value='0 V')])
+    diagnostics = bytes(TYPESTORE.serialize_cdr(types['diagnostic_msgs/msg/DiagnosticArray'](
+        header=types['std_msgs/msg/Header'](
+            stamp=types['builtin_interfaces/msg/Time'](sec=3, nanosec=4), frame_id='base'),
+        status=[status]), 'diagnostic_msgs/msg/DiagnosticArray'))
+    bag = tmp_path / 'fox'
+    with BagWriter(bag, compression='zstd') as writer:
+        topic = writer.add_topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', [])
+        writer.write(topic, diagnostics, START)
+    written = write_bag(tmp_path / 'more', count=30)
+    decoded = []
+    for path in (bag / 'fox_0.mcap', tmp_path / 'more' / 'more_0.mcap'):
+        with open(path, 'rb') as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            decoded += [(c.topic, m) for _, c, _, m in reader.iter_decoded_messages()]
+    (_, first), *rest = decoded
+    assert first.header.frame_id == 'base' and first.status[0].values[0].value == '0 V'
+    assert [m.header.stamp.nanosec for t, m in rest if t == '/joint_states'] == [
+        i % 1000 * 10**6 for i in range(30)]
+    assert [m.data for t, m in rest if t == '/hip/voltage'] == [0.0, 1.0, 2.0]
+    assert len(rest) == len(written)

@@ -25,7 +25,7 @@ setup(
     ],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
-        'test': ['pytest>=8', 'pin>=3', 'mujoco>=3', 'rosbags>=0.10'],
+        'test': ['pytest>=8', 'pin>=3', 'mujoco>=3', 'rosbags>=0.10', 'mcap-ros2-support>=0.5'],
     },
     zip_safe=True,
     maintainer='LLRR team',
