@@ -96,8 +96,11 @@ def solve_masked(a: Matrix3, b: Vec, free0: bool, free1: bool, free2: bool) -> V
 
 @njit(cache=True)
 def accelerations_into(x: FloatArray, modes: IntArray, joints: FloatArray, plant: FloatArray,
-                       qdd: FloatArray, torque: FloatArray) -> None:
-    """Write the accelerations and joint torques of :func:`accelerations` into the outputs."""
+                       out: FloatArray, offset: int, torque: FloatArray) -> None:
+    """Write the accelerations of :func:`accelerations` into ``out[offset:offset + 3]``.
+
+    And the joint torques into ``torque``. (An offset, not a view: views cost in the hot path.)
+    """
     f1, f2, f3 = frames(x, joints)
     m00, m01, m02, m11, m12, m22 = mass_entries(joints, f1, f2, f3)
     m00 += joints[0, GEAR] ** 2 * joints[0, ROTOR]
@@ -109,11 +112,13 @@ def accelerations_into(x: FloatArray, modes: IntArray, joints: FloatArray, plant
             torque[j] = -modes[j] * joints[j, COULOMB] - joints[j, VISCOUS] * x[3 + j]
         else:
             torque[j] = 0.0
-        qdd[j] = joints[j, GEAR] * joints[j, KM] * x[6 + j] - h[j] + torque[j]
+    r0 = joints[0, GEAR] * joints[0, KM] * x[6] - h[0] + torque[0]
+    r1 = joints[1, GEAR] * joints[1, KM] * x[7] - h[1] + torque[1]
+    r2 = joints[2, GEAR] * joints[2, KM] * x[8] - h[2] + torque[2]
     free0, free1, free2 = is_free(modes[0]), is_free(modes[1]), is_free(modes[2])
-    a0, a1, a2 = solve_masked((m00, m01, m02, m11, m12, m22), (qdd[0], qdd[1], qdd[2]),
-                              free0, free1, free2)
-    qdd[0], qdd[1], qdd[2] = a0, a1, a2
+    a0, a1, a2 = solve_masked((m00, m01, m02, m11, m12, m22), (r0, r1, r2), free0, free1,
+                              free2)
+    out[offset], out[offset + 1], out[offset + 2] = a0, a1, a2
     # Holding torque of a held joint: (M qdd)_j + h_j - Kg Km i_j.
     if not free0:
         torque[0] = m00 * a0 + m01 * a1 + m02 * a2 + h[0] - joints[0, GEAR] * joints[0, KM] * x[6]
@@ -134,7 +139,7 @@ def accelerations(x: FloatArray, modes: IntArray, joints: FloatArray,
     """
     qdd = np.empty(N_JOINTS)
     torque = np.empty(N_JOINTS)
-    accelerations_into(x, modes, joints, plant, qdd, torque)
+    accelerations_into(x, modes, joints, plant, qdd, 0, torque)
     return qdd, torque
 
 
@@ -142,7 +147,7 @@ def accelerations(x: FloatArray, modes: IntArray, joints: FloatArray,
 def derivative_into(x: FloatArray, voltage: FloatArray, modes: IntArray, joints: FloatArray,
                     plant: FloatArray, dx: FloatArray, torque: FloatArray) -> None:
     """Write ``dx/dt`` of the 9-state plant in the given modes (and the joint torques)."""
-    accelerations_into(x, modes, joints, plant, dx[3:6], torque)
+    accelerations_into(x, modes, joints, plant, dx, 3, torque)
     for j in range(N_JOINTS):
         dx[j] = x[3 + j]
         back_emf = joints[j, KE] * joints[j, GEAR] * x[3 + j]

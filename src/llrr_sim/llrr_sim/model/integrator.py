@@ -87,7 +87,7 @@ def _events_at(x: FloatArray, modes: IntArray, joints: FloatArray, plant: FloatA
                scratch: FloatArray, torque: FloatArray) -> FloatArray:
     for j in range(N_JOINTS):
         if not is_free(modes[j]):
-            accelerations_into(x, modes, joints, plant, scratch[SPARE, 0:N_JOINTS], torque)
+            accelerations_into(x, modes, joints, plant, scratch[SPARE], 0, torque)
             break
     return event_values(x, modes, torque, joints, plant)
 
