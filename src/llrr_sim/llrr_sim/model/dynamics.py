@@ -16,14 +16,14 @@ from numba import njit
 from numpy.typing import NDArray
 
 from llrr_sim.model.packing import COM, COS_ALPHA, LENGTH, MASS, SIN_ALPHA, THETA_OFFSET, D
-from llrr_sim.model.vec3 import Vec, add, cross, dot, scale, sub
+from llrr_sim.model.vec3 import FAST_MATH, Vec, add, cross, dot, scale, sub
 
 FloatArray = NDArray[np.float64]
 Frame = tuple[Vec, Vec, Vec, Vec, Vec]
 Matrix3 = tuple[float, float, float, float, float, float]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def _next_frame(q: float, joints: FloatArray, i: int, x_axis: Vec, y_axis: Vec, z_axis: Vec,
                 origin: Vec) -> Frame:
     # R_i = R_{i-1} Rz(theta) Rx(alpha); o_i = o_{i-1} + d z_{i-1} + a x_i.
@@ -40,7 +40,7 @@ def _next_frame(q: float, joints: FloatArray, i: int, x_axis: Vec, y_axis: Vec, 
     return new_x, new_y, new_z, new_origin, com
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def frames(q: FloatArray, joints: FloatArray) -> tuple[Frame, Frame, Frame]:
     """Return, per link i = 1..3, ``(x_i, y_i, z_i, o_i, r_ci)`` in the base frame."""
     f1 = _next_frame(q[0], joints, 0, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0),
@@ -50,12 +50,12 @@ def frames(q: FloatArray, joints: FloatArray) -> tuple[Frame, Frame, Frame]:
     return f1, f2, f3
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def _rod(joints: FloatArray, i: int) -> float:
     return float(joints[i, MASS] * joints[i, LENGTH] ** 2 / 12.0)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def _term(joints: FloatArray, i: int, x_axis: Vec, lin_a: Vec, lin_b: Vec, z_a: Vec,
           z_b: Vec) -> float:
     # m J_T^T J_T + J_R^T I J_R entry (a, b) of link i, with I = rod (1 - x x^T).
@@ -63,7 +63,7 @@ def _term(joints: FloatArray, i: int, x_axis: Vec, lin_a: Vec, lin_b: Vec, z_a: 
     return float(joints[i, MASS] * dot(lin_a, lin_b) + _rod(joints, i) * rotation)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def mass_entries(joints: FloatArray, f1: Frame, f2: Frame, f3: Frame) -> Matrix3:
     """Return ``(M00, M01, M02, M11, M12, M22)`` of eq. (10), links only."""
     z0: Vec = (0.0, 0.0, 1.0)
@@ -84,7 +84,7 @@ def mass_entries(joints: FloatArray, f1: Frame, f2: Frame, f3: Frame) -> Matrix3
     return m00, m01, m02, m11, m12, m22
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def _forward(w: Vec, dw: Vec, origin_acc: Vec, z: Vec, qd: float, qdd: float, base: Vec,
              frame: Frame) -> tuple[Vec, Vec, Vec, Vec]:
     # Angular velocity and acceleration of the link, then its COM and tip accelerations.
@@ -97,7 +97,7 @@ def _forward(w: Vec, dw: Vec, origin_acc: Vec, z: Vec, qd: float, qdd: float, ba
     return w, dw, com_acc, tip_acc
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def _backward(joints: FloatArray, i: int, force: Vec, moment: Vec, w: Vec, dw: Vec,
               com_acc: Vec, base: Vec, frame: Frame) -> tuple[Vec, Vec]:
     # Force and moment (about the link's joint) that the joint transmits to link i.
@@ -111,7 +111,7 @@ def _backward(joints: FloatArray, i: int, force: Vec, moment: Vec, w: Vec, dw: V
     return add(force, link_force), moment
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def rnea(qd: Vec, qdd: Vec, joints: FloatArray, gravity: FloatArray, f1: Frame, f2: Frame,
          f3: Frame) -> Vec:
     """Return ``M qdd + V + G`` by recursive Newton-Euler in the base frame.
@@ -131,14 +131,14 @@ def rnea(qd: Vec, qdd: Vec, joints: FloatArray, gravity: FloatArray, f1: Frame, 
     return dot(z0, moment1), dot(f1[2], moment2), dot(f2[2], moment3)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def mass_matrix(q: FloatArray, joints: FloatArray) -> FloatArray:
     """Return the link inertia matrix ``M(q)`` of eq. (10) (no rotor inertia)."""
     m00, m01, m02, m11, m12, m22 = mass_entries(joints, *frames(q, joints))
     return np.array(((m00, m01, m02), (m01, m11, m12), (m02, m12, m22)))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def inverse_dynamics(q: FloatArray, qd: FloatArray, qdd: FloatArray, joints: FloatArray,
                      gravity: FloatArray) -> FloatArray:
     """Return ``M(q) qdd + V(q, qd) + G(q)``."""
@@ -147,13 +147,13 @@ def inverse_dynamics(q: FloatArray, qd: FloatArray, qdd: FloatArray, joints: Flo
                          f1, f2, f3))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def bias(q: FloatArray, qd: FloatArray, joints: FloatArray, gravity: FloatArray) -> FloatArray:
     """Return ``h = V(q, qd) + G(q)``."""
     return inverse_dynamics(q, qd, np.zeros(3), joints, gravity)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def gravity_torque(q: FloatArray, joints: FloatArray, gravity: FloatArray) -> FloatArray:
     """Return ``G(q)`` of eq. (16)."""
     return inverse_dynamics(q, np.zeros(3), np.zeros(3), joints, gravity)

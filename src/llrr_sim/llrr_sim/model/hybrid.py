@@ -31,7 +31,7 @@ from llrr_sim.model.packing import (
     STATIC,
     VISCOUS,
 )
-from llrr_sim.model.vec3 import Vec
+from llrr_sim.model.vec3 import FAST_MATH, Vec
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -62,7 +62,7 @@ def total_inertia(q: FloatArray, joints: FloatArray) -> FloatArray:
     return inertia
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def solve_masked(a: Matrix3, b: Vec, free0: bool, free1: bool, free2: bool) -> Vec:
     """Solve ``A[F, F] x[F] = b[F]`` for the free set F; ``x`` is exactly 0 elsewhere.
 
@@ -94,7 +94,7 @@ def solve_masked(a: Matrix3, b: Vec, free0: bool, free1: bool, free2: bool) -> V
     return x0, x1, x2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def accelerations_into(x: FloatArray, modes: IntArray, joints: FloatArray, plant: FloatArray,
                        out: FloatArray, offset: int, torque: FloatArray) -> None:
     """Write the accelerations of :func:`accelerations` into ``out[offset:offset + 3]``.
@@ -143,7 +143,7 @@ def accelerations(x: FloatArray, modes: IntArray, joints: FloatArray,
     return qdd, torque
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST_MATH)
 def derivative_into(x: FloatArray, voltage: FloatArray, modes: IntArray, joints: FloatArray,
                     plant: FloatArray, dx: FloatArray, torque: FloatArray) -> None:
     """Write ``dx/dt`` of the 9-state plant in the given modes (and the joint torques)."""
