@@ -6,7 +6,7 @@ Christoffel sums of eq. (15): the tests prove both equal :mod:`llrr_sim.model.la
 literal definitions, any number of joints) and Pinocchio to 1e-10. The rod's inertia about
 its centre of mass is ``m l^2/12 (I - x_i x_i^T)``, i.e. ``R_i diag(0, 1, 1) R_i^T m l^2/12``
 of eq. (11). Written for exactly three joints with 3-tuples (:mod:`llrr_sim.model.vec3`):
-no heap allocation, about 0.2 us for M and h together.
+no heap allocation, about 0.3 us for M and h together.
 """
 
 from __future__ import annotations
