@@ -5,7 +5,8 @@
 Each target runs as its own process on its own DDS domain (LOCALHOST), one after the other:
 1. ``bare``: a node whose 1 kHz timer publishes a JointState stamped ``ticks * 1 ms`` and
    echoes the last hip command in ``effort[0]``;
-2. ``plant``: ``llrr-plant`` with integration_step 1 ms, publish_rate 1000 Hz, rtf 1.
+2. ``plant``: ``llrr-plant`` with integration_step 1 ms, publish_rate 1000 Hz, rtf 1, once
+   with each executor (``--executor single`` and ``events``).
 This process subscribes to their joint_states and measures, over the run: achieved rate,
 drift of the stamps (simulated time) against the wall clock, receive-period jitter, the
 latency from a hip voltage command to the first state reflecting it (plant: ``telemetry``
@@ -34,10 +35,11 @@ VOLTS = (0.0, 3.0)
 def run_bare() -> None:
     """The baseline node: 1 kHz timer, one JointState per tick."""
     import rclpy
-    from llrr_msgs_py.qos import COMMAND_QOS, STATE_QOS
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
+
+    from llrr_msgs_py.qos import COMMAND_QOS, STATE_QOS
 
     rclpy.init()
     node = rclpy.create_node('bare_timer')
@@ -98,11 +100,11 @@ def measure(argv: list[str], duration: float, reacts_on_telemetry: bool) -> Meas
 
 def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float,
              reacts_on_telemetry: bool) -> Measurement:
-    from llrr_msgs_py.conversions import seconds, telemetry_rows
-    from llrr_msgs_py.qos import STATE_QOS
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
+    from llrr_msgs_py.conversions import seconds, telemetry_rows
+    from llrr_msgs_py.qos import STATE_QOS
     from llrr_sim.cli.client import PlantClient, Session
 
     result = Measurement()
@@ -152,7 +154,7 @@ def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float,
     return result
 
 
-def summarize(name: str, m: Measurement, nominal: float) -> dict[str, float]:
+def summarize(m: Measurement, nominal: float) -> dict[str, float]:
     """Return the numbers of one target."""
     receive, stamps = np.array(m.receive), np.array(m.stamps)
     periods = np.diff(receive) * 1e3
@@ -184,23 +186,24 @@ def main() -> int:
         return 0
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     bare = measure([sys.executable, __file__, '--role', 'bare'], args.duration, False)
-    plant_argv = [str(Path(sys.executable).with_name('llrr-plant')), '--ros-args',
-                  '--params-file', str(ROOT / 'config' / 'llrr.yaml'),
-                  '-p', 'integration_step:=0.001', '-p', 'publish_rate:=1000.0',
-                  '-p', 'command_timeout:=0.0', '-p', 'real_time_factor:=1.0']
-    plant = measure(plant_argv, args.duration, True)
-    rows = {'bare 1 kHz timer': summarize('bare', bare, 1000.0),
-            'llrr-plant 1 kHz': summarize('plant', plant, 1000.0)}
-    keys = list(next(iter(rows.values())))
+    rows = {'bare 1 kHz timer': summarize(bare, 1000.0)}
+    for executor in ('single', 'events'):
+        plant_argv = [str(Path(sys.executable).with_name('llrr-plant')), '--executor', executor,
+                      '--ros-args', '--params-file', str(ROOT / 'config' / 'llrr.yaml'),
+                      '-p', 'integration_step:=0.001', '-p', 'publish_rate:=1000.0',
+                      '-p', 'command_timeout:=0.0', '-p', 'real_time_factor:=1.0']
+        rows[f'plant ({executor})'] = summarize(measure(plant_argv, args.duration, True), 1000.0)
+    keys = list(rows['bare 1 kHz timer'])
     print(f'{"":18}' + ''.join(f'{k:>16}' for k in keys))
     for name, row in rows.items():
         print(f'{name:18}' + ''.join(f'{row[k]:16.3f}' for k in keys))
-    b, p = rows['bare 1 kHz timer'], rows['llrr-plant 1 kHz']
-    print(f'{"plant / bare":18}' + ''.join(
-        f'{p[k] / b[k]:16.3f}' if b[k] else f'{"-":>16}' for k in keys))
-    print(f'targets: rate >= 99.5 %: {p["rate_pct"] >= 99.5}; |drift| < 1 ms over '
-          f'{args.duration:g} s: {abs(p["drift_ms"]) < 1.0}; CPU below bare: '
-          f'{p["cpu_pct"] < b["cpu_pct"]}')
+    bare_row = rows['bare 1 kHz timer']
+    for name, row in list(rows.items())[1:]:
+        print(f'{name + " / bare":18}' + ''.join(
+            f'{row[k] / bare_row[k]:16.3f}' if bare_row[k] else f'{"-":>16}' for k in keys))
+        print(f'  targets: rate >= 99.5 %: {row["rate_pct"] >= 99.5}; |drift| < 1 ms over '
+              f'{args.duration:g} s: {abs(row["drift_ms"]) < 1.0}; CPU below bare: '
+              f'{row["cpu_pct"] < bare_row["cpu_pct"]}')
     return 0
 
 

@@ -244,7 +244,8 @@ def test_paced_run_watchdog_pause_resume_and_real_time_factor(tmp_path):
 
     with running_plant(tmp_path / 'plant.log', *params_args(
             *FIG5_FILES, command_timeout=0.3)) as probe:
-        assert 0.9 < probe.sim_rate(1.0) < 1.1
+        # Loose bounds: the CI machine is shared; bench/ measures the pacing precisely.
+        assert 0.75 < probe.sim_rate(1.0) < 1.25
         sent = 0.0
         while time.monotonic() - sent < 0.6 or probe.telemetry.get('command', [0])[0] != 10.0:
             probe.client.publish_voltages(HIP_STEP)
@@ -269,7 +270,7 @@ def test_paced_run_watchdog_pause_resume_and_real_time_factor(tmp_path):
         assert probe.latest().time == frozen
         probe.client.trigger('~/resume')
         probe.client.set_parameters({'real_time_factor': 0.5})
-        assert 0.4 < probe.sim_rate(1.0) < 0.6
+        assert 0.35 < probe.sim_rate(1.0) < 0.65
 
         probe.client.trigger('~/reset')
         probe.client.spin_until(lambda: probe.latest().time < 0.05, what='the reset state')

@@ -52,16 +52,29 @@ def _joint_vector(name: str, values: ArrayLike) -> list[float]:
     array = np.asarray(values, dtype=np.float64)
     if array.shape != (len(JOINT_NAMES),):
         raise MessageError(f'{name} must have shape (3,), got {array.shape}')
-    return [float(v) for v in array]
+    values_list: list[float] = array.tolist()
+    return values_list
 
 
 def joint_state(time: float, position: ArrayLike, velocity: ArrayLike, effort: ArrayLike,
                 *, frame_id: str = '') -> JointState:
     """Return a ``JointState`` named hip, knee, ankle, stamped with ``time`` (seconds)."""
     msg = JointState()
-    msg.header.stamp = stamp(time)
     msg.header.frame_id = frame_id
-    msg.name = list(JOINT_NAMES)
+    return fill_joint_state(msg, time, position, velocity, effort)
+
+
+def fill_joint_state(msg: JointState, time: float, position: ArrayLike, velocity: ArrayLike,
+                     effort: ArrayLike) -> JointState:
+    """Fill ``msg`` in place as :func:`joint_state` does and return it.
+
+    A publisher at a high rate reuses one message instead of building a new one per sample
+    (publishing serializes at once, so the message may change right after).
+    """
+    if len(msg.name) != len(JOINT_NAMES):
+        msg.name = list(JOINT_NAMES)
+    total = round(time * _NS_PER_S)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(total, _NS_PER_S)
     msg.position = _joint_vector('position', position)
     msg.velocity = _joint_vector('velocity', velocity)
     msg.effort = _joint_vector('effort', effort)
@@ -96,16 +109,21 @@ def telemetry(rows: Mapping[str, ArrayLike]) -> Float64MultiArray:
 
     :raises MessageError: if a field is missing or not one value per joint.
     """
+    return fill_telemetry(Float64MultiArray(), rows)
+
+
+def fill_telemetry(msg: Float64MultiArray, rows: Mapping[str, ArrayLike]) -> Float64MultiArray:
+    """Fill ``msg`` in place as :func:`telemetry` does and return it."""
     missing = [f for f in TELEMETRY_FIELDS if f not in rows]
     if missing:
         raise MessageError(f'telemetry lacks field(s) {", ".join(missing)}')
-    msg = Float64MultiArray()
-    n_joints = len(JOINT_NAMES)
-    msg.layout.dim = [
-        MultiArrayDimension(label='field', size=len(TELEMETRY_FIELDS),
-                            stride=len(TELEMETRY_FIELDS) * n_joints),
-        MultiArrayDimension(label='joint', size=n_joints, stride=n_joints),
-    ]
+    if len(msg.layout.dim) != 2:
+        n_joints = len(JOINT_NAMES)
+        msg.layout.dim = [
+            MultiArrayDimension(label='field', size=len(TELEMETRY_FIELDS),
+                                stride=len(TELEMETRY_FIELDS) * n_joints),
+            MultiArrayDimension(label='joint', size=n_joints, stride=n_joints),
+        ]
     msg.data = [v for f in TELEMETRY_FIELDS for v in _joint_vector(f, rows[f])]
     return msg
 

@@ -96,9 +96,30 @@ class PlantClient:
         return str(response.message)
 
     def step(self, count: int) -> str:
-        """Set ``step_count`` and call ``~/step`` (the plant must be paused)."""
-        self.set_parameters({names.STEP_COUNT_PARAMETER: count})
-        return self.trigger(names.STEP_SERVICE)
+        """Set ``step_count``, call ``~/step`` and wait for the state after the last step.
+
+        :raises ClientError: if the plant is not paused or does not get there in time.
+        """
+        from sensor_msgs.msg import JointState
+
+        from llrr_msgs_py.conversions import seconds
+        from llrr_msgs_py.qos import STATE_QOS
+
+        step = float(self.get_parameters(['integration_step'])['integration_step'])
+        times: list[float] = []
+        subscription = self.node.create_subscription(
+            JointState, self.topic(names.JOINT_STATES),
+            lambda msg: times.append(seconds(msg.header.stamp)), STATE_QOS)
+        try:
+            self.spin_until(lambda: times, what=f'{names.JOINT_STATES} from {self.plant}')
+            self.set_parameters({names.STEP_COUNT_PARAMETER: count})
+            message = self.trigger(names.STEP_SERVICE)
+            target = times[-1] + count * step
+            self.spin_until(lambda: times[-1] >= target - step / 2,
+                            what=f'the state at t = {target:.9g} s')
+        finally:
+            self.node.destroy_subscription(subscription)
+        return message
 
     def get_parameters(self, parameter_names: Sequence[str]) -> dict[str, Any]:
         """Return the plant's values of ``parameter_names``.

@@ -8,6 +8,7 @@ at ``publish_rate`` in simulated time; services reset, pause, resume and step it
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from collections.abc import Sequence
@@ -27,13 +28,14 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from llrr_msgs_py import names
-from llrr_msgs_py.conversions import joint_state, stamp, telemetry
+from llrr_msgs_py.conversions import fill_joint_state, fill_telemetry
 from llrr_msgs_py.qos import (
     CLOCK_QOS,
     COMMAND_QOS,
@@ -93,6 +95,8 @@ class PlantNode(Node):
         self._description_due = True
         self._first_tick = True
         self._stats = _Stats()
+        self._messages = _Messages()
+        self._volts = np.zeros(len(names.JOINT_NAMES))
         self._pacer = Pacer(settings.integration_step, settings.real_time_factor,
                             time.monotonic_ns(), 0)
 
@@ -219,7 +223,7 @@ class PlantNode(Node):
         if self._description_due:
             self._pub_description.publish(String(data=urdf(self._config.plant)))
             self._description_due = False
-        volts = self._commands.held(now_ns * 1e-9)
+        volts = self._volts = self._commands.held(now_ns * 1e-9)
         deadline_ns = now_ns + TICK_BUDGET_NS
         if self._paused or self._faulted:
             if self._pending_steps and not self._faulted:
@@ -253,22 +257,26 @@ class PlantNode(Node):
         return self._sim.steps % self._config.node.steps_per_publish == 0
 
     def _publish(self, sample: PlantSample) -> None:
-        if not all(np.all(np.isfinite(a)) for a in (sample.position, sample.velocity,
-                                                    sample.effort, sample.current)):
+        state = np.concatenate((sample.position, sample.velocity, sample.current))
+        if not np.isfinite(state).all():
             self._faulted = f'model state not finite at t = {sample.time:.9g} s'
             self.get_logger().error(f'{self._faulted}; paused, not publishing it')
             return
         self._last_publish_ns = time.monotonic_ns()
         self._stats.note(sample)
-        self._pub_joint_states.publish(
-            joint_state(sample.time, sample.position, sample.velocity, sample.effort))
-        self._pub_motor_states.publish(joint_state(
-            sample.time, sample.motor_position, sample.motor_velocity, sample.current))
-        self._pub_telemetry.publish(telemetry({
+        messages = self._messages
+        self._pub_joint_states.publish(fill_joint_state(
+            messages.joint_states, sample.time, sample.position, sample.velocity,
+            sample.effort))
+        self._pub_motor_states.publish(fill_joint_state(
+            messages.motor_states, sample.time, sample.motor_position, sample.motor_velocity,
+            sample.current))
+        self._pub_telemetry.publish(fill_telemetry(messages.telemetry, {
             'friction_torque': sample.friction_torque, 'stuck': sample.stuck,
-            'at_limit': sample.at_limit, 'command': self._commands.held(time.monotonic()),
-            'voltage': sample.voltage, 'saturated': sample.saturated}))
-        self._pub_clock.publish(Clock(clock=stamp(sample.time)))
+            'at_limit': sample.at_limit, 'command': self._volts, 'voltage': sample.voltage,
+            'saturated': sample.saturated}))
+        messages.clock.clock = messages.joint_states.header.stamp
+        self._pub_clock.publish(messages.clock)
 
     # -- diagnostics --------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
@@ -308,6 +316,16 @@ class PlantNode(Node):
         return _status('real-time factor', DiagnosticStatus.WARN if behind else
                        DiagnosticStatus.OK, f'lagging {lag:.3f} s' if behind else 'on time',
                        values)
+
+
+class _Messages:
+    """One message per state topic, filled and published again at every sample."""
+
+    def __init__(self) -> None:
+        self.joint_states = JointState()
+        self.motor_states = JointState()
+        self.telemetry = Float64MultiArray()
+        self.clock = Clock()
 
 
 class _Stats:
@@ -359,23 +377,50 @@ def _status(name: str, level: bytes, message: str, values: list[KeyValue]
                             hardware_id='llrr_sim', values=values)
 
 
+def _spin(node: Node, executor_name: str) -> None:
+    if executor_name == 'events':
+        # EventsExecutor.spin() never ran timers with this rclpy (shared/PLATFORM.md);
+        # spin_once does, at a fraction of the SingleThreadedExecutor's CPU per wake-up.
+        from rclpy.experimental import EventsExecutor
+
+        events = EventsExecutor()
+        events.add_node(node)
+        try:
+            while rclpy.ok():
+                events.spin_once(timeout_sec=0.1)
+        finally:
+            events.shutdown()
+        return
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    finally:
+        executor.shutdown()
+
+
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the plant node until interrupted; a bad parameter exits with status 1."""
-    rclpy.init(args=args)
+    """Run the plant node until interrupted; a bad parameter exits with status 1.
+
+    ``--executor events`` spins with rclpy's experimental EventsExecutor instead of the
+    SingleThreadedExecutor (less CPU at high rates; see docs/interface.md).
+    """
+    argv = list(sys.argv if args is None else args)
+    parser = argparse.ArgumentParser(prog='llrr-plant', description='The LLRR plant node.')
+    parser.add_argument('--executor', choices=('single', 'events'), default='single')
+    options = parser.parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
     try:
         node = PlantNode()
     except (ParameterError, ParameterException) as error:
         print(f'llrr-plant: error: {error}', file=sys.stderr)
         rclpy.try_shutdown()
         return 1
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
     try:
-        executor.spin()
+        _spin(node, options.executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
