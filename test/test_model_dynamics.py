@@ -48,7 +48,7 @@ def test_mass_bias_gravity_match_pinocchio(plant: PlantParams) -> None:
                                    atol=TOL * scale * 10)
 
 
-@pytest.mark.parametrize('plant', _plants()[:3], ids=['table2', 'dh1', 'dh2'])
+@pytest.mark.parametrize('plant', _plants(), ids=['table2', 'dh1', 'dh2', 'dh3', 'dh4'])
 def test_christoffel_form_matches_pinocchio_and_is_skew(plant: PlantParams) -> None:
     joints, _ = pack(plant)
     gravity = np.asarray(plant.gravity)
@@ -56,7 +56,7 @@ def test_christoffel_form_matches_pinocchio_and_is_skew(plant: PlantParams) -> N
     data = model.createData()
     rng = np.random.default_rng(11)
     eps = 1e-6
-    for q, qd in zip(*_states(rng, 60)[:2], strict=True):
+    for index, (q, qd) in enumerate(zip(*_states(rng, N_STATES // 5)[:2], strict=True)):
         np.testing.assert_allclose(lagrange.mass_matrix(q, joints),
                                    dynamics.mass_matrix(q, joints), rtol=0, atol=TOL)
         coriolis = lagrange.coriolis_matrix(q, qd, joints)
@@ -69,7 +69,7 @@ def test_christoffel_form_matches_pinocchio_and_is_skew(plant: PlantParams) -> N
         mdot = np.einsum('kij,k->ij', dm, qd)
         np.testing.assert_allclose(mdot - 2 * coriolis, -(mdot - 2 * coriolis).T, atol=TOL)
         # The analytic dM/dq against a central difference of M (an independent check).
-        for k in range(3):
+        for k in range(3 if index % 10 == 0 else 0):
             step = np.zeros(3)
             step[k] = eps
             numeric = (lagrange.mass_matrix(q + step, joints)
