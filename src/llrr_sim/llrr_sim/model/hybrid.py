@@ -156,18 +156,6 @@ def derivative_into(x: FloatArray, voltage: FloatArray, modes: IntArray, joints:
 
 
 @njit(cache=True)
-def derivative(x: FloatArray, voltage: FloatArray, modes: IntArray, joints: FloatArray,
-               plant: FloatArray) -> FloatArray:
-    """Return ``dx/dt``: ``qd``, ``qdd`` and ``di/dt = (U - R i - Ke Kg qd) / L``.
-
-    The last is eq. (22) written in current, with omega the motor speed ``Kg qd``.
-    """
-    dx = np.empty(N_STATE)
-    derivative_into(x, voltage, modes, joints, plant, dx, np.empty(N_JOINTS))
-    return dx
-
-
-@njit(cache=True)
 def holding_interval(mode: int, static: float) -> tuple[float, float]:
     """Return the range of joint torque a held joint can take: friction, plus a stop's push."""
     if mode == AT_MAX:

@@ -71,18 +71,6 @@ def rk4_from_k1(x: FloatArray, voltage: FloatArray, modes: IntArray, dt: float,
 
 
 @njit(cache=True)
-def rk4(x: FloatArray, voltage: FloatArray, modes: IntArray, dt: float, joints: FloatArray,
-        plant: FloatArray) -> FloatArray:
-    """Return the state after one RK4 step of ``dt`` in fixed modes (for tests)."""
-    scratch = scratch_space()
-    derivative_into(x, voltage, modes, joints, plant, scratch[K1],
-                    scratch[TORQUE, 0:N_JOINTS])
-    out = np.empty(N_STATE)
-    rk4_from_k1(x, voltage, modes, dt, joints, plant, scratch, out)
-    return out
-
-
-@njit(cache=True)
 def _events_at(x: FloatArray, modes: IntArray, joints: FloatArray, plant: FloatArray,
                scratch: FloatArray, torque: FloatArray) -> FloatArray:
     for j in range(N_JOINTS):

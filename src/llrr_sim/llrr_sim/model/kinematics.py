@@ -62,9 +62,3 @@ def joint_frames(params: PlantParams, q: FloatArray) -> FloatArray:
 def foot_tip(params: PlantParams, q: FloatArray) -> FloatArray:
     """Return the position of the foot tip ``o_3`` in the base frame."""
     return joint_frames(params, q)[-1, :3, 3]
-
-
-def centres_of_mass(params: PlantParams, q: FloatArray) -> FloatArray:
-    """Return the link centres of mass ``r_ci`` of eq. (12), shape (3, 3)."""
-    joints, _ = pack(params)
-    return chain_frames(np.asarray(q, dtype=float), joints)[2]

@@ -226,16 +226,6 @@ class Simulator:
             at_limit=np.abs(self._modes) == hybrid.AT_MAX, voltage=self._voltage.copy(),
             saturated=self._saturated.copy())
 
-    @property
-    def state(self) -> FloatArray:
-        """A copy of the state ``(q, qd, i)``, shape (9,)."""
-        return self._x.copy()
-
-    @property
-    def modes(self) -> NDArray[np.int64]:
-        """A copy of the joint modes (:mod:`llrr_sim.model.hybrid` constants)."""
-        return self._modes.copy()
-
     def _install(self, params: PlantParams) -> None:
         joints, plant = pack(params)
         _check_stable(joints, self._step)
