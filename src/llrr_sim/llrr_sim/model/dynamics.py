@@ -21,50 +21,62 @@ from llrr_sim.model.vec3 import FAST_MATH, Vec, add, cross, dot, scale, sub
 FloatArray = NDArray[np.float64]
 Frame = tuple[Vec, Vec, Vec, Vec, Vec]
 Matrix3 = tuple[float, float, float, float, float, float]
+# One link's constants: (theta offset, cos alpha, sin alpha, length, d, COM distance, mass,
+# rod inertia m l^2/12). The kernels pass tuples, not the table, to their inner functions
+# (arrays passed between compiled functions are reference-counted).
+Link = tuple[float, float, float, float, float, float, float, float]
 
 
 @njit(cache=True, fastmath=FAST_MATH)
-def _next_frame(q: float, joints: FloatArray, i: int, x_axis: Vec, y_axis: Vec, z_axis: Vec,
+def link_constants(joints: FloatArray, i: int) -> Link:
+    """Return the :data:`Link` tuple of row ``i`` of the joint table."""
+    return (joints[i, THETA_OFFSET], joints[i, COS_ALPHA], joints[i, SIN_ALPHA],
+            joints[i, LENGTH], joints[i, D], joints[i, COM], joints[i, MASS],
+            joints[i, MASS] * joints[i, LENGTH] ** 2 / 12.0)
+
+
+@njit(cache=True, fastmath=FAST_MATH)
+def links(joints: FloatArray) -> tuple[Link, Link, Link]:
+    """Return the :data:`Link` tuples of the three joints."""
+    return link_constants(joints, 0), link_constants(joints, 1), link_constants(joints, 2)
+
+
+@njit(cache=True, fastmath=FAST_MATH)
+def _next_frame(q: float, link: Link, x_axis: Vec, y_axis: Vec, z_axis: Vec,
                 origin: Vec) -> Frame:
     # R_i = R_{i-1} Rz(theta) Rx(alpha); o_i = o_{i-1} + d z_{i-1} + a x_i.
-    theta = q + joints[i, THETA_OFFSET]
+    theta = q + link[0]
     ct, st = np.cos(theta), np.sin(theta)
-    ca, sa = joints[i, COS_ALPHA], joints[i, SIN_ALPHA]
+    ca, sa = link[1], link[2]
     new_x = add(scale(ct, x_axis), scale(st, y_axis))
     turned_y = sub(scale(ct, y_axis), scale(st, x_axis))
     new_y = add(scale(ca, turned_y), scale(sa, z_axis))
     new_z = sub(scale(ca, z_axis), scale(sa, turned_y))
-    length = joints[i, LENGTH]
-    new_origin = add(origin, add(scale(joints[i, D], z_axis), scale(length, new_x)))
-    com = sub(new_origin, scale(length - joints[i, COM], new_x))
+    length = link[3]
+    new_origin = add(origin, add(scale(link[4], z_axis), scale(length, new_x)))
+    com = sub(new_origin, scale(length - link[5], new_x))
     return new_x, new_y, new_z, new_origin, com
 
 
 @njit(cache=True, fastmath=FAST_MATH)
-def frames(q: FloatArray, joints: FloatArray) -> tuple[Frame, Frame, Frame]:
+def frames(q: Vec, l1: Link, l2: Link, l3: Link) -> tuple[Frame, Frame, Frame]:
     """Return, per link i = 1..3, ``(x_i, y_i, z_i, o_i, r_ci)`` in the base frame."""
-    f1 = _next_frame(q[0], joints, 0, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0),
+    f1 = _next_frame(q[0], l1, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0),
                      (0.0, 0.0, 0.0))
-    f2 = _next_frame(q[1], joints, 1, f1[0], f1[1], f1[2], f1[3])
-    f3 = _next_frame(q[2], joints, 2, f2[0], f2[1], f2[2], f2[3])
+    f2 = _next_frame(q[1], l2, f1[0], f1[1], f1[2], f1[3])
+    f3 = _next_frame(q[2], l3, f2[0], f2[1], f2[2], f2[3])
     return f1, f2, f3
 
 
 @njit(cache=True, fastmath=FAST_MATH)
-def _rod(joints: FloatArray, i: int) -> float:
-    return float(joints[i, MASS] * joints[i, LENGTH] ** 2 / 12.0)
-
-
-@njit(cache=True, fastmath=FAST_MATH)
-def _term(joints: FloatArray, i: int, x_axis: Vec, lin_a: Vec, lin_b: Vec, z_a: Vec,
-          z_b: Vec) -> float:
+def _term(link: Link, x_axis: Vec, lin_a: Vec, lin_b: Vec, z_a: Vec, z_b: Vec) -> float:
     # m J_T^T J_T + J_R^T I J_R entry (a, b) of link i, with I = rod (1 - x x^T).
     rotation = dot(z_a, z_b) - dot(x_axis, z_a) * dot(x_axis, z_b)
-    return float(joints[i, MASS] * dot(lin_a, lin_b) + _rod(joints, i) * rotation)
+    return link[6] * dot(lin_a, lin_b) + link[7] * rotation
 
 
 @njit(cache=True, fastmath=FAST_MATH)
-def mass_entries(joints: FloatArray, f1: Frame, f2: Frame, f3: Frame) -> Matrix3:
+def mass_entries(l1: Link, l2: Link, l3: Link, f1: Frame, f2: Frame, f3: Frame) -> Matrix3:
     """Return ``(M00, M01, M02, M11, M12, M22)`` of eq. (10), links only."""
     z0: Vec = (0.0, 0.0, 1.0)
     o0: Vec = (0.0, 0.0, 0.0)
@@ -74,13 +86,13 @@ def mass_entries(joints: FloatArray, f1: Frame, f2: Frame, f3: Frame) -> Matrix3
     l10 = cross(z0, sub(c1, o0))
     l20, l21 = cross(z0, sub(c2, o0)), cross(z1, sub(c2, o1))
     l30, l31, l32 = cross(z0, sub(c3, o0)), cross(z1, sub(c3, o1)), cross(z2, sub(c3, o2))
-    m00 = (_term(joints, 0, x1, l10, l10, z0, z0) + _term(joints, 1, x2, l20, l20, z0, z0)
-           + _term(joints, 2, x3, l30, l30, z0, z0))
-    m01 = _term(joints, 1, x2, l20, l21, z0, z1) + _term(joints, 2, x3, l30, l31, z0, z1)
-    m02 = _term(joints, 2, x3, l30, l32, z0, z2)
-    m11 = _term(joints, 1, x2, l21, l21, z1, z1) + _term(joints, 2, x3, l31, l31, z1, z1)
-    m12 = _term(joints, 2, x3, l31, l32, z1, z2)
-    m22 = _term(joints, 2, x3, l32, l32, z2, z2)
+    m00 = (_term(l1, x1, l10, l10, z0, z0) + _term(l2, x2, l20, l20, z0, z0)
+           + _term(l3, x3, l30, l30, z0, z0))
+    m01 = _term(l2, x2, l20, l21, z0, z1) + _term(l3, x3, l30, l31, z0, z1)
+    m02 = _term(l3, x3, l30, l32, z0, z2)
+    m11 = _term(l2, x2, l21, l21, z1, z1) + _term(l3, x3, l31, l31, z1, z1)
+    m12 = _term(l3, x3, l31, l32, z1, z2)
+    m22 = _term(l3, x3, l32, l32, z2, z2)
     return m00, m01, m02, m11, m12, m22
 
 
@@ -98,26 +110,23 @@ def _forward(w: Vec, dw: Vec, origin_acc: Vec, z: Vec, qd: float, qdd: float, ba
 
 
 @njit(cache=True, fastmath=FAST_MATH)
-def _backward(joints: FloatArray, i: int, force: Vec, moment: Vec, w: Vec, dw: Vec,
-              com_acc: Vec, base: Vec, frame: Frame) -> tuple[Vec, Vec]:
-    # Force and moment (about the link's joint) that the joint transmits to link i.
+def _backward(link: Link, force: Vec, moment: Vec, w: Vec, dw: Vec, com_acc: Vec, base: Vec,
+              frame: Frame) -> tuple[Vec, Vec]:
+    # Force and moment (about the link's joint) that the joint transmits to the link.
     x_axis = frame[0]
-    rod = _rod(joints, i)
+    rod = link[7]
     i_alpha = scale(rod, sub(dw, scale(dot(x_axis, dw), x_axis)))
     i_omega = scale(rod, sub(w, scale(dot(x_axis, w), x_axis)))
-    link_force = scale(joints[i, MASS], com_acc)
+    link_force = scale(link[6], com_acc)
     moment = add(add(moment, cross(sub(frame[3], base), force)),
                  add(cross(sub(frame[4], base), link_force), add(i_alpha, cross(w, i_omega))))
     return add(force, link_force), moment
 
 
 @njit(cache=True, fastmath=FAST_MATH)
-def rnea(qd: Vec, qdd: Vec, joints: FloatArray, gravity: FloatArray, f1: Frame, f2: Frame,
-         f3: Frame) -> Vec:
-    """Return ``M qdd + V + G`` by recursive Newton-Euler in the base frame.
-
-    ``gravity``'s first three entries are the gravity vector.
-    """
+def rnea(qd: Vec, qdd: Vec, gravity: Vec, l1: Link, l2: Link, l3: Link, f1: Frame,
+         f2: Frame, f3: Frame) -> Vec:
+    """Return ``M qdd + V + G`` by recursive Newton-Euler in the base frame."""
     z0: Vec = (0.0, 0.0, 1.0)
     o0: Vec = (0.0, 0.0, 0.0)
     zero: Vec = (0.0, 0.0, 0.0)
@@ -125,16 +134,18 @@ def rnea(qd: Vec, qdd: Vec, joints: FloatArray, gravity: FloatArray, f1: Frame, 
     w1, dw1, a1, t1 = _forward(zero, zero, start, z0, qd[0], qdd[0], o0, f1)
     w2, dw2, a2, t2 = _forward(w1, dw1, t1, f1[2], qd[1], qdd[1], f1[3], f2)
     w3, dw3, a3, _ = _forward(w2, dw2, t2, f2[2], qd[2], qdd[2], f2[3], f3)
-    force3, moment3 = _backward(joints, 2, zero, zero, w3, dw3, a3, f2[3], f3)
-    force2, moment2 = _backward(joints, 1, force3, moment3, w2, dw2, a2, f1[3], f2)
-    _, moment1 = _backward(joints, 0, force2, moment2, w1, dw1, a1, o0, f1)
+    force3, moment3 = _backward(l3, zero, zero, w3, dw3, a3, f2[3], f3)
+    force2, moment2 = _backward(l2, force3, moment3, w2, dw2, a2, f1[3], f2)
+    _, moment1 = _backward(l1, force2, moment2, w1, dw1, a1, o0, f1)
     return dot(z0, moment1), dot(f1[2], moment2), dot(f2[2], moment3)
 
 
 @njit(cache=True, fastmath=FAST_MATH)
 def mass_matrix(q: FloatArray, joints: FloatArray) -> FloatArray:
     """Return the link inertia matrix ``M(q)`` of eq. (10) (no rotor inertia)."""
-    m00, m01, m02, m11, m12, m22 = mass_entries(joints, *frames(q, joints))
+    l1, l2, l3 = links(joints)
+    f1, f2, f3 = frames((q[0], q[1], q[2]), l1, l2, l3)
+    m00, m01, m02, m11, m12, m22 = mass_entries(l1, l2, l3, f1, f2, f3)
     return np.array(((m00, m01, m02), (m01, m11, m12), (m02, m12, m22)))
 
 
@@ -142,9 +153,10 @@ def mass_matrix(q: FloatArray, joints: FloatArray) -> FloatArray:
 def inverse_dynamics(q: FloatArray, qd: FloatArray, qdd: FloatArray, joints: FloatArray,
                      gravity: FloatArray) -> FloatArray:
     """Return ``M(q) qdd + V(q, qd) + G(q)``."""
-    f1, f2, f3 = frames(q, joints)
-    return np.array(rnea((qd[0], qd[1], qd[2]), (qdd[0], qdd[1], qdd[2]), joints, gravity,
-                         f1, f2, f3))
+    l1, l2, l3 = links(joints)
+    f1, f2, f3 = frames((q[0], q[1], q[2]), l1, l2, l3)
+    return np.array(rnea((qd[0], qd[1], qd[2]), (qdd[0], qdd[1], qdd[2]),
+                         (gravity[0], gravity[1], gravity[2]), l1, l2, l3, f1, f2, f3))
 
 
 @njit(cache=True, fastmath=FAST_MATH)

@@ -16,10 +16,13 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from llrr_sim.model.dynamics import Matrix3, frames, mass_entries, mass_matrix, rnea
+from llrr_sim.model.dynamics import Matrix3, frames, links, mass_entries, mass_matrix, rnea
 from llrr_sim.model.packing import (
     COULOMB,
     GEAR,
+    GX,
+    GY,
+    GZ,
     INDUCTANCE,
     KE,
     KM,
@@ -101,12 +104,14 @@ def accelerations_into(x: FloatArray, modes: IntArray, joints: FloatArray, plant
 
     And the joint torques into ``torque``. (An offset, not a view: views cost in the hot path.)
     """
-    f1, f2, f3 = frames(x, joints)
-    m00, m01, m02, m11, m12, m22 = mass_entries(joints, f1, f2, f3)
+    l1, l2, l3 = links(joints)
+    f1, f2, f3 = frames((x[0], x[1], x[2]), l1, l2, l3)
+    m00, m01, m02, m11, m12, m22 = mass_entries(l1, l2, l3, f1, f2, f3)
     m00 += joints[0, GEAR] ** 2 * joints[0, ROTOR]
     m11 += joints[1, GEAR] ** 2 * joints[1, ROTOR]
     m22 += joints[2, GEAR] ** 2 * joints[2, ROTOR]
-    h = rnea((x[3], x[4], x[5]), (0.0, 0.0, 0.0), joints, plant, f1, f2, f3)
+    h = rnea((x[3], x[4], x[5]), (0.0, 0.0, 0.0), (plant[GX], plant[GY], plant[GZ]), l1, l2,
+             l3, f1, f2, f3)
     for j in range(N_JOINTS):
         if is_free(modes[j]):
             torque[j] = -modes[j] * joints[j, COULOMB] - joints[j, VISCOUS] * x[3 + j]
