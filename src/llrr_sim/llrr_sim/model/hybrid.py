@@ -97,7 +97,7 @@ def solve_masked(a: Matrix3, b: Vec, free0: bool, free1: bool, free2: bool) -> V
     return x0, x1, x2
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True, fastmath=FAST_MATH, inline='always')
 def accelerations_into(x: FloatArray, modes: IntArray, joints: FloatArray, plant: FloatArray,
                        out: FloatArray, offset: int, torque: FloatArray) -> None:
     """Write the accelerations of :func:`accelerations` into ``out[offset:offset + 3]``.
@@ -148,7 +148,7 @@ def accelerations(x: FloatArray, modes: IntArray, joints: FloatArray,
     return qdd, torque
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True, fastmath=FAST_MATH, inline='always')
 def derivative_into(x: FloatArray, voltage: FloatArray, modes: IntArray, joints: FloatArray,
                     plant: FloatArray, dx: FloatArray, torque: FloatArray) -> None:
     """Write ``dx/dt`` of the 9-state plant in the given modes (and the joint torques)."""
