@@ -47,6 +47,9 @@ AT_MIN: Final = -2
 
 N_JOINTS: Final = 3
 N_STATE: Final = 9
+State = tuple[float, float, float, float, float, float, float, float, float]
+Modes = tuple[int, int, int]
+Events = tuple[float, float, float, float, float, float]
 NO_EVENT: Final = 1.0e300
 
 
@@ -98,11 +101,11 @@ def solve_masked(a: Matrix3, b: Vec, free0: bool, free1: bool, free2: bool) -> V
 
 
 @njit(cache=True, fastmath=FAST_MATH, inline='always')
-def accelerations_into(x: FloatArray, modes: IntArray, joints: FloatArray, plant: FloatArray,
-                       out: FloatArray, offset: int, torque: FloatArray) -> None:
-    """Write the accelerations of :func:`accelerations` into ``out[offset:offset + 3]``.
+def plant_accelerations(x: State, modes: Modes, joints: FloatArray, plant: FloatArray
+                        ) -> tuple[Vec, Vec]:
+    """Return ``(qdd, joint_torque)`` of :func:`accelerations` for a state tuple.
 
-    And the joint torques into ``torque``. (An offset, not a view: views cost in the hot path.)
+    The hot path works on tuples: no array views, no reference counting.
     """
     l1, l2, l3 = links(joints)
     f1, f2, f3 = frames((x[0], x[1], x[2]), l1, l2, l3)
@@ -112,25 +115,60 @@ def accelerations_into(x: FloatArray, modes: IntArray, joints: FloatArray, plant
     m22 += joints[2, GEAR] ** 2 * joints[2, ROTOR]
     h = rnea((x[3], x[4], x[5]), (0.0, 0.0, 0.0), (plant[GX], plant[GY], plant[GZ]), l1, l2,
              l3, f1, f2, f3)
-    for j in range(N_JOINTS):
-        if is_free(modes[j]):
-            torque[j] = -modes[j] * joints[j, COULOMB] - joints[j, VISCOUS] * x[3 + j]
-        else:
-            torque[j] = 0.0
-    r0 = joints[0, GEAR] * joints[0, KM] * x[6] - h[0] + torque[0]
-    r1 = joints[1, GEAR] * joints[1, KM] * x[7] - h[1] + torque[1]
-    r2 = joints[2, GEAR] * joints[2, KM] * x[8] - h[2] + torque[2]
     free0, free1, free2 = is_free(modes[0]), is_free(modes[1]), is_free(modes[2])
-    a0, a1, a2 = solve_masked((m00, m01, m02, m11, m12, m22), (r0, r1, r2), free0, free1,
-                              free2)
-    out[offset], out[offset + 1], out[offset + 2] = a0, a1, a2
+    # Friction of the slipping joints: -s Fc - b qd.
+    t0 = -modes[0] * joints[0, COULOMB] - joints[0, VISCOUS] * x[3] if free0 else 0.0
+    t1 = -modes[1] * joints[1, COULOMB] - joints[1, VISCOUS] * x[4] if free1 else 0.0
+    t2 = -modes[2] * joints[2, COULOMB] - joints[2, VISCOUS] * x[5] if free2 else 0.0
+    motor0 = joints[0, GEAR] * joints[0, KM] * x[6]
+    motor1 = joints[1, GEAR] * joints[1, KM] * x[7]
+    motor2 = joints[2, GEAR] * joints[2, KM] * x[8]
+    a0, a1, a2 = solve_masked((m00, m01, m02, m11, m12, m22),
+                              (motor0 - h[0] + t0, motor1 - h[1] + t1, motor2 - h[2] + t2),
+                              free0, free1, free2)
     # Holding torque of a held joint: (M qdd)_j + h_j - Kg Km i_j.
     if not free0:
-        torque[0] = m00 * a0 + m01 * a1 + m02 * a2 + h[0] - joints[0, GEAR] * joints[0, KM] * x[6]
+        t0 = m00 * a0 + m01 * a1 + m02 * a2 + h[0] - motor0
     if not free1:
-        torque[1] = m01 * a0 + m11 * a1 + m12 * a2 + h[1] - joints[1, GEAR] * joints[1, KM] * x[7]
+        t1 = m01 * a0 + m11 * a1 + m12 * a2 + h[1] - motor1
     if not free2:
-        torque[2] = m02 * a0 + m12 * a1 + m22 * a2 + h[2] - joints[2, GEAR] * joints[2, KM] * x[8]
+        t2 = m02 * a0 + m12 * a1 + m22 * a2 + h[2] - motor2
+    return (a0, a1, a2), (t0, t1, t2)
+
+
+@njit(cache=True, fastmath=FAST_MATH, inline='always')
+def current_rates(x: State, voltage: Vec, joints: FloatArray) -> Vec:
+    """Return ``di/dt = (U - R i - Ke Kg qd) / L`` per motor.
+
+    Eq. (22) written in current, with omega the motor speed ``Kg qd``.
+    """
+    return ((voltage[0] - joints[0, RESISTANCE] * x[6]
+             - joints[0, KE] * joints[0, GEAR] * x[3]) / joints[0, INDUCTANCE],
+            (voltage[1] - joints[1, RESISTANCE] * x[7]
+             - joints[1, KE] * joints[1, GEAR] * x[4]) / joints[1, INDUCTANCE],
+            (voltage[2] - joints[2, RESISTANCE] * x[8]
+             - joints[2, KE] * joints[2, GEAR] * x[5]) / joints[2, INDUCTANCE])
+
+
+@njit(cache=True, fastmath=FAST_MATH, inline='always')
+def plant_rates(x: State, voltage: Vec, modes: Modes, joints: FloatArray,
+                plant: FloatArray) -> tuple[State, Vec]:
+    """Return ``(dx/dt, joint_torque)`` for a state tuple (:func:`current_rates`)."""
+    qdd, torque = plant_accelerations(x, modes, joints, plant)
+    di = current_rates(x, voltage, joints)
+    return (x[3], x[4], x[5], qdd[0], qdd[1], qdd[2], di[0], di[1], di[2]), torque
+
+
+@njit(cache=True, inline='always')
+def as_state(x: FloatArray) -> State:
+    """Return the state array as a tuple."""
+    return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8])
+
+
+@njit(cache=True, inline='always')
+def as_modes(modes: IntArray) -> Modes:
+    """Return the modes array as a tuple."""
+    return (modes[0], modes[1], modes[2])
 
 
 @njit(cache=True)
@@ -142,22 +180,8 @@ def accelerations(x: FloatArray, modes: IntArray, joints: FloatArray,
     holding torque of a held one (friction plus hard stop), i.e. what the joint bearing
     applies so that ``(M + diag(Kg^2 Im)) qdd + h = Kg Km i + joint_torque``.
     """
-    qdd = np.empty(N_JOINTS)
-    torque = np.empty(N_JOINTS)
-    accelerations_into(x, modes, joints, plant, qdd, 0, torque)
-    return qdd, torque
-
-
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
-def derivative_into(x: FloatArray, voltage: FloatArray, modes: IntArray, joints: FloatArray,
-                    plant: FloatArray, dx: FloatArray, torque: FloatArray) -> None:
-    """Write ``dx/dt`` of the 9-state plant in the given modes (and the joint torques)."""
-    accelerations_into(x, modes, joints, plant, dx, 3, torque)
-    for j in range(N_JOINTS):
-        dx[j] = x[3 + j]
-        back_emf = joints[j, KE] * joints[j, GEAR] * x[3 + j]
-        dx[6 + j] = (voltage[j] - joints[j, RESISTANCE] * x[6 + j] - back_emf) / joints[
-            j, INDUCTANCE]
+    qdd, torque = plant_accelerations(as_state(x), as_modes(modes), joints, plant)
+    return np.array(qdd), np.array(torque)
 
 
 @njit(cache=True)
@@ -170,36 +194,40 @@ def holding_interval(mode: int, static: float) -> tuple[float, float]:
     return -static, static
 
 
-@njit(cache=True)
-def event_values_into(x: FloatArray, modes: IntArray, torque: FloatArray, joints: FloatArray,
-                      plant: FloatArray, values: FloatArray) -> None:
-    """Write the 6 event functions into ``values``, each >= 0 while the modes stay valid.
+@njit(cache=True, inline='always')
+def _event_pair(j: int, x: State, mode: int, torque: float, joints: FloatArray,
+                limits: bool) -> tuple[float, float]:
+    if is_free(mode):
+        stop = NO_EVENT
+        if limits:
+            stop = joints[j, QMAX] - x[j] if mode == SLIP_POS else x[j] - joints[j, QMIN]
+        return mode * x[3 + j], stop
+    low, high = holding_interval(mode, joints[j, STATIC])
+    return min(high - torque, torque - low), NO_EVENT
+
+
+@njit(cache=True, inline='always')
+def plant_events(x: State, modes: Modes, torque: Vec, joints: FloatArray,
+                 plant: FloatArray) -> Events:
+    """Return the 6 event functions, each >= 0 while the modes stay valid.
 
     Entry j: a slipping joint's ``s qd`` (velocity reaches zero) or a held joint's margin to
     its holding limit (break-away or release from a stop); entry 3 + j: a slipping joint's
     distance to the hard stop it moves towards (when limits are enabled).
     """
-    values[:] = NO_EVENT
     limits = plant[LIMITS] > 0.0
-    for j in range(N_JOINTS):
-        mode = modes[j]
-        if is_free(mode):
-            values[j] = mode * x[3 + j]
-            if limits:
-                values[3 + j] = (joints[j, QMAX] - x[j] if mode == SLIP_POS
-                                 else x[j] - joints[j, QMIN])
-        else:
-            low, high = holding_interval(mode, joints[j, STATIC])
-            values[j] = min(high - torque[j], torque[j] - low)
+    g0, g3 = _event_pair(0, x, modes[0], torque[0], joints, limits)
+    g1, g4 = _event_pair(1, x, modes[1], torque[1], joints, limits)
+    g2, g5 = _event_pair(2, x, modes[2], torque[2], joints, limits)
+    return g0, g1, g2, g3, g4, g5
 
 
 @njit(cache=True)
 def event_values(x: FloatArray, modes: IntArray, torque: FloatArray, joints: FloatArray,
                  plant: FloatArray) -> FloatArray:
-    """Return the event functions of :func:`event_values_into`."""
-    values = np.empty(2 * N_JOINTS)
-    event_values_into(x, modes, torque, joints, plant, values)
-    return values
+    """Return the event functions of :func:`plant_events` as an array."""
+    return np.array(plant_events(as_state(x), as_modes(modes), (torque[0], torque[1], torque[2]),
+                                 joints, plant))
 
 
 @njit(cache=True)
