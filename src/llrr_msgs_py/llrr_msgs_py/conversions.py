@@ -7,10 +7,13 @@ from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
-from builtin_interfaces.msg import Time
+from builtin_interfaces.msg import Time  # type: ignore[import-untyped]
 from numpy.typing import ArrayLike, NDArray
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from sensor_msgs.msg import JointState  # type: ignore[import-untyped]
+from std_msgs.msg import (  # type: ignore[import-untyped]
+    Float64MultiArray,
+    MultiArrayDimension,
+)
 
 from llrr_msgs_py.names import JOINT_NAMES
 
@@ -45,7 +48,7 @@ def stamp(seconds: float) -> Time:
 
 def seconds(time: Time) -> float:
     """Return a ``builtin_interfaces/Time`` in seconds."""
-    return float(time.sec) + time.nanosec / _NS_PER_S
+    return float(time.sec) + float(time.nanosec) / _NS_PER_S
 
 
 def _joint_vector(name: str, values: ArrayLike) -> list[float]:

@@ -1,7 +1,8 @@
 """QoS profiles of the LLRR topics.
 
-Commands and states are reliable: every publisher (``ros2 topic pub`` is reliable by
-default) and every subscriber (best-effort ones included) match them. States keep the last
+Commands and states are reliable: reliable publishers (``ros2 topic pub`` by default) match
+the command subscriptions, and best-effort as well as reliable subscribers match the state
+publishers. States keep the last
 100 samples, so a reader may fall that far behind a burst (``~/step``, ``real_time_factor``
 0) before it loses the oldest; commands keep 10 (only the newest one matters).
 ``robot_description`` is transient local so late subscribers (robot_state_publisher)
@@ -14,16 +15,16 @@ from typing import Final
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-COMMAND_QOS: Final = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE)
-STATE_QOS: Final = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE)
-DESCRIPTION_QOS: Final = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS: Final = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE)
+
+def _profile(depth: int, reliability: ReliabilityPolicy,
+             durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
+    return QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
+        durability=durability)
+
+
+COMMAND_QOS: Final = _profile(10, ReliabilityPolicy.RELIABLE)
+STATE_QOS: Final = _profile(100, ReliabilityPolicy.RELIABLE)
+DESCRIPTION_QOS: Final = _profile(1, ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK_QOS: Final = _profile(1, ReliabilityPolicy.BEST_EFFORT)
 DIAGNOSTICS_QOS: Final = STATE_QOS

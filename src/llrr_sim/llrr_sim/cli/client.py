@@ -171,14 +171,19 @@ class Session:
     """Our own rclpy context, node and executor (the ``llrr`` command's process)."""
 
     def __init__(self, name: str, *, domain: int | None = None) -> None:
-        """Start rclpy on a fresh context; ``domain`` defaults to ``ROS_DOMAIN_ID``."""
+        """Start rclpy on a fresh context; ``domain`` defaults to ``ROS_DOMAIN_ID``.
+
+        rclpy's signal handlers stay off: Ctrl-C raises KeyboardInterrupt between two spins
+        (rclpy's handler shuts the context down under a running executor instead).
+        """
         import rclpy
+        from rclpy.signals import SignalHandlerOptions
 
         self.context = Context()
-        if domain is None:
-            rclpy.init(context=self.context)
-        else:
-            rclpy.init(context=self.context, domain_id=domain)
+        options: dict[str, Any] = {'signal_handler_options': SignalHandlerOptions.NO}
+        if domain is not None:
+            options['domain_id'] = domain
+        rclpy.init(context=self.context, **options)
         self.node = rclpy.create_node(name, context=self.context,
                                       start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)

@@ -14,14 +14,17 @@ import random
 import signal
 import subprocess
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, MutableMapping, Sequence
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import IO, Any, Final, TextIO
+from typing import IO, TYPE_CHECKING, Any, Final, TextIO
 
 from llrr_sim.cli.client import ClientError, PlantClient, Session
+
+if TYPE_CHECKING:
+    from llrr_msgs_py.conversions import JointArrays
 
 DEFAULT_PARAMS: Final = ('config/llrr.yaml', 'config/paper_fig5.yaml')
 #: Domain ids the demo picks from when ROS_DOMAIN_ID is unset.
@@ -42,7 +45,7 @@ class DemoResult:
     final_time: float
 
 
-def network_defaults(environ: dict[str, str] | os._Environ[str]) -> int:
+def network_defaults(environ: MutableMapping[str, str]) -> int:
     """Keep DDS on this machine and on a domain of our own unless the caller chose; return it."""
     environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if 'ROS_DOMAIN_ID' not in environ:
@@ -162,18 +165,20 @@ def _experiment(args: argparse.Namespace, out: TextIO,
         until(lambda: latest.time() >= args.duration - 1e-9, f'simulated time {args.duration} s',
               timeout=args.duration * 3 + args.timeout)
         client.trigger(names.PAUSE_SERVICE)
-        assert latest.state is not None
-        print(f'llrr demo: t = {latest.state.time:.3f} s, q = ' + ', '.join(
-            f'{j} {q:+.4f}' for j, q in zip(names.JOINT_NAMES, latest.state.position,
-                                            strict=True)) + ' rad', file=out)
-        return latest.state.time
+        final = latest.state
+        if final is None or final.position is None:
+            raise ClientError('the plant published no joint positions')
+        print(f'llrr demo: t = {final.time:.3f} s, q = ' + ', '.join(
+            f'{j} {q:+.4f}' for j, q in zip(names.JOINT_NAMES, final.position, strict=True))
+              + ' rad', file=out)
+        return final.time
 
 
 class _Latest:
     """The newest joint state and telemetry the demo received."""
 
     def __init__(self) -> None:
-        self.state: Any = None
+        self.state: JointArrays | None = None
         self.telemetry: dict[str, Any] | None = None
 
     def commanded(self, volts: list[float]) -> bool:

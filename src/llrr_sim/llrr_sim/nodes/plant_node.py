@@ -9,9 +9,11 @@ at ``publish_rate`` in simulated time; services reset, pause, resume and step it
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from collections.abc import Sequence
+from types import FrameType
 from typing import Any, Final
 
 import numpy as np
@@ -25,9 +27,10 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -97,6 +100,7 @@ class PlantNode(Node):
         self._stats = _Stats()
         self._messages = _Messages()
         self._volts = np.zeros(len(names.JOINT_NAMES))
+        self._timed_out = np.ones(len(names.JOINT_NAMES), dtype=bool)
         self._pacer = Pacer(settings.integration_step, settings.real_time_factor,
                             time.monotonic_ns(), 0)
 
@@ -290,6 +294,14 @@ class PlantNode(Node):
 
     def _watchdog_status(self, now: float) -> DiagnosticStatus:
         timed_out = self._commands.timed_out(now)
+        newly = timed_out & ~self._timed_out
+        self._timed_out = timed_out
+        if newly.any() and self._commands.timeout > 0.0:
+            self.get_logger().warning(
+                'watchdog: no command within command_timeout = '
+                f'{self._commands.timeout:g} s on '
+                + ', '.join(j for j, n in zip(names.JOINT_NAMES, newly, strict=True) if n)
+                + '; 0 V')
         values = [KeyValue(key=j, value='timed out: 0 V' if out else 'commanded')
                   for j, out in zip(names.JOINT_NAMES, timed_out, strict=True)]
         values.append(KeyValue(key='rejected non-finite', value=str(self._stats.rejected)))
@@ -377,30 +389,41 @@ def _status(name: str, level: bytes, message: str, values: list[KeyValue]
                             hardware_id='llrr_sim', values=values)
 
 
-def _spin(node: Node, executor_name: str) -> None:
+class _StopFlag:
+    """Set by SIGINT/SIGTERM; the spin loop ends at its next turn, so shutdown is orderly.
+
+    rclpy's own handler shuts the context down while the executor may be building a wait
+    set, which raised RCLError instead of ExternalShutdownException here.
+    """
+
+    def __init__(self) -> None:
+        self.raised = False
+        for number in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(number, self._set)
+
+    def _set(self, _number: int, _frame: FrameType | None) -> None:
+        self.raised = True
+
+
+def _spin(node: Node, executor_name: str, stop: _StopFlag) -> None:
     if executor_name == 'events':
         # EventsExecutor.spin() never ran timers with this rclpy (shared/PLATFORM.md);
         # spin_once does, at a fraction of the SingleThreadedExecutor's CPU per wake-up.
         from rclpy.experimental import EventsExecutor
 
-        events = EventsExecutor()
-        events.add_node(node)
-        try:
-            while rclpy.ok():
-                events.spin_once(timeout_sec=0.1)
-        finally:
-            events.shutdown()
-        return
-    executor = SingleThreadedExecutor()
+        executor: Executor = EventsExecutor()
+    else:
+        executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
+        while not stop.raised and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     finally:
         executor.shutdown()
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the plant node until interrupted; a bad parameter exits with status 1.
+    """Run the plant node until SIGINT/SIGTERM; a bad parameter exits with status 1.
 
     ``--executor events`` spins with rclpy's experimental EventsExecutor instead of the
     SingleThreadedExecutor (less CPU at high rates; see docs/interface.md).
@@ -409,7 +432,8 @@ def main(args: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='llrr-plant', description='The LLRR plant node.')
     parser.add_argument('--executor', choices=('single', 'events'), default='single')
     options = parser.parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = _StopFlag()
     try:
         node = PlantNode()
     except (ParameterError, ParameterException) as error:
@@ -417,8 +441,8 @@ def main(args: Sequence[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 1
     try:
-        _spin(node, options.executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        _spin(node, options.executor, stop)
+    except ExternalShutdownException:
         pass
     finally:
         node.destroy_node()
