@@ -7,10 +7,12 @@ Each target runs as its own process on its own DDS domain (LOCALHOST), one after
    echoes the last hip command in ``effort[0]``;
 2. ``plant``: ``llrr-plant`` with integration_step 1 ms, publish_rate 1000 Hz, rtf 1, once
    with each executor (``--executor single`` and ``events``).
-This process subscribes to their joint_states and measures, over the run: achieved rate,
-drift of the stamps (simulated time) against the wall clock, receive-period jitter, the
-latency from a hip voltage command to the first state reflecting it (plant: ``telemetry``
-row ``voltage``; bare: ``effort[0]``), and the target's CPU use from /proc. Not a test.
+This process subscribes to their joint_states and measures over ``--duration``: achieved
+rate (received), drift of the stamps (simulated time) against the publisher's wall clock
+(DDS source timestamps, median over the first and the last second), publish-period jitter
+(source timestamps), and the target's CPU use from /proc. Then, reading one topic only, the
+latency of 100 hip voltage commands to the first state reflecting them (plant: ``telemetry``
+row ``voltage``; bare: ``effort[0]``). Not a test.
 """
 
 from __future__ import annotations
@@ -24,11 +26,13 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMAND_PERIOD = 0.2
+COMMAND_PERIOD = 0.1
+LATENCY_COMMANDS = 100
 VOLTS = (0.0, 3.0)
 
 
@@ -73,6 +77,7 @@ class Measurement:
     """What the bench process saw of one target."""
 
     receive: list[float] = field(default_factory=list)
+    published: list[float] = field(default_factory=list)
     stamps: list[float] = field(default_factory=list)
     sent: list[tuple[float, float]] = field(default_factory=list)
     reacted: list[float] = field(default_factory=list)
@@ -100,6 +105,7 @@ def measure(argv: list[str], duration: float, reacts_on_telemetry: bool) -> Meas
 
 def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float,
              reacts_on_telemetry: bool) -> Measurement:
+    """Phase 1: states only (rate, drift, jitter, CPU). Phase 2: command latency."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -116,50 +122,55 @@ def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float,
             result.reacted.append(time.monotonic() - pending['sent'])
             pending['sent'] = None
 
-    def on_state(msg: JointState) -> None:
+    def on_state(msg: JointState, info: Any) -> None:
         if recording['on']:
             result.receive.append(time.monotonic())
+            result.published.append(info['source_timestamp'] * 1e-9)
             result.stamps.append(seconds(msg.header.stamp))
-            if not reacts_on_telemetry:
-                reacted(msg.effort[0])
+        if not reacts_on_telemetry:
+            reacted(msg.effort[0])
 
     with Session('bench', domain=domain) as session:
         node = session.node
-        node.create_subscription(JointState, 'joint_states', on_state, STATE_QOS)
-        if reacts_on_telemetry:
+        states = node.create_subscription(JointState, 'joint_states', on_state, STATE_QOS)
+        client = PlantClient(node, session.executor, timeout=30.0)
+        client.spin_until(lambda: node.count_publishers('joint_states') > 0, what='target')
+        client.wait_for_command_subscribers() if reacts_on_telemetry else client.spin_until(
+            lambda: node.count_subscribers('hip/voltage') > 0, what='target commands')
+        _spin_for(session, 2.0)  # warm-up: discovery, JIT, caches
+        recording['on'] = True
+        cpu0, wall0 = _cpu_seconds(proc.pid), time.monotonic()
+        _spin_for(session, duration)
+        result.cpu_seconds = _cpu_seconds(proc.pid) - cpu0
+        result.wall_seconds = time.monotonic() - wall0
+        recording['on'] = False
+        if reacts_on_telemetry:  # one topic to read at a time, as for the bare timer
+            node.destroy_subscription(states)
             node.create_subscription(
                 Float64MultiArray, 'telemetry',
                 lambda m: reacted(float(telemetry_rows(m)['voltage'][0])), STATE_QOS)
-        client = PlantClient(node, session.executor, timeout=30.0)
-        client.spin_until(lambda: node.count_publishers('joint_states') > 0, what='target')
-        client.spin_until(lambda: client._voltage['hip'].get_subscription_count() > 0,
-                          what='target subscribing hip/voltage')
-        end = time.monotonic() + 2.0
-        while time.monotonic() < end:  # warm-up: discovery, JIT, caches
-            session.executor.spin_once(timeout_sec=0.01)
-        recording['on'] = True
-        cpu0, wall0 = _cpu_seconds(proc.pid), time.monotonic()
-        next_command, index = wall0, 0
-        while time.monotonic() - wall0 < duration:
-            now = time.monotonic()
-            if now >= next_command:
-                index += 1
-                volts = VOLTS[index % 2]
-                pending.update(volts=volts, sent=time.monotonic())
-                client.publish_voltages({'hip': volts, 'knee': 0.0, 'ankle': 0.0})
-                next_command += COMMAND_PERIOD
-            session.executor.spin_once(timeout_sec=0.005)
-        result.cpu_seconds = _cpu_seconds(proc.pid) - cpu0
-        result.wall_seconds = time.monotonic() - wall0
+            _spin_for(session, 1.0)
+        for index in range(LATENCY_COMMANDS):
+            volts = VOLTS[index % 2]
+            pending.update(volts=volts, sent=time.monotonic())
+            client.publish_voltages({'hip': volts, 'knee': 0.0, 'ankle': 0.0})
+            _spin_for(session, COMMAND_PERIOD)
     return result
+
+
+def _spin_for(session: Any, seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        session.executor.spin_once(timeout_sec=0.005)
 
 
 def summarize(m: Measurement, nominal: float) -> dict[str, float]:
     """Return the numbers of one target."""
-    receive, stamps = np.array(m.receive), np.array(m.stamps)
-    periods = np.diff(receive) * 1e3
-    offset = stamps - receive
-    window = max(1, int(nominal))  # one second of samples at each end
+    receive, published, stamps = np.array(m.receive), np.array(m.published), np.array(m.stamps)
+    periods = np.diff(published) * 1e3
+    # Stamps (simulated time) against the publisher's wall clock, one second at each end.
+    offset = stamps - published
+    window = max(1, int(nominal))
     drift = (np.median(offset[-window:]) - np.median(offset[:window])) * 1e3
     latency = np.array(m.reacted) * 1e3
     return {
