@@ -71,15 +71,22 @@ def test_record_replay_record_gives_the_same_messages_and_timing(tmp_path):
     assert len(original['/joint_states']) == 1200 and len(original['/hip/voltage']) == 60
     for topic in original:
         assert [m.data for m in again[topic]] == [m.data for m in original[topic]]
-    merged = sorted((m.log_time, m.data) for ms in original.values() for m in ms)
-    replayed = sorted((m.log_time, m.data) for ms in again.values() for m in ms)
-    t_original = np.array([t for t, _ in merged], dtype=np.int64)
-    t_again = np.array([t for t, _ in replayed], dtype=np.int64)
-    deviation = np.abs((t_again - t_again[0]) - (t_original - t_original[0])) / 1e6  # ms
-    # Typical deviation is tens of microseconds; a shared 2-core machine preempts a process
-    # now and then for a few ms (a bare time.sleep loop shows the same), hence the quantile.
-    assert np.median(deviation) < 0.3, np.median(deviation)
-    assert np.quantile(deviation, 0.95) < 1.0, np.quantile(deviation, 0.95)
+    # The recorded timing is the first bag's log (receive) times. The replayer's own timing is
+    # the source timestamp it sent with (second bag's publish time); received again (second
+    # bag's log time) it also carries the recorder's wake-up jitter.
+    reference = relative_ms(sorted(m.log_time for ms in original.values() for m in ms))
+    sent = relative_ms(sorted(m.publish_time for ms in again.values() for m in ms))
+    received = relative_ms(sorted(m.log_time for ms in again.values() for m in ms))
+    # Typically tens of microseconds; a shared 2-core machine preempts a process now and then
+    # for a few ms (a bare time.sleep loop shows the same), hence quantiles, not the maximum.
+    assert np.median(np.abs(sent - reference)) < 0.3
+    assert np.quantile(np.abs(sent - reference), 0.95) < 1.0
+    assert np.median(np.abs(received - reference)) < 0.3
+
+
+def relative_ms(stamps):
+    stamps = np.array(stamps, dtype=np.int64)
+    return (stamps - stamps[0]) / 1e6
 
 
 @pytest.fixture
