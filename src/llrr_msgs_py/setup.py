@@ -1,3 +1,5 @@
+"""Packaging for pip and colcon (ament_python)."""
+
 from setuptools import find_packages, setup
 
 package_name = 'llrr_msgs_py'

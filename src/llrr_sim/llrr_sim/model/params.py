@@ -49,7 +49,8 @@ def _require(condition: bool, name: str, value: Any, rule: str) -> None:
 
 
 def _spec(default: float, unit: str, rule: str, description: str) -> Any:
-    return field(default=default, metadata={'unit': unit, 'rule': rule, 'description': description})
+    metadata = {'unit': unit, 'rule': rule, 'description': description}
+    return field(default=default, metadata=metadata)
 
 
 @dataclass(frozen=True)
@@ -135,7 +136,7 @@ class PlantParams:
         if not isinstance(self.limits_enabled, bool):
             raise ParameterError('limits_enabled', self.limits_enabled, 'must be a boolean')
         if self.limits_enabled:
-            for name, joint in zip(JOINT_NAMES, self.joints):
+            for name, joint in zip(JOINT_NAMES, self.joints, strict=True):
                 _require(joint.position_min <= joint.initial_position <= joint.position_max,
                          f'{name}.initial_position', joint.initial_position,
                          f'must lie within [{joint.position_min}, {joint.position_max}] '
@@ -159,7 +160,7 @@ def flat_defaults() -> dict[str, Any]:
 def to_flat(params: PlantParams) -> dict[str, Any]:
     """Return ``params`` as ``{'hip.mass': 3.2, ..., 'gravity': [...], ...}``."""
     flat: dict[str, Any] = {}
-    for name, joint in zip(JOINT_NAMES, params.joints):
+    for name, joint in zip(JOINT_NAMES, params.joints, strict=True):
         for key in JOINT_FIELDS:
             flat[f'{name}.{key}'] = getattr(joint, key)
     flat['gravity'] = list(params.gravity)
@@ -178,11 +179,11 @@ def from_flat(values: Mapping[str, Any], base: PlantParams | None = None) -> Pla
     """
     base = base or PlantParams()
     joints = []
-    for name, joint in zip(JOINT_NAMES, base.joints):
+    for name, joint in zip(JOINT_NAMES, base.joints, strict=True):
         changes = {key: _as_float(f'{name}.{key}', values[f'{name}.{key}'])
                    for key in JOINT_FIELDS if f'{name}.{key}' in values}
         joints.append(_replace(joint, name, changes))
-    plant: dict[str, Any] = dict(zip(JOINT_NAMES, joints))
+    plant: dict[str, Any] = dict(zip(JOINT_NAMES, joints, strict=True))
     if 'gravity' in values:
         gravity = values['gravity']
         if isinstance(gravity, (str, bytes)) or not hasattr(gravity, '__len__'):

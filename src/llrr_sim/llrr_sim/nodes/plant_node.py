@@ -9,11 +9,9 @@ at ``publish_rate`` in simulated time; services reset, pause, resume and step it
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from collections.abc import Sequence
-from types import FrameType
 from typing import Any, Final
 
 import numpy as np
@@ -51,6 +49,7 @@ from llrr_sim.model.simulator import PlantSample, Simulator
 from llrr_sim.nodes.commands import CommandHold, Verdict
 from llrr_sim.nodes.pacing import Pacer
 from llrr_sim.nodes.settings import PARAMETER_SPECS, ParameterSpec, build_config
+from llrr_sim.nodes.shutdown import StopRequest
 from llrr_sim.urdf import urdf
 
 #: Wall time one timer callback may spend integrating, so other callbacks still run.
@@ -389,23 +388,7 @@ def _status(name: str, level: bytes, message: str, values: list[KeyValue]
                             hardware_id='llrr_sim', values=values)
 
 
-class _StopFlag:
-    """Set by SIGINT/SIGTERM; the spin loop ends at its next turn, so shutdown is orderly.
-
-    rclpy's own handler shuts the context down while the executor may be building a wait
-    set, which raised RCLError instead of ExternalShutdownException here.
-    """
-
-    def __init__(self) -> None:
-        self.raised = False
-        for number in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(number, self._set)
-
-    def _set(self, _number: int, _frame: FrameType | None) -> None:
-        self.raised = True
-
-
-def _spin(node: Node, executor_name: str, stop: _StopFlag) -> None:
+def _spin(node: Node, executor_name: str, stop: StopRequest) -> None:
     if executor_name == 'events':
         # EventsExecutor.spin() never ran timers with this rclpy (shared/PLATFORM.md);
         # spin_once does, at a fraction of the SingleThreadedExecutor's CPU per wake-up.
@@ -416,7 +399,7 @@ def _spin(node: Node, executor_name: str, stop: _StopFlag) -> None:
         executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        while not stop.raised and rclpy.ok():
+        while not stop() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     finally:
         executor.shutdown()
@@ -433,7 +416,7 @@ def main(args: Sequence[str] | None = None) -> int:
     parser.add_argument('--executor', choices=('single', 'events'), default='single')
     options = parser.parse_args(remove_ros_args(argv)[1:])
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = _StopFlag()
+    stop = StopRequest()
     try:
         node = PlantNode()
     except (ParameterError, ParameterException) as error:

@@ -17,14 +17,12 @@ is flushed every ``flush_interval`` seconds, which bounds the loss after SIGKILL
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from types import FrameType
 from typing import Any, Final
 
 import rclpy
@@ -38,6 +36,7 @@ from llrr_sim.bag.errors import BagError, UnknownMessageTypeError
 from llrr_sim.bag.nodeparams import declare
 from llrr_sim.bag.qos import profile_to_dict, subscription_qos
 from llrr_sim.bag.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, BagWriter
+from llrr_sim.nodes.shutdown import StopRequest
 
 #: Messages one callback takes from its queue before letting timers and other topics run.
 DRAIN_LIMIT: Final = 2000
@@ -214,13 +213,7 @@ def main(args: Sequence[str] | None = None) -> int:
     context = Context()
     rclpy.init(args=None if args is None else list(args), context=context,
                signal_handler_options=SignalHandlerOptions.NO)
-    stop: list[int] = []
-
-    def request_stop(signum: int, frame: FrameType | None) -> None:
-        stop.append(signum)
-
-    signal.signal(signal.SIGINT, request_stop)
-    signal.signal(signal.SIGTERM, request_stop)
+    stop = StopRequest()
     try:
         node = RecorderNode(context=context)
     except (BagError, UnknownMessageTypeError) as error:
@@ -231,7 +224,7 @@ def main(args: Sequence[str] | None = None) -> int:
     executor.add_node(node)
     status = 0
     try:
-        while not stop and not node.finished:
+        while not stop() and not node.finished:
             executor.spin_once(timeout_sec=0.1)
         _take_remaining(executor, node)
     except (BagError, UnknownMessageTypeError) as error:

@@ -17,14 +17,12 @@ from __future__ import annotations
 
 import itertools
 import queue
-import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
 from typing import Any, Final
 
 import rclpy
@@ -39,6 +37,7 @@ from llrr_sim.bag.errors import BagError, UnknownMessageTypeError
 from llrr_sim.bag.nodeparams import declare
 from llrr_sim.bag.qos import publisher_qos
 from llrr_sim.bag.reader import BagMessage, BagReader
+from llrr_sim.nodes.shutdown import StopRequest
 
 #: Messages the background reader may decode ahead of the playing thread.
 READ_AHEAD: Final = 100_000
@@ -243,13 +242,7 @@ def main(args: Sequence[str] | None = None) -> int:
     context = Context()
     rclpy.init(args=None if args is None else list(args), context=context,
                signal_handler_options=SignalHandlerOptions.NO)
-    stop_requests: list[int] = []
-
-    def request_stop(signum: int, frame: FrameType | None) -> None:
-        stop_requests.append(signum)
-
-    signal.signal(signal.SIGINT, request_stop)
-    signal.signal(signal.SIGTERM, request_stop)
+    stop = StopRequest()
     try:
         node = ReplayNode(context=context)
     except (BagError, UnknownMessageTypeError) as error:
@@ -260,13 +253,13 @@ def main(args: Sequence[str] | None = None) -> int:
     executor.add_node(node)
     status = 0
     try:
-        while not node.subscribers_ready() and not stop_requests:
+        while not node.subscribers_ready() and not stop():
             executor.spin_once(timeout_sec=0.02)
         deadline = time.monotonic() + node.config.start_delay
-        while time.monotonic() < deadline and not stop_requests:
+        while time.monotonic() < deadline and not stop():
             executor.spin_once(timeout_sec=0.02)
-        while not stop_requests:
-            node.play_once(lambda: bool(stop_requests))
+        while not stop():
+            node.play_once(stop)
             if not node.config.loop:
                 break
         node.get_logger().info(f'published {node.published} messages')
