@@ -27,7 +27,8 @@ setup(
     ],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
-        'test': ['pytest>=8', 'pin>=3', 'mujoco>=3', 'rosbags>=0.10', 'mcap-ros2-support>=0.5'],
+        'test': ['pytest>=8', 'ruff>=0.5', 'mypy>=1.10', 'pin>=3', 'mujoco>=3',
+                 'rosbags>=0.10', 'mcap-ros2-support>=0.5'],
     },
     zip_safe=True,
     maintainer='LLRR team',
