@@ -50,8 +50,12 @@ def test_command_hold_watchdog_rejection_and_clamp_report():
     assert hold.receive(0, math.inf, now=1.2) is Verdict.REJECTED
     np.testing.assert_array_equal(hold.held(1.4), [10.0, -1e9, 0.0])
     np.testing.assert_array_equal(hold.held(1.6), [0.0, 0.0, 0.0])  # rejected ones don't feed
+    assert hold.receive(2, 5.0, now=1.7) is Verdict.ACCEPTED
+    np.testing.assert_array_equal(hold.held(1.7), [0.0, 0.0, 5.0])
+    np.testing.assert_array_equal(hold.held(2.1), [0.0, 0.0, 5.0])  # not older than 0.5 s
+    np.testing.assert_array_equal(hold.held(2.3), [0.0, 0.0, 0.0])
     hold.timeout = 0.0
-    np.testing.assert_array_equal(hold.held(100.0), [10.0, -1e9, 0.0])
+    np.testing.assert_array_equal(hold.held(100.0), [10.0, -1e9, 5.0])
 
 
 def test_every_model_field_is_a_declared_parameter_once():

@@ -246,16 +246,17 @@ def test_paced_run_watchdog_pause_resume_and_real_time_factor(tmp_path):
             *FIG5_FILES, command_timeout=0.3)) as probe:
         # Loose bounds: the CI machine is shared; bench/ measures the pacing precisely.
         assert 0.75 < probe.sim_rate(1.0) < 1.25
-        sent = 0.0
+        sent = last_sent = 0.0
         while time.monotonic() - sent < 0.6 or probe.telemetry.get('command', [0])[0] != 10.0:
+            last_sent = time.monotonic()  # before the plant can receive it
             probe.client.publish_voltages(HIP_STEP)
-            sent = sent or time.monotonic()
+            sent = sent or last_sent
             probe.spin(0.05)
-        last_sent = time.monotonic()
         assert probe.latest().velocity[0] > 0.1
         probe.client.spin_until(lambda: probe.telemetry['command'][0] == 0.0, timeout=2.0,
                                 what='the watchdog')
-        assert time.monotonic() - last_sent > 0.25
+        # Received after last_sent, zeroed more than command_timeout after its receipt.
+        assert time.monotonic() - last_sent > 0.3
         probe.client.spin_until(lambda: any(
             s.name.endswith('watchdog') and s.level == b'\x01' and 'hip' in s.message
             for a in probe.diagnostics for s in a.status), timeout=3.0,

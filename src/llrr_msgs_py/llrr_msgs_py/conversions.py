@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import array
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Final
@@ -51,12 +52,16 @@ def seconds(time: Time) -> float:
     return float(time.sec) + float(time.nanosec) / _NS_PER_S
 
 
-def _joint_vector(name: str, values: ArrayLike) -> list[float]:
-    array = np.asarray(values, dtype=np.float64)
-    if array.shape != (len(JOINT_NAMES),):
-        raise MessageError(f'{name} must have shape (3,), got {array.shape}')
-    values_list: list[float] = array.tolist()
-    return values_list
+def _joint_array(name: str, values: ArrayLike) -> NDArray[np.float64]:
+    array_ = np.asarray(values, dtype=np.float64)
+    if array_.shape != (len(JOINT_NAMES),):
+        raise MessageError(f'{name} must have shape (3,), got {array_.shape}')
+    return array_
+
+
+def _doubles(values: NDArray[np.float64]) -> array.array[float]:
+    # An array.array('d') takes the generated setters' fast path (no per-element checks).
+    return array.array('d', values.tobytes())
 
 
 def joint_state(time: float, position: ArrayLike, velocity: ArrayLike, effort: ArrayLike,
@@ -78,9 +83,9 @@ def fill_joint_state(msg: JointState, time: float, position: ArrayLike, velocity
         msg.name = list(JOINT_NAMES)
     total = round(time * _NS_PER_S)
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(total, _NS_PER_S)
-    msg.position = _joint_vector('position', position)
-    msg.velocity = _joint_vector('velocity', velocity)
-    msg.effort = _joint_vector('effort', effort)
+    msg.position = _doubles(_joint_array('position', position))
+    msg.velocity = _doubles(_joint_array('velocity', velocity))
+    msg.effort = _doubles(_joint_array('effort', effort))
     return msg
 
 
@@ -127,7 +132,7 @@ def fill_telemetry(msg: Float64MultiArray, rows: Mapping[str, ArrayLike]) -> Flo
                                 stride=len(TELEMETRY_FIELDS) * n_joints),
             MultiArrayDimension(label='joint', size=n_joints, stride=n_joints),
         ]
-    msg.data = [v for f in TELEMETRY_FIELDS for v in _joint_vector(f, rows[f])]
+    msg.data = _doubles(np.concatenate([_joint_array(f, rows[f]) for f in TELEMETRY_FIELDS]))
     return msg
 
 
