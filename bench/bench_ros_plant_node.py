@@ -6,7 +6,7 @@ Each target runs as its own process on its own DDS domain (LOCALHOST), one after
 1. ``bare``: a node whose 1 kHz timer publishes a JointState stamped ``ticks * 1 ms`` and
    echoes the last hip command in ``effort[0]``;
 2. ``plant``: ``llrr-plant`` with integration_step 1 ms, publish_rate 1000 Hz, rtf 1, once
-   with each executor (``--executor single`` and ``events``).
+   with each executor (``--executor events``, the default, and ``single``).
 This process subscribes to their joint_states and measures over ``--duration``: achieved
 rate (received), drift of the stamps (simulated time) against the publisher's wall clock
 (DDS source timestamps, median over the first and the last second), publish-period jitter
@@ -198,7 +198,7 @@ def main() -> int:
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     bare = measure([sys.executable, __file__, '--role', 'bare'], args.duration, False)
     rows = {'bare 1 kHz timer': summarize(bare, 1000.0)}
-    for executor in ('single', 'events'):
+    for executor in ('events', 'single'):
         plant_argv = [str(Path(sys.executable).with_name('llrr-plant')), '--executor', executor,
                       '--ros-args', '--params-file', str(ROOT / 'config' / 'llrr.yaml'),
                       '-p', 'integration_step:=0.001', '-p', 'publish_rate:=1000.0',
