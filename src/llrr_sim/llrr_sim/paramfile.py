@@ -41,7 +41,8 @@ def _load_one(path: Path, node_name: str) -> dict[str, Any]:
     except OSError as error:
         raise ParamsFileError(f'cannot read params file {path}: {error.strerror}') from None
     except yaml.YAMLError as error:
-        raise ParamsFileError(f'params file {path} is not valid YAML: {error}') from None
+        raise ParamsFileError(f'params file {path} is not valid YAML: {_one_line(error)}'
+                              ) from None
     if not isinstance(document, Mapping):
         raise ParamsFileError(f'params file {path}: expected a mapping of node names')
     found: dict[str, Any] = {}
@@ -60,6 +61,12 @@ def _load_one(path: Path, node_name: str) -> dict[str, Any]:
         raise ParamsFileError(
             f'params file {path}: no section for node {node_name!r} (nor /**)')
     return found
+
+
+def _one_line(error: yaml.YAMLError) -> str:
+    mark = getattr(error, 'problem_mark', None)
+    problem = getattr(error, 'problem', None) or str(error).splitlines()[0]
+    return f'{problem} at line {mark.line + 1}, column {mark.column + 1}' if mark else problem
 
 
 def _matches(key: str, node_name: str) -> bool:

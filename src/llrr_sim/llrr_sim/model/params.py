@@ -149,7 +149,6 @@ class PlantParams:
 
 
 JOINT_FIELDS: Final = tuple(f.name for f in dataclasses.fields(JointParams))
-PLANT_FIELDS: Final = ('gravity', 'supply_voltage', 'limits_enabled')
 
 
 def flat_defaults() -> dict[str, Any]:
