@@ -15,6 +15,8 @@ from rosbags.typesys import Stores, get_typestore
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 JOINT_STATE = 'sensor_msgs/msg/JointState'
+#: Log time of the first message of the synthetic bags, ns since the epoch (Nov 2023).
+START = 1_700_000_000_000_000_000
 FLOAT64 = 'std_msgs/msg/Float64'
 RELIABLE = {
     'history': 'keep_last', 'depth': 10, 'reliability': 'reliable', 'durability': 'volatile',

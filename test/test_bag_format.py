@@ -14,6 +14,7 @@ from bag_helpers import (
     FLOAT64,
     JOINT_STATE,
     RELIABLE,
+    START,
     TYPESTORE,
     deserialize,
     float64_cdr,
@@ -31,7 +32,6 @@ from llrr_sim.bag.reader import BagReader
 from llrr_sim.bag.recover import recover
 from llrr_sim.bag.writer import BagWriter
 
-START = 1_700_000_000_000_000_000
 SHARE = Path(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0]) / 'share'
 
 

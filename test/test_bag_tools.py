@@ -7,12 +7,10 @@ import subprocess
 import sys
 
 import pytest
-from bag_helpers import FLOAT64, JOINT_STATE, RELIABLE, float64_cdr, joint_state_cdr
+from bag_helpers import FLOAT64, JOINT_STATE, RELIABLE, START, float64_cdr, joint_state_cdr
 
 from llrr_sim.bag.cli import main
 from llrr_sim.bag.writer import BagWriter
-
-START = 1_700_000_000_000_000_000
 
 
 @pytest.fixture

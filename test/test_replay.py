@@ -8,14 +8,13 @@ import time
 
 import numpy as np
 import pytest
-from bag_helpers import FLOAT64, JOINT_STATE, RELIABLE, float64_cdr, joint_state_cdr
+from bag_helpers import FLOAT64, JOINT_STATE, RELIABLE, START, float64_cdr, joint_state_cdr
 from rosharness import Harness, fresh_domain, node_process, ros_env, script
 
 from llrr_sim.bag.reader import BagReader
 from llrr_sim.bag.writer import BagWriter
 
 pytestmark = pytest.mark.ros
-START = 1_700_000_000_000_000_000
 
 
 def replay(bag, *params):

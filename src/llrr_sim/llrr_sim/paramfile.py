@@ -11,14 +11,14 @@ from typing import Any
 
 import yaml
 
-PLANT_NODE_NAME = 'llrr_plant'
+from llrr_msgs_py.names import PLANT_NODE
 
 
 class ParamsFileError(ValueError):
     """A params file is missing, not YAML, or not in the ROS 2 params file layout."""
 
 
-def load_params_files(paths: Iterable[str | Path], node_name: str = PLANT_NODE_NAME
+def load_params_files(paths: Iterable[str | Path], node_name: str = PLANT_NODE
                       ) -> dict[str, Any]:
     """Merge the ``ros__parameters`` that apply to ``node_name`` from ``paths``, in order.
 

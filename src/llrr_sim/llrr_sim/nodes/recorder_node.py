@@ -25,18 +25,15 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, Final
 
-import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 from llrr_sim.bag import msgdefs
 from llrr_sim.bag.errors import BagError, UnknownMessageTypeError
 from llrr_sim.bag.nodeparams import declare
 from llrr_sim.bag.qos import profile_to_dict, subscription_qos
 from llrr_sim.bag.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, BagWriter
-from llrr_sim.nodes.shutdown import StopRequest
+from llrr_sim.nodes.shutdown import start_node
 
 #: Messages one callback takes from its queue before letting timers and other topics run.
 DRAIN_LIMIT: Final = 2000
@@ -210,18 +207,11 @@ def _take_remaining(executor: SingleThreadedExecutor, node: RecorderNode) -> Non
 
 def main(args: Sequence[str] | None = None) -> int:
     """Record until SIGINT/SIGTERM or ``max_duration``; errors exit with status 1."""
-    context = Context()
-    rclpy.init(args=None if args is None else list(args), context=context,
-               signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
-    try:
-        node = RecorderNode(context=context)
-    except (BagError, UnknownMessageTypeError) as error:
-        print(f'llrr-recorder: error: {error}', file=sys.stderr)
-        context.try_shutdown()
+    started = start_node(lambda context: RecorderNode(context=context), 'llrr-recorder',
+                         args, (BagError, UnknownMessageTypeError))
+    if started is None:
         return 1
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    node, executor, stop = started.node, started.executor, started.stop
     status = 0
     try:
         while not stop() and not node.finished:
@@ -239,9 +229,7 @@ def main(args: Sequence[str] | None = None) -> int:
               f'{node.config.bag_path}', file=sys.stderr)
         status = 1
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        context.try_shutdown()
+        started.close()
     return status
 
 

@@ -27,17 +27,14 @@ from typing import Any, Final
 
 import rclpy
 import rclpy.duration
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 from llrr_sim.bag import msgdefs
 from llrr_sim.bag.errors import BagError, UnknownMessageTypeError
 from llrr_sim.bag.nodeparams import declare
 from llrr_sim.bag.qos import publisher_qos
 from llrr_sim.bag.reader import BagMessage, BagReader
-from llrr_sim.nodes.shutdown import StopRequest
+from llrr_sim.nodes.shutdown import start_node
 
 #: Messages the background reader may decode ahead of the playing thread.
 READ_AHEAD: Final = 100_000
@@ -239,18 +236,11 @@ class ReplayNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Play the bag (again and again with ``loop``); errors exit with status 1."""
-    context = Context()
-    rclpy.init(args=None if args is None else list(args), context=context,
-               signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
-    try:
-        node = ReplayNode(context=context)
-    except (BagError, UnknownMessageTypeError) as error:
-        print(f'llrr-replay: error: {error}', file=sys.stderr)
-        context.try_shutdown()
+    started = start_node(lambda context: ReplayNode(context=context), 'llrr-replay', args,
+                         (BagError, UnknownMessageTypeError))
+    if started is None:
         return 1
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    node, executor, stop = started.node, started.executor, started.stop
     status = 0
     try:
         while not node.subscribers_ready() and not stop():
@@ -270,9 +260,7 @@ def main(args: Sequence[str] | None = None) -> int:
         status = 1
     finally:
         node.close()
-        executor.shutdown()
-        node.destroy_node()
-        context.try_shutdown()
+        started.close()
     return status
 
 
