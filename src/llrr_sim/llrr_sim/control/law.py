@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from llrr_sim.control.trajectory import DURATION, START, sample_vec
 from llrr_sim.model import integrator
-from llrr_sim.model.dynamics import joint_torques
+from llrr_sim.model.dynamics import gravity_torques, joint_torques
 from llrr_sim.model.packing import (
     COULOMB,
     GEAR,
@@ -289,7 +289,7 @@ def _feedforward(state: FloatArray, settings: FloatArray, joints: FloatArray,
         rigid = joint_torques(q, _slot(state, REFERENCE_VELOCITY),
                               _slot(state, REFERENCE_ACCELERATION), joints, _gravity(plant))
     else:
-        rigid = joint_torques(q, ZERO, ZERO, joints, _gravity(plant))
+        rigid = gravity_torques(q, joints, _gravity(plant))
     return (_joint_feedforward(0, rigid[0], state, settings, joints, computed_torque),
             _joint_feedforward(1, rigid[1], state, settings, joints, computed_torque),
             _joint_feedforward(2, rigid[2], state, settings, joints, computed_torque))
@@ -315,7 +315,7 @@ def _hold_feedback(j: int, state: FloatArray, gains: FloatArray, soft: FloatArra
 @njit(cache=True, inline='always')
 def _hold_torque(state: FloatArray, gains: FloatArray, soft: FloatArray, joints: FloatArray,
                  plant: FloatArray, band: float, stale: bool) -> Vec:
-    tau = joint_torques(_slot(state, POSITION), ZERO, ZERO, joints, _gravity(plant))
+    tau = gravity_torques(_slot(state, POSITION), joints, _gravity(plant))
     if stale:  # no fresh posture to feed back: hold against gravity only
         return tau
     return (tau[0] + _hold_feedback(0, state, gains, soft, band),
@@ -440,6 +440,7 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
     torque = np.zeros((1, N_JOINTS))
     no_samples = np.empty(0, dtype=np.int64)
     no_states, no_modes = np.empty((0, 9)), np.empty((0, N_JOINTS), dtype=np.int64)
+    carry = np.zeros(integrator.CARRY_SIZE)  # only integrate changes x, modes and plant
     for k in range(n_periods + 1):
         t = k * steps * h
         if k < n_periods:
@@ -464,7 +465,7 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
                 until = math.ceil((disturbance_time[row + 1] - now) / h - 1e-9)
                 chunk = max(1, min(chunk, until))
             integrator.integrate(x, modes, voltage, torque, chunk, h, joints, plant, no_samples,
-                                 no_states, no_modes)
+                                 no_states, no_modes, carry)
             done += chunk
     return n_periods + 1
 

@@ -37,7 +37,7 @@ Matrix3 = tuple[float, float, float, float, float, float]
 Link = tuple[float, float, float, float, float, float, float, float]
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True, fastmath=FAST_MATH, inline='always')
 def link_constants(joints: FloatArray, i: int) -> Link:
     """Return the :data:`Link` tuple of row ``i`` of the joint table."""
     return (joints[i, THETA_OFFSET], joints[i, COS_ALPHA], joints[i, SIN_ALPHA],
@@ -45,7 +45,7 @@ def link_constants(joints: FloatArray, i: int) -> Link:
             joints[i, INERTIA])
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True, fastmath=FAST_MATH, inline='always')
 def links(joints: FloatArray) -> tuple[Link, Link, Link]:
     """Return the :data:`Link` tuples of the three joints."""
     return link_constants(joints, 0), link_constants(joints, 1), link_constants(joints, 2)
@@ -68,7 +68,7 @@ def _next_frame(q: float, link: Link, x_axis: Vec, y_axis: Vec, z_axis: Vec,
     return new_x, new_y, new_z, new_origin, com
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True, fastmath=FAST_MATH, inline='always')
 def frames(q: Vec, l1: Link, l2: Link, l3: Link) -> tuple[Frame, Frame, Frame]:
     """Return, per link i = 1..3, ``(x_i, y_i, z_i, o_i, r_ci)`` in the base frame."""
     f1 = _next_frame(q[0], l1, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0),
@@ -85,7 +85,7 @@ def _term(link: Link, x_axis: Vec, lin_a: Vec, lin_b: Vec, z_a: Vec, z_b: Vec) -
     return link[6] * dot(lin_a, lin_b) + link[7] * rotation
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True, fastmath=FAST_MATH, inline='always')
 def mass_entries(l1: Link, l2: Link, l3: Link, f1: Frame, f2: Frame, f3: Frame) -> Matrix3:
     """Return ``(M00, M01, M02, M11, M12, M22)`` of eq. (10), links only."""
     z0: Vec = (0.0, 0.0, 1.0)
@@ -133,7 +133,7 @@ def _backward(link: Link, force: Vec, moment: Vec, w: Vec, dw: Vec, com_acc: Vec
     return add(force, link_force), moment
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True, fastmath=FAST_MATH, inline='always')
 def rnea(qd: Vec, qdd: Vec, gravity: Vec, l1: Link, l2: Link, l3: Link, f1: Frame,
          f2: Frame, f3: Frame) -> Vec:
     """Return ``M qdd + V + G`` by recursive Newton-Euler in the base frame."""
@@ -148,6 +148,39 @@ def rnea(qd: Vec, qdd: Vec, gravity: Vec, l1: Link, l2: Link, l3: Link, f1: Fram
     force2, moment2 = _backward(l2, force3, moment3, w2, dw2, a2, f1[3], f2)
     _, moment1 = _backward(l1, force2, moment2, w1, dw1, a1, o0, f1)
     return dot(z0, moment1), dot(f1[2], moment2), dot(f2[2], moment3)
+
+
+@njit(cache=True, fastmath=FAST_MATH)
+def rigid_body(q: Vec, qd: Vec, gravity: Vec, joints: FloatArray) -> tuple[Matrix3, Vec]:
+    """Return the entries of ``M(q)`` (:func:`mass_entries`) and ``h(q, qd)``, frames shared.
+
+    The plant's one call per evaluation: the helpers are inlined here, once, not into every
+    caller (a call passing the frames costs more than the frames).
+    """
+    l1, l2, l3 = links(joints)
+    f1, f2, f3 = frames(q, l1, l2, l3)
+    return (mass_entries(l1, l2, l3, f1, f2, f3),
+            rnea(qd, (0.0, 0.0, 0.0), gravity, l1, l2, l3, f1, f2, f3))
+
+
+@njit(cache=True, fastmath=FAST_MATH)
+def gravity_torques(q: Vec, joints: FloatArray, gravity: Vec) -> Vec:
+    """Return ``G(q)`` of eq. (16) for tuples (no allocation), without a Newton-Euler pass.
+
+    ``G_j = dV/dq_j`` with ``V = -sum_i m_i g . r_ci``: ``G_j = -z_{j-1} . ((S_j - m_j o_{j-1})
+    x g)``, ``S_j`` and ``m_j`` the first mass moment and the mass of links j..3.
+    """
+    l1, l2, l3 = links(joints)
+    f1, f2, f3 = frames(q, l1, l2, l3)
+    mass3 = l3[6]
+    mass2 = l2[6] + mass3
+    moment3 = scale(mass3, f3[4])
+    moment2 = add(scale(l2[6], f2[4]), moment3)
+    moment1 = add(scale(l1[6], f1[4]), moment2)
+    z0: Vec = (0.0, 0.0, 1.0)
+    return (-dot(z0, cross(moment1, gravity)),
+            -dot(f1[2], cross(sub(moment2, scale(mass2, f1[3])), gravity)),
+            -dot(f2[2], cross(sub(moment3, scale(mass3, f2[3])), gravity)))
 
 
 @njit(cache=True, fastmath=FAST_MATH)
@@ -184,5 +217,6 @@ def bias(q: FloatArray, qd: FloatArray, joints: FloatArray, gravity: FloatArray)
 
 @njit(cache=True, fastmath=FAST_MATH)
 def gravity_torque(q: FloatArray, joints: FloatArray, gravity: FloatArray) -> FloatArray:
-    """Return ``G(q)`` of eq. (16)."""
-    return inverse_dynamics(q, np.zeros(3), np.zeros(3), joints, gravity)
+    """Return ``G(q)`` of eq. (16) (:func:`gravity_torques`)."""
+    return np.array(gravity_torques((q[0], q[1], q[2]), joints,
+                                    (gravity[0], gravity[1], gravity[2])))

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from llrr_sim.model.dynamics import Matrix3, frames, links, mass_entries, mass_matrix, rnea
+from llrr_sim.model.dynamics import Matrix3, mass_matrix, rigid_body
 from llrr_sim.model.packing import (
     COULOMB,
     EXTERNAL,
@@ -166,14 +166,11 @@ def plant_accelerations(x: State, modes: Modes, joints: FloatArray, plant: Float
 
     The hot path works on tuples: no array views, no reference counting.
     """
-    l1, l2, l3 = links(joints)
-    f1, f2, f3 = frames((x[0], x[1], x[2]), l1, l2, l3)
-    m00, m01, m02, m11, m12, m22 = mass_entries(l1, l2, l3, f1, f2, f3)
+    (m00, m01, m02, m11, m12, m22), h = rigid_body((x[0], x[1], x[2]), (x[3], x[4], x[5]),
+                                                   (plant[GX], plant[GY], plant[GZ]), joints)
     m00 += joints[0, GEAR] ** 2 * joints[0, ROTOR]
     m11 += joints[1, GEAR] ** 2 * joints[1, ROTOR]
     m22 += joints[2, GEAR] ** 2 * joints[2, ROTOR]
-    h = rnea((x[3], x[4], x[5]), (0.0, 0.0, 0.0), (plant[GX], plant[GY], plant[GZ]), l1, l2,
-             l3, f1, f2, f3)
     free0, free1, free2 = is_free(modes[0]), is_free(modes[1]), is_free(modes[2])
     # Friction of the slipping joints: -s Fc - b qd.
     t0 = -modes[0] * joints[0, COULOMB] - joints[0, VISCOUS] * x[3] if free0 else 0.0

@@ -51,6 +51,12 @@ MAX_EVENTS_PER_STEP: Final = 64
 CURRENT_FLOOR: Final = 1.0e-300
 # Events are located to this fraction of a step (1e-13 s at a 1 ms step).
 LOCATION_TOLERANCE: Final = 1.0e-10
+# A caller-owned carry between calls of :func:`integrate`: slot 0 is 1 when the rest is
+# valid, then the rates and the event functions at the state the last call ended in.
+CARRY_VALID: Final = 0
+CARRY_RATES: Final = 1
+CARRY_EVENTS: Final = CARRY_RATES + N_STATE
+CARRY_SIZE: Final = CARRY_EVENTS + 2 * N_JOINTS
 
 
 @njit(cache=True, inline='always')
@@ -127,6 +133,14 @@ def _locate(x0: State, k1: State, voltage: Vec, modes: Modes, dt: float, event: 
     return high
 
 
+@njit(cache=True, inline='always')
+def _carried(carry: FloatArray) -> tuple[State, Events]:
+    c, e = CARRY_RATES, CARRY_EVENTS
+    return ((carry[c], carry[c + 1], carry[c + 2], carry[c + 3], carry[c + 4], carry[c + 5],
+             carry[c + 6], carry[c + 7], carry[c + 8]),
+            (carry[e], carry[e + 1], carry[e + 2], carry[e + 3], carry[e + 4], carry[e + 5]))
+
+
 @njit(cache=True)
 def _record(states: FloatArray, mode_log: IntArray, row: int, x: State, modes: Modes) -> None:
     for i in range(N_STATE):
@@ -138,14 +152,19 @@ def _record(states: FloatArray, mode_log: IntArray, row: int, x: State, modes: M
 @njit(cache=True)
 def integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: FloatArray,
               n_steps: int, h: float, joints: FloatArray, plant: FloatArray,
-              sample_steps: IntArray, states: FloatArray, mode_log: IntArray) -> float:
+              sample_steps: IntArray, states: FloatArray, mode_log: IntArray,
+              carry: FloatArray) -> float:
     """Integrate ``n_steps`` steps in place; return the kinetic energy lost in impacts.
 
     Row ``k`` of ``voltages`` and of ``torques`` (external joint torque, N m) is held over
     step ``k`` (a single row holds for all). ``plant``'s external-torque columns hold the
     torque ``modes`` were resolved with; they are updated in place like ``x`` and ``modes``.
     The state and modes after the steps listed in ``sample_steps`` (ascending; 0 is before
-    the first step) are written to ``states`` and ``mode_log``.
+    the first step) are written to ``states`` and ``mode_log``. ``carry``
+    (:data:`CARRY_SIZE`) passes the end rates and events of one call on as the next call's
+    start values, the way consecutive steps of one call do (the same numbers, one plant
+    evaluation fewer): zeros before the first call, and ``carry[CARRY_VALID] = 0`` whenever
+    the caller changes ``x``, ``modes``, ``joints`` or ``plant`` between calls.
     """
     state = as_state(x)
     current = as_modes(modes)
@@ -155,11 +174,8 @@ def integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: Flo
         _record(states, mode_log, sample, state, current)
         sample += 1
     lost = 0.0
-    k1 = state
-    torque: Vec = (0.0, 0.0, 0.0)
-    g_end: Events = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    cached = False
-    fired = np.zeros(2 * N_JOINTS, dtype=np.bool_)
+    cached = carry[CARRY_VALID] == 1.0
+    k1, g_end = _carried(carry)
     for k in range(n_steps):
         row = k if voltages.shape[0] > 1 else 0
         u = (voltages[row, 0], voltages[row, 1], voltages[row, 2])
@@ -169,8 +185,8 @@ def integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: Flo
             plant[EXTERNAL:EXTERNAL + N_JOINTS] = torques[row]
             for i in range(N_STATE):
                 x[i] = state[i]
-            fired[:] = False
-            new_modes, impact_loss = handle_events(x, modes, fired, joints, plant)
+            new_modes, impact_loss = handle_events(x, modes, np.zeros(2 * N_JOINTS, np.bool_),
+                                                   joints, plant)
             modes[:] = new_modes
             state, current, cached = as_state(x), as_modes(modes), False
             lost += impact_loss
@@ -196,12 +212,12 @@ def integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: Flo
                     if fraction < first_fraction:
                         first, first_fraction = e, fraction
             if first < 0:
-                state, k1, torque, cached = _flush_currents(trial), k_end, torque_end, True
+                state, k1, cached = _flush_currents(trial), k_end, True
                 break
             state = rk4(state, k1, u, current, first_fraction * remaining, joints, plant)
             for i in range(N_STATE):
                 x[i] = state[i]
-            fired[:] = False
+            fired = np.zeros(2 * N_JOINTS, dtype=np.bool_)
             fired[first] = True
             new_modes, impact_loss = handle_events(x, modes, fired, joints, plant)
             modes[:] = new_modes
@@ -218,6 +234,11 @@ def integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: Flo
         x[i] = state[i]
     for j in range(N_JOINTS):
         modes[j] = current[j]
+    carry[CARRY_VALID] = 1.0 if cached else 0.0
+    for i in range(N_STATE):
+        carry[CARRY_RATES + i] = k1[i]
+    for e in range(2 * N_JOINTS):
+        carry[CARRY_EVENTS + e] = g_end[e]
     return lost
 
 
@@ -233,7 +254,7 @@ def run(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: FloatArra
     states = np.empty((sample_steps.shape[0], N_STATE))
     mode_log = np.empty((sample_steps.shape[0], N_JOINTS), dtype=np.int64)
     lost = integrate(x, modes, voltages, torques, voltages.shape[0], h, joints, plant,
-                     sample_steps, states, mode_log)
+                     sample_steps, states, mode_log, np.zeros(CARRY_SIZE))
     return states, mode_log, lost
 
 
@@ -247,7 +268,7 @@ def advance(x: FloatArray, modes: IntArray, voltage: FloatArray, torque: FloatAr
     return integrate(x, modes, voltage.reshape(1, N_JOINTS), torque.reshape(1, N_JOINTS),
                      n_steps, h, joints, plant,
                      np.empty(0, dtype=np.int64), np.empty((0, N_STATE)),
-                     np.empty((0, N_JOINTS), dtype=np.int64))
+                     np.empty((0, N_JOINTS), dtype=np.int64), np.zeros(CARRY_SIZE))
 
 
 @njit(cache=True, parallel=True)
