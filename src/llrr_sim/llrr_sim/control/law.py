@@ -323,8 +323,7 @@ def _hold_torque(state: FloatArray, gains: FloatArray, soft: FloatArray, joints:
             tau[2] + _hold_feedback(2, state, gains, soft, band))
 
 
-@njit(cache=True)
-def period(state: FloatArray, events: FloatArray, segments: FloatArray, now: float,
+def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: float,
            position: Vec, velocity: Vec, current: Vec, has_current: bool, stamp: float,
            gains: FloatArray, settings: FloatArray, soft: FloatArray, joints: FloatArray,
            plant: FloatArray) -> Vec:
@@ -372,6 +371,12 @@ def period(state: FloatArray, events: FloatArray, segments: FloatArray, now: flo
             state[INTEGRAL + j] = min(max(integral, -limit), limit)
         state[VOLTAGE + j] = min(max(u, -supply), supply)
     return _slot(state, VOLTAGE)
+
+
+#: :func:`_period` compiled as a function (the node's call), and inlined into the closed loop
+#: (a call costs reference counting of its eight array arguments every period).
+period = njit(cache=True)(_period)
+period_inlined = njit(cache=True, inline='always')(_period)
 
 
 @njit(cache=True)
@@ -444,7 +449,7 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
     for k in range(n_periods + 1):
         t = k * steps * h
         if k < n_periods:
-            u = period(state, events, segments, t, (x[0], x[1], x[2]), (x[3], x[4], x[5]),
+            u = period_inlined(state, events, segments, t, (x[0], x[1], x[2]), (x[3], x[4], x[5]),
                        (x[6], x[7], x[8]), True, t, gains, settings, soft, model_joints,
                        model_plant)
             voltage[0, 0], voltage[0, 1], voltage[0, 2] = u
@@ -464,8 +469,8 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
             if row + 1 < disturbance_time.shape[0]:
                 until = math.ceil((disturbance_time[row + 1] - now) / h - 1e-9)
                 chunk = max(1, min(chunk, until))
-            integrator.integrate(x, modes, voltage, torque, chunk, h, joints, plant, no_samples,
-                                 no_states, no_modes, carry)
+            integrator.integrate_inlined(x, modes, voltage, torque, chunk, h, joints, plant,
+                                         no_samples, no_states, no_modes, carry)
             done += chunk
     return n_periods + 1
 
