@@ -13,6 +13,7 @@ from llrr_sim.exercise import cli
 from llrr_sim.exercise.settings import load_exercise_settings
 from llrr_sim.model.lagrange import gravity_vector
 from llrr_sim.model.packing import pack
+from llrr_sim.model.simulator import Simulator
 
 ROOT = Path(__file__).resolve().parents[1]
 KNEE_FILES = [str(ROOT / 'config/llrr.yaml'), str(ROOT / 'config/cpm_knee.yaml')]
@@ -46,6 +47,25 @@ def test_example_exercise_tracks_within_a_degree_and_stays_in_the_soft_range(exa
     # The exercise really moved: each cycle reaches the end posture.
     end = np.array(s.control.exercise.end_posture)
     assert np.min(np.max(np.abs(result.position - end), axis=1)) < math.radians(0.5)
+
+
+@pytest.mark.parametrize('example', ['cpm_knee', 'cpm_hip_knee'])
+def test_the_closed_loop_integrates_the_plant_as_the_simulator_does(example):
+    # The compiled loop carries the step's end rates from one period to the next; a
+    # Simulator stepped period by period with the logged voltages starts every call afresh.
+    s = settings(example)
+    step = s.plant.integration_step
+    result = run_exercise(s.plant.params, s.control, step, duration=3.0)
+    assert round(1.0 / (s.control.controller.control_rate * step)) == 1  # a step a period
+    sim = Simulator(s.plant.params, step)
+    worst = 0.0
+    for k in range(len(result.time) - 1):
+        sim.advance(result.voltage[k], 1)
+        state = sim.sample()
+        worst = max(worst, np.max(np.abs(state.position - result.position[k + 1])),
+                    np.max(np.abs(state.current - result.current[k + 1])))
+    assert np.ptp(result.position, axis=0).max() > 0.1  # it moved
+    assert worst <= 1e-12
 
 
 def test_feedforward_of_the_model_buys_accuracy():

@@ -469,8 +469,8 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
             if row + 1 < disturbance_time.shape[0]:
                 until = math.ceil((disturbance_time[row + 1] - now) / h - 1e-9)
                 chunk = max(1, min(chunk, until))
-            integrator.integrate_inlined(x, modes, voltage, torque, chunk, h, joints, plant,
-                                         no_samples, no_states, no_modes, carry)
+            integrator.integrate(x, modes, voltage, torque, chunk, h, joints, plant, no_samples,
+                                 no_states, no_modes, carry)
             done += chunk
     return n_periods + 1
 

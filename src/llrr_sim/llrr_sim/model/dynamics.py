@@ -7,7 +7,8 @@ literal definitions, any number of joints) and Pinocchio to 1e-10. A link's iner
 its centre of mass is ``I_c (I - x_i x_i^T)``, i.e. ``R_i diag(0, 1, 1) R_i^T I_c`` of
 eq. (11), with ``I_c`` the packed :data:`~llrr_sim.model.packing.INERTIA` column (the rod's
 ``m l^2/12`` by default). Written for exactly three joints with 3-tuples
-(:mod:`llrr_sim.model.vec3`): no heap allocation, about 0.3 us for M and h together.
+(:mod:`llrr_sim.model.vec3`): no heap allocation, about 0.08 us for M and h together
+(:func:`rigid_body`, the plant's one call per evaluation).
 """
 
 from __future__ import annotations

@@ -149,7 +149,8 @@ def _record(states: FloatArray, mode_log: IntArray, row: int, x: State, modes: M
         mode_log[row, j] = modes[j]
 
 
-def _integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: FloatArray,
+@njit(cache=True)
+def integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: FloatArray,
               n_steps: int, h: float, joints: FloatArray, plant: FloatArray,
               sample_steps: IntArray, states: FloatArray, mode_log: IntArray,
               carry: FloatArray) -> float:
@@ -241,13 +242,6 @@ def _integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: Fl
     return lost
 
 
-#: :func:`_integrate` compiled as a function, and inlined into a caller that calls it once per
-#: control period (each call of a compiled function costs reference counting of its array
-#: arguments, 0.14 us for these ten): one source, two compilations.
-integrate = njit(cache=True)(_integrate)
-integrate_inlined = njit(cache=True, inline='always')(_integrate)
-
-
 @njit(cache=True)
 def run(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: FloatArray, h: float,
         sample_steps: IntArray, joints: FloatArray, plant: FloatArray
@@ -255,7 +249,7 @@ def run(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: FloatArra
     """Integrate ``len(voltages)`` steps (voltage and torque row k held over step k), in place.
 
     Return the states and modes recorded after the steps listed in ``sample_steps`` and the
-    impact energy lost (see :func:`_integrate`).
+    impact energy lost (see :func:`integrate`).
     """
     states = np.empty((sample_steps.shape[0], N_STATE))
     mode_log = np.empty((sample_steps.shape[0], N_JOINTS), dtype=np.int64)
@@ -269,7 +263,7 @@ def advance(x: FloatArray, modes: IntArray, voltage: FloatArray, torque: FloatAr
             n_steps: int, h: float, joints: FloatArray, plant: FloatArray) -> float:
     """Integrate ``n_steps`` steps with a constant voltage and external torque, in place.
 
-    Return the impact loss (see :func:`_integrate`).
+    Return the impact loss (see :func:`integrate`).
     """
     return integrate(x, modes, voltage.reshape(1, N_JOINTS), torque.reshape(1, N_JOINTS),
                      n_steps, h, joints, plant,
