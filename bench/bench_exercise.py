@@ -65,7 +65,10 @@ def _cpu_seconds(pid: int) -> float:
 def ros_cpu(seconds: float) -> None:
     """Print the CPU share of plant and controller nodes during an exercise."""
     import rclpy
+    from std_msgs.msg import String
     from std_srvs.srv import Trigger
+
+    from llrr_msgs_py.qos import DESCRIPTION_QOS
 
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     env.setdefault('ROS_DOMAIN_ID', '81')
@@ -80,6 +83,9 @@ def ros_cpu(seconds: float) -> None:
                                   stderr=subprocess.DEVNULL)
     rclpy.init(domain_id=int(env['ROS_DOMAIN_ID']))
     node = rclpy.create_node('bench_exercise')
+    safety: list[str] = []
+    node.create_subscription(String, '/llrr_controller/safety',
+                             lambda msg: safety.append(msg.data), DESCRIPTION_QOS)
     try:
         def call(service: str) -> str:
             client = node.create_client(Trigger, service)
@@ -104,6 +110,9 @@ def ros_cpu(seconds: float) -> None:
         for name, proc in (('plant', plant), ('controller', controller)):
             share = (_cpu_seconds(proc.pid) - start[proc.pid]) / wall
             print(f'{name:<11} CPU {100 * share:5.1f} % of one core over {wall:.1f} s')
+        rclpy.spin_once(node, timeout_sec=0.1)
+        print(f'controller safety at the end: {safety[-1] if safety else "?"} (a fault '
+              'would make these numbers those of holding)')
     finally:
         node.destroy_node()
         rclpy.shutdown()
@@ -117,7 +126,11 @@ def main() -> None:
     parser.add_argument('--repeats', type=int, default=5)
     parser.add_argument('--ros', action='store_true', help='also the two nodes\' CPU')
     parser.add_argument('--ros-seconds', type=float, default=10.0)
+    parser.add_argument('--ros-only', action='store_true', help='only the two nodes\' CPU')
     args = parser.parse_args()
+    if args.ros_only:
+        ros_cpu(args.ros_seconds)
+        return
     print(f'{"step":>7} {"what":<34} {"wall ms":>9} {"x real time":>12} {"CPU ms":>8} '
           f'{"x (CPU)":>8}')
     with tempfile.TemporaryDirectory() as folder:

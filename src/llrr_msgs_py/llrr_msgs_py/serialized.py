@@ -22,10 +22,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock  # type: ignore[import-untyped]
+from std_msgs.msg import Float64  # type: ignore[import-untyped]
 
 from llrr_msgs_py.conversions import (
     TELEMETRY_FIELDS,
+    JointArrays,
     joint_state,
+    seconds,
     stamp,
     stamp_fields,
     telemetry,
@@ -155,3 +158,93 @@ class ClockBytes:
     def pack(self, time: float) -> bytes:
         """Return the bytes of a ``Clock`` at ``time`` (seconds)."""
         return self._template.pack(time)
+
+
+class Float64Bytes:
+    """A ``std_msgs/Float64``, serialized (see the module): a voltage command."""
+
+    def __init__(self) -> None:
+        """Build the template and check it against a serialized message."""
+        marker = _markers(1)
+        self._template = _Template(Float64(data=marker[0]), (marker,), stamped=False)
+        self._data = self._template.arrays[0]
+        _check(self.pack(_CHECK_TIME), Float64(data=_CHECK_TIME))
+
+    def pack(self, value: float) -> bytes:
+        """Return the bytes of a ``Float64`` holding ``value``."""
+        self._data[0] = value
+        return self._template.pack()
+
+
+#: As :func:`~llrr_msgs_py.conversions.seconds` converts a stamp, to the same float.
+_NS_PER_S: Final = 1_000_000_000
+
+
+def _align(offset: int, size: int) -> int:
+    # CDR aligns a primitive to its size, counted from after the 4-byte encapsulation.
+    return 4 + -(-(offset - 4) // size) * size
+
+
+class JointStateReader:
+    """Reads a hip, knee, ankle ``sensor_msgs/JointState`` straight from its CDR bytes.
+
+    A message as the plant publishes it (no ``frame_id``, the contract's names in contract
+    order, three values in each array) has one layout: the reader checks a message's bytes
+    against it, padding excepted (one integer mask), and unpacks the stamp and the arrays at
+    their fixed offsets, skipping the Python message. Any other message (a driver naming
+    other joints, another order, a frame) does not match: :meth:`read` returns ``None`` and
+    the caller deserializes it. The layout is checked at construction against
+    :func:`~rclpy.serialization.serialize_message`.
+    """
+
+    def __init__(self) -> None:
+        """Lay the message out and check it against a serialized one.
+
+        :raises LayoutError: if the CDR serializer lays the message out differently.
+        """
+        n = len(JOINT_NAMES)
+        expected, significant = bytearray(), bytearray()
+
+        def put(data: bytes, size: int = 1, *, kept: bool = True) -> int:
+            start = _align(len(expected), size)
+            expected.extend(bytes(start - len(expected)))
+            significant.extend(bytes(start - len(significant)))
+            expected.extend(data)
+            significant.extend((b'\xff' if kept else b'\x00') * len(data))
+            return start
+
+        def put_string(text: str) -> None:
+            put(struct.pack('<I', len(text) + 1), 4)
+            put(text.encode() + b'\x00')
+
+        put(b'\x00\x01\x00\x00')  # CDR little endian
+        self._stamp = put(bytes(8), 4, kept=False)
+        put_string('')  # frame_id
+        put(struct.pack('<I', n), 4)
+        for name in JOINT_NAMES:
+            put_string(name)
+        self._arrays = []
+        for _field in range(3):
+            put(struct.pack('<I', n), 4)
+            self._arrays.append(put(bytes(8 * n), 8, kept=False))
+        self._size = len(expected)
+        self._mask = int.from_bytes(significant, 'little')
+        self._expected = int.from_bytes(expected, 'little')
+        self._values = struct.Struct(f'<{n}d')
+        values = np.arange(3.0 * n).reshape(3, n) / 7.0
+        message = joint_state(_CHECK_TIME, *values)
+        read = self.read(serialize_message(message))
+        if read is None or read.time != seconds(message.header.stamp) or not np.array_equal(
+                np.array((read.position, read.velocity, read.effort)), values):
+            raise LayoutError('JointState: the serialized message does not have the layout '
+                              'the reader expects')
+
+    def read(self, data: bytes) -> JointArrays | None:
+        """Return the arrays of the message in ``data``, or None if it has another layout."""
+        if len(data) != self._size or \
+                int.from_bytes(data, 'little') & self._mask != self._expected:
+            return None
+        sec, nanosec = _STAMP.unpack_from(data, self._stamp)
+        unpack = self._values.unpack_from
+        position, velocity, effort = (np.array(unpack(data, offset)) for offset in self._arrays)
+        return JointArrays(sec + nanosec / _NS_PER_S, position, velocity, effort)

@@ -31,6 +31,8 @@ from llrr_sim.model.params import JOINT_NAMES, PlantParams
 FloatArray = NDArray[np.float64]
 
 MODE_NAMES: Final = ('waiting', 'holding', 'tracking', 'fault')
+_STATUS_SLOTS: Final = np.array((law.MODE, law.COMPLETED, law.FAULT_KIND, law.FAULT_JOINT,
+                                 law.FAULT_VALUE, law.FAULT_TIME))
 
 
 def steps_per_period(control_rate: float, integration_step: float) -> int:
@@ -215,6 +217,14 @@ class Controller:
     def voltage(self) -> FloatArray:
         """The last commanded voltages."""
         return self.state[law.VOLTAGE:law.VOLTAGE + 3].copy()
+
+    @property
+    def status_key(self) -> bytes:
+        """The slots :attr:`mode`, :attr:`completed` and :attr:`fault` are made of.
+
+        While it compares equal, so do they: cheaper to compare every period than to build them.
+        """
+        return bytes(self.state[_STATUS_SLOTS].tobytes())
 
     @property
     def completed(self) -> bool:

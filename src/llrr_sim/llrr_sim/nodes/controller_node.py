@@ -33,14 +33,16 @@ from typing import Any, Final
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from llrr_msgs_py import names
-from llrr_msgs_py.conversions import MessageError, fill_joint_state, joint_arrays, seconds
+from llrr_msgs_py.conversions import JointArrays, MessageError, joint_arrays, seconds
 from llrr_msgs_py.qos import COMMAND_QOS, DESCRIPTION_QOS, DIAGNOSTICS_QOS, STATE_QOS
+from llrr_msgs_py.serialized import Float64Bytes, JointStateBytes, JointStateReader
 from llrr_sim.control import config as control_config
 from llrr_sim.control.controller import Controller, steps_per_period
 from llrr_sim.control.safety import MotionRefused
@@ -62,6 +64,7 @@ RESET_FAULT_SERVICE: Final = '~/reset_fault'
 _DIAGNOSTICS_PERIOD: Final = 1.0
 #: ~/reference and ~/error go out every this many control periods (100 Hz at 1 kHz).
 _MONITOR_DIVIDER: Final = 10
+_ZEROS: Final = np.zeros(3)
 _KINDS: Final = {tuple: Kind.DOUBLE_ARRAY, float: Kind.DOUBLE, int: Kind.INTEGER,
                  str: Kind.STRING}
 _RULES: Final = {'positive': '> 0', 'nonnegative': '>= 0', 'finite': 'finite',
@@ -146,21 +149,25 @@ class ControllerNode(Node):
         self._controlled = -math.inf   # stamp of the last state a period was run for
         self._watched = -math.inf      # steady time of the last period run on stale states
         self._safety_text = ''
+        self._safety_key = b''
         self._periods = 0
 
+        # States come in and commands go out as CDR bytes (llrr_msgs_py.serialized): the
+        # Python messages cost more than the control law at 1 kHz.
+        self._reader = JointStateReader()
+        self._voltage_cdr = Float64Bytes()
+        self._reference_cdr, self._error_cdr = JointStateBytes(), JointStateBytes()
         self._pub_voltage = [self.create_publisher(Float64, names.voltage_topic(j), COMMAND_QOS)
                              for j in names.JOINT_NAMES]
-        self._voltage_msgs = [Float64() for _ in names.JOINT_NAMES]
         self._pub_reference = self.create_publisher(JointState, REFERENCE_TOPIC, STATE_QOS)
         self._pub_error = self.create_publisher(JointState, ERROR_TOPIC, STATE_QOS)
         self._pub_safety = self.create_publisher(String, SAFETY_TOPIC, DESCRIPTION_QOS)
         self._pub_diagnostics = self.create_publisher(
             DiagnosticArray, names.DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self._reference_msg, self._error_msg = JointState(), JointState()
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_states,
-                                 STATE_QOS)
+                                 STATE_QOS, raw=True)
         self.create_subscription(JointState, names.MOTOR_STATES, self._on_motor_states,
-                                 STATE_QOS)
+                                 STATE_QOS, raw=True)
         self.create_subscription(JointTrajectory, names.JOINT_TRAJECTORY, self._on_trajectory,
                                  COMMAND_QOS)
         for service, action in ((START_SERVICE, self._start), (STOP_SERVICE, self._stop),
@@ -186,9 +193,9 @@ class ControllerNode(Node):
         self.get_logger().info(f'parameters set: {", ".join(changed)}')
 
     # -- inputs -------------------------------------------------------------------------
-    def _on_joint_states(self, msg: JointState) -> None:
+    def _on_joint_states(self, data: bytes) -> None:
         try:
-            arrays = joint_arrays(msg)
+            arrays = read_joint_state(self._reader, data)
         except MessageError as error:
             self.get_logger().warning(f'joint_states ignored: {error}',
                                       throttle_duration_sec=1.0)
@@ -206,9 +213,9 @@ class ControllerNode(Node):
             self._controlled = arrays.time
             self._control(arrays.time)
 
-    def _on_motor_states(self, msg: JointState) -> None:
+    def _on_motor_states(self, data: bytes) -> None:
         try:
-            arrays = joint_arrays(msg)
+            arrays = read_joint_state(self._reader, data)
         except MessageError:
             return
         self._current = arrays.effort  # the plant's motor_states carry the currents
@@ -285,22 +292,27 @@ class ControllerNode(Node):
                                 stamp=self._sample_time)
         if controller.mode == 'waiting':
             return  # nothing measured yet: command nothing
-        for msg, pub, value in zip(self._voltage_msgs, self._pub_voltage, volts, strict=True):
-            msg.data = float(value)
-            pub.publish(msg)
+        for pub, value in zip(self._pub_voltage, volts, strict=True):
+            pub.publish(self._voltage_cdr.pack(value))
         self._publish_safety()
         self._periods += 1
         if self._periods % _MONITOR_DIVIDER:
             return
+        # Only for a listener: the monitor topics cost as much as the commands otherwise.
         stamp = self.get_clock().now().nanoseconds * 1e-9
-        self._pub_reference.publish(fill_joint_state(
-            self._reference_msg, stamp, controller.reference, controller.reference_velocity,
-            volts))
-        self._pub_error.publish(fill_joint_state(
-            self._error_msg, stamp, controller.error, np.zeros(3), np.zeros(3)))
+        if self._pub_reference.get_subscription_count():
+            self._pub_reference.publish(self._reference_cdr.pack(
+                stamp, controller.reference, controller.reference_velocity, volts))
+        if self._pub_error.get_subscription_count():
+            self._pub_error.publish(self._error_cdr.pack(
+                stamp, controller.error, _ZEROS, _ZEROS))
 
     def _publish_safety(self) -> None:
         controller = self._controller
+        key = controller.status_key
+        if key == self._safety_key:
+            return  # the text depends on nothing else: it has not changed
+        self._safety_key = key
         text = f'{controller.mode}: {controller.fault_text()}' if controller.fault \
             else controller.mode
         if controller.completed and controller.mode == 'holding':
@@ -331,6 +343,18 @@ class ControllerNode(Node):
                                        message=message, hardware_id='llrr_sim',
                                        values=values)]
         self._pub_diagnostics.publish(msg)
+
+
+def read_joint_state(reader: JointStateReader, data: bytes) -> JointArrays:
+    """Return the arrays of a serialized ``JointState``, read from the bytes if possible.
+
+    Laid out as the plant's, it is read straight from them; anything else (other names,
+    order, a frame) is deserialized.
+
+    :raises MessageError: if a joint is missing or a field's length differs from the names.
+    """
+    arrays = reader.read(data)
+    return joint_arrays(deserialize_message(data, JointState)) if arrays is None else arrays
 
 
 def _trajectory_motion(msg: JointTrajectory,
