@@ -19,6 +19,11 @@ answers the state it was computed from at once, whatever the real-time factor of
 spin loop watches for stale states (:meth:`ControllerNode.turn`, no timer): when none is
 fresh for ``safety.sensor_timeout`` of wall time, it runs the period itself, once per
 control period, which latches the fault and holds the leg against gravity.
+
+Cost at 1 kHz (docs/control.md): states are read straight from their CDR bytes, commands
+go out pre-serialized (:mod:`llrr_msgs_py.serialized`), ``motor_states`` is taken once per
+period instead of dispatched per message (:class:`PolledSubscription`), and the monitor
+topics are published only while someone listens.
 """
 
 from __future__ import annotations
@@ -32,7 +37,9 @@ from typing import Any, Final
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
@@ -166,8 +173,7 @@ class ControllerNode(Node):
             DiagnosticArray, names.DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_states,
                                  STATE_QOS, raw=True)
-        self.create_subscription(JointState, names.MOTOR_STATES, self._on_motor_states,
-                                 STATE_QOS, raw=True)
+        self._motor_states = PolledSubscription(self, JointState, names.MOTOR_STATES, STATE_QOS)
         self.create_subscription(JointTrajectory, names.JOINT_TRAJECTORY, self._on_trajectory,
                                  COMMAND_QOS)
         for service, action in ((START_SERVICE, self._start), (STOP_SERVICE, self._stop),
@@ -180,6 +186,11 @@ class ControllerNode(Node):
             f'{self._declared.config.controller.control_rate:g} Hz, feedforward '
             f'{self._declared.config.controller.feedforward}; model from '
             f'{", ".join(files) or "defaults (Table 2)"}')
+
+    def destroy_node(self) -> None:
+        """Destroy the polled subscription, then the node."""
+        self._motor_states.destroy()
+        super().destroy_node()
 
     # -- parameters ---------------------------------------------------------------------
     def _build(self, values: Mapping[str, Any]) -> control_config.ControlConfig:
@@ -213,7 +224,10 @@ class ControllerNode(Node):
             self._controlled = arrays.time
             self._control(arrays.time)
 
-    def _on_motor_states(self, data: bytes) -> None:
+    def _take_motor_states(self) -> None:
+        data = self._motor_states.newest()
+        if data is None:
+            return
         try:
             arrays = read_joint_state(self._reader, data)
         except MessageError:
@@ -288,6 +302,7 @@ class ControllerNode(Node):
 
     def _control(self, now: float) -> None:
         controller = self._controller
+        self._take_motor_states()
         volts = controller.step(now, self._position, self._velocity, self._current,
                                 stamp=self._sample_time)
         if controller.mode == 'waiting':
@@ -343,6 +358,35 @@ class ControllerNode(Node):
                                        message=message, hardware_id='llrr_sim',
                                        values=values)]
         self._pub_diagnostics.publish(msg)
+
+
+class PolledSubscription:
+    """A subscription no executor dispatches: its node takes the newest message when needed.
+
+    The node's ``motor_states`` feed only the current check of the next control period:
+    one take per period there costs a fraction of one executor dispatch per message (a
+    few percent of a core at 1 kHz). It is the node's own rcl subscription (remapped and
+    listed with the node) with rclpy's ``Subscription`` handle, minus the executor.
+    """
+
+    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
+        """Subscribe ``node`` to ``topic``."""
+        self._msg_type = msg_type
+        with node.handle:
+            self._handle = rclpy_implementation.Subscription(
+                node.handle, msg_type, topic, qos.get_c_qos_profile())
+
+    def newest(self) -> bytes | None:
+        """Take every message waiting; return the newest one's bytes (None if none)."""
+        data = None
+        with self._handle:
+            while (taken := self._handle.take_message(self._msg_type, True)) is not None:
+                data = taken[0]
+        return data
+
+    def destroy(self) -> None:
+        """Destroy the subscription (before its node)."""
+        self._handle.destroy_when_not_in_use()
 
 
 def read_joint_state(reader: JointStateReader, data: bytes) -> JointArrays:
