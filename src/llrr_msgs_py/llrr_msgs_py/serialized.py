@@ -230,7 +230,13 @@ class JointStateReader:
         self._size = len(expected)
         self._mask = int.from_bytes(significant, 'little')
         self._expected = int.from_bytes(expected, 'little')
-        self._values = struct.Struct(f'<{n}d')
+        # The arrays as rows of one pick from the doubles spanning them (each array is
+        # 8-aligned, so they sit a whole number of doubles apart).
+        first = self._arrays[0]
+        self._span = (self._arrays[-1] - first) // 8 + n
+        self._pick = np.array([(offset - first) // 8 + k
+                               for offset in self._arrays for k in range(n)])
+        self._shape = (3, n)
         values = np.arange(3.0 * n).reshape(3, n) / 7.0
         message = joint_state(_CHECK_TIME, *values)
         read = self.read(serialize_message(message))
@@ -245,6 +251,6 @@ class JointStateReader:
                 int.from_bytes(data, 'little') & self._mask != self._expected:
             return None
         sec, nanosec = _STAMP.unpack_from(data, self._stamp)
-        unpack = self._values.unpack_from
-        position, velocity, effort = (np.array(unpack(data, offset)) for offset in self._arrays)
+        doubles = np.frombuffer(data, '<f8', self._span, self._arrays[0])
+        position, velocity, effort = doubles[self._pick].reshape(self._shape)
         return JointArrays(sec + nanosec / _NS_PER_S, position, velocity, effort)
