@@ -16,7 +16,11 @@ rate (received), drift of the stamps (simulated time) against the publisher's wa
 (DDS source timestamps, median over the first and the last second), publish-period jitter
 (source timestamps), and the target's CPU use from /proc. Then, reading one topic only, the
 latency of 100 hip voltage commands to the first state reflecting them (plant: ``telemetry``
-row ``voltage``; bare: ``effort[0]``). Not a test.
+row ``voltage``; bare: ``effort[0]``), twice: ``published`` is that state's DDS source
+timestamp minus the wall-clock time the command was sent (the target's reaction: command
+delivery, the wait for the next step boundary, the step, the write), ``received`` the time
+this process's callback got it (adds the delivery to this process and its executor's
+wake-up). Not a test.
 """
 
 from __future__ import annotations
@@ -86,8 +90,8 @@ class Measurement:
     receive: list[float] = field(default_factory=list)
     published: list[float] = field(default_factory=list)
     stamps: list[float] = field(default_factory=list)
-    sent: list[tuple[float, float]] = field(default_factory=list)
     reacted: list[float] = field(default_factory=list)
+    published_after: list[float] = field(default_factory=list)
     cpu_seconds: float = 0.0
     wall_seconds: float = 0.0
 
@@ -123,11 +127,13 @@ def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float,
 
     result = Measurement()
     recording = {'on': False}
-    pending: dict[str, float | None] = {'volts': None, 'sent': None}
+    pending: dict[str, float | None] = {'volts': None, 'sent': None, 'sent_wall': None}
 
-    def reacted(value: float) -> None:
-        if pending['sent'] is not None and value == pending['volts']:
-            result.reacted.append(time.monotonic() - pending['sent'])
+    def reacted(value: float, info: Any) -> None:
+        sent, sent_wall = pending['sent'], pending['sent_wall']
+        if sent is not None and sent_wall is not None and value == pending['volts']:
+            result.reacted.append(time.monotonic() - sent)
+            result.published_after.append(info['source_timestamp'] * 1e-9 - sent_wall)
             pending['sent'] = None
 
     def on_state(msg: JointState, info: Any) -> None:
@@ -136,7 +142,7 @@ def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float,
             result.published.append(info['source_timestamp'] * 1e-9)
             result.stamps.append(seconds(msg.header.stamp))
         if not reacts_on_telemetry:
-            reacted(msg.effort[0])
+            reacted(msg.effort[0], info)
 
     with Session('bench', domain=domain) as session:
         node = session.node
@@ -158,11 +164,11 @@ def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float,
             node.destroy_subscription(states)
             node.create_subscription(
                 Float64MultiArray, 'telemetry',
-                lambda m: reacted(float(m.data[hip_voltage])), STATE_QOS)
+                lambda m, info: reacted(float(m.data[hip_voltage]), info), STATE_QOS)
             _spin_for(session, 1.0)
         for index in range(LATENCY_COMMANDS):
             volts = VOLTS[index % 2]
-            pending.update(volts=volts, sent=time.monotonic())
+            pending.update(volts=volts, sent=time.monotonic(), sent_wall=time.time())
             client.publish_voltages({'hip': volts, 'knee': 0.0, 'ankle': 0.0})
             _spin_for(session, COMMAND_PERIOD)
     return result
@@ -182,7 +188,11 @@ def summarize(m: Measurement, nominal: float) -> dict[str, float]:
     offset = stamps - published
     window = max(1, int(nominal))
     drift = (np.median(offset[-window:]) - np.median(offset[:window])) * 1e3
-    latency = np.array(m.reacted) * 1e3
+    latency, published_after = np.array(m.reacted) * 1e3, np.array(m.published_after) * 1e3
+
+    def percentile(values: np.ndarray, q: float) -> float:
+        return float(np.percentile(values, q)) if len(values) else float('nan')
+
     return {
         'rate_hz': (len(receive) - 1) / (receive[-1] - receive[0]),
         'rate_pct': 100 * (len(receive) - 1) / (receive[-1] - receive[0]) / nominal,
@@ -190,8 +200,10 @@ def summarize(m: Measurement, nominal: float) -> dict[str, float]:
         'period_p50_ms': float(np.percentile(periods, 50)),
         'period_p99_ms': float(np.percentile(periods, 99)),
         'period_max_ms': float(periods.max()),
-        'latency_p50_ms': float(np.percentile(latency, 50)) if len(latency) else float('nan'),
-        'latency_p99_ms': float(np.percentile(latency, 99)) if len(latency) else float('nan'),
+        'published_p50_ms': percentile(published_after, 50),
+        'published_p99_ms': percentile(published_after, 99),
+        'received_p50_ms': percentile(latency, 50),
+        'received_p99_ms': percentile(latency, 99),
         'cpu_pct': 100 * m.cpu_seconds / m.wall_seconds,
     }
 
@@ -228,18 +240,19 @@ def main() -> int:
             rows[f'{label}plant ({executor})'] = summarize(
                 measure(plant_argv, args.duration, True, **env), 1000.0)
     keys = list(rows['bare 1 kHz timer'])
-    print(f'{"":25}' + ''.join(f'{k:>16}' for k in keys))
+    print(f'{"":25}' + ''.join(f'{k:>17}' for k in keys))
     for name, row in rows.items():
-        print(f'{name:25}' + ''.join(f'{row[k]:16.3f}' for k in keys))
+        print(f'{name:25}' + ''.join(f'{row[k]:17.3f}' for k in keys))
     bare_row = rows['bare 1 kHz timer']
     for name, row in list(rows.items())[1:]:
         print(f'{name + " / bare":25}' + ''.join(
-            f'{row[k] / bare_row[k]:16.3f}' if bare_row[k] else f'{"-":>16}' for k in keys))
+            f'{row[k] / bare_row[k]:17.3f}' if bare_row[k] else f'{"-":>17}' for k in keys))
         print(f'  targets: rate >= 99.5 %: {row["rate_pct"] >= 99.5}; |drift| < 1 ms over '
               f'{args.duration:g} s: {abs(row["drift_ms"]) < 1.0}; CPU <= 25 % of a core: '
               f'{row["cpu_pct"] <= 25.0}; CPU <= 0.5x bare: '
               f'{row["cpu_pct"] <= 0.5 * bare_row["cpu_pct"]}; command->state p99 <= 1.5 ms: '
-              f'{row["latency_p99_ms"] <= 1.5}')
+              f'published {row["published_p99_ms"] <= 1.5}, received '
+              f'{row["received_p99_ms"] <= 1.5}')
     print(f'load average {load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end '
           '(2 cores)')
     return 0

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Final, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from llrr_sim.model import hybrid, integrator
+from llrr_sim.model import hybrid, integrator, sampling
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.packing import (
     COM,
@@ -138,6 +138,10 @@ class PlantSample:
     external_torque: FloatArray
 
 
+#: The rows of :data:`~llrr_sim.model.sampling.ROWS` in the order of the sample's fields.
+_SAMPLE_ORDER: Final = tuple(sampling.ROWS.index(f.name) for f in fields(PlantSample)[1:])
+
+
 @dataclass(frozen=True)
 class Trajectory:
     """Samples of a run: ``time`` (N,), every other array (N, joints).
@@ -250,7 +254,7 @@ class Simulator:
         self._steps = 0
         self._impact_energy = 0.0
         self._voltage = np.zeros(hybrid.N_JOINTS)
-        self._saturated = np.zeros(hybrid.N_JOINTS, dtype=np.bool_)
+        self._saturated = np.zeros(hybrid.N_JOINTS)  # 1.0 where the voltage was clamped
 
     def set_params(self, params: PlantParams | PackedPlant) -> None:
         """Use ``params`` from the next step on, keeping the state.
@@ -283,28 +287,41 @@ class Simulator:
         if n_steps < 0:
             raise ValueError(f'n_steps must be >= 0, got {n_steps}')
         torque = _external(external_torque)
-        self._voltage, self._saturated = _clamp(voltages, self._params.supply_voltage)
+        self._voltage[:], self._saturated[:] = _clamp(voltages, self._params.supply_voltage)
         self._impact_energy += integrator.advance(self._x, self._modes, self._voltage, torque,
                                                   int(n_steps), self._step, self._joints,
                                                   self._plant)
         self._steps += int(n_steps)
 
+    def advance_sampled(self, voltages: FloatArray, n_steps: int, external_torque: FloatArray,
+                        out: FloatArray) -> bool:
+        """:meth:`advance`, then :meth:`sample_into` ``out``, in one compiled call.
+
+        For a caller at a sample rate (the live twin): ``voltages`` and ``external_torque``
+        must be float64 arrays of shape (3,) and ``n_steps`` >= 0 (not checked).
+
+        :raises ValueError: if a voltage or torque is not finite (nothing changes).
+        """
+        lost, finite = sampling.advance_sampled(
+            self._x, self._modes, voltages, external_torque, n_steps, self._step,
+            self._joints, self._plant, self._voltage, self._saturated, out)
+        self._impact_energy += lost
+        self._steps += n_steps
+        return bool(finite)
+
+    def sample_into(self, out: FloatArray) -> bool:
+        """Write the current outputs into ``out`` (:data:`~llrr_sim.model.sampling.ROWS`).
+
+        :return: whether the state is finite.
+        """
+        return bool(sampling.sample_rows(self._x, self._modes, self._voltage, self._saturated,
+                                         self._joints, self._plant, out))
+
     def sample(self) -> PlantSample:
         """Return the current outputs."""
-        x = self._x
-        _, torque = hybrid.accelerations(x, self._modes, self._joints, self._plant)
-        gear = self._joints[:, GEAR]
-        friction = _friction_part(torque, self._modes)
-        return PlantSample(
-            time=self.time, position=x[0:3].copy(), velocity=x[3:6].copy(),
-            current=x[6:9].copy(), effort=gear * self._joints[:, KM] * x[6:9],
-            motor_position=gear * x[0:3], motor_velocity=gear * x[3:6],
-            friction_torque=friction, stuck=self._modes == hybrid.STUCK,
-            at_limit=np.abs(self._modes) == hybrid.AT_MAX, voltage=self._voltage.copy(),
-            saturated=self._saturated.copy(),
-            passive_torque=_passive_torques(x.reshape(1, hybrid.N_STATE), self._joints,
-                                            self._plant)[0],
-            external_torque=self._plant[EXTERNAL:EXTERNAL + hybrid.N_JOINTS].copy())
+        rows = sampling.new_block()
+        self.sample_into(rows)
+        return plant_sample(self.time, rows)
 
     def _install(self, params: PlantParams | PackedPlant) -> None:
         if not isinstance(params, PackedPlant):
@@ -317,14 +334,13 @@ class Simulator:
             params.params, params.joints.copy(), params.plant.copy())
 
 
-def _friction_part(torque: FloatArray, modes: NDArray[np.int64]) -> FloatArray:
-    # At a stop the friction takes the pull-away part of the holding torque, the stop the rest.
-    friction = torque.copy()
-    if not (modes == hybrid.AT_MAX).any() and not (modes == hybrid.AT_MIN).any():
-        return friction  # no joint at a stop (most samples): skip the masked updates
-    friction[modes == hybrid.AT_MAX] = np.maximum(torque[modes == hybrid.AT_MAX], 0.0)
-    friction[modes == hybrid.AT_MIN] = np.minimum(torque[modes == hybrid.AT_MIN], 0.0)
-    return friction
+def plant_sample(time: float, rows: FloatArray) -> PlantSample:
+    """Return the sample at ``time`` of a block of :data:`~llrr_sim.model.sampling.ROWS`.
+
+    Its arrays are views of ``rows`` (the booleans are new arrays).
+    """
+    return PlantSample(time, *(rows[k] != 0.0 if k in sampling.BOOLEAN_ROWS else rows[k]
+                               for k in _SAMPLE_ORDER))
 
 
 def _sample_steps(duration: float, rate: float, step: float) -> tuple[int, NDArray[np.int64]]:
@@ -556,5 +572,5 @@ def clamp_to_supply(voltage: ArrayLike, supply: float) -> tuple[FloatArray, Bool
 
 
 __all__ = ['DEFAULT_INTEGRATION_STEP', 'PackedPlant', 'PlantSample', 'Simulator', 'TimedInput',
-           'Trajectory', 'clamp_to_supply', 'pack_plant', 'passive_torque', 'simulate',
-           'simulate_batch', 'simulate_drive', 'validate_integration_step']
+           'Trajectory', 'clamp_to_supply', 'pack_plant', 'passive_torque', 'plant_sample',
+           'simulate', 'simulate_batch', 'simulate_drive', 'validate_integration_step']

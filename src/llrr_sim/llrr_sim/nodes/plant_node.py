@@ -5,8 +5,8 @@ It only translates: ROS parameters -> one typed config (:mod:`llrr_sim.twin.conf
 :class:`~llrr_sim.twin.runtime.TwinRuntime`, its ``wait_ns()`` -> how long the executor
 waits before its next ``tick()``, the samples it returns -> ``joint_states``,
 ``motor_states``, ``telemetry`` and ``/clock`` (published pre-serialized,
-:mod:`llrr_msgs_py.serialized`), services -> its requests, and its reports ->
-``/diagnostics``.
+:mod:`llrr_msgs_py.serialized`, and only while someone reads them), services -> its
+requests, and its reports -> ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -20,8 +20,11 @@ from typing import Any, Final
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
+from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
@@ -36,7 +39,7 @@ from llrr_msgs_py.qos import (
     STATE_QOS,
 )
 from llrr_msgs_py.serialized import ClockBytes, JointStateBytes, TelemetryBytes
-from llrr_sim.model import warmup
+from llrr_sim.model import sampling, warmup
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
 from llrr_sim.nodes.shutdown import events_executor, start_node
 from llrr_sim.twin.commands import Verdict
@@ -60,6 +63,22 @@ HELP: Final = NodeHelp(
         'llrr-plant --ros-args -r __ns:=/llrr -p start_paused:=true -p hip.mass:=2.5',
     ),
     docs='docs/interface.md (topics, services, parameters), docs/architecture.md')
+
+
+class _StateTopic:
+    """A state publisher that knows how many subscriptions it has matched.
+
+    Kept by its matched events: a topic nobody reads costs nothing to skip (packing and
+    publishing a sample nobody receives took a few microseconds per topic and sample).
+    """
+
+    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
+        self.publisher: Publisher = node.create_publisher(
+            msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(matched=self._matched))
+        self.readers = self.publisher.get_subscription_count()
+
+    def _matched(self, info: QoSPublisherMatchedInfo) -> None:
+        self.readers = info.current_count
 
 
 class PlantNode(Node):
@@ -93,13 +112,10 @@ class PlantNode(Node):
         self._joint_states_cdr, self._motor_states_cdr = JointStateBytes(), JointStateBytes()
         self._telemetry_cdr, self._clock_cdr = TelemetryBytes(), ClockBytes()
 
-        self._pub_joint_states = self.create_publisher(
-            JointState, names.JOINT_STATES, STATE_QOS)
-        self._pub_motor_states = self.create_publisher(
-            JointState, names.MOTOR_STATES, STATE_QOS)
-        self._pub_telemetry = self.create_publisher(
-            Float64MultiArray, names.TELEMETRY, STATE_QOS)
-        self._pub_clock = self.create_publisher(Clock, names.CLOCK, CLOCK_QOS)
+        self._joint_states = _StateTopic(self, JointState, names.JOINT_STATES, STATE_QOS)
+        self._motor_states = _StateTopic(self, JointState, names.MOTOR_STATES, STATE_QOS)
+        self._telemetry = _StateTopic(self, Float64MultiArray, names.TELEMETRY, STATE_QOS)
+        self._sim_clock = _StateTopic(self, Clock, names.CLOCK, CLOCK_QOS)
         self._pub_description = self.create_publisher(
             String, names.ROBOT_DESCRIPTION, DESCRIPTION_QOS)
         self._pub_diagnostics = self.create_publisher(
@@ -195,13 +211,19 @@ class PlantNode(Node):
             f'params files: {files}')
 
     def _publish(self, output: Output) -> None:
-        sample = output.sample
-        self._pub_joint_states.publish(self._joint_states_cdr.pack(
-            sample.time, sample.position, sample.velocity, sample.effort))
-        self._pub_motor_states.publish(self._motor_states_cdr.pack(
-            sample.time, sample.motor_position, sample.motor_velocity, sample.current))
-        self._pub_telemetry.publish(self._telemetry_cdr.pack(output.telemetry_rows()))
-        self._pub_clock.publish(self._clock_cdr.pack(sample.time))
+        simulated, rows = output.time, output.rows
+        if self._joint_states.readers:
+            self._joint_states.publisher.publish(self._joint_states_cdr.pack(
+                simulated, rows[sampling.POSITION], rows[sampling.VELOCITY],
+                rows[sampling.EFFORT]))
+        if self._motor_states.readers:
+            self._motor_states.publisher.publish(self._motor_states_cdr.pack(
+                simulated, rows[sampling.MOTOR_POSITION], rows[sampling.MOTOR_VELOCITY],
+                rows[sampling.CURRENT]))
+        if self._telemetry.readers:
+            self._telemetry.publisher.publish(self._telemetry_cdr.pack(output.telemetry_rows()))
+        if self._sim_clock.readers:
+            self._sim_clock.publisher.publish(self._clock_cdr.pack(simulated))
 
     # -- diagnostics --------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -80,6 +81,9 @@ class NodeProcess(Generic[NodeT]):
         ran timers with this rclpy, and ``spin_once()`` without one once stalled for 15 s
         (shared/PLATFORM.md).
         """
+        # What start-up built lives as long as the process: frozen, the collector never walks
+        # it again, so a full collection stays short (a pause of a 1 kHz loop otherwise).
+        gc.freeze()
         try:
             while not self.stop() and self.context.ok():
                 wait = _IDLE_WAIT if work is None else min(work(), _IDLE_WAIT)

@@ -24,8 +24,9 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from llrr_sim.model import sampling
 from llrr_sim.model.params import JOINT_NAMES, PlantParams
-from llrr_sim.model.simulator import PlantSample, Simulator
+from llrr_sim.model.simulator import PlantSample, Simulator, plant_sample
 from llrr_sim.twin.commands import CommandHold, Verdict
 from llrr_sim.twin.config import TwinConfig
 from llrr_sim.twin.pacing import Pacer
@@ -53,19 +54,30 @@ class RunState(Enum):
 
 @dataclass(frozen=True)
 class Output:
-    """One sample to publish and the voltages held for the next step (0 after a timeout)."""
+    """One sample to publish and the voltages held for the next step (0 after a timeout).
 
-    sample: PlantSample
+    ``rows`` holds the sample's outputs, one row per name of
+    :data:`~llrr_sim.model.sampling.ROWS` (booleans as 1.0 / 0.0): a publisher copies
+    them from there; :attr:`sample` gives them as a :class:`PlantSample`.
+    """
+
+    time: float
+    rows: FloatArray
     command: FloatArray
 
-    def telemetry_rows(self) -> dict[str, NDArray[np.float64] | NDArray[np.bool_]]:
+    @property
+    def sample(self) -> PlantSample:
+        """The sample, its arrays views of :attr:`rows`."""
+        return plant_sample(self.time, self.rows)
+
+    def telemetry_rows(self) -> dict[str, FloatArray]:
         """Return the rows of the contract's ``telemetry`` message, by field name."""
-        sample = self.sample
-        return {'friction_torque': sample.friction_torque, 'stuck': sample.stuck,
-                'at_limit': sample.at_limit, 'command': self.command,
-                'voltage': sample.voltage, 'saturated': sample.saturated,
-                'passive_torque': sample.passive_torque,
-                'external_torque': sample.external_torque}
+        rows = self.rows
+        return {'friction_torque': rows[sampling.FRICTION], 'stuck': rows[sampling.STUCK],
+                'at_limit': rows[sampling.AT_LIMIT], 'command': self.command,
+                'voltage': rows[sampling.VOLTAGE], 'saturated': rows[sampling.SATURATED],
+                'passive_torque': rows[sampling.PASSIVE_TORQUE],
+                'external_torque': rows[sampling.EXTERNAL_TORQUE]}
 
 
 @dataclass(frozen=True)
@@ -104,9 +116,9 @@ class _Window:
     saturated: BoolArray = field(default_factory=lambda: np.zeros(len(JOINT_NAMES), bool))
     at_limit: BoolArray = field(default_factory=lambda: np.zeros(len(JOINT_NAMES), bool))
 
-    def note(self, sample: PlantSample) -> None:
-        self.saturated |= sample.saturated
-        self.at_limit |= sample.at_limit
+    def note(self, rows: FloatArray) -> None:
+        self.saturated |= rows[sampling.SATURATED] != 0.0
+        self.at_limit |= rows[sampling.AT_LIMIT] != 0.0
 
 
 class TwinRuntime:
@@ -295,29 +307,31 @@ class TwinRuntime:
         done = 0
         while done < owed and self._state is not RunState.FAULTED:
             chunk = min(owed - done, per_publish - sim.steps % per_publish)
-            sim.advance(self._command, chunk, self._external_torque)
             done += chunk
-            if sim.steps % per_publish == 0:
-                self._emit(outputs, now)
+            if (sim.steps + chunk) % per_publish:
+                sim.advance(self._command, chunk, self._external_torque)
+            else:  # a publish boundary: integrate and sample in one call
+                rows = sampling.new_block()
+                finite = sim.advance_sampled(self._command, chunk, self._external_torque, rows)
+                self._output(outputs, now, rows, finite)
             if self._clock() > deadline:
                 break
         return done
 
     def _emit(self, outputs: list[Output], now: int) -> None:
-        sample = self._sim.sample()
-        # A finite sum proves the state finite (NaN and +-Inf propagate into it) at a third of
-        # the cost of the elementwise check, which decides only when the sum overflows.
-        total = float(sample.position.sum() + sample.velocity.sum() + sample.current.sum())
-        if not math.isfinite(total) and not np.isfinite(np.concatenate(
-                (sample.position, sample.velocity, sample.current))).all():
+        rows = sampling.new_block()
+        self._output(outputs, now, rows, self._sim.sample_into(rows))
+
+    def _output(self, outputs: list[Output], now: int, rows: FloatArray, finite: bool) -> None:
+        if not finite:
             self._after_fault = RunState.RUNNING if self._state is RunState.RUNNING \
                 else RunState.PAUSED
             self._state = RunState.FAULTED
-            self._fault = f'model state not finite at t = {sample.time:.9g} s'
+            self._fault = f'model state not finite at t = {self.time:.9g} s'
             return
         self._last_output_ns = now
-        self._window.note(sample)
-        outputs.append(Output(sample, self._command))
+        self._window.note(rows)
+        outputs.append(Output(self.time, rows, self._command))
 
     # -- diagnostics --------------------------------------------------------------------
     def report(self) -> Report:

@@ -1,0 +1,106 @@
+"""The outputs of one plant sample as one block of rows, written by one compiled call.
+
+A live twin publishes a sample every millisecond. Built with numpy operations on 3-vectors
+(a dozen small arrays, a dataclass), one sample cost about 20 us of Python, more than the
+integration steps it reports; :func:`advance_sampled` integrates and fills the block of
+:data:`ROWS` (``(len(ROWS), 3)``, one row per output, joints hip, knee, ankle) in one call,
+and :func:`sample_rows` fills it for the state as it is. The booleans are stored as 1.0 / 0.0.
+:class:`~llrr_sim.model.simulator.Simulator` builds its samples from these rows, so the
+outputs have one definition.
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from llrr_sim.model import hybrid, integrator
+from llrr_sim.model.packing import EXTERNAL, GEAR, KM, PASSIVE, SUPPLY
+from llrr_sim.model.vec3 import FAST_MATH
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: The rows of a sample block, in order: the joint states, the motor states (with the
+#: current), then the telemetry of the sample (the voltage held over the last step, whether
+#: it was clamped, the passive and the external joint torque).
+ROWS: Final = ('position', 'velocity', 'effort', 'motor_position', 'motor_velocity',
+               'current', 'friction_torque', 'stuck', 'at_limit', 'voltage', 'saturated',
+               'passive_torque', 'external_torque')
+POSITION, VELOCITY, EFFORT, MOTOR_POSITION, MOTOR_VELOCITY, CURRENT, FRICTION, STUCK, \
+    AT_LIMIT, VOLTAGE, SATURATED, PASSIVE_TORQUE, EXTERNAL_TORQUE = range(len(ROWS))
+BOOLEAN_ROWS: Final = (STUCK, AT_LIMIT, SATURATED)
+SHAPE: Final = (len(ROWS), hybrid.N_JOINTS)
+
+
+def new_block() -> FloatArray:
+    """Return an (uninitialised) block for one sample's rows."""
+    return np.empty(SHAPE)
+
+
+@njit(cache=True, fastmath=FAST_MATH)
+def sample_rows(x: FloatArray, modes: IntArray, voltage: FloatArray, saturated: FloatArray,
+                joints: FloatArray, plant: FloatArray, out: FloatArray) -> bool:
+    """Write the outputs of state ``x`` in ``modes`` into ``out``; return whether x is finite.
+
+    ``voltage`` and ``saturated`` are the voltages held over the last step and whether each
+    was clamped to the supply. At a hard stop the friction takes the pull-away part of the
+    holding torque and the stop the rest.
+    """
+    state = hybrid.as_state(x)
+    _, torque = hybrid.plant_accelerations(state, hybrid.as_modes(modes), joints, plant)
+    passive = hybrid.passive_moments(state, joints, plant) if plant[PASSIVE] > 0.0 \
+        else (0.0, 0.0, 0.0)
+    finite = True
+    for j in range(hybrid.N_JOINTS):
+        gear = joints[j, GEAR]
+        mode = modes[j]
+        held = torque[j]
+        if mode == hybrid.AT_MAX:
+            held = max(held, 0.0)
+        elif mode == hybrid.AT_MIN:
+            held = min(held, 0.0)
+        out[POSITION, j] = x[j]
+        out[VELOCITY, j] = x[3 + j]
+        out[EFFORT, j] = gear * joints[j, KM] * x[6 + j]
+        out[MOTOR_POSITION, j] = gear * x[j]
+        out[MOTOR_VELOCITY, j] = gear * x[3 + j]
+        out[CURRENT, j] = x[6 + j]
+        out[FRICTION, j] = held
+        out[STUCK, j] = 1.0 if mode == hybrid.STUCK else 0.0
+        out[AT_LIMIT, j] = 1.0 if abs(mode) == hybrid.AT_MAX else 0.0
+        out[VOLTAGE, j] = voltage[j]
+        out[SATURATED, j] = saturated[j]
+        out[PASSIVE_TORQUE, j] = passive[j]
+        out[EXTERNAL_TORQUE, j] = plant[EXTERNAL + j]
+        finite = finite and np.isfinite(x[j]) and np.isfinite(x[3 + j]) and \
+            np.isfinite(x[6 + j])
+    return finite
+
+
+@njit(cache=True, fastmath=FAST_MATH)
+def advance_sampled(x: FloatArray, modes: IntArray, command: FloatArray, torque: FloatArray,
+                    n_steps: int, h: float, joints: FloatArray, plant: FloatArray,
+                    voltage: FloatArray, saturated: FloatArray, out: FloatArray
+                    ) -> tuple[float, bool]:
+    """Clamp ``command`` into ``voltage``, integrate ``n_steps`` and write the sample rows.
+
+    ``voltage`` and ``saturated`` are written in place (the clamped command and whether it
+    was clamped); ``x`` and ``modes`` are advanced in place as by
+    :func:`~llrr_sim.model.integrator.advance`. Return its impact loss and whether the
+    new state is finite.
+
+    :raises ValueError: if a command or torque is not finite (nothing changes).
+    """
+    supply = plant[SUPPLY]
+    for j in range(hybrid.N_JOINTS):
+        if not (np.isfinite(command[j]) and np.isfinite(torque[j])):
+            raise ValueError('voltages and external torques must be finite')
+    for j in range(hybrid.N_JOINTS):
+        voltage[j] = min(max(command[j], -supply), supply)
+        saturated[j] = 1.0 if voltage[j] != command[j] else 0.0
+    lost = integrator.advance(x, modes, voltage, torque, n_steps, h, joints, plant)
+    return lost, sample_rows(x, modes, voltage, saturated, joints, plant, out)
