@@ -113,12 +113,11 @@ class _Window:
 
     start_ns: int
     start_steps: int
-    saturated: BoolArray = field(default_factory=lambda: np.zeros(len(JOINT_NAMES), bool))
-    at_limit: BoolArray = field(default_factory=lambda: np.zeros(len(JOINT_NAMES), bool))
+    #: The rows ``at_limit`` and ``saturated``: 1.0 where a sample had it.
+    flags: FloatArray = field(default_factory=lambda: np.zeros((2, len(JOINT_NAMES))))
 
     def note(self, rows: FloatArray) -> None:
-        self.saturated |= rows[sampling.SATURATED] != 0.0
-        self.at_limit |= rows[sampling.AT_LIMIT] != 0.0
+        np.maximum(self.flags, rows[sampling.AT_LIMIT:sampling.SATURATED + 1], out=self.flags)
 
 
 class TwinRuntime:
@@ -345,12 +344,13 @@ class TwinRuntime:
         achieved = 0.0 if elapsed <= 0 else (
             (self._sim.steps - window.start_steps) * self._config.settings.step_ns / elapsed)
         running = self._state is RunState.RUNNING
+        at_limit, saturated = window.flags != 0.0
         report = Report(
             state=self._state, fault=self._fault, simulated_time=self.time,
             real_time_factor=self._pacer.real_time_factor, achieved_factor=achieved,
             lag_ns=self._pacer.lag_ns(now, self._sim.steps) if running else 0,
             command_timeout_ns=self._hold.timeout_ns, timed_out=timed_out,
-            newly_timed_out=newly, rejected=self._rejected, saturated=window.saturated,
-            at_limit=window.at_limit)
+            newly_timed_out=newly, rejected=self._rejected, saturated=saturated,
+            at_limit=at_limit)
         self._window = _Window(now, self._sim.steps)
         return report
