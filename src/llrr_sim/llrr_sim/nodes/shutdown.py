@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import signal
 import sys
@@ -25,6 +26,10 @@ RCLError = rclpy_implementation.RCLError
 #: Longest wait in the executor, s: how soon a stop request is seen.
 _IDLE_WAIT = 0.1
 UnknownROSArgsError = rclpy_implementation.UnknownROSArgsError
+_PR_SET_TIMERSLACK = 29
+#: Timer slack of a paced loop, ns: Linux lets a timed wait end up to 50 us late by default,
+#: which every sample of a 1 kHz plant waited out.
+_PACED_TIMER_SLACK_NS = 1_000
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -75,7 +80,8 @@ class NodeProcess(Generic[NodeT]):
 
         ``work``, if given, runs before every turn of the executor and returns how long it
         has nothing to do, s: the executor waits at most that long for a callback (a node
-        paced by its own deadlines instead of a timer, like the plant).
+        paced by its own deadlines instead of a timer, like the plant). Its thread's timer
+        slack is then 1 us, so that those waits end on time.
 
         ``spin_once`` with a timeout, never ``spin()``: the EventsExecutor's ``spin()`` never
         ran timers with this rclpy, and ``spin_once()`` without one once stalled for 15 s
@@ -84,6 +90,8 @@ class NodeProcess(Generic[NodeT]):
         # What start-up built lives as long as the process: frozen, the collector never walks
         # it again, so a full collection stays short (a pause of a 1 kHz loop otherwise).
         gc.freeze()
+        if work is not None:
+            _tighten_timer_slack()
         try:
             while not self.stop() and self.context.ok():
                 wait = _IDLE_WAIT if work is None else min(work(), _IDLE_WAIT)
@@ -93,6 +101,11 @@ class NodeProcess(Generic[NodeT]):
         finally:
             self.close()
         return 0
+
+
+def _tighten_timer_slack() -> None:
+    if sys.platform == 'linux':
+        ctypes.CDLL(None).prctl(_PR_SET_TIMERSLACK, _PACED_TIMER_SLACK_NS, 0, 0, 0)
 
 
 def events_executor(context: Context) -> Executor:
