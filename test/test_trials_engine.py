@@ -205,3 +205,46 @@ def test_a_stopped_study_resumes_without_running_a_finished_chunk_again(long_fil
     assert summary.skipped == len(second) and summary.ran == LONG_CHUNKS - len(second)
     assert {name: _files(folder)[name] for name in second} == second
     assert_rows(read_results(folder), expected, runs=256)
+
+
+@pytest.fixture()
+def command_line_cluster(tmp_path):
+    """A scheduler and one worker started the way docs/trials.md says, on 127.0.0.1."""
+    dask = [sys.executable, '-m', 'dask']
+    address_file = tmp_path / 'scheduler.json'
+    common = {'stdout': subprocess.DEVNULL, 'stderr': subprocess.DEVNULL,
+              'start_new_session': True}
+    processes = [subprocess.Popen(
+        [*dask, 'scheduler', '--host', '127.0.0.1', '--port', '0', '--no-dashboard',
+         '--scheduler-file', str(address_file)], **common)]
+    try:
+        deadline = time.monotonic() + 60
+        while not address_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        processes.append(subprocess.Popen(
+            [*dask, 'worker', '--scheduler-file', str(address_file), '--host', '127.0.0.1',
+             '--nthreads', '1', '--nworkers', '1', '--no-dashboard'], **common))
+        with Client(scheduler_file=str(address_file), timeout=60) as client:
+            client.wait_for_workers(1, timeout=60)
+            yield client
+    finally:
+        for process in reversed(processes):
+            os.killpg(process.pid, signal.SIGTERM)
+            process.wait(timeout=30)
+
+
+def test_the_command_runs_unchanged_on_a_cluster_started_by_hand(study_file, tmp_path,
+                                                                 expected, command_line_cluster):
+    address = command_line_cluster.scheduler.address
+    assert address.startswith('tcp://127.0.0.1:')
+    assert all(worker.startswith('tcp://127.0.0.1:')
+               for worker in command_line_cluster.scheduler_info()['workers'])
+    done = subprocess.run(
+        [sys.executable, '-m', 'llrr_sim.cli.main', 'trial', str(study_file), '-o',
+         str(tmp_path / 'out'), '--scheduler', address], capture_output=True, text=True,
+        timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert_rows(read_results(tmp_path / 'out'), expected)
+    # The chunks ran on that worker, not on a local cluster of the command's own.
+    executed = command_line_cluster.run(lambda dask_worker: dask_worker.state.executed_count)
+    assert list(executed.values()) == [16]
