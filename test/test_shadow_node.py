@@ -59,7 +59,9 @@ def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path):
             states.publish(joint_state(t, position, run.state[k, 3:6], np.zeros(3)))
             motors.publish(joint_state(t, 19 * position, 19 * run.state[k, 3:6],
                                        run.state[k, 6:9]))
-            harness.spin_for(0.003)  # a controller answers a state after reading it
+            # A controller answers a state after reading it: the commands follow the
+            # prediction of their sample, so they cannot overtake its states.
+            harness.spin_until(lambda: round(t, 6) in predicted, timeout=10)
             for j in range(3):  # held from this sample on, as the twin alignment rule says
                 commands[j].publish(Float64(data=float(run.voltage[k, j])))
             harness.spin_for(0.004)
@@ -72,10 +74,7 @@ def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path):
         assert max(levels) == 0
         error = max(np.abs(predicted[round(1.0 + run.time[k], 6)] - run.state[k, 0:3]).max()
                     for k in range(1, follow) if round(1.0 + run.time[k], 6) in predicted)
-        # The same model and steps give the same states, up to arrival order: a command that
-        # overtakes the motor_states of its sample is held one 1 ms sample early (seen under
-        # load: 2e-9 rad).
-        assert error < 1e-7
+        assert error < 1e-7  # the same model and steps give the same states
         held = run.state[follow, 0:3]
         levels.clear()
         for k in range(follow, follow + 150):  # the hip is blocked, the rest goes on
