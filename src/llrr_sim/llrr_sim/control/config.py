@@ -11,6 +11,7 @@ in the paper's frames (``docs/model.md``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -159,6 +160,7 @@ def _fields(group: str) -> tuple[dataclasses.Field[Any], ...]:
     return dataclasses.fields(_CLASSES[group])
 
 
+@functools.cache  # a constant: every load asks it once per name
 def known_names() -> frozenset[str]:
     """Return every flat name (``exercise.repetitions``, ``controller.kp``, ...)."""
     return frozenset(f'{group}.{f.name}' for group in GROUPS for f in _fields(group))

@@ -11,6 +11,7 @@ motion expressed in the paper's angle convention (see ``docs/model.md``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -223,6 +224,7 @@ def from_flat(values: Mapping[str, Any], base: PlantParams | None = None) -> Pla
     return dataclasses.replace(base, **plant)
 
 
+@functools.cache  # a constant: every load asks it once per name
 def known_names() -> frozenset[str]:
     """Return every flat parameter name of the plant model."""
     return frozenset(to_flat(PlantParams()))

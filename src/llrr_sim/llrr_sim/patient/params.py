@@ -10,6 +10,7 @@ in, the plant the simulator integrates out.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Final
@@ -125,6 +126,7 @@ PATIENT_FIELDS: Final = tuple(dataclasses.fields(PatientParams))
 _FIELD_BY_NAME: Final = {item.metadata['name']: item.name for item in PATIENT_FIELDS}
 
 
+@functools.cache  # a constant: every load asks it once per name
 def known_names() -> frozenset[str]:
     """Return every flat parameter name of the patient layer."""
     return frozenset(_FIELD_BY_NAME)
