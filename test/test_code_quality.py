@@ -1,5 +1,5 @@
 """The style rules of pyproject.toml hold for the whole tree (ruff; mypy --strict on the
-model and the contract), so CI catches a regression instead of a reviewer."""
+ROS-free layers and the contract), so CI catches a regression instead of a reviewer."""
 
 import subprocess
 import sys
@@ -18,6 +18,6 @@ def test_ruff_finds_nothing():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def test_mypy_strict_on_model_and_contract():
+def test_mypy_strict_on_the_ros_free_layers_and_contract():
     result = run('mypy', '--no-incremental')
     assert result.returncode == 0, result.stdout + result.stderr

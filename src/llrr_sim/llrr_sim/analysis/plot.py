@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -99,8 +99,9 @@ def twin_figure(series: TwinSeries, title: str) -> Figure:
         else:
             time, values, drawstyle = data
             for j, joint in enumerate(JOINT_NAMES):
+                style: dict[str, Any] = JOINT_STYLES[joint]
                 ax.plot(time - series.start, values[:, j], label=joint, drawstyle=drawstyle,
-                        **JOINT_STYLES[joint])
+                        **style)
         ax.set_ylabel(AXIS_LABELS[panel])
         ax.grid(True, alpha=0.3)
     axes[0].set_xlim(left=0.0)

@@ -111,7 +111,8 @@ def to_dict(info: BagInfo) -> dict[str, Any]:
 
 def dump(info: BagInfo) -> str:
     """Return the YAML text of :func:`to_dict` (the MCAP ``serialized_metadata``)."""
-    return yaml.safe_dump(to_dict(info), sort_keys=False, default_flow_style=False)
+    text: str = yaml.safe_dump(to_dict(info), sort_keys=False, default_flow_style=False)
+    return text
 
 
 def write_metadata(bag_dir: Path, info: BagInfo) -> Path:

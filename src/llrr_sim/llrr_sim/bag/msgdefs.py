@@ -108,7 +108,7 @@ def type_hash(type_name: str) -> str:
     full_name = f'{package}/msg/{name}'
     try:
         hashes = json.loads(path.read_text(encoding='utf-8'))['type_hashes']
-        return next(h['hash_string'] for h in hashes if h['type_name'] == full_name)
+        return str(next(h['hash_string'] for h in hashes if h['type_name'] == full_name))
     except (OSError, ValueError, KeyError, StopIteration):
         raise UnknownMessageTypeError(
             f'message type {type_name!r}: no type hash in {path}') from None

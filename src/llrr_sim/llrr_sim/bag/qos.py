@@ -81,7 +81,8 @@ def normalize_profiles(value: str | list[Any] | None) -> list[QosDict]:
 
 def dump_profiles(profiles: list[QosDict]) -> str:
     """Return the YAML string of ``profiles`` stored in the MCAP channel metadata."""
-    return yaml.safe_dump(profiles, sort_keys=False, default_flow_style=False).rstrip('\n')
+    text: str = yaml.safe_dump(profiles, sort_keys=False, default_flow_style=False)
+    return text.rstrip('\n')
 
 
 def profile_to_dict(qos: Any) -> QosDict:
@@ -111,7 +112,7 @@ def subscription_qos(offered: list[QosDict]) -> Any:
 
     all_reliable = bool(offered) and all(p['reliability'] == 'reliable' for p in offered)
     all_latched = bool(offered) and all(p['durability'] == 'transient_local' for p in offered)
-    return QoSProfile(
+    return QoSProfile(  # type: ignore[no-untyped-call]
         history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
         reliability=ReliabilityPolicy.RELIABLE if all_reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if all_latched
@@ -140,14 +141,14 @@ def publisher_qos(recorded: list[QosDict]) -> Any:
 
     usable = [p for p in recorded if 'unknown' not in (p['reliability'], p['durability'])]
     if not usable or len({_compatibility_key(p) for p in usable}) != 1:
-        return QoSProfile(depth=REPLAY_DEPTH)
+        return QoSProfile(depth=REPLAY_DEPTH)  # type: ignore[no-untyped-call]
     first = usable[0]
 
     def duration(key: str) -> Duration:
         return Duration(nanoseconds=_nanoseconds(first[key]))
 
     liveliness = first['liveliness']
-    return QoSProfile(
+    return QoSProfile(  # type: ignore[no-untyped-call]
         history=HistoryPolicy.KEEP_LAST, depth=REPLAY_DEPTH,
         reliability=ReliabilityPolicy[first['reliability'].upper()],
         durability=DurabilityPolicy[first['durability'].upper()],

@@ -93,7 +93,7 @@ def _salvage(broken: Path, out: Path) -> int:
                     writer.add_metadata(record.name, record.metadata)
         except (McapError, EOFError, struct.error, ValueError, KeyError):
             pass  # the file ends inside a record: everything before it is saved
-        writer.finish()
+        writer.finish()  # type: ignore[no-untyped-call]
         target.flush()
         os.fsync(target.fileno())
     return messages

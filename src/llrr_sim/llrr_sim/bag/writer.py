@@ -103,7 +103,7 @@ class McapFile:
         fsync for power loss runs in a thread so the caller does not stall (it releases the
         GIL), one at a time.
         """
-        self.writer.flush()
+        self.writer.flush()  # type: ignore[no-untyped-call]
         if self._syncing is None or not self._syncing.is_alive():
             self._syncing = threading.Thread(target=os.fsync, args=(self.stream.fileno(),),
                                              daemon=True)
@@ -114,7 +114,7 @@ class McapFile:
         if self._syncing is not None:
             self._syncing.join()
         self.writer.add_metadata('rosbag2', record)
-        self.writer.finish()
+        self.writer.finish()  # type: ignore[no-untyped-call]
         self.stream.flush()
         os.fsync(self.stream.fileno())
         self.stream.close()

@@ -96,7 +96,7 @@ def design(params: PlantParams, spec: ExcitationSpec | None = None) -> Excitatio
     spec = spec or ExcitationSpec()
     rom = soft_range(params, spec.rom_margin)
     dt = 1.0 / spec.command_rate
-    t = np.arange(round(spec.duration * spec.command_rate) + 1) * dt
+    t = np.arange(round(spec.duration * spec.command_rate) + 1, dtype=np.float64) * dt
     sine_end = BLEND + (spec.duration - BLEND) * (1.0 - spec.stick_fraction)
     start = np.clip([j.initial_position for j in params.joints], rom[:, 0], rom[:, 1])
     # Towards the middle of the range from the (hanging) start: far from it the hip would
@@ -211,7 +211,7 @@ def run_excitation(plant: PlantParams, nominal: PlantParams, excitation: Excitat
         states.extend(truth.run(u, per_command, per_sample))
         volts.extend([u] * samples)
     volts.append(volts[-1])
-    time = np.arange(len(states)) * per_sample * step
+    time = (np.arange(len(states)) * per_sample).astype(np.float64) * step
     gear = np.array([j.gear_ratio for j in plant.joints])
     return Run(time, np.array(states), np.array(volts), gear)
 

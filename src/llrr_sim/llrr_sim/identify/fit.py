@@ -38,7 +38,7 @@ from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares  # type: ignore[import-untyped]
 
 from llrr_sim.identify.errors import IdentifyError
 from llrr_sim.identify.options import FitOptions
@@ -520,7 +520,7 @@ def covariance(problem: Problem, jac: FloatArray, residuals: FloatArray) -> Floa
     # Each segment's six start-state directions were projected out: as many fewer degrees.
     s2 = float(residuals @ residuals) / max(m - p - 6 * problem.segments.count, 1)
     tau = integrated_time(_series(problem, residuals))
-    inverse: FloatArray = np.linalg.pinv(jac.T @ jac, rcond=1e-12, hermitian=True)
+    inverse = np.linalg.pinv(jac.T @ jac, rcond=1e-12, hermitian=True).astype(np.float64)
     count = problem.segments.count
     scores = np.einsum('skp,sk->sp', jac.reshape(count, -1, p), residuals.reshape(count, -1))
     clusters = count / max(count - 1, 1)  # small-sample correction of the sandwich
@@ -555,7 +555,7 @@ def mimicry(names: Sequence[str], jac: FloatArray, kept: Sequence[int], k: int) 
     coefficients, *_ = np.linalg.lstsq(basis, column, rcond=None)
     projection = basis @ coefficients
     correlation = float(projection @ column / max(
-        np.linalg.norm(projection) * np.linalg.norm(column), 1e-300))
+        float(np.linalg.norm(projection) * np.linalg.norm(column)), 1e-300))
     terms = sorted(zip(coefficients, [names[i] for i in kept], strict=True),
                    key=lambda t: -abs(t[0]))[:3]
     combination = ' '.join(f'{c:+.2f} {n}' for c, n in terms if abs(c) > 1e-3)
@@ -645,7 +645,7 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
         lower, upper = _bounds(problem)
         pinned = (relative <= lower + 1e-6) | (relative >= upper - 1e-6)
         if pinned.any():  # a bound, not the data, decided it: keep its base value
-            for k in np.flatnonzero(pinned):
+            for k in np.flatnonzero(pinned).tolist():
                 dropped_notes[names[k]] = 'the fit ran to its bound: the data do not fix it'
             values = problem.values(relative)[~pinned]
             names = [n for n, p in zip(names, pinned, strict=True) if not p]

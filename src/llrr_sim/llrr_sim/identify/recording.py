@@ -188,9 +188,9 @@ def _each_joint_state(datas: list[bytes], where: str) -> _States:
         raise IdentifyError(f'{where} changes its joint names between messages')
     stamps = np.array([p[0] for p in parsed], dtype=np.int64)
     arrays: list[FloatArray | None] = []
-    for index in (2, 3, 4):
-        full = all(len(p[index]) == len(names) for p in parsed)
-        arrays.append(np.array([p[index] for p in parsed]) if full else None)
+    for column in ([p[2] for p in parsed], [p[3] for p in parsed], [p[4] for p in parsed]):
+        full = all(len(values) == len(names) for values in column)
+        arrays.append(np.array(column) if full else None)
     return stamps, names, arrays
 
 
@@ -279,7 +279,7 @@ def joint_state_from_cdr(data: bytes) -> tuple[int, list[str], FloatArray, Float
     """
     if data[1] != 1:  # not CDR_LE
         from rclpy.serialization import deserialize_message
-        from sensor_msgs.msg import JointState
+        from sensor_msgs.msg import JointState  # type: ignore[import-untyped]
 
         msg = deserialize_message(data, JointState)
         return (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, list(msg.name),
@@ -293,7 +293,7 @@ def joint_state_from_cdr(data: bytes) -> tuple[int, list[str], FloatArray, Float
 def _float64_from_cdr(data: bytes) -> float:
     if data[1] != 1:
         from rclpy.serialization import deserialize_message
-        from std_msgs.msg import Float64
+        from std_msgs.msg import Float64  # type: ignore[import-untyped]
 
         return float(deserialize_message(data, Float64).data)
     return float(np.frombuffer(data, '<f8', 1, 4)[0])
@@ -317,10 +317,10 @@ def _voltages(raw: _Raw, state_log: NDArray[np.int64], name: str) -> FloatArray:
     held = np.zeros((len(state_log), len(JOINT_NAMES)))
     current = np.zeros(len(JOINT_NAMES))
     last = 0
-    for index, joint, volts in events:
+    for index, joint_index, volts in events:
         held[last:index] = current
         current = current.copy()
-        current[joint] = volts
+        current[joint_index] = volts
         last = index
     held[last:] = current
     return held

@@ -23,7 +23,7 @@ from typing import Final
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
-from scipy.signal import savgol_filter
+from scipy.signal import savgol_filter  # type: ignore[import-untyped]
 
 from llrr_sim.identify.recording import Recording
 from llrr_sim.model import dynamics

@@ -75,7 +75,7 @@ def measured(run: Run, sensors: Sensors) -> tuple[FloatArray, FloatArray, FloatA
 def write_robot_bag(path: Path | str, run: Run, sensors: Sensors) -> Path:
     """Write ``run`` as a robot's bag (see the module docstring); return its directory."""
     from rclpy.serialization import serialize_message
-    from std_msgs.msg import Float64
+    from std_msgs.msg import Float64  # type: ignore[import-untyped]
 
     from llrr_msgs_py.conversions import joint_state
     from llrr_msgs_py.qos import COMMAND_QOS, STATE_QOS
