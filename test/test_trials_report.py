@@ -10,8 +10,9 @@ import pytest
 import yaml
 from SALib.test_functions import Ishigami
 
+from llrr_sim.cli.main import main as llrr
 from llrr_sim.control.batch import Outcome
-from llrr_sim.trials import report, sampling, sensitivity
+from llrr_sim.trials import sampling, sensitivity
 from llrr_sim.trials.sampling import Distribution
 from llrr_sim.trials.spec import load_study
 from llrr_sim.trials.store import ResultStore, chunk_table
@@ -23,6 +24,11 @@ NAMES = ('x1', 'x2', 'x3')
 ANALYTIC_S1 = (0.3139, 0.4424, 0.0)
 ANALYTIC_ST = (0.5576, 0.4424, 0.2437)
 BASE = 8192
+
+
+def trial_report(args):
+    """Run ``llrr trial report ARGS``; return its exit status."""
+    return llrr(['trial', 'report', *args])
 
 
 def ishigami(unit):
@@ -137,7 +143,7 @@ SECTION = {'rms_bar': '2 deg', 'worst': 3,
 
 def test_report_gives_the_pass_rates_worst_runs_and_files(tmp_path, capsys):
     folder = made_up_results(tmp_path, SECTION)
-    assert report.main([str(folder), '-o', str(tmp_path / 'report')]) == 0
+    assert trial_report([str(folder), '-o', str(tmp_path / 'report')]) == 0
     assert 'pass rate 97.5 %' in capsys.readouterr().out
     data = json.loads((tmp_path / 'report/report.json').read_text())
     assert (data['runs'], data['pass_rate']) == (400, 0.975)
@@ -169,7 +175,7 @@ def test_report_gives_the_pass_rates_worst_runs_and_files(tmp_path, capsys):
 
 def test_rms_bar_override_moves_the_over_bar_runs_to_pass(tmp_path, capsys):
     folder = made_up_results(tmp_path, {**SECTION, 'sensitivity': ['pass']})
-    assert report.main([str(folder), '-o', str(tmp_path / 'r'), '--rms-bar', '3.5 deg']) == 0
+    assert trial_report([str(folder), '-o', str(tmp_path / 'r'), '--rms-bar', '3.5 deg']) == 0
     data = json.loads((tmp_path / 'r/report.json').read_text())
     assert data['pass_rate'] == 395 / 400
 
@@ -181,7 +187,7 @@ def test_rms_bar_override_moves_the_over_bar_runs_to_pass(tmp_path, capsys):
      'no finished runs yet'),
 ])
 def test_missing_or_empty_results_fail_in_one_line(tmp_path, capsys, make, message):
-    assert report.main([str(make(tmp_path)), '-o', str(tmp_path / 'out')]) == 2
+    assert trial_report([str(make(tmp_path)), '-o', str(tmp_path / 'out')]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count('\n') == 1 and 'Traceback' not in err
 
@@ -194,22 +200,14 @@ def test_missing_or_empty_results_fail_in_one_line(tmp_path, capsys, make, messa
 ])
 def test_a_wrong_report_section_fails_in_one_line(tmp_path, capsys, section, message):
     folder = made_up_results(tmp_path, section)
-    assert report.main([str(folder), '-o', str(tmp_path / 'out')]) == 2
+    assert trial_report([str(folder), '-o', str(tmp_path / 'out')]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count('\n') == 1
 
 
-def test_llrr_trial_report_runs_the_same_report(tmp_path, capsys):
-    from llrr_sim.cli.main import main as llrr
-
-    folder = made_up_results(tmp_path, {**SECTION, 'sensitivity': ['pass']})
-    assert llrr(['trial', 'report', str(folder), '-o', str(tmp_path / 'r')]) == 0
-    assert json.loads((tmp_path / 'r/report.json').read_text())['pass_rate'] == 0.975
-    assert llrr(['trial', 'report', str(tmp_path / 'absent'), '-o', str(tmp_path / 'r')]) == 2
-    assert capsys.readouterr().err.count('\n') == 1
-
-
 def test_help_describes_the_command(capsys):
-    assert report.main(['--help']) == 0
+    with pytest.raises(SystemExit) as done:
+        trial_report(['--help'])
+    assert done.value.code == 0
     out = capsys.readouterr().out
     assert 'RESULTS' in out and 'rms error within the bar' in out

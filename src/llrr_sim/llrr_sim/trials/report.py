@@ -22,15 +22,13 @@ The study's ``report:`` section (every key optional)::
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import re
-import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Final, NoReturn, TextIO
+from typing import Any, Final
 
 import numpy as np
 import pandas as pd
@@ -38,7 +36,8 @@ from scipy import stats  # type: ignore[import-untyped]
 
 from llrr_sim.model.params import JOINT_NAMES
 from llrr_sim.trials import plots, store
-from llrr_sim.trials.report_cli import DEFAULT_BAR_DEG, DESCRIPTION, EPILOG, PROG, add_arguments
+from llrr_sim.trials.report_cli import DEFAULT_BAR_DEG
+from llrr_sim.trials.report_markdown import markdown, show
 from llrr_sim.trials.sensitivity import Indices, SensitivityError, indices
 from llrr_sim.trials.spec import SpecError, Study
 
@@ -71,7 +70,7 @@ class Grouping:
     def labels(self, column: pd.Series) -> pd.Series:
         """Return the group label of each run."""
         if self.edges is None:
-            return column.map(_show)
+            return column.map(show)
         edges = self.edges
         names = [f'< {edges[0]:g}',
                  *(f'{low:g} .. {high:g}' for low, high in zip(edges, edges[1:], strict=False)),
@@ -100,10 +99,6 @@ class ReportSettings:
     axes: tuple[str, ...]
     worst: int
     metrics: tuple[str, ...]
-
-
-def _show(value: Any) -> str:
-    return f'{value:.4g}' if isinstance(value, float) else str(value)
 
 
 def parse_angle(value: Any, key: str) -> float:
@@ -484,143 +479,3 @@ def _plots(frame: pd.DataFrame, outcome: pd.Series, settings: ReportSettings,
     if results:
         written.append(plots.write(plots.sobol_figure(results), target / 'sensitivity.png'))
     return written
-
-
-def _percent(rate: float) -> str:
-    return f'{100 * rate:.1f} %'
-
-
-def _rate_table(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    names = list(rows[0]['group']) if rows else []
-    head = [*names, 'runs', 'pass rate (95 % interval)', 'over bar', 'safety event',
-            'refused']
-    lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
-    for row in rows:
-        low, high = row['interval']
-        lines.append('| ' + ' | '.join([
-            *[str(row['group'][n]) for n in names], str(row['runs']),
-            f'{_percent(row["pass_rate"])} ({_percent(low)} .. {_percent(high)})',
-            str(row['rms_over_bar']), str(row['safety_events']), str(row['refused'])]) + ' |')
-    return lines
-
-
-def markdown(data: Mapping[str, Any]) -> str:
-    """Return the report as Markdown, from the data :func:`write_report` writes as JSON."""
-    bar = data['pass_definition']['rms_bar_rad']
-    low, high = data['pass_interval']
-    lines = [f'# Study report: {data["study"]}', '',
-             f'{data["runs"]} of {data["design_runs"]} runs ({data["method"]} design) over '
-             f'{", ".join(data["varied"])}.', '',
-             '**Pass** = the exercise completed, no safety event, and every joint\'s rms '
-             'tracking error within the bar (' + ', '.join(
-                 f'{j} {math.degrees(b):.3g} deg' for j, b in bar.items()) + ').', '',
-             f'Pass rate: **{_percent(data["pass_rate"])}** (95 % Wilson interval '
-             f'{_percent(low)} .. {_percent(high)}). Outcomes: ' + ', '.join(
-                 f'{k} {v}' for k, v in data['outcomes'].items()) + '.', '',
-             '## What a controller designer must care about', '']
-    if data['method'] != 'saltelli':
-        lines += ['Sobol first-order and total indices need `sampling.method: saltelli`; '
-                  f'for this {data["method"]} design the indices are RBD-FAST first-order '
-                  'estimates (no interactions).', '']
-    lines += [f'- {s}' for s in data['findings']] or ['- (no sensitivity indices)']
-    for metric, reason in data['sensitivity_skipped'].items():
-        lines.append(f'- {metric}: no indices ({reason}).')
-    lines += ['', '## Pass rate by group', '']
-    for name, rows in data['groups']['one_way'].items():
-        lines += [f'By {name}:', '', *_rate_table(rows), '']
-    if len(data['groups']['one_way']) > 1:
-        lines += ['The first two groups crossed:', '', *_rate_table(data['groups']['crossed']),
-                  '']
-    lines += ['## Worst runs', '', 'Safety events first, then by worst rms error over its '
-              'bar; each command replays the run alone.', '']
-    for entry in data['worst']:
-        lines += [_entry_line(entry), '', f'    {entry["command"]}', '']
-    refused = data['refusals']
-    if refused['counts']:
-        lines += ['## Refused runs', '', 'Refused before the start (the motors cannot give '
-                  'what the exercise needs): ' + ', '.join(
-                      f'{k} {v}' for k, v in refused['counts'].items()) + '.', '']
-        for entry in refused['examples']:
-            lines += [f'- run {entry["run"]}: {entry["refused"]}', '',
-                      f'    {entry["command"]}', '']
-    lines += ['## Sensitivity indices', '',
-              'S1: share of the metric\'s variance due to the parameter alone; ST: with all '
-              'its interactions; +- the 95 % bootstrap half-width.', '']
-    for result in data['sensitivity']:
-        note = f' {result["note"]}.' if result['note'] else ''
-        lines += [f'{result["metric"]} ({result["method"]}, {result["used"]} runs used, '
-                  f'{result["excluded"]} excluded):{note}', '',
-                  '| parameter | S1 | ST |', '|---|---|---|']
-        for i, name in enumerate(result['parameters']):
-            total = ('' if result['total'] is None else
-                     f'{result["total"][i]:.3f} +- {result["total_ci"][i]:.3f}')
-            lines.append(f'| {name} | {result["first"][i]:.3f} +- '
-                         f'{result["first_ci"][i]:.3f} | {total} |')
-        lines.append('')
-    lines += ['## Plots', '', *[f'![{p}]({p})' for p in data['plots']], '']
-    return '\n'.join(lines)
-
-
-def _entry_line(entry: Mapping[str, Any]) -> str:
-    inputs = ', '.join(f'{k} = {_show(v)}' for k, v in entry['inputs'].items())
-    errors = ', '.join(f'{j} {v:.3g}' for j, v in entry['rms_error_deg'].items()
-                       if v is not None)
-    return f'- run {entry["run"]}: **{entry["outcome"]}**; rms error {errors} deg; {inputs}'
-
-
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise _UsageError(message)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """Return the parser of ``llrr trial report``."""
-    parser = _Parser(prog=PROG, description=DESCRIPTION, epilog=EPILOG)
-    add_arguments(parser)
-    return parser
-
-
-def run(args: argparse.Namespace, out: TextIO) -> int:
-    """Write the report ``args`` ask for; print one summary line to ``out``; return the status.
-
-    Errors are one line on stderr (status 2 wrong input, 1 the report cannot be written).
-    """
-    bar = None if args.rms_bar is None else (
-        float(args.rms_bar) if _is_number(args.rms_bar) else args.rms_bar)
-    try:
-        report = write_report(args.results, args.output, bar)
-    except ReportError as error:
-        return _fail(str(error), 2)
-    except OSError as error:
-        return _fail(f'{error.filename or args.output}: {error.strerror or error}', 1)
-    print(f'{report.runs} runs, pass rate {_percent(report.pass_rate)}; wrote '
-          f'{report.markdown}, {report.data.name} and {len(report.plots)} plots', file=out)
-    return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``llrr trial report`` with ``argv``; return the exit code."""
-    try:
-        args = build_parser().parse_args(argv)
-    except _UsageError as error:
-        return _fail(f'{error} (see {PROG} --help)', 2)
-    except SystemExit as done:  # --help
-        return done.code if isinstance(done.code, int) else 0
-    return run(args, sys.stdout)
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _fail(message: str, code: int) -> int:
-    print(f'{PROG}: error: {" ".join(message.split())}', file=sys.stderr)
-    return code

@@ -7,6 +7,7 @@ or matplotlib (:mod:`llrr_sim.trials.report` does).
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Final, TextIO
 
@@ -41,6 +42,34 @@ def register(actions: argparse._SubParsersAction) -> None:  # type: ignore[type-
 
 
 def _run(args: argparse.Namespace, out: TextIO) -> int:
-    from llrr_sim.trials.report import run
+    """Write the report ``args`` ask for; print one summary line to ``out``; return the status.
 
-    return run(args, out)
+    Errors are one line on stderr (status 2 wrong input, 1 the report cannot be written).
+    """
+    from llrr_sim.trials.report import ReportError, write_report
+    from llrr_sim.trials.report_markdown import percent
+
+    bar = None if args.rms_bar is None else (
+        float(args.rms_bar) if _is_number(args.rms_bar) else args.rms_bar)
+    try:
+        report = write_report(args.results, args.output, bar)
+    except ReportError as error:
+        return _fail(str(error), 2)
+    except OSError as error:
+        return _fail(f'{error.filename or args.output}: {error.strerror or error}', 1)
+    print(f'{report.runs} runs, pass rate {percent(report.pass_rate)}; wrote '
+          f'{report.markdown}, {report.data.name} and {len(report.plots)} plots', file=out)
+    return 0
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _fail(message: str, code: int) -> int:
+    print(f'{PROG}: error: {" ".join(message.split())}', file=sys.stderr)
+    return code
