@@ -155,6 +155,7 @@ class ControllerNode(Node):
         self._sample_time = -math.inf  # its stamp: the controller's clock
         self._controlled = -math.inf   # stamp of the last state a period was run for
         self._watched = -math.inf      # steady time of the last period run on stale states
+        self._looked = False           # the executor has looked for waiting states since due
         self._safety_text = ''
         self._safety_key = b''
         self._periods = 0
@@ -286,7 +287,9 @@ class ControllerNode(Node):
 
         The process spins with it (``NodeProcess.spin_until_stopped``): the executor waits
         that long for a callback, so no 1 kHz timer wakes the node while states come in.
-        Stale (none fresh for ``sensor_timeout``), it runs one period per control period.
+        Stale (none fresh for ``sensor_timeout``), it runs one period per control period,
+        after one executor turn without waiting: a process that was not scheduled for that
+        long may find fresh states queued, and they are not stale.
         """
         config = self._controller.config
         if self._controller.mode == 'waiting':
@@ -296,6 +299,10 @@ class ControllerNode(Node):
                   self._watched + config.controller.control_period)
         if now < due:
             return due - now
+        if not self._looked:
+            self._looked = True
+            return 0.0
+        self._looked = False
         self._watched = now
         self._control(self._now())
         return config.controller.control_period
