@@ -14,9 +14,11 @@ run:
 
 Wall times are the best of ``--repeats`` (the machine is shared); CPU times are given too.
 
-``--ros``: also the CPU share of the ``llrr-controller`` node at 1 kHz beside the plant node
-it controls (plant publishing at 1 kHz, real time; the knee exercise started by ``~/start``),
-from /proc over the same ``--ros-seconds`` of the run, on the caller's ``ROS_DOMAIN_ID``.
+``--ros`` (``--ros-only``: nothing else): also the CPU share of the ``llrr-controller`` node
+at 1 kHz beside the plant node it controls (plant publishing at 1 kHz, real time; the knee
+exercise started by ``~/start``), from /proc over ``--ros-seconds``, on the caller's
+``ROS_DOMAIN_ID``; then, in its place, of the floor of its traffic (:func:`floor_node`:
+three pre-serialized voltages per joint state, nothing else) over as long.
 
 Run: ``. .venv/bin/activate && python bench/bench_exercise.py [--repeats N] [--ros]``.
 """
@@ -103,16 +105,17 @@ def ros_cpu(seconds: float) -> None:
         time.sleep(0.5)
         print(call('/llrr_controller/reset_fault'))
         print(call('/llrr_controller/start'))
-        start = {p.pid: _cpu_seconds(p.pid) for p in (plant, controller)}
-        wall = time.monotonic()
-        time.sleep(seconds)
-        wall = time.monotonic() - wall
-        for name, proc in (('plant', plant), ('controller', controller)):
-            share = (_cpu_seconds(proc.pid) - start[proc.pid]) / wall
-            print(f'{name:<11} CPU {100 * share:5.1f} % of one core over {wall:.1f} s')
-        rclpy.spin_once(node, timeout_sec=0.1)
+        _print_shares({'plant': plant, 'controller': controller}, seconds)
+        drained = time.monotonic() + 0.5
+        while time.monotonic() < drained:  # the safety texts queued meanwhile, one a turn
+            rclpy.spin_once(node, timeout_sec=0.05)
         print(f'controller safety at the end: {safety[-1] if safety else "?"} (a fault '
               'would make these numbers those of holding)')
+        controller.send_signal(signal.SIGINT)
+        controller.wait(timeout=10)
+        controller = subprocess.Popen([sys.executable, __file__, '--floor-node'], env=env)
+        time.sleep(3.0)  # discovery
+        _print_shares({'plant': plant, 'floor': controller}, seconds)
     finally:
         node.destroy_node()
         rclpy.shutdown()
@@ -121,13 +124,66 @@ def ros_cpu(seconds: float) -> None:
             proc.wait(timeout=10)
 
 
+def _print_shares(processes: dict[str, subprocess.Popen[bytes]], seconds: float) -> None:
+    start = {name: _cpu_seconds(proc.pid) for name, proc in processes.items()}
+    wall = time.monotonic()
+    time.sleep(seconds)
+    wall = time.monotonic() - wall
+    for name, proc in processes.items():
+        share = (_cpu_seconds(proc.pid) - start[name]) / wall
+        print(f'{name:<11} CPU {100 * share:5.1f} % of one core over {wall:.1f} s')
+
+
+def floor_node() -> None:
+    """Run the floor of the controller's traffic until SIGINT: three voltages per state.
+
+    Per ``joint_states`` message (raw) it publishes a pre-serialized 0 V on each
+    ``<joint>/voltage``, from the EventsExecutor's ``spin_once``: no ``motor_states``, no
+    control law, no monitor topics. What the controller node costs above it is its own.
+    """
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from llrr_msgs_py import names
+    from llrr_msgs_py.qos import COMMAND_QOS, STATE_QOS
+    from llrr_msgs_py.serialized import Float64Bytes
+
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(True))
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node('bench_floor')
+    zero = Float64Bytes().pack(0.0)
+    publishers = [node.create_publisher(Float64, names.voltage_topic(joint), COMMAND_QOS)
+                  for joint in names.JOINT_NAMES]
+
+    def answer(_data: bytes) -> None:
+        for publisher in publishers:
+            publisher.publish(zero)
+
+    node.create_subscription(JointState, names.JOINT_STATES, answer, STATE_QOS, raw=True)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    while not stop:
+        executor.spin_once(timeout_sec=0.1)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--repeats', type=int, default=5)
     parser.add_argument('--ros', action='store_true', help='also the two nodes\' CPU')
     parser.add_argument('--ros-seconds', type=float, default=10.0)
     parser.add_argument('--ros-only', action='store_true', help='only the two nodes\' CPU')
+    parser.add_argument('--floor-node', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.floor_node:
+        floor_node()
+        return
     if args.ros_only:
         ros_cpu(args.ros_seconds)
         return
