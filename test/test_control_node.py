@@ -133,3 +133,22 @@ def test_one_trajectory_message_reaches_its_posture(twin_and_controller):
     # Pausing the plant makes its joint states stale: a fault, and the leg is held.
     assert _call(harness, '/llrr_plant/pause').success
     harness.spin_until(lambda: 'stale_state' in log['safety'][-1], timeout=2.0)
+
+
+def test_motor_currents_reach_the_current_check(tmp_path):
+    """``motor_states`` is taken once per period, not dispatched: its currents must still
+    reach the safety monitor (a limit below the current that holds the leg keeps a fault
+    from being reset)."""
+    domain = fresh_domain()
+    plant = [script('llrr-plant'), *_ros_args(*PLANT)]
+    controller = [script('llrr-controller'), *_ros_args(*OVERRIDES, ('safety.max_current', 1e-3))]
+    with node_process(plant, domain, log=tmp_path / 'plant.log'), \
+            node_process(controller, domain, log=tmp_path / 'controller.log'), \
+            Harness(domain) as harness:
+        log = _recorder(harness)
+        harness.spin_until(lambda: any('stale_state' in text for text in log['safety']),
+                           timeout=60.0)
+        assert _call(harness, '/llrr_plant/resume').success
+        harness.spin_for(0.3)  # holding the leg against gravity takes current
+        answer = _call(harness, '/llrr_controller/reset_fault')
+        assert not answer.success and 'current' in answer.message, answer.message
