@@ -9,12 +9,16 @@ One run prints three tables:
    (8, -6, 3) V into the hard stops; pulses of +-(3, -2, 1) V with pauses, the joints
    sticking and breaking away). Max |error| over the 1 kHz samples of every joint.
 2. **Speed**, marginal x real time: ``(D_long - D_short) / (T_long - T_short)`` (process CPU
-   time, so start-up, imports and the numba cache load cancel), for :func:`simulate` and for
-   ``llrr-simulate`` in this process (CSV to a file, constant voltages and a profile, at
-   ``--rate`` 1000 and 100), each at 1 ms and 0.5 ms (``--set integration_step``), in
-   interleaved repeats.
+   time, so start-up, imports, the numba cache load and the per-run work cancel), in
+   interleaved repeats: :func:`simulate` sampled at 1 kHz at the shipped step, 1 ms and
+   0.5 ms; ``llrr-simulate`` in this process on ``config/llrr.yaml`` as shipped, to a
+   ``.npz``, a ``.parquet`` (when pyarrow is installed) and a ``.csv`` at its default
+   ``--rate`` 1000 (constant voltages; the ``.npz`` also on a voltage profile), and to a
+   ``.csv`` at ``--rate`` 100. Then the target line: ``llrr-simulate`` on the shipped config
+   >= 1000x real time.
    ``--before SRC`` measures the same in a subprocess importing ``llrr_sim`` from the source
-   tree ``SRC`` (e.g. ``git archive`` of the previous commit), alternating with this tree.
+   tree ``SRC`` (e.g. ``git archive`` of the previous commit), alternating with this tree
+   (a tree without the binary formats writes CSV whatever the suffix).
 3. **Rest**: ns per step at rest after a voltage pulse (currents decayed to the floor)
    against rest from zero currents; the ratio is 1.0 when no subnormal arithmetic is left.
 
@@ -25,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import json
 import math
 import os
@@ -50,6 +55,7 @@ SHIPPED = ROOT / 'config' / 'llrr.yaml'
 FIG5 = ROOT / 'config' / 'paper_fig5.yaml'
 STEPS = (0.001, 0.0005)
 RATE = 1000.0
+TARGET = 1000.0  # x real time, issue 12
 PULSE = (3.0, -2.0, 1.0)
 PULSE_PERIOD = 0.3  # s: pulse, pause, reversed pulse, pause
 
@@ -118,14 +124,12 @@ def accuracy(quick: bool) -> None:
         print(f'{scenario.name:40s} | ' + '      | '.join(cells) + f'  | {events}')
 
 
-def cli_args(duration: float, rate: float, step: float, profile: Path | None,
-             output: Path) -> list[str]:
-    """Return an ``llrr-simulate`` command line on the shipped config with ``step``."""
+def cli_args(duration: float, rate: float, profile: Path | None, output: Path) -> list[str]:
+    """Return an ``llrr-simulate`` command line on the shipped config."""
     args = ['--params', str(SHIPPED), '--duration', f'{duration:g}', '--rate', f'{rate:g}',
             '--output', str(output)]
-    args += ['--profile', str(profile)] if profile else ['--voltage', 'hip=8', 'knee=-6',
-                                                         'ankle=3']
-    return args + ['--set', f'integration_step={step!r}']
+    return args + (['--profile', str(profile)] if profile else ['--voltage', 'hip=8',
+                                                               'knee=-6', 'ankle=3'])
 
 
 def checked(code: int) -> None:
@@ -134,10 +138,20 @@ def checked(code: int) -> None:
         raise SystemExit(f'llrr-simulate exited with {code}')
 
 
+def shipped_label() -> str:
+    """Return the name of the shipped step in the case names, e.g. ``1 ms``."""
+    return f'{load_settings([str(SHIPPED)]).integration_step * 1e3:g} ms'
+
+
+def target_case(suffix: str) -> str:
+    """Return the case name of ``llrr-simulate`` at the shipped config to ``suffix``."""
+    return f'llrr-simulate .{suffix} {RATE:g} Hz, {shipped_label()} (shipped)'
+
+
 def speed(quick: bool, repeats: int) -> dict[str, list[float]]:
     """Return the marginal x real time of each case over ``repeats`` interleaved rounds."""
-    short, long = (1.0, 5.0) if quick else (2.0, 12.0)
-    params = load_settings([str(SHIPPED)]).params
+    short, long = (1.0, 5.0) if quick else (2.0, 22.0)
+    settings = load_settings([str(SHIPPED)])
     with tempfile.TemporaryDirectory() as folder:
         profile = Path(folder, 'pulses.csv')
         table = pulses(long)
@@ -145,18 +159,21 @@ def speed(quick: bool, repeats: int) -> dict[str, list[float]]:
             f'{t!r},{v[0]!r},{v[1]!r},{v[2]!r}\n' for t, v in zip(table.times.tolist(),
                                                                   table.volts.tolist(),
                                                                   strict=True)))
-        output = Path(folder, 'out.csv')
         cases: dict[str, Callable[[float], object]] = {}
-        for step in STEPS:
-            label = f'{step * 1e3:g} ms'
-            cases[f'simulate, {label}'] = (
-                lambda d, s=step: simulate(params, (8.0, -6.0, 3.0), d, RATE, s))
-            for rate in (1000.0, 100.0):
-                for source in (None, profile):
-                    kind = 'profile' if source else 'constant'
-                    cases[f'llrr-simulate {kind} {rate:g} Hz, {label}'] = (
-                        lambda d, c=step, r=rate, p=source: checked(cli.main(
-                            cli_args(d, r, c, p, output))))
+        for step in sorted({settings.integration_step, *STEPS}, reverse=True):
+            shipped = ' (shipped)' if step == settings.integration_step else ''
+            cases[f'simulate, {step * 1e3:g} ms{shipped}'] = (
+                lambda d, s=step: simulate(settings.params, (8.0, -6.0, 3.0), d, RATE, s))
+        formats = ['npz', 'parquet', 'csv'] if importlib.util.find_spec('pyarrow') else [
+            'npz', 'csv']
+        runs: dict[str, tuple[str, float, Path | None]] = {
+            target_case(suffix): (suffix, RATE, None) for suffix in formats}
+        runs[f'{target_case("npz")}, profile'] = ('npz', RATE, profile)
+        runs[f'llrr-simulate .csv 100 Hz, {shipped_label()} (shipped)'] = ('csv', 100.0, None)
+        for name, (suffix, rate, source) in runs.items():
+            output = Path(folder, f'out.{suffix}')
+            cases[name] = (lambda d, o=output, r=rate, p=source: checked(cli.main(
+                cli_args(d, r, p, o))))
         for run in cases.values():  # compile or load every kernel first
             run(0.01)
         marginal: dict[str, list[float]] = {name: [] for name in cases}
@@ -172,11 +189,18 @@ def speed(quick: bool, repeats: int) -> dict[str, list[float]]:
 
 
 def print_speed(title: str, marginal: dict[str, list[float]]) -> None:
-    """Print best and median marginal x real time per case."""
+    """Print best and median marginal x real time per case, then the target line."""
     rounds = len(next(iter(marginal.values())))
-    print(f'\n{title}: marginal x real time (CPU), best / median of {rounds}')
+    print(f'\n{title}: marginal x real time (CPU), best / median of {rounds}; hanging leg, '
+          '(8, -6, 3) V')
     for name, values in marginal.items():
-        print(f'  {name:42s} {max(values):7.0f} / {statistics.median(values):7.0f}')
+        print(f'  {name:50s} {max(values):7.0f} / {statistics.median(values):7.0f}')
+    got = statistics.median(marginal[target_case('npz')])
+    kernel = statistics.median(marginal[f'simulate, {shipped_label()} (shipped)'])
+    verdict = 'met' if got >= TARGET else 'NOT met'
+    print(f'  target: llrr-simulate on config/llrr.yaml >= {TARGET:g}x real time (median, '
+          f'.npz at {RATE:g} Hz): {got:.0f}x, {verdict}; {got / kernel:.2f}x the speed of '
+          'simulate at the shipped step')
 
 
 def rest(params: PlantParams, seconds: float) -> None:

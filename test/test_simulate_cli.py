@@ -85,7 +85,7 @@ def test_the_plot_is_a_png_with_four_panels_of_three_joints(tmp_path, capsys, mo
         saved.append(figure)
         save_png(figure, target)
 
-    monkeypatch.setattr('llrr_sim.simulate.cli.save_png', keep_and_save)
+    monkeypatch.setattr('llrr_sim.simulate.plot.save_png', keep_and_save)
     plot, out = tmp_path / 'run.png', tmp_path / 'out.csv'
     code, stdout, _ = run(capsys, '--voltage', 'hip=5', 'knee=-4', 'ankle=3', '--duration',
                           0.05, '--output', out, '--plot', plot)

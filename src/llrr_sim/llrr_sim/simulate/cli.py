@@ -1,4 +1,4 @@
-"""``llrr-simulate``: run the plant offline on motor voltages; write a CSV and a PNG plot.
+"""``llrr-simulate``: run the plant offline on motor voltages; write CSV, .npz or Parquet.
 
 Exit status: 0 on success, 2 when an input is wrong (an argument, a params file, a
 parameter value, a voltage or a profile), 1 when the run or writing its results fails.
@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,13 +19,12 @@ from typing import Final, NoReturn, TextIO
 import numpy as np
 
 from llrr_sim.model.errors import ParameterError
-from llrr_sim.model.params import JOINT_NAMES
+from llrr_sim.model.params import JOINT_NAMES, to_flat
 from llrr_sim.model.simulator import Trajectory, simulate
 from llrr_sim.model.warmup import COMPILE_NOTE, noting_compiles
 from llrr_sim.paramfile import ParamsFileError
 from llrr_sim.simulate.errors import InputError
-from llrr_sim.simulate.output import write_csv
-from llrr_sim.simulate.plot import save_png, trajectory_figure
+from llrr_sim.simulate.output import FORMATS, RunInfo, output_writer, write_csv
 from llrr_sim.simulate.profile import VoltageProfile, parse_voltage_steps, read_profile
 from llrr_sim.simulate.progress import ProgressLine
 from llrr_sim.simulate.settings import Settings, load_settings, parse_assignment
@@ -32,15 +32,15 @@ from llrr_sim.simulate.settings import Settings, load_settings, parse_assignment
 PROG: Final = 'llrr-simulate'
 EXIT_FAILED: Final = 1
 EXIT_USAGE: Final = 2
-# 13 floats per sample are held in memory and written as text; beyond this a run is a
-# mistake (a rate meant in kHz) rather than a plan.
+# The samples are held in memory (about 300 bytes each) before they are written; beyond
+# this a run is a mistake (a rate meant in kHz) rather than a plan.
 MAX_SAMPLES: Final = 2_000_000
 # A run longer than this (wall seconds) shows progress on a terminal.
 PROGRESS_DELAY: Final = 0.5
 USER_ERRORS: Final = (InputError, ParameterError, ParamsFileError)
 
-DESCRIPTION: Final = ('Run the LLRR plant offline on motor voltages; write its outputs as CSV '
-                      'and optionally a PNG plot.')
+DESCRIPTION: Final = ('Run the LLRR plant offline on motor voltages; write its outputs as CSV, '
+                      'NumPy .npz or Parquet, and optionally a PNG plot.')
 EPILOG: Final = """\
 parameters: the flat names of the plant node (hip.mass, knee.static_friction, gravity,
   supply_voltage, limits_enabled, <joint>.initial_position, integration_step, ...);
@@ -49,8 +49,13 @@ parameters: the flat names of the plant node (hip.mass, knee.static_friction, gr
 voltage profile CSV: header time,hip,knee,ankle (s, V); times start at 0 and increase
   strictly; each row's voltages are held until the next row's time (zero-order hold), the
   last row until the end of the run.
-output CSV: time, then <joint>_position,_velocity,_current,_effort for hip, knee, ankle
+outputs: time, then <joint>_position,_velocity,_current,_effort for hip, knee, ankle
   (s, rad, rad/s, A, N m), one row per sample at t = k/rate from 0 to the duration.
+  The --output suffix chooses the format (no suffix: CSV):
+  .csv      text, each number in the shortest form that reads back to the same float;
+  .npz      NumPy (np.load), one float64 array per column, plus columns, integration_step,
+            rate, duration, input, command, params and units (JSON); much faster to write;
+  .parquet  the same columns, the run's metadata in the schema (needs pyarrow).
 exit status: 0 ok, 2 wrong input, 1 the run or writing its output failed.
 """
 
@@ -91,7 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='output samples per second (default: 1000)')
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                         dest='overrides', help='override one parameter (repeatable)')
-    parser.add_argument('--output', metavar='CSV', help='CSV file (default: standard output)')
+    parser.add_argument('--output', metavar='FILE',
+                        help=f'output file, {"/".join(FORMATS)} by its suffix '
+                             '(default: CSV on standard output)')
     parser.add_argument('--plot', metavar='PNG', help='also plot the run to this PNG file')
     parser.add_argument('--progress', action='store_true',
                         help='show progress on stderr even when it is not a terminal')
@@ -107,7 +114,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as done:  # --help
         return done.code if isinstance(done.code, int) else 0
     try:
-        run(args, stdout=sys.stdout, stderr=sys.stderr)
+        run(args, stdout=sys.stdout, stderr=sys.stderr,
+            command=sys.argv[1:] if argv is None else argv)
     except USER_ERRORS as error:
         return _fail(str(error), EXIT_USAGE)
     except BrokenPipeError:
@@ -123,8 +131,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def run(args: argparse.Namespace, *, stdout: TextIO, stderr: TextIO) -> Trajectory:
+def run(args: argparse.Namespace, *, stdout: TextIO, stderr: TextIO,
+        command: Sequence[str] = ()) -> Trajectory:
     """Simulate as ``args`` ask, write the results; return the trajectory.
+
+    ``command`` (the arguments) is recorded in the binary outputs.
 
     :raises InputError, ParameterError, ParamsFileError: for wrong input, before any work.
     :raises OSError: if an output cannot be written.
@@ -132,6 +143,7 @@ def run(args: argparse.Namespace, *, stdout: TextIO, stderr: TextIO) -> Trajecto
     settings = load_settings(args.params, [parse_assignment(item) for item in args.overrides])
     voltage = read_profile(args.profile) if args.profile else parse_voltage_steps(args.voltage)
     _check_samples(args.duration, args.rate)
+    writer = output_writer(Path(args.output)) if args.output else None
     for target in (args.output, args.plot):
         if target:
             _check_writable(Path(target))
@@ -152,19 +164,24 @@ def run(args: argparse.Namespace, *, stdout: TextIO, stderr: TextIO) -> Trajecto
     if progress:
         progress.finish()
 
-    if args.output:
+    if writer:
+        info = RunInfo(integration_step=settings.integration_step, rate=args.rate,
+                       duration=args.duration, input=_describe(args.profile, voltage),
+                       command=shlex.join([PROG, *command]), params=to_flat(settings.params))
         try:
-            with open(args.output, 'w', encoding='utf-8', newline='') as stream:
-                write_csv(trajectory, stream)
+            writer(trajectory, Path(args.output), info)
         except OSError as error:
-            # A failed flush on close carries no file name.
-            raise OSError(error.errno, error.strerror, args.output) from None
+            # A failed flush on close carries no file name; pyarrow's errors no strerror.
+            raise OSError(error.errno, error.strerror or str(error), args.output) from None
     else:
         write_csv(trajectory, stdout)
         stdout.flush()
     if args.plot:
-        title = f'{PROG}: {_describe(args.profile, voltage)}, {args.duration:g} s'
-        save_png(trajectory_figure(trajectory, title), args.plot)
+        from llrr_sim.simulate import plot  # matplotlib: half a second, only for a plot
+
+        name = Path(args.profile).name if args.profile else None
+        title = f'{PROG}: {_describe(name, voltage)}, {args.duration:g} s'
+        plot.save_png(plot.trajectory_figure(trajectory, title), args.plot)
     return trajectory
 
 
@@ -203,7 +220,7 @@ def _grid_warnings(rate: float, step: float) -> list[str]:
 
 def _describe(profile_path: str | None, voltage: VoltageProfile) -> str:
     if profile_path:
-        return f'voltage profile {Path(profile_path).name}'
+        return f'voltage profile {profile_path}'
     volts = voltage(0.0)
     return ', '.join(f'{joint} {v:g} V' for joint, v in zip(JOINT_NAMES, volts, strict=True))
 
