@@ -88,11 +88,11 @@ def write_npz(trajectory: Trajectory, path: Path, info: RunInfo) -> None:
     reads it without ``allow_pickle``. Uncompressed: float noise barely compresses, and
     compressing would cost more than the run.
     """
-    metadata = {name: json.dumps(value) if isinstance(value, dict) else np.asarray(value)
-                for name, value in info.fields().items()}
+    arrays: dict[str, Any] = {**trajectory_columns(trajectory), 'columns': np.array(CSV_COLUMNS)}
+    for name, value in info.fields().items():
+        arrays[name] = json.dumps(value) if isinstance(value, dict) else np.asarray(value)
     with open(path, 'wb') as stream:
-        np.savez(stream, **trajectory_columns(trajectory), columns=np.array(CSV_COLUMNS),
-                 **metadata)
+        np.savez(stream, **arrays)
 
 
 def write_parquet(trajectory: Trajectory, path: Path, info: RunInfo) -> None:
