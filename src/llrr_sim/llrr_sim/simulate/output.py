@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Final, TextIO
@@ -64,18 +64,24 @@ def trajectory_columns(trajectory: Trajectory) -> dict[str, np.ndarray]:
 
 
 def write_csv(trajectory: Trajectory, stream: TextIO) -> None:
-    """Write ``trajectory`` as CSV with the :data:`CSV_COLUMNS` header.
+    """Write ``trajectory`` as CSV with the :data:`CSV_COLUMNS` header."""
+    write_csv_columns(trajectory_columns(trajectory), stream)
+
+
+def write_csv_columns(columns: Mapping[str, np.ndarray], stream: TextIO) -> None:
+    """Write equally long 1-D ``columns`` as CSV: a header of their names, one row per index.
 
     Numbers are written in the shortest form that reads back to the same float (``repr``),
-    so a CSV holds exactly what was simulated. ``repr`` is nearly all of the cost (about
+    so a CSV holds exactly what was computed. ``repr`` is nearly all of the cost (about
     0.5 us a number); the rows are formatted a block at a time by one ``%`` of a line
-    template repeated, the least Python work around it (docs/model.md, Performance).
+    template repeated, the least Python work around it (docs/model.md, Performance), and
+    written a block at a time, so memory does not grow with the text.
     """
-    columns = list(trajectory_columns(trajectory).values())
-    stream.write(','.join(CSV_COLUMNS) + '\n')
-    line = ','.join(['%r'] * len(columns)) + '\n'
-    for start in range(0, len(trajectory.time), CSV_BLOCK_ROWS):
-        block = np.column_stack([column[start:start + CSV_BLOCK_ROWS] for column in columns])
+    arrays = list(columns.values())
+    stream.write(','.join(columns) + '\n')
+    line = ','.join(['%r'] * len(arrays)) + '\n'
+    for start in range(0, len(arrays[0]), CSV_BLOCK_ROWS):
+        block = np.column_stack([array[start:start + CSV_BLOCK_ROWS] for array in arrays])
         stream.write(line * len(block) % tuple(block.ravel().tolist()))
 
 
