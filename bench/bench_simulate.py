@@ -195,12 +195,13 @@ def print_speed(title: str, marginal: dict[str, list[float]]) -> None:
           '(8, -6, 3) V')
     for name, values in marginal.items():
         print(f'  {name:50s} {max(values):7.0f} / {statistics.median(values):7.0f}')
-    got = statistics.median(marginal[target_case('npz')])
+    runs = marginal[target_case('npz')]
+    got = statistics.median(runs)
     kernel = statistics.median(marginal[f'simulate, {shipped_label()} (shipped)'])
     verdict = 'met' if got >= TARGET else 'NOT met'
-    print(f'  target: llrr-simulate on config/llrr.yaml >= {TARGET:g}x real time (median, '
-          f'.npz at {RATE:g} Hz): {got:.0f}x, {verdict}; {got / kernel:.2f}x the speed of '
-          'simulate at the shipped step')
+    print(f'  target: llrr-simulate on config/llrr.yaml >= {TARGET:g}x real time (.npz at '
+          f'{RATE:g} Hz): median {got:.0f}x (best {max(runs):.0f}x), {verdict}; '
+          f'{got / kernel:.2f}x the median of simulate at the shipped step')
 
 
 def rest(params: PlantParams, seconds: float) -> None:
