@@ -202,6 +202,12 @@ def print_speed(title: str, marginal: dict[str, list[float]]) -> None:
     print(f'  target: llrr-simulate on config/llrr.yaml >= {TARGET:g}x real time (.npz at '
           f'{RATE:g} Hz): median {got:.0f}x (best {max(runs):.0f}x), {verdict}; '
           f'{got / kernel:.2f}x the median of simulate at the shipped step')
+    # CPU per simulated second beyond simulate's, per sample: what the CLI and its output add.
+    added = {suffix: (1.0 / statistics.median(marginal[name]) - 1.0 / kernel) / RATE * 1e6
+             for suffix in ('npz', 'parquet', 'csv')
+             for name in [target_case(suffix)] if name in marginal}
+    print('  added by llrr-simulate per 1 kHz sample (medians): '
+          + ', '.join(f'.{suffix} {us:.2f} us' for suffix, us in added.items()))
 
 
 def rest(params: PlantParams, seconds: float) -> None:
