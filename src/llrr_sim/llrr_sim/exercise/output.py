@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 from llrr_sim.control.closed_loop import ExerciseRun
 from llrr_sim.model.params import JOINT_NAMES
+from llrr_sim.simulate.output import write_csv_columns
 from llrr_sim.simulate.plot import AXIS_LABELS, JOINT_STYLES, finish_figure
 
 # Per joint, in this order; units rad, rad, rad/s, V, A.
@@ -24,9 +25,7 @@ def write_csv(run: ExerciseRun, stream: TextIO) -> None:
     columns = [run.time]
     for j in range(len(JOINT_NAMES)):
         columns.extend(getattr(run, quantity)[:, j] for quantity in QUANTITIES)
-    stream.write(','.join(CSV_COLUMNS) + '\n')
-    for row in np.column_stack(columns).tolist():
-        stream.write(','.join(map(repr, row)) + '\n')
+    write_csv_columns(dict(zip(CSV_COLUMNS, columns, strict=True)), stream)
 
 
 def report(run: ExerciseRun, extra: dict[str, Any] | None = None) -> dict[str, Any]:
