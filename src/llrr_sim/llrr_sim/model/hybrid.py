@@ -89,7 +89,7 @@ def total_inertia(q: FloatArray, joints: FloatArray) -> FloatArray:
     return inertia
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True, fastmath=FAST_MATH, error_model='numpy')
 def solve_masked(a: Matrix3, b: Vec, free0: bool, free1: bool, free2: bool) -> Vec:
     """Solve ``A[F, F] x[F] = b[F]`` for the free set F; ``x`` is exactly 0 elsewhere.
 
@@ -98,7 +98,8 @@ def solve_masked(a: Matrix3, b: Vec, free0: bool, free1: bool, free2: bool) -> V
     ``0 / 1``. Cramer's rule, ``x = adj(A) b / det(A)``: one division where a Cholesky
     solve chains three square roots and six divisions, on the critical path of every RK4
     stage (0.03 us of 0.15 us per plant evaluation); for the well-conditioned inertia
-    matrices here (rotor inertias on the diagonal) as accurate.
+    matrices here (rotor inertias on the diagonal) as accurate. A singular matrix (say masses
+    of 1e-300 and no rotors) gives non-finite values, not ``ZeroDivisionError``.
     """
     a00 = a[0] if free0 else 1.0
     a11 = a[3] if free1 else 1.0
