@@ -29,7 +29,7 @@ from llrr_sim.model.params import PlantParams
 from llrr_sim.model.passive import PassiveMoments
 from llrr_sim.model.simulator import Simulator, passive_torque, simulate
 
-COMPILE_NOTE: Final = 'compiling the kernels (one time, 1-2 min)'
+COMPILE_NOTE: Final = 'compiling the kernels (one time, about 2 min)'
 
 Note = Callable[[str], None]
 
