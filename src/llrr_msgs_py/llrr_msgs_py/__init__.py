@@ -26,6 +26,7 @@ from llrr_msgs_py.names import (
     STEP_COUNT_PARAMETER,
     STEP_SERVICE,
     TELEMETRY,
+    VOLTAGES,
     private_service,
     voltage_topic,
 )
@@ -35,5 +36,6 @@ __all__ = [
     'JOINT_NAMES', 'JOINT_STATES', 'LIST_PARAMETERS_SERVICE', 'MOTOR_STATES',
     'PARAMETER_EVENTS', 'PAUSE_SERVICE', 'PLANT_NODE', 'RECORDER_NODE', 'REPLAY_NODE',
     'RESET_SERVICE', 'RESUME_SERVICE', 'ROBOT_DESCRIPTION', 'ROSOUT', 'SET_PARAMETERS_SERVICE',
-    'STEP_COUNT_PARAMETER', 'STEP_SERVICE', 'TELEMETRY', 'private_service', 'voltage_topic',
+    'STEP_COUNT_PARAMETER', 'STEP_SERVICE', 'TELEMETRY', 'VOLTAGES', 'private_service',
+    'voltage_topic',
 ]

@@ -27,6 +27,11 @@ SHADOW_JOINT_STATES: Final = 'shadow/joint_states'
 SHADOW_RESIDUALS: Final = 'shadow/residuals'
 
 JOINT_STATES: Final = 'joint_states'
+#: All three motor voltages in one ``std_msgs/Float64MultiArray`` (V, :data:`JOINT_NAMES`
+#: order), beside the per-joint ``<joint>/voltage`` topics: one write per control period,
+#: and the three land in the same integration step (ros2_control's forward command
+#: controllers take a group's commands the same way).
+VOLTAGES: Final = 'voltages'
 MOTOR_STATES: Final = 'motor_states'
 TELEMETRY: Final = 'telemetry'
 ROBOT_DESCRIPTION: Final = 'robot_description'
