@@ -24,6 +24,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock  # type: ignore[import-untyped]
 from std_msgs.msg import Float64  # type: ignore[import-untyped]
 
+from llrr_msgs_py.cdr import STAMP, STAMP_OFFSET, is_little_endian, joint_state_layout
 from llrr_msgs_py.conversions import (
     TELEMETRY_FIELDS,
     JointArrays,
@@ -35,7 +36,6 @@ from llrr_msgs_py.conversions import (
 )
 from llrr_msgs_py.names import JOINT_NAMES
 
-_STAMP: Final = struct.Struct('<iI')
 #: Marker stamp: its 8 bytes occur nowhere else in the templates.
 _MARKER_STAMP: Final = (1_234_567_891, 987_654_321)
 _CHECK_TIME: Final = 12.345678901
@@ -75,7 +75,7 @@ class _Template:
                  stamped: bool) -> None:
         serialized = serialize_message(marked)
         self._buffer = bytearray(serialized)
-        self._stamp = _find_once(serialized, _STAMP.pack(*_MARKER_STAMP), 'the stamp') \
+        self._stamp = _find_once(serialized, STAMP.pack(*_MARKER_STAMP), 'the stamp') \
             if stamped else -1
         #: Views of the arrays inside the buffer: write into them.
         self.arrays: list[NDArray[np.float64]] = [
@@ -86,7 +86,7 @@ class _Template:
     def pack(self, time: float | None = None) -> bytes:
         """Return the message's bytes, stamped with ``time`` (seconds) if given."""
         if time is not None:
-            _STAMP.pack_into(self._buffer, self._stamp, *stamp_fields(time))
+            STAMP.pack_into(self._buffer, self._stamp, *stamp_fields(time))
         return bytes(self._buffer)
 
 
@@ -180,11 +180,6 @@ class Float64Bytes:
 _NS_PER_S: Final = 1_000_000_000
 
 
-def _align(offset: int, size: int) -> int:
-    # CDR aligns a primitive to its size, counted from after the 4-byte encapsulation.
-    return 4 + -(-(offset - 4) // size) * size
-
-
 class JointStateReader:
     """Reads a hip, knee, ankle ``sensor_msgs/JointState`` straight from its CDR bytes.
 
@@ -193,43 +188,35 @@ class JointStateReader:
     against it, padding excepted (one integer mask), and unpacks the stamp and the arrays at
     their fixed offsets, skipping the Python message. Any other message (a driver naming
     other joints, another order, a frame) does not match: :meth:`read` returns ``None`` and
-    the caller deserializes it. The layout is checked at construction against
-    :func:`~rclpy.serialization.serialize_message`.
+    the caller deserializes it. At construction the layout is found in a message that
+    :func:`~rclpy.serialization.serialize_message` wrote, by
+    :func:`~llrr_msgs_py.cdr.joint_state_layout` (the rule the identification reads bags
+    with), and checked by reading that message back.
     """
 
     def __init__(self) -> None:
-        """Lay the message out and check it against a serialized one.
+        """Find the layout in a serialized message and check it by reading the message.
 
         :raises LayoutError: if the CDR serializer lays the message out differently.
         """
         n = len(JOINT_NAMES)
-        expected, significant = bytearray(), bytearray()
-
-        def put(data: bytes, size: int = 1, *, kept: bool = True) -> int:
-            start = _align(len(expected), size)
-            expected.extend(bytes(start - len(expected)))
-            significant.extend(bytes(start - len(significant)))
-            expected.extend(data)
-            significant.extend((b'\xff' if kept else b'\x00') * len(data))
-            return start
-
-        def put_string(text: str) -> None:
-            put(struct.pack('<I', len(text) + 1), 4)
-            put(text.encode() + b'\x00')
-
-        put(b'\x00\x01\x00\x00')  # CDR little endian
-        self._stamp = put(bytes(8), 4, kept=False)
-        put_string('')  # frame_id
-        put(struct.pack('<I', n), 4)
-        for name in JOINT_NAMES:
-            put_string(name)
-        self._arrays = []
-        for _field in range(3):
-            put(struct.pack('<I', n), 4)
-            self._arrays.append(put(bytes(8 * n), 8, kept=False))
-        self._size = len(expected)
+        values = np.arange(3.0 * n).reshape(3, n) / 7.0
+        message = joint_state(_CHECK_TIME, *values)
+        data = serialize_message(message)
+        try:
+            layout = joint_state_layout(data) if is_little_endian(data) else None
+        except struct.error:
+            layout = None
+        if layout is None or layout.size != len(data):
+            raise LayoutError('JointState: the serializer does not write little-endian CDR '
+                              'as the reader expects')
+        significant = bytearray(len(data))
+        for begin, stop in layout.fixed:
+            significant[begin:stop] = b'\xff' * (stop - begin)
+        self._size = layout.size
         self._mask = int.from_bytes(significant, 'little')
-        self._expected = int.from_bytes(expected, 'little')
+        self._expected = int.from_bytes(data, 'little') & self._mask
+        self._arrays = [offset for offset, _ in layout.arrays]
         # The arrays as rows of one pick from the doubles spanning them (each array is
         # 8-aligned, so they sit a whole number of doubles apart).
         first = self._arrays[0]
@@ -237,9 +224,7 @@ class JointStateReader:
         self._pick = np.array([(offset - first) // 8 + k
                                for offset in self._arrays for k in range(n)])
         self._shape = (3, n)
-        values = np.arange(3.0 * n).reshape(3, n) / 7.0
-        message = joint_state(_CHECK_TIME, *values)
-        read = self.read(serialize_message(message))
+        read = self.read(data)
         if read is None or read.time != seconds(message.header.stamp) or not np.array_equal(
                 np.array((read.position, read.velocity, read.effort)), values):
             raise LayoutError('JointState: the serialized message does not have the layout '
@@ -250,7 +235,7 @@ class JointStateReader:
         if len(data) != self._size or \
                 int.from_bytes(data, 'little') & self._mask != self._expected:
             return None
-        sec, nanosec = _STAMP.unpack_from(data, self._stamp)
+        sec, nanosec = STAMP.unpack_from(data, STAMP_OFFSET)
         doubles = np.frombuffer(data, '<f8', self._span, self._arrays[0])
         position, velocity, effort = doubles[self._pick].reshape(self._shape)
         return JointArrays(sec + nanosec / _NS_PER_S, position, velocity, effort)

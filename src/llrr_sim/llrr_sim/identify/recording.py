@@ -19,6 +19,13 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from llrr_msgs_py.cdr import (
+    ENCAPSULATION,
+    STAMP,
+    STAMP_OFFSET,
+    is_little_endian,
+    joint_state_layout,
+)
 from llrr_msgs_py.names import JOINT_NAMES, voltage_topic
 from llrr_sim.analysis.twin import twin_topics
 from llrr_sim.bag.errors import BagError
@@ -203,69 +210,20 @@ def _uniform_joint_states(datas: list[bytes]) -> _States | None:
     """
     first = datas[0]
     size = len(first)
-    if first[1] != 1 or any(len(data) != size for data in datas):
+    if not is_little_endian(first) or any(len(data) != size for data in datas):
         return None
-    layout = _cdr_layout(first)
+    layout = joint_state_layout(first)
     table = np.frombuffer(b''.join(datas), np.uint8).reshape(len(datas), size)
     for begin, stop in layout.fixed:  # names, lengths: as in the first message
         if not np.array_equal(table[:, begin:stop],
                               np.broadcast_to(table[0, begin:stop], (len(datas), stop - begin))):
             return None
-    sec = np.ascontiguousarray(table[:, 4:8]).view('<i4')[:, 0].astype(np.int64)
-    nanosec = np.ascontiguousarray(table[:, 8:12]).view('<u4')[:, 0].astype(np.int64)
+    sec, nanosec = (np.ascontiguousarray(table[:, at:at + 4]).view(kind)[:, 0].astype(np.int64)
+                    for at, kind in ((STAMP_OFFSET, '<i4'), (STAMP_OFFSET + 4, '<u4')))
     arrays: list[FloatArray | None] = [
         np.ascontiguousarray(table[:, offset:offset + 8 * count]).view('<f8').astype(np.float64)
         if count == len(layout.names) else None for offset, count in layout.arrays]
-    return sec * 10**9 + nanosec, layout.names, arrays
-
-
-@dataclass(frozen=True)
-class _Layout:
-    """Where the fields of a little-endian CDR ``sensor_msgs/JointState`` lie.
-
-    ``fixed``: byte ranges of the encoding, the frame id, the names and the lengths (the
-    stamp is at bytes 4-12, padding anywhere between). ``arrays``: offset and length of the
-    position, velocity and effort arrays.
-    """
-
-    stamp: int
-    names: list[str]
-    fixed: list[tuple[int, int]]
-    arrays: list[tuple[int, int]]
-
-
-def _cdr_layout(data: bytes) -> _Layout:
-    """Return the layout of one little-endian CDR ``sensor_msgs/JointState``."""
-    body = memoryview(data)[4:]  # alignment counts from the end of the encapsulation header
-
-    def uint32(at: int) -> int:
-        return int(np.frombuffer(body, '<u4', 1, at)[0])
-
-    sec, nanosec = int(np.frombuffer(body, '<i4', 1, 0)[0]), uint32(4)
-    fixed = [(0, 4), (12, 16 + uint32(8))]  # encoding; frame id: length and characters
-    offset = 12 + uint32(8)
-    names = []
-    offset = (offset + 3) & ~3
-    count = uint32(offset)
-    fixed.append((4 + offset, 8 + offset))
-    offset += 4
-    for _ in range(count):
-        offset = (offset + 3) & ~3
-        size = uint32(offset)
-        fixed.append((4 + offset, 8 + offset + size))
-        names.append(bytes(body[offset + 4:offset + 3 + size]).decode())
-        offset += 4 + size
-    arrays = []
-    for _ in range(3):
-        offset = (offset + 3) & ~3
-        count = uint32(offset)
-        fixed.append((4 + offset, 8 + offset))
-        offset += 4
-        if count:
-            offset = (offset + 7) & ~7
-        arrays.append((4 + offset, count))
-        offset += 8 * count
-    return _Layout(sec * 10**9 + nanosec, names, fixed, arrays)
+    return sec * 10**9 + nanosec, list(layout.names), arrays
 
 
 def joint_state_from_cdr(data: bytes) -> tuple[int, list[str], FloatArray, FloatArray,
@@ -277,26 +235,27 @@ def joint_state_from_cdr(data: bytes) -> tuple[int, list[str], FloatArray, Float
     (and a whole bag of one layout at once, :func:`_uniform_joint_states`, faster still),
     which matters for an hour of 1 kHz samples. Other encodings go through rclpy.
     """
-    if data[1] != 1:  # not CDR_LE
+    if not is_little_endian(data):
         from rclpy.serialization import deserialize_message
         from sensor_msgs.msg import JointState  # type: ignore[import-untyped]
 
         msg = deserialize_message(data, JointState)
         return (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, list(msg.name),
                 np.array(msg.position), np.array(msg.velocity), np.array(msg.effort))
-    layout = _cdr_layout(data)
+    layout = joint_state_layout(data)
+    sec, nanosec = STAMP.unpack_from(data, STAMP_OFFSET)
     arrays = [np.frombuffer(data, '<f8', count, offset).copy()
               for offset, count in layout.arrays]
-    return layout.stamp, layout.names, arrays[0], arrays[1], arrays[2]
+    return sec * 10**9 + nanosec, list(layout.names), arrays[0], arrays[1], arrays[2]
 
 
 def _float64_from_cdr(data: bytes) -> float:
-    if data[1] != 1:
+    if not is_little_endian(data):
         from rclpy.serialization import deserialize_message
         from std_msgs.msg import Float64  # type: ignore[import-untyped]
 
         return float(deserialize_message(data, Float64).data)
-    return float(np.frombuffer(data, '<f8', 1, 4)[0])
+    return float(np.frombuffer(data, '<f8', 1, ENCAPSULATION)[0])
 
 
 def _voltages(raw: _Raw, state_log: NDArray[np.int64], name: str) -> FloatArray:
