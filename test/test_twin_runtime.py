@@ -191,7 +191,10 @@ def test_non_finite_command_is_rejected_counted_and_the_last_one_held():
     clock.now += 10 * MS
     (output,) = runtime.tick()
     assert output.command[0] == 1e9 and output.sample.voltage[0] == 24.0
-    assert output.sample.saturated[0] and runtime.report().rejected == 1
+    report = runtime.report()
+    assert output.sample.saturated[0] and report.rejected == 1
+    # the window's flags, each from its own row of the samples (none is at a hard stop yet)
+    assert report.saturated.tolist() == [True, False, False] and not report.at_limit.any()
 
 
 def test_pause_step_resume():

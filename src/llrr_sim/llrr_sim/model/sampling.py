@@ -27,7 +27,6 @@ IntArray = NDArray[np.int64]
 #: The rows of a sample block, in order: the joint states, the motor states (with the
 #: current), then the telemetry of the sample (the voltage held over the last step, whether
 #: it was clamped, the passive and the external joint torque).
-#: ``at_limit`` and ``saturated`` are adjacent, so a window of samples sums both up at once.
 ROWS: Final = ('position', 'velocity', 'effort', 'motor_position', 'motor_velocity',
                'current', 'friction_torque', 'stuck', 'voltage', 'at_limit', 'saturated',
                'passive_torque', 'external_torque')

@@ -107,17 +107,21 @@ class Report:
     at_limit: BoolArray
 
 
+#: The sample rows a report window keeps, in the order of :attr:`_Window.flags`.
+_FLAG_ROWS: Final = np.array((sampling.AT_LIMIT, sampling.SATURATED))
+
+
 @dataclass
 class _Window:
     """What the samples since the last report showed, and where the window started."""
 
     start_ns: int
     start_steps: int
-    #: The rows ``at_limit`` and ``saturated``: 1.0 where a sample had it.
+    #: The rows :data:`_FLAG_ROWS`: 1.0 where a sample had it.
     flags: FloatArray = field(default_factory=lambda: np.zeros((2, len(JOINT_NAMES))))
 
     def note(self, rows: FloatArray) -> None:
-        np.maximum(self.flags, rows[sampling.AT_LIMIT:sampling.SATURATED + 1], out=self.flags)
+        np.maximum(self.flags, rows[_FLAG_ROWS], out=self.flags)
 
 
 class TwinRuntime:
