@@ -152,6 +152,29 @@ def test_fixed_step_matches_the_reference_with_patient_like_passive_moments() ->
          for q, qd in zip(fixed.position, fixed.velocity, strict=True)], rtol=1e-12, atol=1e-12)
 
 
+def test_motor_side_outputs_follow_from_the_state_in_runs_and_samples() -> None:
+    """effort = Kg Km i, motor position and velocity = Kg q, Kg qd: per joint, with a gear
+    and a motor of its own, in :func:`simulate` as in a :class:`Simulator` sample."""
+    base = PlantParams()
+    params = dataclasses.replace(base, **{
+        name: dataclasses.replace(joint, gear_ratio=gear, torque_constant=km)
+        for name, joint, gear, km in zip(('hip', 'knee', 'ankle'), base.joints,
+                                         (19.0, 23.0, 11.0), (0.08, 0.05, 0.11), strict=True)})
+    gear = np.array([j.gear_ratio for j in params.joints])
+    km = np.array([j.torque_constant for j in params.joints])
+    run = simulate(params, VOLTS, 0.5, 1000, external_torque=(0.4, -0.3, 0.2))
+    sim = Simulator(params)
+    sim.advance(VOLTS, 250, external_torque=(0.4, -0.3, 0.2))
+    sample = sim.sample()
+    for out in (run, sample):
+        assert np.abs(np.reshape(out.current, (-1, 3))[-1]).min() > 0.01  # every motor is on
+        np.testing.assert_allclose(out.effort, gear * km * out.current, rtol=1e-15)
+        np.testing.assert_allclose(out.motor_position, gear * out.position, rtol=1e-15)
+        np.testing.assert_allclose(out.motor_velocity, gear * out.velocity, rtol=1e-15)
+        np.testing.assert_array_equal(np.reshape(out.external_torque, (-1, 3))[-1],
+                                      (0.4, -0.3, 0.2))
+
+
 def test_currents_decaying_at_rest_end_exactly_zero_not_subnormal() -> None:
     """exp(-R t / L) passes 1e-300 A at about 1.5 s; below the floor a current is zero."""
     def pulse(t: float) -> tuple[float, float, float]:

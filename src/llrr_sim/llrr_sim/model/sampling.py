@@ -5,8 +5,9 @@ A live twin publishes a sample every millisecond. Built with numpy operations on
 integration steps it reports; :func:`advance_sampled` integrates and fills the block of
 :data:`ROWS` (``(len(ROWS), 3)``, one row per output, joints hip, knee, ankle) in one call,
 and :func:`sample_rows` fills it for the state as it is. The booleans are stored as 1.0 / 0.0.
-:class:`~llrr_sim.model.simulator.Simulator` builds its samples from these rows, so the
-outputs have one definition.
+:class:`~llrr_sim.model.simulator.Simulator` builds its samples from these rows and
+:func:`~llrr_sim.model.simulator.simulate` its trajectories from :func:`series_rows`, both
+through :func:`state_rows`, so the outputs have one definition.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from llrr_sim.model import hybrid, integrator
-from llrr_sim.model.packing import EXTERNAL, GEAR, KM, PASSIVE, SUPPLY
+from llrr_sim.model.packing import EXTERNAL, GEAR, KM, SUPPLY
 from llrr_sim.model.vec3 import FAST_MATH
 
 FloatArray = NDArray[np.float64]
@@ -41,6 +42,35 @@ def new_block() -> FloatArray:
     return np.empty(SHAPE)
 
 
+@njit(cache=True, fastmath=FAST_MATH, inline='always')
+def state_rows(x: FloatArray, modes: IntArray, external: FloatArray, joints: FloatArray,
+               plant: FloatArray, out: FloatArray) -> bool:
+    """Write the rows that state ``x`` in ``modes`` defines alone into ``out``.
+
+    They are the joint and motor states, ``stuck``, ``at_limit`` and the passive torque;
+    ``external`` is the external torque held over the last step. The rows of the last
+    step's voltage and of the friction are left as they are. Return whether ``x`` is finite.
+    """
+    passive = hybrid.passive_moments(hybrid.as_state(x), joints, plant)
+    finite = True
+    for j in range(hybrid.N_JOINTS):
+        gear = joints[j, GEAR]
+        mode = modes[j]
+        out[POSITION, j] = x[j]
+        out[VELOCITY, j] = x[3 + j]
+        out[EFFORT, j] = gear * joints[j, KM] * x[6 + j]
+        out[MOTOR_POSITION, j] = gear * x[j]
+        out[MOTOR_VELOCITY, j] = gear * x[3 + j]
+        out[CURRENT, j] = x[6 + j]
+        out[STUCK, j] = 1.0 if mode == hybrid.STUCK else 0.0
+        out[AT_LIMIT, j] = 1.0 if abs(mode) == hybrid.AT_MAX else 0.0
+        out[PASSIVE_TORQUE, j] = passive[j]
+        out[EXTERNAL_TORQUE, j] = external[j]
+        finite = finite and np.isfinite(x[j]) and np.isfinite(x[3 + j]) and \
+            np.isfinite(x[6 + j])
+    return finite
+
+
 @njit(cache=True, fastmath=FAST_MATH)
 def sample_rows(x: FloatArray, modes: IntArray, voltage: FloatArray, saturated: FloatArray,
                 joints: FloatArray, plant: FloatArray, out: FloatArray) -> bool:
@@ -50,35 +80,33 @@ def sample_rows(x: FloatArray, modes: IntArray, voltage: FloatArray, saturated: 
     was clamped to the supply. At a hard stop the friction takes the pull-away part of the
     holding torque and the stop the rest.
     """
-    state = hybrid.as_state(x)
-    _, torque = hybrid.plant_accelerations(state, hybrid.as_modes(modes), joints, plant)
-    passive = hybrid.passive_moments(state, joints, plant) if plant[PASSIVE] > 0.0 \
-        else (0.0, 0.0, 0.0)
-    finite = True
+    finite = state_rows(x, modes, plant[EXTERNAL:EXTERNAL + hybrid.N_JOINTS], joints, plant,
+                        out)
+    _, torque = hybrid.plant_accelerations(hybrid.as_state(x), hybrid.as_modes(modes), joints,
+                                           plant)
     for j in range(hybrid.N_JOINTS):
-        gear = joints[j, GEAR]
-        mode = modes[j]
         held = torque[j]
-        if mode == hybrid.AT_MAX:
+        if modes[j] == hybrid.AT_MAX:
             held = max(held, 0.0)
-        elif mode == hybrid.AT_MIN:
+        elif modes[j] == hybrid.AT_MIN:
             held = min(held, 0.0)
-        out[POSITION, j] = x[j]
-        out[VELOCITY, j] = x[3 + j]
-        out[EFFORT, j] = gear * joints[j, KM] * x[6 + j]
-        out[MOTOR_POSITION, j] = gear * x[j]
-        out[MOTOR_VELOCITY, j] = gear * x[3 + j]
-        out[CURRENT, j] = x[6 + j]
         out[FRICTION, j] = held
-        out[STUCK, j] = 1.0 if mode == hybrid.STUCK else 0.0
-        out[AT_LIMIT, j] = 1.0 if abs(mode) == hybrid.AT_MAX else 0.0
         out[VOLTAGE, j] = voltage[j]
         out[SATURATED, j] = saturated[j]
-        out[PASSIVE_TORQUE, j] = passive[j]
-        out[EXTERNAL_TORQUE, j] = plant[EXTERNAL + j]
-        finite = finite and np.isfinite(x[j]) and np.isfinite(x[3 + j]) and \
-            np.isfinite(x[6 + j])
     return finite
+
+
+@njit(cache=True, fastmath=FAST_MATH)
+def series_rows(states: FloatArray, modes: IntArray, torques: FloatArray, held: IntArray,
+                joints: FloatArray, plant: FloatArray, out: FloatArray) -> None:
+    """Write :func:`state_rows` of each sample of a run into ``out`` (len(ROWS), N, joints).
+
+    ``states`` (N, 9) and ``modes`` (N, 3) are the samples, ``torques[held[n]]`` the
+    external torque held over the step before sample ``n``. Each row of ``out`` is an
+    (N, joints) series; the rows :func:`state_rows` leaves are left as they are.
+    """
+    for n in range(states.shape[0]):
+        state_rows(states[n], modes[n], torques[held[n]], joints, plant, out[:, n, :])
 
 
 @njit(cache=True, fastmath=FAST_MATH)

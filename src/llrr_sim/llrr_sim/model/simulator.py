@@ -24,7 +24,6 @@ from llrr_sim.model.packing import (
     GEAR,
     INDUCTANCE,
     INERTIA,
-    KM,
     LENGTH,
     MASS,
     N_PLANT_COLUMNS,
@@ -424,19 +423,19 @@ def _run(x: FloatArray, joints: FloatArray, plant: FloatArray, voltages: FloatAr
     return np.concatenate(chunks_states), np.concatenate(chunks_modes)
 
 
+#: The rows of :data:`~llrr_sim.model.sampling.ROWS` in the order of the trajectory's fields.
+_TRAJECTORY_ORDER: Final = tuple(sampling.ROWS.index(f.name) for f in fields(Trajectory)[1:])
+
+
 def _trajectory(states: FloatArray, modes: NDArray[np.int64], sample_steps: NDArray[np.int64],
                 step: float, joints: FloatArray, plant: FloatArray, torques: FloatArray,
                 n: int) -> Trajectory:
-    gear = joints[:n, GEAR]
     held = np.clip(sample_steps - 1, 0, len(torques) - 1)
-    return Trajectory(
-        time=np.asarray(sample_steps * step, dtype=np.float64), position=states[:, 0:n],
-        velocity=states[:, 3:3 + n], current=states[:, 6:6 + n],
-        effort=gear * joints[:n, KM] * states[:, 6:6 + n],
-        motor_position=gear * states[:, 0:n], motor_velocity=gear * states[:, 3:3 + n],
-        stuck=modes[:, :n] == hybrid.STUCK, at_limit=np.abs(modes[:, :n]) == hybrid.AT_MAX,
-        passive_torque=_passive_torques(states, joints, plant)[:, :n],
-        external_torque=torques[held, :n])
+    rows = np.empty((len(sampling.ROWS), *states.shape[:1], hybrid.N_JOINTS))
+    sampling.series_rows(states, modes, torques, held, joints, plant, rows)
+    return Trajectory(np.asarray(sample_steps * step, dtype=np.float64),
+                      *(rows[k, :, :n] != 0.0 if k in sampling.BOOLEAN_ROWS else rows[k, :, :n]
+                        for k in _TRAJECTORY_ORDER))
 
 
 def simulate(params: PlantParams, voltage: VoltageSource, duration: float, rate: float,
