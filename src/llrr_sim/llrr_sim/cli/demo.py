@@ -13,17 +13,15 @@ from __future__ import annotations
 import argparse
 import os
 import random
-import signal
-import subprocess
-import sys
 import time
-from collections.abc import Callable, Iterator, MutableMapping, Sequence
-from contextlib import ExitStack, contextmanager
+from collections.abc import Callable, MutableMapping
+from contextlib import ExitStack
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any, Final, TextIO
+from typing import TYPE_CHECKING, Any, Final, TextIO
 
+from llrr_sim.cli.children import Children, script, stop
 from llrr_sim.client import ClientError, PlantClient, Session
 
 if TYPE_CHECKING:
@@ -32,7 +30,6 @@ if TYPE_CHECKING:
 DEFAULT_PARAMS: Final = ('config/llrr.yaml', 'config/paper_fig5.yaml')
 #: Domain ids the demo picks from when ROS_DOMAIN_ID is unset.
 DOMAIN_RANGE: Final = (150, 230)
-_STOP_TIMEOUT: Final = 15.0
 #: Added to --timeout until the plant publishes (it does once it can step in real time): room
 #: for a compile of the kernels in the plant should its numba cache differ from ours (another
 #: interpreter), about 40 s on 2 cores, more on a busy machine.
@@ -65,34 +62,6 @@ def network_defaults(environ: MutableMapping[str, str]) -> int:
         raise DemoError(f'ROS_DOMAIN_ID={environ["ROS_DOMAIN_ID"]!r} is not a number') from None
 
 
-def _script(name: str) -> str:
-    path = Path(sys.executable).with_name(name)
-    if not path.exists():
-        raise DemoError(f'{name} is not installed beside {sys.executable}')
-    return str(path)
-
-
-@contextmanager
-def _process(argv: Sequence[str], log: IO[bytes]) -> Iterator[subprocess.Popen[bytes]]:
-    proc = subprocess.Popen(list(argv), stdout=log, stderr=subprocess.STDOUT)
-    try:
-        yield proc
-    finally:
-        stop(proc)
-
-
-def stop(proc: subprocess.Popen[bytes]) -> int:
-    """Stop ``proc`` with SIGINT (SIGKILL after a timeout); return its exit status."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=_STOP_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
-
-
 def run_demo(args: argparse.Namespace, out: TextIO) -> DemoResult:
     """Run the experiment; return where the bag and the plot are.
 
@@ -117,18 +86,19 @@ def run_demo(args: argparse.Namespace, out: TextIO) -> DemoResult:
     warm = ensure_compiled(lambda note: print(f'llrr demo: {note} ...', file=out, flush=True))
     if warm.compiled:
         print(f'llrr demo: compiled in {warm.seconds:.0f} s', file=out)
-    plant_argv = [_script('llrr-plant'), '--ros-args',
+    plant_argv = [script('llrr-plant', DemoError), '--ros-args',
                   *(a for p in params for a in ('--params-file', str(p))),
                   '-p', 'start_paused:=true']
-    recorder_argv = [_script('llrr-recorder'), '--ros-args', '-p', f'bag_path:={bag}']
+    recorder_argv = [script('llrr-recorder', DemoError), '--ros-args', '-p', f'bag_path:={bag}']
     log_path = bag.with_name(bag.name + '.log')
     print(f'llrr demo: starting llrr-plant and llrr-recorder (log: {log_path})', file=out)
     with ExitStack() as stack:
         log = stack.enter_context(log_path.open('wb'))
-        plant = stack.enter_context(_process(plant_argv, log))
-        recorder = stack.enter_context(_process(recorder_argv, log))
+        children = stack.enter_context(Children())
+        children.start(plant_argv, log)
+        recorder = children.start(recorder_argv, log)
         try:
-            final_time = _experiment(args, out, (plant, recorder))
+            final_time = _experiment(args, out, children)
         except ClientError as error:
             raise DemoError(f'{error} (logs: {log_path})') from None
         if stop(recorder) != 0:
@@ -139,8 +109,7 @@ def run_demo(args: argparse.Namespace, out: TextIO) -> DemoResult:
     return DemoResult(bag, plot, final_time)
 
 
-def _experiment(args: argparse.Namespace, out: TextIO,
-                processes: tuple[subprocess.Popen[bytes], ...]) -> float:
+def _experiment(args: argparse.Namespace, out: TextIO, children: Children) -> float:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -168,9 +137,9 @@ def _experiment(args: argparse.Namespace, out: TextIO,
 
             def check() -> bool:
                 nonlocal reminded
-                for proc in processes:
-                    if proc.poll() is not None:
-                        raise ClientError(f'{Path(str(proc.args[0])).name} exited early')
+                gone = children.exited()
+                if gone is not None:
+                    raise ClientError(f'{Path(str(gone.args[0])).name} exited early')
                 now = time.monotonic()
                 if now - reminded >= _REMIND_EVERY:
                     reminded = now

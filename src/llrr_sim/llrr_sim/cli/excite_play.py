@@ -12,15 +12,13 @@ group: a Ctrl-C at the terminal reaches only us, and we stop it after the 0 V we
 from __future__ import annotations
 
 import argparse
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Final, TextIO
 
 from llrr_msgs_py import names
 from llrr_sim.cli.actions import publish
-from llrr_sim.cli.demo import stop
+from llrr_sim.cli.children import Children, Process, script, stop
 from llrr_sim.client import ClientError, PlantClient, Session
 from llrr_sim.identify.errors import IdentifyError
 
@@ -36,22 +34,19 @@ def play(profile_csv: Path, bag: Path, args: argparse.Namespace, out: TextIO) ->
     """
     if bag.exists():
         raise IdentifyError(f'{bag} exists already; choose another --bag')
-    recorder_script = Path(sys.executable).with_name('llrr-recorder')
-    if not recorder_script.exists():
-        raise IdentifyError(f'llrr-recorder is not installed beside {sys.executable}')
+    recorder_script = script('llrr-recorder', IdentifyError)
     with Session('llrr_excite') as session:  # fail before starting anything
         client = PlantClient(session.node, session.executor, plant=args.node,
                              namespace=args.namespace, timeout=args.timeout)
         client.wait_for_command_subscribers()
     bag.parent.mkdir(parents=True, exist_ok=True)
     log_path = bag.with_name(bag.name + '.log')
-    argv = [str(recorder_script), '--ros-args', '-p', f'bag_path:={bag}']
+    argv = [recorder_script, '--ros-args', '-p', f'bag_path:={bag}']
     if args.namespace != '/':
         argv += ['-r', f'__ns:={args.namespace}']
     print(f'llrr excite: recording into {bag} (recorder log: {log_path})', file=out, flush=True)
-    with log_path.open('wb') as log:
-        recorder = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
-                                    start_new_session=True)
+    with log_path.open('wb') as log, Children() as children:
+        recorder = children.start(argv, log, own_session=True)
         try:
             _wait_for_recorder(recorder, args)
             publish(argparse.Namespace(
@@ -65,7 +60,7 @@ def play(profile_csv: Path, bag: Path, args: argparse.Namespace, out: TextIO) ->
     print(f'llrr excite: bag {bag} (llrr identify {bag} --params ...)', file=out)
 
 
-def _wait_for_recorder(recorder: subprocess.Popen[bytes], args: argparse.Namespace) -> None:
+def _wait_for_recorder(recorder: Process, args: argparse.Namespace) -> None:
     """Wait until the recorder subscribes every voltage topic and ``joint_states``.
 
     It subscribes a topic once an endpoint shows its type, so by then it has found the plant.

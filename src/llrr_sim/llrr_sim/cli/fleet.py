@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import signal
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -22,9 +21,8 @@ from types import FrameType
 from typing import Final, TextIO
 
 from llrr_sim.argtypes import count, positive
+from llrr_sim.cli.children import Children
 
-#: Seconds a twin gets to stop after SIGINT before it is killed.
-STOP_TIMEOUT: Final = 15.0
 #: How often the fleet looks for a twin that exited on its own, s.
 _POLL_PERIOD: Final = 0.2
 
@@ -95,25 +93,23 @@ def run_fleet(args: argparse.Namespace, out: TextIO) -> int:
     twins = plan(args.count, args.prefix, args.params, args.twin_params, args.set)
     stop = _Stop()
     command = [sys.executable, '-m', 'llrr_sim.nodes.plant_node']
-    processes: list[subprocess.Popen[bytes]] = []
     failed: str | None = None
-    try:
+    with Children() as children:
         for twin in twins:
-            processes.append(subprocess.Popen([*command, *twin.argv]))
-            print(f'llrr fleet: {twin.namespace} (pid {processes[-1].pid}): '
+            proc = children.start([*command, *twin.argv])
+            print(f'llrr fleet: {twin.namespace} (pid {proc.pid}): '
                   + ' '.join(map(str, twin.params_files)), file=out, flush=True)
         print(f'llrr fleet: {len(twins)} twins; llrr -n {twins[0].namespace} echo; '
               'Ctrl-C stops them all', file=out, flush=True)
         end = None if args.duration is None else time.monotonic() + args.duration
         while not stop.requested and (end is None or time.monotonic() < end):
-            exited = [i for i, proc in enumerate(processes) if proc.poll() is not None]
-            if exited:
-                failed = (f'{twins[exited[0]].namespace} exited with status '
-                          f'{processes[exited[0]].returncode}')
+            gone = children.exited()
+            if gone is not None:
+                failed = (f'{twins[children.processes.index(gone)].namespace} exited with '
+                          f'status {gone.returncode}')
                 break
             time.sleep(_POLL_PERIOD)
-    finally:
-        statuses = [_stop(proc) for proc in processes]
+        statuses = children.stop()
     if failed:
         raise FleetError(f'{failed}; stopped the others')
     unclean = [t.namespace for t, s in zip(twins, statuses, strict=True) if s != 0]
@@ -121,17 +117,6 @@ def run_fleet(args: argparse.Namespace, out: TextIO) -> int:
         raise FleetError(f'did not stop cleanly: {", ".join(unclean)}')
     print(f'llrr fleet: stopped {len(twins)} twins', file=out)
     return 0
-
-
-def _stop(proc: subprocess.Popen[bytes]) -> int:
-    """Send SIGINT (the terminal may have sent it already), wait, kill after a timeout."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout=STOP_TIMEOUT)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        return proc.wait()
 
 
 def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
