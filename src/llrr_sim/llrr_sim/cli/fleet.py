@@ -11,13 +11,11 @@ status is 0 when every twin stopped cleanly. Talk to a twin with ``llrr -n /llrr
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
 from typing import Final, TextIO
 
 from llrr_sim.argtypes import count, positive
@@ -73,25 +71,15 @@ def plan(count: int | None, prefix: str, params: Sequence[Path], twin_params: Se
     return twins
 
 
-class _Stop:
-    """Turns SIGINT and SIGTERM into a flag the wait loop reads."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        for number in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(number, self._set)
-
-    def _set(self, _number: int, _frame: FrameType | None) -> None:
-        self.requested = True
-
-
 def run_fleet(args: argparse.Namespace, out: TextIO) -> int:
     """Start the twins, wait for Ctrl-C (or ``--duration``), stop them all; return the status.
 
     :raises FleetError: if the plan is invalid or a twin exits on its own.
     """
     twins = plan(args.count, args.prefix, args.params, args.twin_params, args.set)
-    stop = _Stop()
+    from llrr_sim.nodes.shutdown import StopRequest  # a node's SIGINT/SIGTERM flag
+
+    stop = StopRequest()
     command = [sys.executable, '-m', 'llrr_sim.nodes.plant_node']
     failed: str | None = None
     with Children() as children:
