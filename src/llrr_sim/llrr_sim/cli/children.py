@@ -8,10 +8,11 @@ killed if they do not within :data:`STOP_TIMEOUT`.
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Final
@@ -67,15 +68,17 @@ class Children:
         self.processes: list[Process] = []
 
     def start(self, argv: Sequence[str], log: IO[bytes] | None = None, *,
-              own_session: bool = False) -> Process:
+              own_session: bool = False, env: Mapping[str, str] | None = None) -> Process:
         """Start ``argv``, its output into ``log`` (else ours); return the process.
 
         :param own_session: run it in a session (and process group) of its own, so that a
             Ctrl-C at the terminal reaches only us and we choose when it stops.
+        :param env: environment variables set for it on top of ours.
         """
         proc = subprocess.Popen(list(argv), stdout=log,
                                 stderr=None if log is None else subprocess.STDOUT,
-                                start_new_session=own_session)
+                                start_new_session=own_session,
+                                env=None if env is None else {**os.environ, **env})
         self.processes.append(proc)
         return proc
 

@@ -5,8 +5,10 @@ Open loop: the voltage profile of :func:`~llrr_sim.identify.excite.profile` goes
 at ``--rate``, 0 V at the end and on Ctrl-C) to whatever subscribes the voltage topics: the
 user's running plant or the robot's driver; no plant is started here. ``llrr-recorder`` runs
 as a subprocess (as ``llrr demo`` runs it) from before the first command until after the
-0 V, and is stopped with SIGINT so the bag is complete. The recorder runs in its own process
-group: a Ctrl-C at the terminal reaches only us, and we stop it after the 0 V went out.
+0 V, and is stopped with SIGINT so the bag is complete. The first command goes out once the
+recorder has recorded a joint state: the bag holds the state the excitation starts from. The
+recorder runs in its own process group: a Ctrl-C at the terminal reaches only us, and we
+stop it after the 0 V went out.
 """
 
 from __future__ import annotations
@@ -21,9 +23,14 @@ from llrr_sim.cli.actions import publish
 from llrr_sim.cli.children import Children, Process, script, stop
 from llrr_sim.client import ClientError, PlantClient, Session
 from llrr_sim.identify.errors import IdentifyError
+from llrr_sim.nodes.recorder_node import first_message_line
 
-#: Seconds (beyond ``--timeout``) the recorder may take to start and subscribe.
+#: Seconds (beyond ``--timeout``) the recorder may take to start and record a joint state.
 RECORDER_ALLOWANCE: Final = 30.0
+#: The recorder's log reaches its file line by line and uncoloured, as :func:`_wait_for_recorder`
+#: reads it (with ``RCUTILS_LOGGING_USE_STDOUT=1`` it would otherwise be block-buffered).
+LINE_BUFFERED_LOG: Final = {'RCUTILS_LOGGING_BUFFERED_STREAM': '1',
+                            'RCUTILS_COLORIZED_OUTPUT': '0'}
 
 
 def play(profile_csv: Path, bag: Path, args: argparse.Namespace, out: TextIO) -> None:
@@ -46,9 +53,9 @@ def play(profile_csv: Path, bag: Path, args: argparse.Namespace, out: TextIO) ->
         argv += ['-r', f'__ns:={args.namespace}']
     print(f'llrr excite: recording into {bag} (recorder log: {log_path})', file=out, flush=True)
     with log_path.open('wb') as log, Children() as children:
-        recorder = children.start(argv, log, own_session=True)
+        recorder = children.start(argv, log, own_session=True, env=LINE_BUFFERED_LOG)
         try:
-            _wait_for_recorder(recorder, args)
+            _wait_for_recorder(recorder, log_path, args)
             publish(argparse.Namespace(
                 profile=profile_csv, joint=None, volts=None, rate=args.rate, duration=None,
                 wait_matching=2, end='zero', node=args.node, namespace=args.namespace,
@@ -60,25 +67,53 @@ def play(profile_csv: Path, bag: Path, args: argparse.Namespace, out: TextIO) ->
     print(f'llrr excite: bag {bag} (llrr identify {bag} --params ...)', file=out)
 
 
-def _wait_for_recorder(recorder: Process, args: argparse.Namespace) -> None:
-    """Wait until the recorder subscribes every voltage topic and ``joint_states``.
+def _wait_for_recorder(recorder: Process, log_path: Path, args: argparse.Namespace) -> None:
+    """Wait until the recorder has recorded a joint state and subscribes every voltage topic.
 
-    It subscribes a topic once an endpoint shows its type, so by then it has found the plant.
+    The bag must hold the state the excitation starts from before its first command, so a
+    subscribed ``joint_states`` is not enough: on a loaded machine the recorder's
+    subscription matched the plant's publisher up to 2 s after the first command went out.
+    The recorder logs ``first message on <topic>`` (into ``log_path``) once a topic's first
+    message is in its bag. It subscribes a topic once an endpoint shows its type, so by then
+    it has found the plant.
     """
     deadline = time.monotonic() + args.timeout + RECORDER_ALLOWANCE
-    with Session('llrr_excite') as session:
+    with Session('llrr_excite') as session, log_path.open(encoding='utf-8',
+                                                          errors='replace') as log:
         client = PlantClient(session.node, session.executor, plant=args.node,
                              namespace=args.namespace, timeout=args.timeout)
-        topics = [*client.voltage_topics().values(), client.topic(names.JOINT_STATES)]
+        state_topic = client.topic(names.JOINT_STATES)
+        state_recorded = _LogLine(log, first_message_line(state_topic))
+        voltage_topics = list(client.voltage_topics().values())
 
         def subscribed(topic: str) -> bool:
             return any(info.node_name == names.RECORDER_NODE
                        for info in session.node.get_subscriptions_info_by_topic(topic))
 
-        while not all(map(subscribed, topics)):
+        while not (state_recorded.seen() and all(map(subscribed, voltage_topics))):
             if recorder.poll() is not None:
-                raise IdentifyError(f'llrr-recorder exited early (status {recorder.returncode})')
+                raise IdentifyError(f'llrr-recorder exited early (status {recorder.returncode};'
+                                    f' log: {log_path})')
             if time.monotonic() > deadline:
-                raise ClientError('timed out waiting for llrr-recorder to subscribe '
-                                  + ', '.join(topics))
+                raise ClientError(
+                    'timed out waiting for llrr-recorder to subscribe ' + ', '.join(
+                        voltage_topics) if state_recorded.seen() else
+                    f'timed out waiting for llrr-recorder to record a joint state on '
+                    f'{state_topic} (log: {log_path})')
             session.executor.spin_once(timeout_sec=0.05)
+
+
+class _LogLine:
+    """Whether a line ending with ``text`` has been appended to ``log`` (read as it grows)."""
+
+    def __init__(self, log: TextIO, text: str) -> None:
+        self._log, self._text = log, text
+        self._partial = ''
+        self._seen = False
+
+    def seen(self) -> bool:
+        """Read what was appended since the last call; return True once the line came."""
+        if not self._seen:
+            *lines, self._partial = (self._partial + self._log.read()).split('\n')
+            self._seen = any(line.rstrip().endswith(self._text) for line in lines)
+        return self._seen

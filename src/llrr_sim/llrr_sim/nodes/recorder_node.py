@@ -2,8 +2,9 @@
 
 A chosen topic is subscribed as soon as the ROS graph shows its type from any endpoint (a
 subscriber's will do), so the recorder is in the graph before a publisher starts; the topic
-enters the bag with its first message. Subscriptions are raw (``raw=True``): the CDR bytes
-the middleware delivered are written as they are. Log time is the middleware's reception
+enters the bag with its first message, logged as ``first message on <topic>``.
+Subscriptions are raw (``raw=True``): the CDR bytes the middleware delivered are written as
+they are. Log time is the middleware's reception
 time, publish time the publisher's source timestamp, both from the ``MessageInfo`` rclpy
 hands to two-argument callbacks.
 
@@ -69,6 +70,14 @@ HELP: Final = NodeHelp(
         f'{PROG} --ros-args -p max_duration:=10.0 -p max_bag_duration:=2.0',
     ),
     docs='docs/bags.md (llrr-recorder)')
+
+
+def first_message_line(topic: str) -> str:
+    """Return the line the recorder logs when ``topic`` enters the bag with its first message.
+
+    ``llrr excite --play`` waits for it: the bag then holds a message of ``topic``.
+    """
+    return f'first message on {topic}'
 
 
 class _Recorded:
@@ -196,9 +205,11 @@ class RecorderNode(Node):
         type_hash = str(publishers[0].topic_type_hash) if publishers else ''
         if not type_hash.startswith('RIHS01_'):
             type_hash = msgdefs.type_hash(recorded.type_name)
-        return self.writer.add_topic(topic, recorded.type_name,
-                                     [profile_to_dict(p.qos_profile) for p in publishers],
-                                     type_hash=type_hash)
+        index = self.writer.add_topic(topic, recorded.type_name,
+                                      [profile_to_dict(p.qos_profile) for p in publishers],
+                                      type_hash=type_hash)
+        self.get_logger().info(first_message_line(topic))
+        return index
 
     def _receiver(self, topic: str, recorded: _Recorded
                   ) -> Callable[[bytes, dict[str, Any]], None]:
