@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock  # type: ignore[import-untyped]
-from std_msgs.msg import Float64  # type: ignore[import-untyped]
+from std_msgs.msg import Float64, Float64MultiArray  # type: ignore[import-untyped]
 
 from llrr_msgs_py.conversions import (
     TELEMETRY_FIELDS,
@@ -173,6 +173,27 @@ class Float64Bytes:
     def pack(self, value: float) -> bytes:
         """Return the bytes of a ``Float64`` holding ``value``."""
         self._data[0] = value
+        return self._template.pack()
+
+
+class VoltagesBytes:
+    """The ``voltages`` ``std_msgs/Float64MultiArray``, serialized (see the module).
+
+    One value per joint in :data:`JOINT_NAMES` order, no layout: all three commands in one
+    write.
+    """
+
+    def __init__(self) -> None:
+        """Build the template and check it against a serialized message."""
+        markers = _markers(len(JOINT_NAMES))
+        self._template = _Template(Float64MultiArray(data=markers), (markers,), stamped=False)
+        self._data = self._template.arrays[0]
+        values = np.arange(len(JOINT_NAMES)) / 7.0
+        _check(self.pack(values), Float64MultiArray(data=values.tolist()))
+
+    def pack(self, volts: ArrayLike) -> bytes:
+        """Return the bytes of a ``Float64MultiArray`` whose data are ``volts``."""
+        self._data[:] = volts
         return self._template.pack()
 
 
