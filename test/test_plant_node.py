@@ -330,6 +330,36 @@ def test_non_finite_and_huge_commands(paused_plant):
     assert saturation and 'hip' in saturation[-1].message
 
 
+def test_voltages_sets_all_three_in_one_step_and_a_bad_message_changes_nothing(paused_plant):
+    from std_msgs.msg import Float64MultiArray
+
+    from llrr_msgs_py.qos import COMMAND_QOS
+
+    probe, files = paused_plant
+    publisher = probe.harness.node.create_publisher(Float64MultiArray, 'voltages', COMMAND_QOS)
+    probe.client.spin_until(lambda: publisher.get_subscription_count() > 0, what='voltages')
+    start_from_rest(probe, {'hip': 0.0, 'knee': 0.0, 'ankle': 0.0})
+    publisher.publish(Float64MultiArray(data=[6.0, -4.0, 3.0]))
+    probe.wait_command({'hip': 6.0, 'knee': -4.0, 'ankle': 3.0})
+    assert_every_sample(*probe.run_steps(3 * PER_PUBLISH),
+                        reference_run(file_params(files), [6.0, -4.0, 3.0], 3))
+
+    def rejected() -> int:
+        counts = [int(kv.value) for array in probe.diagnostics for status in array.status
+                  for kv in status.values if kv.key == 'rejected non-finite']
+        return counts[-1] if counts else -1
+
+    probe.diagnostics.clear()
+    probe.client.spin_until(lambda: rejected() >= 0, what='a watchdog diagnostic')
+    before = rejected()
+    for bad in ([1.0, 2.0], [1.0, float('nan'), 2.0]):
+        publisher.publish(Float64MultiArray(data=bad))
+    probe.client.spin_until(lambda: rejected() == before + 2, timeout=5.0,
+                            what='2 rejected voltages messages reported')
+    probe.run_steps(PER_PUBLISH)
+    np.testing.assert_array_equal(probe.telemetry['command'], [6.0, -4.0, 3.0])
+
+
 def test_paced_run_watchdog_per_joint_pause_resume_and_real_time_factor(tmp_path):
     from llrr_sim.client import ClientError
 

@@ -194,6 +194,55 @@ def test_non_finite_command_is_rejected_counted_and_the_last_one_held():
     assert output.sample.saturated[0] and runtime.report().rejected == 1
 
 
+def test_a_combined_command_sets_all_three_joints_for_the_same_step_and_feeds_each_watchdog():
+    clock = FakeClock()
+    runtime = twin(clock)
+    runtime.tick()
+    for joint, volts in enumerate((1.0, 2.0, 3.0)):
+        runtime.receive(joint, volts)
+    clock.now += 10 * MS
+    runtime.tick()
+    clock.now += 3 * MS  # between two samples
+    assert runtime.receive_all([4.0, -3.0, 30.0]) is Verdict.OVER_SUPPLY
+    fed = clock.now
+    outputs = []
+    while clock.now < fed + 400 * MS:
+        clock.now += 10 * MS
+        outputs += [(clock.now, o) for o in runtime.tick()]
+    reference = Simulator(from_flat({}), STEP)
+    reference.advance([1.0, 2.0, 3.0], PER_PUBLISH)
+    reference.advance([4.0, -3.0, 30.0], PER_PUBLISH)
+    first = outputs[0][1]
+    np.testing.assert_array_equal(first.sample.position, reference.sample().position)
+    np.testing.assert_array_equal(first.sample.voltage, [4.0, -3.0, 24.0])
+    held = [t for t, o in outputs if list(o.command) == [4.0, -3.0, 30.0]]
+    zeroed = [t for t, o in outputs if not o.command.any()]
+    assert held and zeroed and max(held) < min(zeroed), 'one watchdog time for all three'
+    assert fed + 300 * MS - 10 * MS < min(zeroed) <= fed + 300 * MS + 10 * MS
+    assert runtime.report().rejected == 0
+
+
+@pytest.mark.parametrize('bad', [[5.0, 6.0], [5.0, float('nan'), 6.0], [1.0, 2.0, 3.0, 4.0],
+                                 [float('inf')] * 3])
+def test_a_combined_command_of_the_wrong_length_or_not_finite_changes_nothing(bad):
+    clock = FakeClock()
+    runtime = twin(clock)
+    runtime.tick()
+    runtime.receive(0, 2.0)
+    runtime.receive(1, -1.0)
+    clock.now += 200 * MS
+    assert runtime.receive_all(bad) is Verdict.REJECTED
+    clock.now += 50 * MS
+    (*_, last) = runtime.tick()
+    np.testing.assert_array_equal(last.command, [2.0, -1.0, 0.0])  # the held values kept
+    clock.now += 100 * MS  # 350 ms after the hip and knee commands: timed out, not fed
+    (*_, last) = runtime.tick()
+    np.testing.assert_array_equal(last.command, [0.0, 0.0, 0.0])
+    report = runtime.report()
+    np.testing.assert_array_equal(report.timed_out, [True, True, True])
+    assert report.rejected == 1
+
+
 def test_pause_step_resume():
     clock = FakeClock()
     runtime = twin(clock, step_count=7)

@@ -53,7 +53,8 @@ _DIAGNOSTICS_PERIOD: Final = 1.0
 HELP: Final = NodeHelp(
     prog='llrr-plant',
     summary='The LLRR digital twin: the 3-DOF leg model behind ROS 2 topics. Subscribes to '
-            '<joint>/voltage, publishes joint_states, motor_states, telemetry, /clock, '
+            '<joint>/voltage and voltages (all three at once), '
+            'publishes joint_states, motor_states, telemetry, /clock, '
             'robot_description and /diagnostics; services ~/reset, ~/pause, ~/resume, '
             '~/step. Unknown parameters are refused (exit 2).',
     specs=PARAMETER_SPECS,
@@ -120,6 +121,8 @@ class PlantNode(Node):
             String, names.ROBOT_DESCRIPTION, DESCRIPTION_QOS)
         self._pub_diagnostics = self.create_publisher(
             DiagnosticArray, names.DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self.create_subscription(Float64MultiArray, names.VOLTAGES,
+                                 lambda msg: self._on_voltages(msg.data), COMMAND_QOS)
         for index, joint in enumerate(names.JOINT_NAMES):
             self.create_subscription(
                 Float64, names.voltage_topic(joint),
@@ -145,17 +148,32 @@ class PlantNode(Node):
             f'{name}={values[name]!r}' for name in changed))
 
     # -- commands and requests ----------------------------------------------------------
+    # Each input warns from its own line: rclpy throttles a warning per call site.
     def _on_command(self, joint: int, volts: float) -> None:
+        topic = names.voltage_topic(names.JOINT_NAMES[joint])
         verdict = self._twin.receive(joint, volts)
-        name = names.JOINT_NAMES[joint]
         if verdict is Verdict.REJECTED:
             self.get_logger().warning(
-                f'{name}/voltage: rejected non-finite command {volts!r}; holding the last '
-                'finite one', throttle_duration_sec=_WARN_PERIOD)
+                f'{topic}: rejected non-finite command {volts!r}; holding the last finite one',
+                throttle_duration_sec=_WARN_PERIOD)
         elif verdict is Verdict.OVER_SUPPLY:
+            self.get_logger().warning(self._clamped(topic, repr(volts)),
+                                      throttle_duration_sec=_WARN_PERIOD)
+
+    def _on_voltages(self, volts: Sequence[float]) -> None:
+        verdict = self._twin.receive_all(volts)
+        if verdict is Verdict.REJECTED:
             self.get_logger().warning(
-                f'{name}/voltage: {volts!r} V beyond the supply, clamped to '
-                f'+-{self._twin.params.supply_voltage} V', throttle_duration_sec=_WARN_PERIOD)
+                f'{names.VOLTAGES}: rejected {list(volts)!r}: needs {len(names.JOINT_NAMES)} '
+                f'finite values ({", ".join(names.JOINT_NAMES)}); holding the last valid ones',
+                throttle_duration_sec=_WARN_PERIOD)
+        elif verdict is Verdict.OVER_SUPPLY:
+            self.get_logger().warning(self._clamped(names.VOLTAGES, repr(list(volts))),
+                                      throttle_duration_sec=_WARN_PERIOD)
+
+    def _clamped(self, topic: str, shown: str) -> str:
+        return (f'{topic}: {shown} V beyond the supply, clamped to '
+                f'+-{self._twin.params.supply_voltage} V')
 
     def _on_torque(self, joint: int, torque: float) -> None:
         if not self._twin.push(joint, torque):

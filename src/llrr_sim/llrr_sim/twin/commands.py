@@ -7,6 +7,7 @@ the last valid command when a new one is refused.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from enum import Enum
 from typing import Final
 
@@ -55,14 +56,31 @@ class CommandHold:
         """Hold ``volts`` for joint index ``joint``, received at ``now_ns``."""
         candidate = self._volts.copy()
         candidate[joint] = volts
+        return self._take(candidate, joint, now_ns, supply_voltage)
+
+    def receive_all(self, volts: Sequence[float], now_ns: int, supply_voltage: float
+                    ) -> Verdict:
+        """Hold one voltage per joint (:data:`JOINT_NAMES` order), all received at ``now_ns``.
+
+        All or nothing: unless ``volts`` is one finite number per joint, nothing changes.
+        """
+        try:
+            candidate = np.array(volts, dtype=float)  # a copy: the caller keeps its buffer
+        except (TypeError, ValueError):
+            return Verdict.REJECTED
+        return self._take(candidate, slice(None), now_ns, supply_voltage)
+
+    def _take(self, candidate: NDArray[np.float64], joints: int | slice, now_ns: int,
+              supply_voltage: float) -> Verdict:
+        """Hold ``candidate`` as the voltages, fed at ``joints``, if the model's rule allows."""
         try:
             _, clamped = clamp_to_supply(candidate, supply_voltage)
         except ValueError:
             return Verdict.REJECTED
         self._volts = candidate
-        self._received[joint] = now_ns
+        self._received[joints] = now_ns
         self._held_until = _NEVER
-        return Verdict.OVER_SUPPLY if clamped[joint] else Verdict.ACCEPTED
+        return Verdict.OVER_SUPPLY if clamped[joints].any() else Verdict.ACCEPTED
 
     def timed_out(self, now_ns: int) -> NDArray[np.bool_]:
         """Return, per joint, whether no command arrived within the timeout (or ever)."""

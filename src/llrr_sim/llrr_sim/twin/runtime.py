@@ -16,7 +16,7 @@ sample, not once per integration step, and never polls.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Final
@@ -182,7 +182,19 @@ class TwinRuntime:
     # -- inputs -------------------------------------------------------------------------
     def receive(self, joint: int, volts: float) -> Verdict:
         """Hold ``volts`` for joint index ``joint`` from now on (or refuse a non-finite one)."""
-        verdict = self._hold.receive(joint, volts, self._clock(), self._sim.params.supply_voltage)
+        return self._counted(
+            self._hold.receive(joint, volts, self._clock(), self._sim.params.supply_voltage))
+
+    def receive_all(self, volts: Sequence[float]) -> Verdict:
+        """Hold one voltage per joint (joint order) from now on, all in the same next step.
+
+        Refused whole (and counted as one rejected command) unless ``volts`` is one finite
+        number per joint.
+        """
+        return self._counted(
+            self._hold.receive_all(volts, self._clock(), self._sim.params.supply_voltage))
+
+    def _counted(self, verdict: Verdict) -> Verdict:
         if verdict is Verdict.REJECTED:
             self._rejected += 1
         return verdict
