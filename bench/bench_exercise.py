@@ -17,8 +17,10 @@ Wall times are the best of ``--repeats`` (the machine is shared); CPU times are 
 ``--ros`` (``--ros-only``: nothing else): also the CPU share of the ``llrr-controller`` node
 at 1 kHz beside the plant node it controls (plant publishing at 1 kHz, real time; the knee
 exercise started by ``~/start``), from /proc over ``--ros-seconds``, on the caller's
-``ROS_DOMAIN_ID``; then, in its place, of the floor of its traffic (:func:`floor_node`:
-three pre-serialized voltages per joint state, nothing else) over as long.
+``ROS_DOMAIN_ID``, with the command topics it used (its ``/diagnostics``); then, in its
+place, of the floor of its traffic (:func:`floor_node`: per joint state the same
+pre-serialized writes, one on ``voltages`` or one per ``<joint>/voltage``, nothing else)
+over as long.
 
 Run: ``. .venv/bin/activate && python bench/bench_exercise.py [--repeats N] [--ros]``.
 """
@@ -67,10 +69,11 @@ def _cpu_seconds(pid: int) -> float:
 def ros_cpu(seconds: float) -> None:
     """Print the CPU share of plant and controller nodes during an exercise."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    from llrr_msgs_py.qos import DESCRIPTION_QOS
+    from llrr_msgs_py.qos import DESCRIPTION_QOS, DIAGNOSTICS_QOS
 
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     env.setdefault('ROS_DOMAIN_ID', '81')
@@ -88,6 +91,10 @@ def ros_cpu(seconds: float) -> None:
     safety: list[str] = []
     node.create_subscription(String, '/llrr_controller/safety',
                              lambda msg: safety.append(msg.data), DESCRIPTION_QOS)
+    commands: list[str] = []  # the controller's command topics, from its diagnostics
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: commands.extend(
+        v.value for s in msg.status for v in s.values if v.key == 'command topics'),
+        DIAGNOSTICS_QOS)
     try:
         def call(service: str) -> str:
             client = node.create_client(Trigger, service)
@@ -105,15 +112,20 @@ def ros_cpu(seconds: float) -> None:
         time.sleep(0.5)
         print(call('/llrr_controller/reset_fault'))
         print(call('/llrr_controller/start'))
+        commands.clear()  # those of the measurement, read (the newest, queued) below
         _print_shares({'plant': plant, 'controller': controller}, seconds)
         drained = time.monotonic() + 0.5
         while time.monotonic() < drained:  # the safety texts queued meanwhile, one a turn
             rclpy.spin_once(node, timeout_sec=0.05)
         print(f'controller safety at the end: {safety[-1] if safety else "?"} (a fault '
               'would make these numbers those of holding)')
+        used = sorted(set(commands))
+        print(f'controller commands on: {" then ".join(used) or "?"}')
+        combined = used == ['/voltages']
         controller.send_signal(signal.SIGINT)
         controller.wait(timeout=10)
-        controller = subprocess.Popen([sys.executable, __file__, '--floor-node'], env=env)
+        controller = subprocess.Popen([sys.executable, __file__, '--floor-node',
+                                       'combined' if combined else 'per-joint'], env=env)
         time.sleep(3.0)  # discovery
         _print_shares({'plant': plant, 'floor': controller}, seconds)
     finally:
@@ -134,30 +146,36 @@ def _print_shares(processes: dict[str, subprocess.Popen[bytes]], seconds: float)
         print(f'{name:<11} CPU {100 * share:5.1f} % of one core over {wall:.1f} s')
 
 
-def floor_node() -> None:
-    """Run the floor of the controller's traffic until SIGINT: three voltages per state.
+def floor_node(combined: bool) -> None:
+    """Run the floor of the controller's traffic until SIGINT: its voltages per state.
 
-    Per ``joint_states`` message (raw) it publishes a pre-serialized 0 V on each
-    ``<joint>/voltage``, from the EventsExecutor's ``spin_once``: no ``motor_states``, no
-    control law, no monitor topics. What the controller node costs above it is its own.
+    Per ``joint_states`` message (raw) it publishes pre-serialized 0 V, on ``voltages``
+    (``combined``) or on each ``<joint>/voltage``, from the EventsExecutor's ``spin_once``:
+    no ``motor_states``, no control law, no monitor topics. What the controller node costs
+    above it is its own.
     """
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64
+    from std_msgs.msg import Float64, Float64MultiArray
 
     from llrr_msgs_py import names
     from llrr_msgs_py.qos import COMMAND_QOS, STATE_QOS
-    from llrr_msgs_py.serialized import Float64Bytes
+    from llrr_msgs_py.serialized import Float64Bytes, VoltagesBytes
 
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(True))
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('bench_floor')
-    zero = Float64Bytes().pack(0.0)
-    publishers = [node.create_publisher(Float64, names.voltage_topic(joint), COMMAND_QOS)
-                  for joint in names.JOINT_NAMES]
+    if combined:
+        zero = VoltagesBytes().pack(np.zeros(len(names.JOINT_NAMES)))
+        publishers = [node.create_publisher(Float64MultiArray, names.VOLTAGES, COMMAND_QOS)]
+    else:
+        zero = Float64Bytes().pack(0.0)
+        publishers = [node.create_publisher(Float64, names.voltage_topic(joint), COMMAND_QOS)
+                      for joint in names.JOINT_NAMES]
+    print(f'floor: commands on {", ".join(p.topic_name for p in publishers)}', flush=True)
 
     def answer(_data: bytes) -> None:
         for publisher in publishers:
@@ -179,10 +197,11 @@ def main() -> None:
     parser.add_argument('--ros', action='store_true', help='also the two nodes\' CPU')
     parser.add_argument('--ros-seconds', type=float, default=10.0)
     parser.add_argument('--ros-only', action='store_true', help='only the two nodes\' CPU')
-    parser.add_argument('--floor-node', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--floor-node', choices=('combined', 'per-joint'),
+                        help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.floor_node:
-        floor_node()
+        floor_node(args.floor_node == 'combined')
         return
     if args.ros_only:
         ros_cpu(args.ros_seconds)

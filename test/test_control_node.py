@@ -48,12 +48,20 @@ def twin_and_controller(tmp_path):
 
 def _recorder(harness):
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import String
+    from std_msgs.msg import Float64, Float64MultiArray, String
 
-    from llrr_msgs_py.qos import DESCRIPTION_QOS, STATE_QOS
+    from llrr_msgs_py.qos import COMMAND_QOS, DESCRIPTION_QOS, STATE_QOS
 
-    log = {'reference': [], 'state': [], 'safety': [], 'error': []}
+    log = {'reference': [], 'state': [], 'safety': [], 'error': [], 'voltages': [],
+           'per joint': []}
     node = harness.node
+    # This node takes both command paths, as the plant does: the controller keeps to one.
+    node.create_subscription(Float64MultiArray, '/voltages',
+                             lambda m: log['voltages'].append(m.data), COMMAND_QOS)
+    for joint in ('hip', 'knee', 'ankle'):
+        node.create_subscription(Float64, f'/{joint}/voltage',
+                                 lambda m: log['per joint'].append(time.monotonic()),
+                                 COMMAND_QOS)
     node.create_subscription(JointState, '/llrr_controller/reference',
                              lambda m: log['reference'].append(
                                  (time.monotonic(), np.array(m.position))), STATE_QOS)
@@ -96,7 +104,12 @@ def test_knee_exercise_through_ros_matches_the_offline_run(twin_and_controller):
     answer = _call(harness, '/llrr_controller/start')
     assert answer.success, answer.message
     started, since = time.monotonic(), len(log['safety'])
+    combined = len(log['voltages'])
     harness.spin_until(lambda: 'holding: exercise completed' in log['safety'], timeout=40.0)
+    # The plant takes the combined topic: one write per period, none per joint (after the
+    # first second: the graph may learn late that the plant takes both).
+    assert len(log['voltages']) - combined > 1000
+    assert not [t for t in log['per joint'] if t > started + 1.0]
     # The controller's own error (reference - position), sampled every 10th period.
     errors = np.degrees(np.array([e for t, e in log['error'] if t >= started]))
     assert len(errors) > 300
@@ -152,3 +165,46 @@ def test_motor_currents_reach_the_current_check(tmp_path):
         harness.spin_for(0.3)  # holding the leg against gravity takes current
         answer = _call(harness, '/llrr_controller/reset_fault')
         assert not answer.success and 'current' in answer.message, answer.message
+
+
+def test_a_driver_with_only_the_per_joint_topics_gets_its_voltages_there(tmp_path):
+    """A real driver subscribes only ``<joint>/voltage``: the controller commands it there,
+    a monitor on ``voltages`` beside it notwithstanding, and never on both."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, Float64MultiArray
+
+    from llrr_msgs_py import names
+    from llrr_msgs_py.conversions import joint_state
+    from llrr_msgs_py.qos import COMMAND_QOS, STATE_QOS
+
+    domain = fresh_domain()
+    controller = [script('llrr-controller'), *_ros_args(*OVERRIDES)]
+    with node_process(controller, domain, log=tmp_path / 'controller.log'), \
+            Harness(domain, name='driver') as harness:
+        driver = harness.node
+        got = {joint: [] for joint in names.JOINT_NAMES}
+        for joint in names.JOINT_NAMES:
+            driver.create_subscription(Float64, f'/{joint}/voltage',
+                                       lambda m, j=joint: got[j].append(m.data), COMMAND_QOS)
+        monitor = rclpy.create_node('monitor', context=harness.context)
+        harness.executor.add_node(monitor)
+        combined = []
+        monitor.create_subscription(Float64MultiArray, '/voltages',
+                                    lambda m: combined.append(m.data), COMMAND_QOS)
+        states = driver.create_publisher(JointState, '/joint_states', STATE_QOS)
+        posture = np.array([-math.pi / 2, -math.pi / 2, 0.0])
+        stamp = [0.0]
+
+        def publish_state():
+            stamp[0] += 0.01
+            states.publish(joint_state(stamp[0], posture, np.zeros(3), np.zeros(3)))
+
+        driver.create_timer(0.01, publish_state)
+        harness.spin_until(lambda: all(len(v) > 20 for v in got.values()), timeout=60.0)
+        # The path is chosen again on matched events and while the graph is unsure: stay on.
+        counts = [len(v) for v in got.values()]
+        harness.spin_for(2.5)
+        assert all(len(v) > n + 50 for v, n in zip(got.values(), counts, strict=True))
+        assert not combined
+        monitor.destroy_node()

@@ -6,15 +6,17 @@ pre-serialized ``Float64`` bytes. rclpy's ``serialize_message`` / ``deserialize_
 the independent reference here.
 """
 
+import struct
+
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 
 from llrr_msgs_py.conversions import MessageError, joint_arrays, joint_state
-from llrr_msgs_py.serialized import Float64Bytes, JointStateBytes, JointStateReader
-from llrr_sim.nodes.controller_node import read_joint_state
+from llrr_msgs_py.serialized import Float64Bytes, JointStateBytes, JointStateReader, VoltagesBytes
+from llrr_sim.nodes.controller_node import combined_path, read_joint_state
 
 RNG = np.random.default_rng(7)
 
@@ -102,3 +104,32 @@ def test_the_arrays_read_are_writable_copies():
 def test_voltage_bytes_deserialize_to_the_float64(value):
     packed = Float64Bytes().pack(value)
     assert deserialize_message(packed, Float64) == Float64(data=value)
+
+
+@pytest.mark.parametrize('volts', [(0.0, -0.0, 24.0), (-3.25e-7, float('inf'), 1e308),
+                                   (1.0, 2.0, 3.0)])
+def test_combined_voltages_are_rclpys_bytes_but_the_padding(volts):
+    """CDR of a Float64MultiArray without layout: encapsulation, dim count 0, data_offset 0,
+    data count 3 (bytes 0-16), 4 bytes of unwritten padding aligning the doubles to 8
+    (counted from after the encapsulation), the three doubles."""
+    packed = VoltagesBytes().pack(volts)
+    reference = serialize_message(Float64MultiArray(data=list(volts)))
+    assert len(packed) == len(reference) == 44
+    assert packed[:16] == reference[:16] == bytes((0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 3, 0, 0, 0))
+    assert packed[20:] == reference[20:] == struct.pack('<3d', *volts)
+    assert deserialize_message(packed, Float64MultiArray) == Float64MultiArray(data=list(volts))
+
+
+PLANT, DRIVER, MONITOR = ('/', 'llrr_plant'), ('/', 'driver'), ('/', 'monitor')
+
+
+@pytest.mark.parametrize(('combined', 'per_joint', 'expected'), [
+    ({PLANT}, [{PLANT}] * 3, True),                     # the twin takes both
+    ({PLANT, MONITOR}, [{PLANT}] * 3, True),            # and an echo of voltages
+    (set(), [{DRIVER}] * 3, False),                     # a real driver: per joint
+    ({MONITOR}, [{DRIVER}] * 3, False),                 # ... even with an echo of voltages
+    ({PLANT}, [{PLANT}, {PLANT, DRIVER}, {PLANT}], False),  # a driver on one joint
+    (set(), [set()] * 3, False),                        # nobody: per joint, as before
+])
+def test_the_combined_topic_only_when_it_reaches_every_driver(combined, per_joint, expected):
+    assert combined_path(combined, per_joint) is expected

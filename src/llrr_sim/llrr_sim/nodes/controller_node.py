@@ -3,7 +3,8 @@
 It only translates: ROS parameters (``exercise.*``, ``controller.*``, ``safety.*``) -> a
 :class:`~llrr_sim.control.config.ControlConfig`; ``joint_states`` / ``motor_states`` ->
 the measurement of :class:`~llrr_sim.control.controller.Controller`; a timer at
-``controller.control_rate`` -> its ``step`` -> ``<joint>/voltage``; ``joint_trajectory`` ->
+``controller.control_rate`` -> its ``step`` -> ``voltages`` or ``<joint>/voltage``
+(:func:`combined_path`); ``joint_trajectory`` ->
 ``follow``; services ``~/start``, ``~/stop``, ``~/reset_fault``; its reference, error and
 safety state -> ``~/reference``, ``~/error`` (``sensor_msgs/JointState``), ``~/safety``
 (``std_msgs/String``, latched) and ``/diagnostics``.
@@ -32,24 +33,31 @@ import dataclasses
 import math
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence, Set
 from typing import Any, Final
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Float64, Float64MultiArray, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from llrr_msgs_py import names
 from llrr_msgs_py.conversions import JointArrays, MessageError, joint_arrays, seconds
 from llrr_msgs_py.qos import COMMAND_QOS, DESCRIPTION_QOS, DIAGNOSTICS_QOS, STATE_QOS
-from llrr_msgs_py.serialized import Float64Bytes, JointStateBytes, JointStateReader
+from llrr_msgs_py.serialized import (
+    Float64Bytes,
+    JointStateBytes,
+    JointStateReader,
+    VoltagesBytes,
+)
 from llrr_sim.control import config as control_config
 from llrr_sim.control.controller import Controller, steps_per_period
 from llrr_sim.control.safety import MotionRefused
@@ -72,6 +80,10 @@ _DIAGNOSTICS_PERIOD: Final = 1.0
 #: ~/reference and ~/error go out every this many control periods (100 Hz at 1 kHz).
 _MONITOR_DIVIDER: Final = 10
 _ZEROS: Final = np.zeros(3)
+#: The node name the ROS graph gives an endpoint whose node it has not learnt yet.
+_UNKNOWN_NODE: Final = '_NODE_NAME_UNKNOWN_'
+#: While the graph lacks a command subscription's node, look again this often (s).
+_PATH_RECHECK: Final = 0.05
 _KINDS: Final = {tuple: Kind.DOUBLE_ARRAY, float: Kind.DOUBLE, int: Kind.INTEGER,
                  str: Kind.STRING}
 _RULES: Final = {'positive': '> 0', 'nonnegative': '>= 0', 'finite': 'finite',
@@ -102,8 +114,9 @@ HELP: Final = NodeHelp(
     prog='llrr-controller',
     summary='The LLRR joint controller: PID + model feedforward with a latching safety '
             'monitor. Subscribes joint_states, motor_states and joint_trajectory '
-            '(trajectory_msgs/JointTrajectory), publishes <joint>/voltage at '
-            'controller.control_rate, ~/reference, ~/error, ~/safety and /diagnostics; '
+            '(trajectory_msgs/JointTrajectory), publishes voltages at '
+            'controller.control_rate (<joint>/voltage to a driver without it), '
+            '~/reference, ~/error, ~/safety and /diagnostics; '
             'services ~/start (the configured exercise), ~/stop, ~/reset_fault. The model '
             'comes from the llrr_plant sections of its params files.',
     specs=PARAMETER_SPECS,
@@ -163,10 +176,18 @@ class ControllerNode(Node):
         # States come in and commands go out as CDR bytes (llrr_msgs_py.serialized): the
         # Python messages cost more than the control law at 1 kHz.
         self._reader = JointStateReader()
-        self._voltage_cdr = Float64Bytes()
+        self._voltage_cdr, self._voltages_cdr = Float64Bytes(), VoltagesBytes()
         self._reference_cdr, self._error_cdr = JointStateBytes(), JointStateBytes()
-        self._pub_voltage = [self.create_publisher(Float64, names.voltage_topic(j), COMMAND_QOS)
+        # One write per period on `voltages` when that reaches every driver (combined_path),
+        # else one per joint; chosen again whenever a command topic's subscriptions change.
+        matched = PublisherEventCallbacks(matched=self._on_command_matched)
+        self._pub_voltages = self.create_publisher(
+            Float64MultiArray, names.VOLTAGES, COMMAND_QOS, event_callbacks=matched)
+        self._pub_voltage = [self.create_publisher(Float64, names.voltage_topic(j), COMMAND_QOS,
+                                                   event_callbacks=matched)
                              for j in names.JOINT_NAMES]
+        self._combined = False
+        self._path_check = math.inf  # steady time to choose the command path again
         self._pub_reference = self.create_publisher(JointState, REFERENCE_TOPIC, STATE_QOS)
         self._pub_error = self.create_publisher(JointState, ERROR_TOPIC, STATE_QOS)
         self._pub_safety = self.create_publisher(String, SAFETY_TOPIC, DESCRIPTION_QOS)
@@ -181,6 +202,7 @@ class ControllerNode(Node):
                                 (RESET_FAULT_SERVICE, self._reset_fault)):
             self.create_service(Trigger, service, self._service(action))
         self.create_timer(_DIAGNOSTICS_PERIOD, self._publish_diagnostics)
+        self._choose_command_path()
         self._publish_safety()
         self.get_logger().info(
             f'ready: {self.get_fully_qualified_name()} at '
@@ -281,6 +303,39 @@ class ControllerNode(Node):
 
         return serve
 
+    # -- the command path ---------------------------------------------------------------
+    def _on_command_matched(self, _info: QoSPublisherMatchedInfo) -> None:
+        self._choose_command_path()
+
+    def _choose_command_path(self) -> None:
+        """Choose ``voltages`` or the per-joint topics by :func:`combined_path`.
+
+        On a matched event, and again (:meth:`turn`) while the graph does not know every
+        subscription's node (it may learn it after the subscription matched): until then
+        the commands go per joint.
+        """
+        nodes = [self._subscriber_nodes(p) for p in (self._pub_voltages, *self._pub_voltage)]
+        known = [n for n in nodes if n is not None]
+        self._path_check = math.inf if len(known) == len(nodes) \
+            else time.monotonic() + _PATH_RECHECK
+        combined = len(known) == len(nodes) and self._pub_voltages.get_subscription_count() > 0 \
+            and combined_path(known[0], known[1:])
+        if combined != self._combined:
+            self._combined = combined
+            self.get_logger().info(f'commands on {self._command_topics()}')
+
+    def _subscriber_nodes(self, publisher: Publisher) -> set[tuple[str, str]] | None:
+        """Return the nodes subscribing, or None if the graph does not know them all yet."""
+        endpoints = self.get_subscriptions_info_by_topic(publisher.topic_name)
+        if len(endpoints) < publisher.get_subscription_count() or any(
+                e.node_name == _UNKNOWN_NODE for e in endpoints):
+            return None
+        return {(e.node_namespace, e.node_name) for e in endpoints}
+
+    def _command_topics(self) -> str:
+        publishers = [self._pub_voltages] if self._combined else self._pub_voltage
+        return ', '.join(p.topic_name for p in publishers)
+
     # -- the loop -----------------------------------------------------------------------
     def turn(self) -> float:
         """Run a control period if the joint states are stale; return the seconds until due.
@@ -289,12 +344,19 @@ class ControllerNode(Node):
         that long for a callback, so no 1 kHz timer wakes the node while states come in.
         Stale (none fresh for ``sensor_timeout``), it runs one period per control period,
         after one executor turn without waiting: a process that was not scheduled for that
-        long may find fresh states queued, and they are not stale.
+        long may find fresh states queued, and they are not stale. While the graph does
+        not know every command subscription's node, it chooses the command path again
+        every ``_PATH_RECHECK``.
         """
+        now = time.monotonic()
+        if now >= self._path_check:
+            self._choose_command_path()
+        return min(self._watch_states(now), self._path_check - now)
+
+    def _watch_states(self, now: float) -> float:
         config = self._controller.config
         if self._controller.mode == 'waiting':
             return math.inf  # nothing measured yet: nothing can go stale
-        now = time.monotonic()
         due = max(self._arrival + config.safety.sensor_timeout,
                   self._watched + config.controller.control_period)
         if now < due:
@@ -314,8 +376,11 @@ class ControllerNode(Node):
                                 stamp=self._sample_time)
         if controller.mode == 'waiting':
             return  # nothing measured yet: command nothing
-        for pub, value in zip(self._pub_voltage, volts, strict=True):
-            pub.publish(self._voltage_cdr.pack(value))
+        if self._combined:
+            self._pub_voltages.publish(self._voltages_cdr.pack(volts))
+        else:
+            for pub, value in zip(self._pub_voltage, volts, strict=True):
+                pub.publish(self._voltage_cdr.pack(value))
         self._publish_safety()
         self._periods += 1
         if self._periods % _MONITOR_DIVIDER:
@@ -349,6 +414,7 @@ class ControllerNode(Node):
     def _publish_diagnostics(self) -> None:
         controller = self._controller
         values = [KeyValue(key='mode', value=controller.mode),
+                  KeyValue(key='command topics', value=self._command_topics()),
                   KeyValue(key='rejected non-finite', value=str(controller.rejected)),
                   KeyValue(key='safety events', value=str(len(controller.events)))]
         values += [KeyValue(key=f'{joint} error [rad]', value=f'{error:.6f}')
@@ -394,6 +460,21 @@ class PolledSubscription:
     def destroy(self) -> None:
         """Destroy the subscription (before its node)."""
         self._handle.destroy_when_not_in_use()
+
+
+def combined_path(combined: Set[tuple[str, str]],
+                  per_joint: Sequence[Set[tuple[str, str]]]) -> bool:
+    """Return whether a period's voltages go out on ``voltages`` alone.
+
+    Yes when some node subscribes ``voltages`` and every node subscribing a per-joint
+    topic subscribes it too (the twin takes both). Otherwise per joint: a real driver with
+    only the per-joint topics is driven unchanged, even with a monitor on ``voltages``
+    beside it. Never both: no driver gets a period's voltages twice.
+
+    :param combined: the nodes (namespace, name) subscribing ``voltages``.
+    :param per_joint: for each ``<joint>/voltage``, the nodes subscribing it.
+    """
+    return bool(combined) and all(nodes <= combined for nodes in per_joint)
 
 
 def read_joint_state(reader: JointStateReader, data: bytes) -> JointArrays:
