@@ -42,7 +42,7 @@ from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import QoSProfile
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
@@ -439,23 +439,24 @@ class PolledSubscription:
     The node's ``motor_states`` feed only the current check of the next control period:
     one take per period there costs a fraction of one executor dispatch per message (a
     few percent of a core at 1 kHz). It is the node's own rcl subscription (remapped and
-    listed with the node) with rclpy's ``Subscription`` handle, minus the executor.
+    listed with the node) with rclpy's ``Subscription`` handle, minus the executor. It
+    keeps only the newest message (history depth 1), so one take gets it.
     """
 
     def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
-        """Subscribe ``node`` to ``topic``."""
+        """Subscribe ``node`` to ``topic`` with ``qos``'s reliability and durability."""
         self._msg_type = msg_type
+        newest_only = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                 reliability=qos.reliability, durability=qos.durability)
         with node.handle:
             self._handle = rclpy_implementation.Subscription(
-                node.handle, msg_type, topic, qos.get_c_qos_profile())
+                node.handle, msg_type, topic, newest_only.get_c_qos_profile())
 
     def newest(self) -> bytes | None:
-        """Take every message waiting; return the newest one's bytes (None if none)."""
-        data = None
+        """Return the bytes of the newest message not taken yet (None if none)."""
         with self._handle:
-            while (taken := self._handle.take_message(self._msg_type, True)) is not None:
-                data = taken[0]
-        return data
+            taken = self._handle.take_message(self._msg_type, True)
+        return None if taken is None else taken[0]
 
     def destroy(self) -> None:
         """Destroy the subscription (before its node)."""
