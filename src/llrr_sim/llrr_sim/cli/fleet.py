@@ -11,20 +11,16 @@ status is 0 when every twin stopped cleanly. Talk to a twin with ``llrr -n /llrr
 from __future__ import annotations
 
 import argparse
-import signal
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
 from typing import Final, TextIO
 
 from llrr_sim.argtypes import count, positive
+from llrr_sim.cli.children import Children
 
-#: Seconds a twin gets to stop after SIGINT before it is killed.
-STOP_TIMEOUT: Final = 15.0
 #: How often the fleet looks for a twin that exited on its own, s.
 _POLL_PERIOD: Final = 0.2
 
@@ -75,45 +71,33 @@ def plan(count: int | None, prefix: str, params: Sequence[Path], twin_params: Se
     return twins
 
 
-class _Stop:
-    """Turns SIGINT and SIGTERM into a flag the wait loop reads."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        for number in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(number, self._set)
-
-    def _set(self, _number: int, _frame: FrameType | None) -> None:
-        self.requested = True
-
-
 def run_fleet(args: argparse.Namespace, out: TextIO) -> int:
     """Start the twins, wait for Ctrl-C (or ``--duration``), stop them all; return the status.
 
     :raises FleetError: if the plan is invalid or a twin exits on its own.
     """
     twins = plan(args.count, args.prefix, args.params, args.twin_params, args.set)
-    stop = _Stop()
+    from llrr_sim.nodes.shutdown import StopRequest  # a node's SIGINT/SIGTERM flag
+
+    stop = StopRequest()
     command = [sys.executable, '-m', 'llrr_sim.nodes.plant_node']
-    processes: list[subprocess.Popen[bytes]] = []
     failed: str | None = None
-    try:
+    with Children() as children:
         for twin in twins:
-            processes.append(subprocess.Popen([*command, *twin.argv]))
-            print(f'llrr fleet: {twin.namespace} (pid {processes[-1].pid}): '
+            proc = children.start([*command, *twin.argv])
+            print(f'llrr fleet: {twin.namespace} (pid {proc.pid}): '
                   + ' '.join(map(str, twin.params_files)), file=out, flush=True)
         print(f'llrr fleet: {len(twins)} twins; llrr -n {twins[0].namespace} echo; '
               'Ctrl-C stops them all', file=out, flush=True)
         end = None if args.duration is None else time.monotonic() + args.duration
         while not stop.requested and (end is None or time.monotonic() < end):
-            exited = [i for i, proc in enumerate(processes) if proc.poll() is not None]
-            if exited:
-                failed = (f'{twins[exited[0]].namespace} exited with status '
-                          f'{processes[exited[0]].returncode}')
+            gone = children.exited()
+            if gone is not None:
+                failed = (f'{twins[children.processes.index(gone)].namespace} exited with '
+                          f'status {gone.returncode}')
                 break
             time.sleep(_POLL_PERIOD)
-    finally:
-        statuses = [_stop(proc) for proc in processes]
+        statuses = children.stop()
     if failed:
         raise FleetError(f'{failed}; stopped the others')
     unclean = [t.namespace for t, s in zip(twins, statuses, strict=True) if s != 0]
@@ -121,17 +105,6 @@ def run_fleet(args: argparse.Namespace, out: TextIO) -> int:
         raise FleetError(f'did not stop cleanly: {", ".join(unclean)}')
     print(f'llrr fleet: stopped {len(twins)} twins', file=out)
     return 0
-
-
-def _stop(proc: subprocess.Popen[bytes]) -> int:
-    """Send SIGINT (the terminal may have sent it already), wait, kill after a timeout."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout=STOP_TIMEOUT)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        return proc.wait()
 
 
 def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
