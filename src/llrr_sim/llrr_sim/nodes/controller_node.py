@@ -22,7 +22,8 @@ fresh for ``safety.sensor_timeout`` of wall time, it runs the period itself, onc
 control period, which latches the fault and holds the leg against gravity.
 
 Cost at 1 kHz (docs/control.md): states are read straight from their CDR bytes, commands
-go out pre-serialized (:mod:`llrr_msgs_py.serialized`), ``motor_states`` is taken once per
+go out pre-serialized (:mod:`llrr_msgs_py.serialized`), in one write per period where the
+driver takes ``voltages`` (:func:`combined_path`), ``motor_states`` is taken once per
 period instead of dispatched per message (:class:`PolledSubscription`), and the monitor
 topics are published only while someone listens.
 """
