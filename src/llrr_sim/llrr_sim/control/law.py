@@ -33,8 +33,9 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from llrr_sim.control.trajectory import DURATION, START, sample_vec
-from llrr_sim.model import integrator
+from llrr_sim.model import hybrid, integrator
 from llrr_sim.model.dynamics import gravity_torques, joint_torques
+from llrr_sim.model.hybrid import State
 from llrr_sim.model.packing import (
     COULOMB,
     GEAR,
@@ -393,7 +394,7 @@ def control_step(state: FloatArray, events: FloatArray, segments: FloatArray, no
 
 @njit(cache=True, inline='always')
 def _measure(metrics: FloatArray, log: FloatArray, k: int, t: float, state: FloatArray,
-             x: FloatArray, voltage: FloatArray) -> None:
+             x: State, voltage: Vec) -> None:
     # Row k: the time, reference, position, velocity, voltage (held over the period that
     # starts here) and current at period k's start, into the metrics and, if any, the log.
     if k > 0:
@@ -409,16 +410,16 @@ def _measure(metrics: FloatArray, log: FloatArray, k: int, t: float, state: Floa
         metrics[SQUARED_ERROR + j] += error * error
         metrics[MAX_ABS_ERROR + j] = max(metrics[MAX_ABS_ERROR + j], abs(error))
         metrics[PEAK_CURRENT + j] = max(metrics[PEAK_CURRENT + j], abs(x[6 + j]))
-        metrics[PEAK_VOLTAGE + j] = max(metrics[PEAK_VOLTAGE + j], abs(voltage[0, j]))
+        metrics[PEAK_VOLTAGE + j] = max(metrics[PEAK_VOLTAGE + j], abs(voltage[j]))
         metrics[LAST_CURRENT + j] = x[6 + j]
-        metrics[LAST_VOLTAGE + j] = voltage[0, j]
+        metrics[LAST_VOLTAGE + j] = voltage[j]
     if log.shape[0] > 0:
         log[k, LOG_TIME] = t
         for j in range(N_JOINTS):
             log[k, LOG_REFERENCE + j] = state[REFERENCE + j]
             log[k, LOG_POSITION + j] = x[j]
             log[k, LOG_VELOCITY + j] = x[3 + j]
-            log[k, LOG_VOLTAGE + j] = voltage[0, j]
+            log[k, LOG_VOLTAGE + j] = voltage[j]
             log[k, LOG_CURRENT + j] = x[6 + j]
 
 
@@ -441,21 +442,22 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
     rows are returned.
     """
     row = -1
-    voltage = np.zeros((1, N_JOINTS))
-    torque = np.zeros((1, N_JOINTS))
-    no_samples = np.empty(0, dtype=np.int64)
-    no_states, no_modes = np.empty((0, 9)), np.empty((0, N_JOINTS), dtype=np.int64)
-    carry = np.zeros(integrator.CARRY_SIZE)  # only integrate changes x, modes and plant
+    voltage, torque = ZERO, ZERO
+    # The plant between steps as tuples (only the steps change it, and the tables' external
+    # torque): state, modes, and the rates and events at the last step's end.
+    plant_state, plant_modes, rates, event_values, cached = integrator.unstepped(x, modes)
+    lost = 0.0
+    rows = n_periods + 1
     for k in range(n_periods + 1):
         t = k * steps * h
         if k < n_periods:
-            u = period_inlined(state, events, segments, t, (x[0], x[1], x[2]), (x[3], x[4], x[5]),
-                       (x[6], x[7], x[8]), True, t, gains, settings, soft, model_joints,
-                       model_plant)
-            voltage[0, 0], voltage[0, 1], voltage[0, 2] = u
-        _measure(metrics, log, k, t, state, x, voltage)
+            voltage = period_inlined(state, events, segments, t, plant_state[0:3],
+                                     plant_state[3:6], plant_state[6:9], True, t, gains,
+                                     settings, soft, model_joints, model_plant)
+        _measure(metrics, log, k, t, state, plant_state, voltage)
         if k == n_periods or (state[MODE] == FAULT and t >= state[FAULT_TIME] + fault_tail):
-            return k + 1
+            rows = k + 1
+            break
         done = 0
         while done < steps:
             # Integrate up to the next change of the disturbance, or the period's end.
@@ -463,16 +465,22 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
             while (row + 1 < disturbance_time.shape[0]
                    and disturbance_time[row + 1] <= now + 1e-9 * h):
                 row += 1
-                for j in range(N_JOINTS):
-                    torque[0, j] = disturbance_torque[row, j]
+                torque = (disturbance_torque[row, 0], disturbance_torque[row, 1],
+                          disturbance_torque[row, 2])
             chunk = steps - done
             if row + 1 < disturbance_time.shape[0]:
                 until = math.ceil((disturbance_time[row + 1] - now) / h - 1e-9)
                 chunk = max(1, min(chunk, until))
-            integrator.integrate(x, modes, voltage, torque, chunk, h, joints, plant, no_samples,
-                                 no_states, no_modes, carry)
+            for _ in range(chunk):
+                plant_state, plant_modes, rates, event_values, cached, lost = integrator.step(
+                    plant_state, plant_modes, rates, event_values, cached, voltage, torque, h,
+                    lost, joints, plant)
             done += chunk
-    return n_periods + 1
+    for i in range(hybrid.N_STATE):
+        x[i] = plant_state[i]
+    for j in range(N_JOINTS):
+        modes[j] = plant_modes[j]
+    return rows
 
 
 def _closed_loops(x: FloatArray, modes: NDArray[np.int64], h: FloatArray,

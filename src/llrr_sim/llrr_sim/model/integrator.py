@@ -77,9 +77,8 @@ def _with_currents(k: State, di: Vec) -> State:
     return (k[0], k[1], k[2], k[3], k[4], k[5], di[0], di[1], di[2])
 
 
-@njit(cache=True, inline='always')
-def rk4(x: State, k1: State, voltage: Vec, modes: Modes, dt: float, joints: FloatArray,
-        plant: FloatArray) -> State:
+def _rk4(x: State, k1: State, voltage: Vec, modes: Modes, dt: float, joints: FloatArray,
+         plant: FloatArray) -> State:
     """Return the state after one classical RK4 step of ``dt``; ``k1`` is the rate at ``x``."""
     if all_held(modes):
         # q and qd stay put (their rates are exactly 0 in every stage), so the stages need
@@ -92,6 +91,13 @@ def rk4(x: State, k1: State, voltage: Vec, modes: Modes, dt: float, joints: Floa
     k3 = plant_rates(_axpy(x, 0.5 * dt, k2), voltage, modes, joints, plant)[0]
     k4 = plant_rates(_axpy(x, dt, k3), voltage, modes, joints, plant)[0]
     return _combine(x, dt / 6.0, k1, k2, k3, k4)
+
+
+#: :func:`_rk4` inlined into :func:`step` for its one RK4 step per step, and compiled once as
+#: a function for the rarer steps of event location (inlining them would compile the same
+#: stages three times over for no speed).
+rk4_inlined = njit(cache=True, inline='always')(_rk4)
+rk4 = njit(cache=True)(_rk4)
 
 
 @njit(cache=True, inline='always')
@@ -150,11 +156,87 @@ def _record(states: FloatArray, mode_log: IntArray, row: int, x: State, modes: M
 
 
 @njit(cache=True)
+def _apply_events(state: State, modes: Modes, fired: NDArray[np.bool_], joints: FloatArray,
+                  plant: FloatArray) -> tuple[State, Modes, float]:
+    # handle_events on tuples (it works in place on arrays); off the hot path.
+    x = np.array(state)
+    new_modes, impact_loss = handle_events(x, np.array(modes), fired, joints, plant)
+    return as_state(x), as_modes(new_modes), impact_loss
+
+
+@njit(cache=True)
+def unstepped(x: FloatArray, modes: IntArray) -> tuple[State, Modes, State, Events, bool]:
+    """Return ``x`` and ``modes`` as :func:`step` takes them, with no rates and events cached."""
+    state = as_state(x)
+    # bool(0), not False: a literal False would have step compiled a second time for it.
+    return state, as_modes(modes), state, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), bool(0)
+
+
+@njit(cache=True)
+def step(state: State, modes: Modes, k1: State, g_end: Events, cached: bool, voltage: Vec,
+         torque: Vec, h: float, lost: float, joints: FloatArray, plant: FloatArray
+         ) -> tuple[State, Modes, State, Events, bool, float]:
+    """Integrate one step of ``h`` with ``voltage`` and external ``torque`` held; tuples in, out.
+
+    ``k1``/``g_end`` are the rates and event functions at ``state`` if ``cached`` (from the
+    previous step's end; only the current rates are evaluated again for a new voltage).
+    Return the state, modes, end rates, end events, whether those are valid, and ``lost``
+    plus the kinetic energy lost in impacts. ``plant``'s external-torque columns hold the
+    torque ``modes`` were resolved with (updated in place when ``torque`` differs). What
+    :func:`integrate` does per step, and the closed loop per step without arrays.
+    """
+    if (torque[0] != plant[EXTERNAL] or torque[1] != plant[EXTERNAL + 1]
+            or torque[2] != plant[EXTERNAL + 2]):
+        for j in range(N_JOINTS):
+            plant[EXTERNAL + j] = torque[j]
+        state, modes, impact_loss = _apply_events(state, modes,
+                                                  np.zeros(2 * N_JOINTS, np.bool_), joints,
+                                                  plant)
+        cached = False
+        lost += impact_loss
+    remaining = h
+    events = 0
+    while remaining > 0.0:
+        if cached:
+            # The rates and events at the previous step's end; only the current rates
+            # see the new U (the events do not depend on U).
+            k1 = _with_currents(k1, current_rates(state, voltage, joints))
+            g_start = g_end
+        else:
+            k1, start_torque = plant_rates(state, voltage, modes, joints, plant)
+            g_start = plant_events(state, modes, start_torque, joints, plant)
+        trial = rk4_inlined(state, k1, voltage, modes, remaining, joints, plant)
+        k_end, torque_end = plant_rates(trial, voltage, modes, joints, plant)
+        g_end = plant_events(trial, modes, torque_end, joints, plant)
+        first, first_fraction = -1, 2.0
+        for e in range(2 * N_JOINTS):
+            if g_start[e] >= 0.0 and g_end[e] < 0.0:
+                fraction = _locate(state, k1, voltage, modes, remaining, e, g_start[e],
+                                   g_end[e], joints, plant)
+                if fraction < first_fraction:
+                    first, first_fraction = e, fraction
+        if first < 0:
+            state, k1, cached = _flush_currents(trial), k_end, True
+            break
+        state = rk4(state, k1, voltage, modes, first_fraction * remaining, joints, plant)
+        fired = np.zeros(2 * N_JOINTS, dtype=np.bool_)
+        fired[first] = True
+        state, modes, impact_loss = _apply_events(state, modes, fired, joints, plant)
+        cached = False
+        lost += impact_loss
+        remaining -= first_fraction * remaining
+        events += 1
+        if events > MAX_EVENTS_PER_STEP:
+            raise RuntimeError('too many friction/stop events in one integration step')
+    return state, modes, k1, g_end, cached, lost
+
+
+@njit(cache=True)
 def integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: FloatArray,
               n_steps: int, h: float, joints: FloatArray, plant: FloatArray,
               sample_steps: IntArray, states: FloatArray, mode_log: IntArray,
               carry: FloatArray) -> float:
-    """Integrate ``n_steps`` steps in place; return the kinetic energy lost in impacts.
+    """Integrate ``n_steps`` steps (:func:`step`) in place; return the impact energy lost.
 
     Row ``k`` of ``voltages`` and of ``torques`` (external joint torque, N m) is held over
     step ``k`` (a single row holds for all). ``plant``'s external-torque columns hold the
@@ -180,53 +262,9 @@ def integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: Flo
         row = k if voltages.shape[0] > 1 else 0
         u = (voltages[row, 0], voltages[row, 1], voltages[row, 2])
         row = k if torques.shape[0] > 1 else 0
-        if (torques[row, 0] != plant[EXTERNAL] or torques[row, 1] != plant[EXTERNAL + 1]
-                or torques[row, 2] != plant[EXTERNAL + 2]):
-            plant[EXTERNAL:EXTERNAL + N_JOINTS] = torques[row]
-            for i in range(N_STATE):
-                x[i] = state[i]
-            new_modes, impact_loss = handle_events(x, modes, np.zeros(2 * N_JOINTS, np.bool_),
-                                                   joints, plant)
-            modes[:] = new_modes
-            state, current, cached = as_state(x), as_modes(modes), False
-            lost += impact_loss
-        remaining = h
-        events = 0
-        while remaining > 0.0:
-            if cached:
-                # The rates and events at the previous step's end; only the current rates
-                # see the new U (the events do not depend on U).
-                k1 = _with_currents(k1, current_rates(state, u, joints))
-                g_start = g_end
-            else:
-                k1, torque = plant_rates(state, u, current, joints, plant)
-                g_start = plant_events(state, current, torque, joints, plant)
-            trial = rk4(state, k1, u, current, remaining, joints, plant)
-            k_end, torque_end = plant_rates(trial, u, current, joints, plant)
-            g_end = plant_events(trial, current, torque_end, joints, plant)
-            first, first_fraction = -1, 2.0
-            for e in range(2 * N_JOINTS):
-                if g_start[e] >= 0.0 and g_end[e] < 0.0:
-                    fraction = _locate(state, k1, u, current, remaining, e, g_start[e],
-                                       g_end[e], joints, plant)
-                    if fraction < first_fraction:
-                        first, first_fraction = e, fraction
-            if first < 0:
-                state, k1, cached = _flush_currents(trial), k_end, True
-                break
-            state = rk4(state, k1, u, current, first_fraction * remaining, joints, plant)
-            for i in range(N_STATE):
-                x[i] = state[i]
-            fired = np.zeros(2 * N_JOINTS, dtype=np.bool_)
-            fired[first] = True
-            new_modes, impact_loss = handle_events(x, modes, fired, joints, plant)
-            modes[:] = new_modes
-            state, current, cached = as_state(x), as_modes(modes), False
-            lost += impact_loss
-            remaining -= first_fraction * remaining
-            events += 1
-            if events > MAX_EVENTS_PER_STEP:
-                raise RuntimeError('too many friction/stop events in one integration step')
+        torque = (torques[row, 0], torques[row, 1], torques[row, 2])
+        state, current, k1, g_end, cached, lost = step(state, current, k1, g_end, cached, u,
+                                                       torque, h, lost, joints, plant)
         while sample < n_samples and sample_steps[sample] == k + 1:
             _record(states, mode_log, sample, state, current)
             sample += 1
