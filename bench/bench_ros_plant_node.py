@@ -15,7 +15,9 @@ This process subscribes to their joint_states and measures over ``--duration``: 
 rate (received), drift of the stamps (simulated time) against the publisher's wall clock
 (DDS source timestamps, median over the first and the last second), publish-period jitter
 (source timestamps), and the target's CPU use from /proc. Then, reading one topic only, the
-latency of 100 hip voltage commands to the first state reflecting them (plant: ``telemetry``
+latency of ``--commands`` hip voltage commands (default 1000, one every 20 ms, each sent
+right after a state came in; the p99 of 100 was their second worst) to the first state
+reflecting them (plant: ``telemetry``
 row ``voltage``; bare: ``effort[0]``), twice: ``published`` is that state's DDS source
 timestamp minus the wall-clock time the command was sent (the target's reaction: command
 delivery, the wait for the next step boundary, the step, the write), ``received`` the time
@@ -38,8 +40,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMAND_PERIOD = 0.1
-LATENCY_COMMANDS = 100
+COMMAND_PERIOD = 0.02
 VOLTS = (0.0, 3.0)
 
 
@@ -101,7 +102,7 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def measure(argv: list[str], duration: float, reacts_on_telemetry: bool,
+def measure(argv: list[str], duration: float, commands: int, reacts_on_telemetry: bool,
             **extra_env: str) -> Measurement:
     """Run ``argv`` on the caller's domain for ``duration`` s of measurement."""
     domain = int(os.environ.get('ROS_DOMAIN_ID', '0'))
@@ -109,13 +110,13 @@ def measure(argv: list[str], duration: float, reacts_on_telemetry: bool,
                **extra_env)
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL)
     try:
-        return _observe(proc, domain, duration, reacts_on_telemetry)
+        return _observe(proc, domain, duration, commands, reacts_on_telemetry)
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=20)
 
 
-def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float,
+def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float, commands: int,
              reacts_on_telemetry: bool) -> Measurement:
     """Phase 1: states only (rate, drift, jitter, CPU). Phase 2: command latency."""
     from sensor_msgs.msg import JointState
@@ -166,7 +167,7 @@ def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float,
                 Float64MultiArray, 'telemetry',
                 lambda m, info: reacted(float(m.data[hip_voltage]), info), STATE_QOS)
             _spin_for(session, 1.0)
-        for index in range(LATENCY_COMMANDS):
+        for index in range(commands):
             volts = VOLTS[index % 2]
             pending.update(volts=volts, sent=time.monotonic(), sent_wall=time.time())
             client.publish_voltages({'hip': volts, 'knee': 0.0, 'ankle': 0.0})
@@ -202,8 +203,11 @@ def summarize(m: Measurement, nominal: float) -> dict[str, float]:
         'period_max_ms': float(periods.max()),
         'published_p50_ms': percentile(published_after, 50),
         'published_p99_ms': percentile(published_after, 99),
+        'published_max_ms': percentile(published_after, 100),
         'received_p50_ms': percentile(latency, 50),
         'received_p99_ms': percentile(latency, 99),
+        'received_max_ms': percentile(latency, 100),
+        'commands_reacted': float(len(latency)),
         'cpu_pct': 100 * m.cpu_seconds / m.wall_seconds,
     }
 
@@ -213,6 +217,8 @@ def main() -> int:
     parser.add_argument('--duration', type=float, default=60.0, help='seconds per target')
     parser.add_argument('--before', type=Path, metavar='SRC',
                         help='also run the plant from this source tree (see above)')
+    parser.add_argument('--commands', type=int, default=1000, metavar='N',
+                        help='commands per target for the latency (default 1000)')
     parser.add_argument('--executors', nargs='+', choices=('events', 'single'),
                         default=['events', 'single'], help='plant executors to run')
     parser.add_argument('--role', choices=('bench', 'bare'), default='bench',
@@ -223,7 +229,8 @@ def main() -> int:
         return 0
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     load = os.getloadavg()[0]
-    bare = measure([sys.executable, __file__, '--role', 'bare'], args.duration, False)
+    bare = measure([sys.executable, __file__, '--role', 'bare'], args.duration, args.commands,
+                   False)
     rows = {'bare 1 kHz timer': summarize(bare, 1000.0)}
     trees = {'': {}}
     if args.before:
@@ -238,7 +245,7 @@ def main() -> int:
                       '-p', 'command_timeout:=0.0', '-p', 'real_time_factor:=1.0']
         for label, env in trees.items():
             rows[f'{label}plant ({executor})'] = summarize(
-                measure(plant_argv, args.duration, True, **env), 1000.0)
+                measure(plant_argv, args.duration, args.commands, True, **env), 1000.0)
     keys = list(rows['bare 1 kHz timer'])
     print(f'{"":25}' + ''.join(f'{k:>17}' for k in keys))
     for name, row in rows.items():
@@ -250,9 +257,9 @@ def main() -> int:
         print(f'  targets: rate >= 99.5 %: {row["rate_pct"] >= 99.5}; |drift| < 1 ms over '
               f'{args.duration:g} s: {abs(row["drift_ms"]) < 1.0}; CPU <= 25 % of a core: '
               f'{row["cpu_pct"] <= 25.0}; CPU <= 0.5x bare: '
-              f'{row["cpu_pct"] <= 0.5 * bare_row["cpu_pct"]}; command->state p99 <= 1.5 ms: '
-              f'published {row["published_p99_ms"] <= 1.5}, received '
-              f'{row["received_p99_ms"] <= 1.5}')
+              f'{row["cpu_pct"] <= 0.5 * bare_row["cpu_pct"]}; command->state p99 <= 1.5 ms '
+              f'(of {row["commands_reacted"]:.0f} commands): published '
+              f'{row["published_p99_ms"] <= 1.5}, received {row["received_p99_ms"] <= 1.5}')
     print(f'load average {load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end '
           '(2 cores)')
     return 0
