@@ -2,8 +2,7 @@
 
 It only translates: ROS parameters -> one typed config (:mod:`llrr_sim.twin.config`, through
 :class:`~llrr_sim.nodes.declare.DeclaredParameters`), voltage messages -> commands of the
-:class:`~llrr_sim.twin.runtime.TwinRuntime` (taken at each turn of the loop,
-:mod:`llrr_sim.nodes.polled`), its ``wait_ns()`` -> how long the executor
+:class:`~llrr_sim.twin.runtime.TwinRuntime`, its ``wait_ns()`` -> how long the executor
 waits before its next ``tick()``, the samples it returns -> ``joint_states``,
 ``motor_states``, ``telemetry`` and ``/clock`` (published pre-serialized,
 :mod:`llrr_msgs_py.serialized`, and only while someone reads them), services -> its
@@ -42,7 +41,6 @@ from llrr_msgs_py.qos import (
 from llrr_msgs_py.serialized import ClockBytes, JointStateBytes, TelemetryBytes
 from llrr_sim.model import sampling, warmup
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
-from llrr_sim.nodes.polled import PolledInputs, PolledSubscription
 from llrr_sim.nodes.shutdown import events_executor, start_node
 from llrr_sim.twin.commands import Verdict
 from llrr_sim.twin.config import PARAMETER_SPECS, TwinConfig, build_config
@@ -88,8 +86,8 @@ class PlantNode(Node):
     """The digital twin of the leg, paced to the wall clock.
 
     Its process spins with :meth:`turn` (``NodeProcess.spin_until_stopped``): the twin
-    ticks only when a sample is due, and the executor sleeps in between, woken by requests.
-    No timer drives the physics; commands are taken at each turn, before the tick.
+    ticks only when a sample is due, and the executor sleeps in between, woken by commands
+    and requests. No timer drives the physics.
     """
 
     def __init__(self, *, argv: Sequence[str] = (), **kwargs: Any) -> None:
@@ -123,31 +121,22 @@ class PlantNode(Node):
             String, names.ROBOT_DESCRIPTION, DESCRIPTION_QOS)
         self._pub_diagnostics = self.create_publisher(
             DiagnosticArray, names.DIAGNOSTICS, DIAGNOSTICS_QOS)
-        # Inputs are taken at each turn of the loop (before a tick), not dispatched per
-        # message: a command then costs no wake-up of the process.
-        self._inputs = PolledInputs()
-        self._inputs.add(PolledSubscription(self, Float64MultiArray, names.VOLTAGES, COMMAND_QOS),
-                         lambda msg: self._on_voltages(msg.data))
+        self.create_subscription(Float64MultiArray, names.VOLTAGES,
+                                 lambda msg: self._on_voltages(msg.data), COMMAND_QOS)
         for index, joint in enumerate(names.JOINT_NAMES):
-            self._inputs.add(
-                PolledSubscription(self, Float64, names.voltage_topic(joint), COMMAND_QOS),
-                lambda msg, index=index: self._on_command(index, msg.data))
+            self.create_subscription(
+                Float64, names.voltage_topic(joint),
+                lambda msg, index=index: self._on_command(index, msg.data), COMMAND_QOS)
             # Twin only (docs/control.md): a disturbance a real driver has no topic for.
-            self._inputs.add(
-                PolledSubscription(self, Float64, names.external_torque_topic(joint),
-                                   COMMAND_QOS),
-                lambda msg, index=index: self._on_torque(index, msg.data))
+            self.create_subscription(
+                Float64, names.external_torque_topic(joint),
+                lambda msg, index=index: self._on_torque(index, msg.data), COMMAND_QOS)
         for service, request in ((names.RESET_SERVICE, self._twin.reset),
                                  (names.PAUSE_SERVICE, self._twin.pause),
                                  (names.RESUME_SERVICE, self._twin.resume),
                                  (names.STEP_SERVICE, self._twin.step)):
             self.create_service(Trigger, service, self._service(request))
         self.create_timer(_DIAGNOSTICS_PERIOD, self._publish_diagnostics)
-
-    def destroy_node(self) -> None:
-        """Destroy the polled input subscriptions, then the node."""
-        self._inputs.destroy()
-        super().destroy_node()
 
     # -- parameters ---------------------------------------------------------------------
     def _apply(self, old: TwinConfig, new: TwinConfig, changed: tuple[str, ...]) -> None:
@@ -205,14 +194,11 @@ class PlantNode(Node):
 
     # -- the loop -----------------------------------------------------------------------
     def turn(self) -> float:
-        """Take the inputs, tick if due and publish; return the seconds it may wait now.
+        """Tick the twin if a tick is due and publish; return the seconds it may wait now.
 
-        The spin loop waits that long in the executor, which runs callbacks (requests,
-        parameters, diagnostics) meanwhile, and calls again after each one (a request may
-        make a tick due at once). Inputs that came in meanwhile are taken here, so they
-        reach the next tick without waking the process.
+        The spin loop waits that long in the executor, which runs callbacks meanwhile, and
+        calls again after each one (a request may make a tick due at once).
         """
-        self._inputs.take()
         if self._twin.wait_ns() == 0:
             self._tick()
         return self._twin.wait_ns() * 1e-9
