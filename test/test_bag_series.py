@@ -22,10 +22,12 @@ from bag_helpers import (
     write_plant_bag,
 )
 
-from llrr_sim.analysis.twin import telemetry_columns, twin_series
+from llrr_sim.analysis.twin import joint_voltages, twin_columns, twin_series
 from llrr_sim.bag.errors import BagError
 from llrr_sim.bag.series import read_series
 from llrr_sim.bag.writer import BagWriter
+
+MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
 
 
 def test_each_topic_is_arrays_with_one_row_per_message_in_log_time_order(tmp_path):
@@ -136,14 +138,56 @@ def test_without_joint_states_everything_is_on_the_log_time_axis(tmp_path):
         twin_series(other)
 
 
-def test_telemetry_columns_are_named_by_field_and_joint(tmp_path):
+def _voltages_cdr(values) -> bytes:
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    return serialize_message(Float64MultiArray(data=[float(v) for v in values]))
+
+
+def test_a_voltages_message_is_the_three_joint_commands_at_its_log_time(tmp_path):
+    commands = [(1, [1.0, -2.0, 3.0]), (3, [4.0, 5.0, -6.0])]  # (after sample, volts)
+    series = {}
+    for form in ('joint', 'voltages'):
+        bag = tmp_path / form
+        with BagWriter(bag) as writer:
+            states = writer.add_topic('/joint_states', JOINT_STATE, [RELIABLE])
+            joints = [writer.add_topic(f'/{j}/voltage', FLOAT64, [RELIABLE])
+                      for j in ('hip', 'knee', 'ankle')]
+            voltages = writer.add_topic('/voltages', MULTI_ARRAY, [RELIABLE])
+            for k in range(5):
+                writer.write(states, joint_state_arrays_cdr(FIRST_STAMP + k * PERIOD, [k] * 3,
+                                                            [0] * 3, []), START + k * PERIOD)
+            for k, volts in commands:
+                log = START + k * PERIOD + 10
+                if form == 'voltages':
+                    writer.write(voltages, _voltages_cdr(volts), log)
+                else:
+                    for topic, value in zip(joints, volts, strict=True):
+                        writer.write(topic, float64_cdr(value), log)
+            # The plant rejects it whole: not one finite value per joint.
+            writer.write(voltages, _voltages_cdr([9.0, np.nan, 9.0]), START + 2 * PERIOD + 20)
+        series[form] = twin_series(bag).commands
+    assert series['joint'] is not None and series['voltages'] is not None
+    times = (FIRST_STAMP + np.array([1, 1, 1, 3, 3, 3]) * PERIOD) / 1e9
+    held = [[1, 0, 0], [1, -2, 0], [1, -2, 3], [4, -2, 3], [4, 5, 3], [4, 5, -6]]
+    for form in series.values():
+        np.testing.assert_array_equal(form.time, times)
+        np.testing.assert_array_equal(form.voltage, held)
+    assert joint_voltages([9.0, 9.0]) is None and joint_voltages([1, 2, 3]) is not None
+    named = twin_columns(read_series(tmp_path / 'voltages')['/voltages']).fields
+    assert 'data' not in named
+    np.testing.assert_array_equal(named['voltage.ankle'], [3.0, 9.0, -6.0])
+
+
+def test_twin_columns_are_named_by_field_and_joint(tmp_path):
     from llrr_msgs_py.conversions import TELEMETRY_FIELDS
 
     data = read_series(write_plant_bag(tmp_path / 'plant'))
-    named = telemetry_columns(data['/telemetry']).fields
+    named = twin_columns(data['/telemetry']).fields
     assert 'data' not in named
     np.testing.assert_array_equal(named['friction_torque.hip'],
                                   np.arange(TELEMETRY_FROM, SAMPLES))
     assert [k for k in named if '.' in k and k.split('.')[0] in TELEMETRY_FIELDS] == [
         f'{f}.{j}' for f in TELEMETRY_FIELDS for j in ('hip', 'knee', 'ankle')]
-    assert telemetry_columns(data['/joint_states']) is data['/joint_states']
+    assert twin_columns(data['/joint_states']) is data['/joint_states']

@@ -120,8 +120,29 @@ def test_a_bag_of_another_robot_and_one_without_commands(tmp_path):
                              velocity=[0.0] * 3)
             msg.header.stamp.nanosec = k * 1_000_000
             writer.write(topic, serialize_message(msg), 10 + k)
-    with pytest.raises(IdentifyError, match='no <joint>/voltage commands'):
+    with pytest.raises(IdentifyError, match='no <joint>/voltage or voltages commands'):
         load_recording(bag)
+
+
+def test_commands_on_voltages_give_the_recording_of_the_per_joint_topics(tmp_path):
+    from llrr_sim.identify.shadow import replay
+
+    run = _still_run(0.2)
+    n = len(run.time)
+    rng = np.random.default_rng(3)
+    run = dataclasses.replace(  # each joint steps to a new voltage every 20 samples
+        run, state=run.state + np.linspace(0, 0.1, n)[:, None],
+        voltage=np.repeat(rng.uniform(-10, 10, (n // 20 + 1, 3)), 20, axis=0)[:n])
+    per_joint = load_recording(write_robot_bag(tmp_path / 'joint', run, Sensors()))
+    combined = load_recording(write_robot_bag(tmp_path / 'all', run, Sensors(),
+                                              combined=True))
+    # Sent after sample k: held from sample k on, whichever topics carried them.
+    np.testing.assert_array_equal(combined.voltage, run.voltage)
+    for field in ('time', 'position', 'velocity', 'current', 'voltage'):
+        np.testing.assert_array_equal(getattr(combined, field), getattr(per_joint, field))
+    shadows = [replay(r, NOMINAL, STEP, 0.05, 0.05, None) for r in (per_joint, combined)]
+    for a, b in zip(*shadows, strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_the_excitation_stays_inside_the_soft_range_and_under_the_limits():

@@ -20,7 +20,7 @@ STEP = 1.0e-3
 def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64
+    from std_msgs.msg import Float64, Float64MultiArray
 
     from llrr_msgs_py import names
     from llrr_msgs_py.conversions import joint_arrays, joint_state
@@ -39,6 +39,7 @@ def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path):
         motors = node.create_publisher(JointState, names.MOTOR_STATES, STATE_QOS)
         commands = [node.create_publisher(Float64, names.voltage_topic(j), COMMAND_QOS)
                     for j in names.JOINT_NAMES]
+        voltages = node.create_publisher(Float64MultiArray, names.VOLTAGES, COMMAND_QOS)
         predicted: dict[float, np.ndarray] = {}
         levels: list[int] = []
         node.create_subscription(
@@ -52,6 +53,7 @@ def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path):
             DIAGNOSTICS_QOS)
         harness.spin_until(lambda: states.get_subscription_count() and
                            motors.get_subscription_count() and
+                           voltages.get_subscription_count() and
                            all(c.get_subscription_count() for c in commands), timeout=30)
 
         def send(k: int, position: np.ndarray) -> None:
@@ -62,7 +64,11 @@ def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path):
             # A controller answers a state after reading it: the commands follow the
             # prediction of their sample, so they cannot overtake its states.
             harness.spin_until(lambda: round(t, 6) in predicted, timeout=10)
-            for j in range(3):  # held from this sample on, as the twin alignment rule says
+            # Held from this sample on, as the twin alignment rule says; every other sample
+            # all three at once, as llrr-controller sends them.
+            if k % 2:
+                voltages.publish(Float64MultiArray(data=run.voltage[k].tolist()))
+            for j in [] if k % 2 else range(3):
                 commands[j].publish(Float64(data=float(run.voltage[k, j])))
             harness.spin_for(0.004)
 

@@ -24,12 +24,17 @@ and puts every quantity on one time axis, in contract joint order (hip, knee, an
   per command, each row the latest command of every joint (0 V before a joint's first), valid
   from its time to the next row's. The plant's watchdog (zero after ``command_timeout``) is
   not modelled here; telemetry ``command`` shows what the plant held.
+* A ``voltages`` message (``std_msgs/Float64MultiArray``, one value per joint in contract
+  order) is the three per-joint commands at its log time (:func:`command_events`); one that
+  does not hold three finite values is dropped, as the plant rejects it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +45,7 @@ from llrr_sim.bag.series import BagSeries, TopicSeries, read_series
 
 _NS_PER_S = 1e9
 _COMMAND_TYPE = 'std_msgs/msg/Float64'
+_VOLTAGES_TYPE = 'std_msgs/msg/Float64MultiArray'
 Array = NDArray[np.float64]
 
 
@@ -120,7 +126,8 @@ def _namespace(topic: str) -> str:
 def twin_topics(topics: list[str]) -> dict[str, str]:
     """Pick the twin's topics from a bag's ``topics``: role -> topic name.
 
-    Roles: ``joint_states``, ``motor_states``, ``telemetry`` and ``<joint>/voltage``, all in
+    Roles: ``joint_states``, ``motor_states``, ``telemetry``, ``voltages`` and
+    ``<joint>/voltage``, all in
     one plant's namespace: that of the first joint-state topic (in sorted order), else that of
     the first twin topic.
     """
@@ -129,7 +136,7 @@ def twin_topics(topics: list[str]) -> dict[str, str]:
     roles: dict[str, tuple[str, str]] = {}  # topic -> (role, plant namespace)
     for topic in sorted(topics):
         leaf, parent = _leaf(topic), _namespace(topic)
-        if leaf in (names.JOINT_STATES, names.MOTOR_STATES, names.TELEMETRY):
+        if leaf in (names.JOINT_STATES, names.MOTOR_STATES, names.TELEMETRY, names.VOLTAGES):
             roles[topic] = (leaf, parent)
         elif leaf == 'voltage' and _leaf(parent) in names.JOINT_NAMES:
             roles[topic] = (names.voltage_topic(_leaf(parent)), _namespace(parent))
@@ -177,49 +184,110 @@ def _telemetry(series: TopicSeries, time: Array) -> TelemetrySeries:
     return TelemetrySeries(time, {f: table[:, i, :] for i, f in enumerate(TELEMETRY_FIELDS)})
 
 
-def telemetry_columns(series: TopicSeries) -> TopicSeries:
-    """Return a telemetry series with ``data`` split into ``<field>.<joint>`` fields.
+def twin_columns(series: TopicSeries) -> TopicSeries:
+    """Return the series with ``data`` of telemetry and ``voltages`` named by joint.
 
-    Any other topic is returned as it is. Used by ``llrr bag export``.
+    Telemetry's ``data`` becomes ``<field>.<joint>`` fields; ``voltages``' (three values in
+    every message) ``voltage.<joint>``, as telemetry names the voltage. Any other topic is
+    returned as it is. Used by ``llrr bag export``.
     """
     from llrr_msgs_py.conversions import TELEMETRY_FIELDS
-    from llrr_msgs_py.names import JOINT_NAMES, TELEMETRY
+    from llrr_msgs_py.names import JOINT_NAMES, TELEMETRY, VOLTAGES
 
-    if _leaf(series.topic) != TELEMETRY or 'data' not in series.fields:
-        return series
-    rows = _telemetry(series, np.zeros(len(series))).fields
+    data = series.fields.get('data')
     fields = {k: v for k, v in series.fields.items() if k != 'data'}
-    fields.update({f'{f}.{joint}': rows[f][:, j] for f in TELEMETRY_FIELDS
-                   for j, joint in enumerate(JOINT_NAMES)})
+    if data is None:
+        return series
+    if _leaf(series.topic) == TELEMETRY:
+        rows = _telemetry(series, np.zeros(len(series))).fields
+        fields.update({f'{f}.{joint}': rows[f][:, j] for f in TELEMETRY_FIELDS
+                       for j, joint in enumerate(JOINT_NAMES)})
+    elif _leaf(series.topic) == VOLTAGES and data.shape[1:] == (len(JOINT_NAMES),):
+        fields.update({f'voltage.{joint}': data[:, j] for j, joint in enumerate(JOINT_NAMES)})
+    else:
+        return series
     return series.with_fields(fields)
+
+
+def joint_voltages(values: Sequence[float] | NDArray[Any]) -> Array | None:
+    """Return the per-joint commands of one ``voltages`` message, or ``None`` if unusable.
+
+    As the plant takes it: all or nothing, one finite value per joint (contract order).
+    """
+    from llrr_msgs_py.names import JOINT_NAMES
+
+    try:
+        row = np.array(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    return row if row.shape == (len(JOINT_NAMES),) and np.isfinite(row).all() else None
+
+
+#: One topic's commands: log times (N,) int64 ns and values (N,).
+Commands = tuple[NDArray[np.int64], Array]
+
+
+def command_events(per_joint: Sequence[Commands | None],
+                   voltages: tuple[NDArray[np.int64], Sequence[Any]] | None
+                   ) -> tuple[NDArray[np.int64], NDArray[np.int64], Array]:
+    """Every voltage command of a bag: log times, joint indices and volts, in log-time order.
+
+    :param per_joint: per joint (contract order) its ``<joint>/voltage`` commands, or ``None``.
+    :param voltages: the ``voltages`` messages' log times and data, or ``None``; each is
+        the three per-joint commands at its log time (:func:`joint_voltages`).
+    Equal log times keep their order: per joint in joint order, then ``voltages``.
+    """
+    times: list[NDArray[np.int64]] = []
+    joints: list[NDArray[np.int64]] = []
+    volts: list[Array] = []
+    for j, commands in enumerate(per_joint):
+        if commands is not None:
+            times.append(np.asarray(commands[0], dtype=np.int64))
+            joints.append(np.full(len(commands[0]), j, dtype=np.int64))
+            volts.append(np.asarray(commands[1], dtype=np.float64))
+    if voltages is not None:
+        rows = [(int(t), row) for t, data in zip(voltages[0], voltages[1], strict=True)
+                if (row := joint_voltages(data)) is not None]
+        width = len(per_joint)
+        times.append(np.repeat(np.array([t for t, _ in rows], dtype=np.int64), width))
+        joints.append(np.tile(np.arange(width, dtype=np.int64), len(rows)))
+        volts.append(np.array([row for _, row in rows], dtype=np.float64).reshape(-1))
+    if not times:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    log_time = np.concatenate(times)
+    order = np.argsort(log_time, kind='stable')
+    return log_time[order], np.concatenate(joints)[order], np.concatenate(volts)[order]
 
 
 def _commands(bag: BagSeries, topics: dict[str, str], state_log: NDArray[np.int64] | None,
               state_time: Array | None) -> CommandSeries | None:
-    from llrr_msgs_py.names import JOINT_NAMES, voltage_topic
+    from llrr_msgs_py.names import JOINT_NAMES, VOLTAGES, voltage_topic
 
-    events: list[tuple[float, int, float]] = []  # (time, joint index, volts)
-    for j, joint in enumerate(JOINT_NAMES):
-        topic = topics.get(voltage_topic(joint))
-        if topic is None or not len(bag[topic]) or bag[topic].type != _COMMAND_TYPE:
-            continue
-        series = bag[topic]
-        if state_log is None or state_time is None:
-            times = (series.log_time - bag.start) / _NS_PER_S
-        else:
-            index = np.searchsorted(state_log, series.log_time, side='right') - 1
-            times = state_time[np.maximum(index, 0)]
-        events += zip(times.tolist(), [j] * len(times), series.fields['data'].tolist(),
-                      strict=True)
-    if not events:
+    def recorded(role: str, type_name: str) -> TopicSeries | None:
+        topic = topics.get(role)
+        if topic is None or not len(bag[topic]) or bag[topic].type != type_name:
+            return None
+        return bag[topic]
+
+    per_joint = [(s.log_time, s.fields['data']) if (s := recorded(voltage_topic(j),
+                                                                  _COMMAND_TYPE)) else None
+                 for j in JOINT_NAMES]
+    combined = recorded(VOLTAGES, _VOLTAGES_TYPE)
+    log_time, joints, volts = command_events(
+        per_joint, (combined.log_time, list(combined.fields['data'])) if combined else None)
+    if not len(log_time):
         return None
-    events.sort(key=lambda e: e[0])  # stable: equal times keep log-time order per joint
+    if state_log is None or state_time is None:
+        times = (log_time - bag.start) / _NS_PER_S
+    else:
+        index = np.searchsorted(state_log, log_time, side='right') - 1
+        times = state_time[np.maximum(index, 0)]
     held = np.zeros(len(JOINT_NAMES))
     rows = []
-    for _, joint_index, volts in events:
-        held[joint_index] = volts
+    for joint_index, value in zip(joints.tolist(), volts.tolist(), strict=True):
+        held[joint_index] = value
         rows.append(held.copy())
-    return CommandSeries(np.array([t for t, _, _ in events]), np.array(rows))
+    return CommandSeries(np.asarray(times, dtype=np.float64), np.array(rows))
 
 
 def twin_series(bag: Path | str) -> TwinSeries:

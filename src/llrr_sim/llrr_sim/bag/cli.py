@@ -51,11 +51,11 @@ def _plot(args: argparse.Namespace) -> None:
 
 
 def _export(args: argparse.Namespace) -> None:
-    from llrr_sim.analysis.twin import telemetry_columns
+    from llrr_sim.analysis.twin import twin_columns
     from llrr_sim.bag.export import export_csv
 
     for path in export_csv(args.bag, args.output or _beside(args.bag, 'csv'),
-                           args.topics or None, transform=telemetry_columns):
+                           args.topics or None, transform=twin_columns):
         print(path)
 
 

@@ -4,9 +4,10 @@
 :func:`~llrr_sim.analysis.twin.twin_topics` finds them, and returns a :class:`Recording`:
 per sample the joint positions and velocities (``joint_states``), the motor currents
 (``motor_states`` effort, when recorded and sampled with the joint states) and the voltage
-held over the interval that follows the sample: the ``<joint>/voltage`` commands, by the twin
-alignment rule of :mod:`llrr_sim.analysis.twin`. (A robot has no telemetry; with the plant
-the commands are what it applied, unless its watchdog ran out.) What cannot be used is one
+held over the interval that follows the sample: the ``<joint>/voltage`` commands and the
+``voltages`` ones (three at once), by the twin alignment rule of
+:mod:`llrr_sim.analysis.twin`. (A robot has no telemetry; with the plant the commands are
+what it applied, unless its watchdog ran out.) What cannot be used is one
 :class:`~llrr_sim.identify.errors.IdentifyError` line.
 """
 
@@ -23,11 +24,12 @@ from llrr_msgs_py.cdr import (
     ENCAPSULATION,
     STAMP,
     STAMP_OFFSET,
+    align,
     is_little_endian,
     joint_state_layout,
 )
-from llrr_msgs_py.names import JOINT_NAMES, voltage_topic
-from llrr_sim.analysis.twin import twin_topics
+from llrr_msgs_py.names import JOINT_NAMES, VOLTAGES, voltage_topic
+from llrr_sim.analysis.twin import command_events, twin_topics
 from llrr_sim.bag.errors import BagError
 from llrr_sim.bag.reader import BagReader
 from llrr_sim.identify.errors import IdentifyError
@@ -258,28 +260,47 @@ def _float64_from_cdr(data: bytes) -> float:
     return float(np.frombuffer(data, '<f8', 1, ENCAPSULATION)[0])
 
 
+def _float64s_from_cdr(data: bytes) -> FloatArray:
+    """Decode the ``data`` of a ``std_msgs/Float64MultiArray`` (numpy when it has no layout)."""
+    if is_little_endian(data) and int.from_bytes(data[ENCAPSULATION:ENCAPSULATION + 4],
+                                                 'little') == 0:
+        count_at = ENCAPSULATION + 8  # after the empty dim sequence and data_offset
+        count = int.from_bytes(data[count_at:count_at + 4], 'little')
+        return np.frombuffer(data, '<f8', count, align(count_at + 4, 8)).copy()
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    return np.array(deserialize_message(data, Float64MultiArray).data, dtype=np.float64)
+
+
 def _voltages(raw: _Raw, state_log: NDArray[np.int64], name: str) -> FloatArray:
     """Per sample, the commanded voltage held until the next sample.
 
     The twin alignment rule (:mod:`llrr_sim.analysis.twin`): a command applies from the
-    joint state received just before it (0 V before a joint's first command).
+    joint state received just before it (0 V before a joint's first command); a
+    ``voltages`` message is the three joints' commands (:func:`command_events`).
     """
-    events: list[tuple[int, int, float]] = []  # (sample index, joint, volts)
-    for j, joint in enumerate(JOINT_NAMES):
-        for log_time, data in raw.get(voltage_topic(joint), []):
-            index = max(int(np.searchsorted(state_log, log_time, side='right')) - 1, 0)
-            events.append((index, j, _float64_from_cdr(data)))
-    if not events:
-        raise IdentifyError(f'{name}: no <joint>/voltage commands (topics found: '
-                            f'{_topic_list(raw)})')
-    events.sort(key=lambda e: e[0])
+    per_joint = [(np.array([t for t, _ in messages], dtype=np.int64),
+                  np.array([_float64_from_cdr(data) for _, data in messages]))
+                 if (messages := raw.get(voltage_topic(joint))) else None
+                 for joint in JOINT_NAMES]
+    combined = raw.get(VOLTAGES)
+    log_time, joints, volts = command_events(
+        per_joint, (np.array([t for t, _ in combined], dtype=np.int64),
+                    [_float64s_from_cdr(d) for _, d in combined])
+        if combined else None)
+    if not len(log_time):
+        raise IdentifyError(f'{name}: no <joint>/voltage or {VOLTAGES} commands (topics '
+                            f'found: {_topic_list(raw)})')
+    indices = np.maximum(np.searchsorted(state_log, log_time, side='right') - 1, 0)
     held = np.zeros((len(state_log), len(JOINT_NAMES)))
     current = np.zeros(len(JOINT_NAMES))
     last = 0
-    for index, joint_index, volts in events:
+    for index, joint_index, value in zip(indices.tolist(), joints.tolist(), volts.tolist(),
+                                         strict=True):
         held[last:index] = current
         current = current.copy()
-        current[joint_index] = volts
+        current[joint_index] = value
         last = index
     held[last:] = current
     return held

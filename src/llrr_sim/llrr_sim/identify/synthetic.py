@@ -6,7 +6,8 @@ writes what a motor driver would
 record: ``joint_states`` with encoder-quantised positions (``Sensors.encoder_counts`` per
 motor revolution through the gearbox) and velocities differenced from them, ``motor_states``
 with noisy currents, both stamped with the driver's jitter, and the ``<joint>/voltage``
-commands as they were sent (no telemetry: a robot has none). Messages are serialized with
+commands as they were sent, or all three as one ``voltages`` message, as ``llrr-controller``
+sends them (no telemetry: a robot has none). Messages are serialized with
 rclpy, log times are the stamps plus a small reception delay.
 """
 
@@ -19,7 +20,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from llrr_msgs_py.names import JOINT_NAMES, JOINT_STATES, MOTOR_STATES, voltage_topic
+from llrr_msgs_py.names import JOINT_NAMES, JOINT_STATES, MOTOR_STATES, VOLTAGES, voltage_topic
 
 FloatArray = NDArray[np.float64]
 
@@ -72,10 +73,15 @@ def measured(run: Run, sensors: Sensors) -> tuple[FloatArray, FloatArray, FloatA
     return stamps, position, velocity, current
 
 
-def write_robot_bag(path: Path | str, run: Run, sensors: Sensors) -> Path:
-    """Write ``run`` as a robot's bag (see the module docstring); return its directory."""
+def write_robot_bag(path: Path | str, run: Run, sensors: Sensors, *,
+                    combined: bool = False) -> Path:
+    """Write ``run`` as a robot's bag (see the module docstring); return its directory.
+
+    :param combined: send the commands on ``voltages`` (all three whenever one changes)
+        instead of on the ``<joint>/voltage`` topics (each joint when it changes).
+    """
     from rclpy.serialization import serialize_message
-    from std_msgs.msg import Float64  # type: ignore[import-untyped]
+    from std_msgs.msg import Float64, Float64MultiArray  # type: ignore[import-untyped]
 
     from llrr_msgs_py.conversions import joint_state
     from llrr_msgs_py.qos import COMMAND_QOS, STATE_QOS
@@ -92,8 +98,13 @@ def write_robot_bag(path: Path | str, run: Run, sensors: Sensors) -> Path:
                                   [profile_to_dict(STATE_QOS)])
         motors = writer.add_topic('/' + MOTOR_STATES, 'sensor_msgs/msg/JointState',
                                   [profile_to_dict(STATE_QOS)])
-        commands = [writer.add_topic('/' + voltage_topic(j), 'std_msgs/msg/Float64',
-                                     [profile_to_dict(COMMAND_QOS)]) for j in JOINT_NAMES]
+        command_qos = [profile_to_dict(COMMAND_QOS)]
+        if combined:
+            voltages = writer.add_topic('/' + VOLTAGES, 'std_msgs/msg/Float64MultiArray',
+                                        command_qos)
+        else:
+            commands = [writer.add_topic('/' + voltage_topic(j), 'std_msgs/msg/Float64',
+                                         command_qos) for j in JOINT_NAMES]
         previous = np.full(3, np.nan)
         for k in range(len(stamps)):
             t = float(stamps[k])
@@ -102,7 +113,10 @@ def write_robot_bag(path: Path | str, run: Run, sensors: Sensors) -> Path:
             writer.write(motors, serialize_message(joint_state(
                 t, gear * position[k], gear * velocity[k], current[k])), int(log[k]) + 1000)
             # Sent after sample k was received: the plant applies it from sample k on.
-            for j in np.flatnonzero(run.voltage[k] != previous):
+            if combined and (run.voltage[k] != previous).any():
+                writer.write(voltages, serialize_message(Float64MultiArray(
+                    data=run.voltage[k].tolist())), int(log[k]) + 2000)
+            for j in [] if combined else np.flatnonzero(run.voltage[k] != previous):
                 writer.write(commands[j], serialize_message(Float64(data=float(
                     run.voltage[k, j]))), int(log[k]) + 2000 + int(j))
             previous = run.voltage[k].copy()

@@ -1,6 +1,7 @@
 """The shadow twin node ``llrr-shadow``: the model in lockstep beside the robot (or a bag).
 
-It only translates: ROS parameters -> one typed config, ``<joint>/voltage`` -> held
+It only translates: ROS parameters -> one typed config, ``<joint>/voltage`` and
+``voltages`` (the three at once, :func:`~llrr_sim.analysis.twin.joint_voltages`) -> held
 commands, ``joint_states`` (+ ``motor_states`` of the same stamp) -> one
 :meth:`~llrr_sim.identify.shadow.ShadowTwin.update`, its prediction -> ``shadow/joint_states``
 and ``shadow/residuals``, and the :class:`~llrr_sim.identify.shadow.ResidualMonitor`'s levels
@@ -19,11 +20,12 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 
 from llrr_msgs_py import names
 from llrr_msgs_py.conversions import MessageError, fill_joint_state, joint_arrays
 from llrr_msgs_py.qos import COMMAND_QOS, DIAGNOSTICS_QOS, STATE_QOS
+from llrr_sim.analysis.twin import joint_voltages
 from llrr_sim.identify.shadow import (
     DEFAULT_RESYNC_PERIOD,
     DEFAULT_WINDOW,
@@ -66,9 +68,10 @@ SPECS: Final = (
 HELP: Final = NodeHelp(
     prog='llrr-shadow',
     summary='The shadow twin: runs the model beside the robot (or a replayed bag) from its '
-            '<joint>/voltage commands, re-synchronised to joint_states (and motor_states) '
-            'every resync_period; publishes shadow/joint_states, shadow/residuals and '
-            '/diagnostics (WARN, ERROR past the thresholds llrr identify derived).',
+            '<joint>/voltage (or voltages) commands, re-synchronised to joint_states (and '
+            'motor_states) every resync_period; publishes shadow/joint_states, '
+            'shadow/residuals and /diagnostics (WARN, ERROR past the thresholds llrr '
+            'identify derived).',
     specs=SPECS,
     examples=('llrr-shadow --ros-args --params-file config/identified.yaml '
               '-p "params_files:=[config/llrr.yaml, config/identified.yaml]"',),
@@ -157,6 +160,8 @@ class ShadowNode(Node):
             self.create_subscription(
                 Float64, names.voltage_topic(joint),
                 lambda msg, index=index: self._twin.command(index, msg.data), COMMAND_QOS)
+        self.create_subscription(Float64MultiArray, names.VOLTAGES,
+                                 lambda msg: self._on_voltages(msg.data), COMMAND_QOS)
         self.create_timer(_DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self.get_logger().info(
             f'ready: {self.get_fully_qualified_name()}, resync every '
@@ -176,7 +181,17 @@ class ShadowNode(Node):
     def _apply(self, _old: ShadowConfig, new: ShadowConfig, _changed: tuple[str, ...]) -> None:
         self._build(new)
 
-    # -- samples ------------------------------------------------------------------------
+    # -- commands and samples -----------------------------------------------------------
+    def _on_voltages(self, values: Sequence[float]) -> None:
+        row = joint_voltages(values)
+        if row is None:
+            self.get_logger().warning(
+                f'{names.VOLTAGES}: ignored {list(values)!r}: needs {len(names.JOINT_NAMES)} '
+                'finite values', throttle_duration_sec=1.0)
+            return
+        for index, volts in enumerate(row.tolist()):
+            self._twin.command(index, volts)
+
     def _on_joint_states(self, msg: JointState) -> None:
         try:
             arrays = joint_arrays(msg)
