@@ -27,7 +27,7 @@ from llrr_sim.model.packing import (
     THETA_OFFSET,
     D,
 )
-from llrr_sim.model.vec3 import FAST_MATH, Vec, add, cross, dot, scale, sub
+from llrr_sim.model.vec3 import Vec, add, cross, dot, scale, sub
 
 FloatArray = NDArray[np.float64]
 Frame = tuple[Vec, Vec, Vec, Vec, Vec]
@@ -38,7 +38,7 @@ Matrix3 = tuple[float, float, float, float, float, float]
 Link = tuple[float, float, float, float, float, float, float, float]
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def link_constants(joints: FloatArray, i: int) -> Link:
     """Return the :data:`Link` tuple of row ``i`` of the joint table."""
     return (joints[i, THETA_OFFSET], joints[i, COS_ALPHA], joints[i, SIN_ALPHA],
@@ -46,13 +46,13 @@ def link_constants(joints: FloatArray, i: int) -> Link:
             joints[i, INERTIA])
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def links(joints: FloatArray) -> tuple[Link, Link, Link]:
     """Return the :data:`Link` tuples of the three joints."""
     return link_constants(joints, 0), link_constants(joints, 1), link_constants(joints, 2)
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def _next_frame(q: float, link: Link, x_axis: Vec, y_axis: Vec, z_axis: Vec,
                 origin: Vec) -> Frame:
     # R_i = R_{i-1} Rz(theta) Rx(alpha); o_i = o_{i-1} + d z_{i-1} + a x_i.
@@ -69,7 +69,7 @@ def _next_frame(q: float, link: Link, x_axis: Vec, y_axis: Vec, z_axis: Vec,
     return new_x, new_y, new_z, new_origin, com
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def frames(q: Vec, l1: Link, l2: Link, l3: Link) -> tuple[Frame, Frame, Frame]:
     """Return, per link i = 1..3, ``(x_i, y_i, z_i, o_i, r_ci)`` in the base frame."""
     f1 = _next_frame(q[0], l1, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0),
@@ -79,14 +79,14 @@ def frames(q: Vec, l1: Link, l2: Link, l3: Link) -> tuple[Frame, Frame, Frame]:
     return f1, f2, f3
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def _term(link: Link, x_axis: Vec, lin_a: Vec, lin_b: Vec, z_a: Vec, z_b: Vec) -> float:
     # m J_T^T J_T + J_R^T I J_R entry (a, b) of link i, with I = I_c (1 - x x^T).
     rotation = dot(z_a, z_b) - dot(x_axis, z_a) * dot(x_axis, z_b)
     return link[6] * dot(lin_a, lin_b) + link[7] * rotation
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def mass_entries(l1: Link, l2: Link, l3: Link, f1: Frame, f2: Frame, f3: Frame) -> Matrix3:
     """Return ``(M00, M01, M02, M11, M12, M22)`` of eq. (10), links only."""
     z0: Vec = (0.0, 0.0, 1.0)
@@ -107,7 +107,7 @@ def mass_entries(l1: Link, l2: Link, l3: Link, f1: Frame, f2: Frame, f3: Frame) 
     return m00, m01, m02, m11, m12, m22
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def _forward(w: Vec, dw: Vec, origin_acc: Vec, z: Vec, qd: float, qdd: float, base: Vec,
              frame: Frame) -> tuple[Vec, Vec, Vec, Vec]:
     # Angular velocity and acceleration of the link, then its COM and tip accelerations.
@@ -120,7 +120,7 @@ def _forward(w: Vec, dw: Vec, origin_acc: Vec, z: Vec, qd: float, qdd: float, ba
     return w, dw, com_acc, tip_acc
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def _backward(link: Link, force: Vec, moment: Vec, w: Vec, dw: Vec, com_acc: Vec, base: Vec,
               frame: Frame) -> tuple[Vec, Vec]:
     # Force and moment (about the link's joint) that the joint transmits to the link.
@@ -134,7 +134,7 @@ def _backward(link: Link, force: Vec, moment: Vec, w: Vec, dw: Vec, com_acc: Vec
     return add(force, link_force), moment
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def rnea(qd: Vec, qdd: Vec, gravity: Vec, l1: Link, l2: Link, l3: Link, f1: Frame,
          f2: Frame, f3: Frame) -> Vec:
     """Return ``M qdd + V + G`` by recursive Newton-Euler in the base frame."""
@@ -151,7 +151,7 @@ def rnea(qd: Vec, qdd: Vec, gravity: Vec, l1: Link, l2: Link, l3: Link, f1: Fram
     return dot(z0, moment1), dot(f1[2], moment2), dot(f2[2], moment3)
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def rigid_body(q: Vec, qd: Vec, gravity: Vec, joints: FloatArray) -> tuple[Matrix3, Vec]:
     """Return the entries of ``M(q)`` (:func:`mass_entries`) and ``h(q, qd)``, frames shared.
 
@@ -164,7 +164,7 @@ def rigid_body(q: Vec, qd: Vec, gravity: Vec, joints: FloatArray) -> tuple[Matri
             rnea(qd, (0.0, 0.0, 0.0), gravity, l1, l2, l3, f1, f2, f3))
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def gravity_torques(q: Vec, joints: FloatArray, gravity: Vec) -> Vec:
     """Return ``G(q)`` of eq. (16) for tuples (no allocation), without a Newton-Euler pass.
 
@@ -184,7 +184,7 @@ def gravity_torques(q: Vec, joints: FloatArray, gravity: Vec) -> Vec:
             -dot(f2[2], cross(sub(moment3, scale(mass3, f2[3])), gravity)))
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def mass_matrix(q: FloatArray, joints: FloatArray) -> FloatArray:
     """Return the link inertia matrix ``M(q)`` of eq. (10) (no rotor inertia)."""
     l1, l2, l3 = links(joints)
@@ -193,7 +193,7 @@ def mass_matrix(q: FloatArray, joints: FloatArray) -> FloatArray:
     return np.array(((m00, m01, m02), (m01, m11, m12), (m02, m12, m22)))
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def joint_torques(q: Vec, qd: Vec, qdd: Vec, joints: FloatArray, gravity: Vec) -> Vec:
     """Return ``M(q) qdd + V(q, qd) + G(q)`` for tuples (no allocation)."""
     l1, l2, l3 = links(joints)
@@ -201,7 +201,7 @@ def joint_torques(q: Vec, qd: Vec, qdd: Vec, joints: FloatArray, gravity: Vec) -
     return rnea(qd, qdd, gravity, l1, l2, l3, f1, f2, f3)
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def inverse_dynamics(q: FloatArray, qd: FloatArray, qdd: FloatArray, joints: FloatArray,
                      gravity: FloatArray) -> FloatArray:
     """Return ``M(q) qdd + V(q, qd) + G(q)``."""
@@ -210,13 +210,13 @@ def inverse_dynamics(q: FloatArray, qd: FloatArray, qdd: FloatArray, joints: Flo
                                   (gravity[0], gravity[1], gravity[2])))
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def bias(q: FloatArray, qd: FloatArray, joints: FloatArray, gravity: FloatArray) -> FloatArray:
     """Return ``h = V(q, qd) + G(q)``."""
     return inverse_dynamics(q, qd, np.zeros(3), joints, gravity)
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def gravity_torque(q: FloatArray, joints: FloatArray, gravity: FloatArray) -> FloatArray:
     """Return ``G(q)`` of eq. (16) (:func:`gravity_torques`)."""
     return np.array(gravity_torques((q[0], q[1], q[2]), joints,

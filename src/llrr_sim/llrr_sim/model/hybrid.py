@@ -49,7 +49,7 @@ from llrr_sim.model.packing import (
     VISCOUS,
 )
 from llrr_sim.model.passive import MAX_TERMS
-from llrr_sim.model.vec3 import FAST_MATH, Vec
+from llrr_sim.model.vec3 import Vec
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -89,7 +89,7 @@ def total_inertia(q: FloatArray, joints: FloatArray) -> FloatArray:
     return inertia
 
 
-@njit(cache=True, fastmath=FAST_MATH, error_model='numpy')
+@njit(cache=True, error_model='numpy')
 def solve_masked(a: Matrix3, b: Vec, free0: bool, free1: bool, free2: bool) -> Vec:
     """Solve ``A[F, F] x[F] = b[F]`` for the free set F; ``x`` is exactly 0 elsewhere.
 
@@ -122,7 +122,7 @@ def solve_masked(a: Matrix3, b: Vec, free0: bool, free1: bool, free2: bool) -> V
             (c02 * b0 + c12 * b1 + c22 * b2) * inverse_det)
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def _passive_moment(j: int, x: State, joints: FloatArray) -> float:
     # tau_p of docs/model.md: elastic exponentials, damping, spastic resistance above v+-.
     tau: float = joints[j, PASSIVE_OFFSET]
@@ -139,7 +139,7 @@ def _passive_moment(j: int, x: State, joints: FloatArray) -> float:
     return tau
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def passive_moments(x: State, joints: FloatArray, plant: FloatArray) -> Vec:
     """Return the passive joint moments ``tau_p`` at state ``x`` (zeros when disabled)."""
     if plant[PASSIVE] > 0.0:
@@ -148,11 +148,9 @@ def passive_moments(x: State, joints: FloatArray, plant: FloatArray) -> Vec:
     return 0.0, 0.0, 0.0
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def applied_torques(x: State, joints: FloatArray, plant: FloatArray) -> Vec:
     """Return the joint torques applied besides motor and friction: external + passive."""
-    # Written so that, inlined with fast math, the disabled case compiles to the plain
-    # plant's arithmetic bit for bit (a restructured variant did not: docs/model.md).
     if plant[PASSIVE] > 0.0:
         passive = passive_moments(x, joints, plant)
         return (plant[EXTERNAL] + passive[0], plant[EXTERNAL + 1] + passive[1],
@@ -160,7 +158,7 @@ def applied_torques(x: State, joints: FloatArray, plant: FloatArray) -> Vec:
     return plant[EXTERNAL], plant[EXTERNAL + 1], plant[EXTERNAL + 2]
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def plant_accelerations(x: State, modes: Modes, joints: FloatArray, plant: FloatArray
                         ) -> tuple[Vec, Vec]:
     """Return ``(qdd, joint_torque)`` of :func:`accelerations` for a state tuple.
@@ -195,7 +193,7 @@ def plant_accelerations(x: State, modes: Modes, joints: FloatArray, plant: Float
     return (a0, a1, a2), (t0, t1, t2)
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def current_rates(x: State, voltage: Vec, joints: FloatArray) -> Vec:
     """Return ``di/dt = (U - R i - Ke Kg qd) / L`` per motor.
 
@@ -209,7 +207,7 @@ def current_rates(x: State, voltage: Vec, joints: FloatArray) -> Vec:
              - joints[2, KE] * joints[2, GEAR] * x[5]) / joints[2, INDUCTANCE])
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def plant_rates(x: State, voltage: Vec, modes: Modes, joints: FloatArray,
                 plant: FloatArray) -> tuple[State, Vec]:
     """Return ``(dx/dt, joint_torque)`` for a state tuple (:func:`current_rates`)."""

@@ -49,10 +49,6 @@ MAX_EVENTS_PER_STEP: Final = 64
 # the subnormal range, where it sticks at a few 1e-324 A and every multiplication by it is
 # slow on x86 (docs/model.md, "Subnormal currents").
 CURRENT_FLOOR: Final = 1.0e-300
-# The stepping kernels' floating-point licence: contraction into FMA only (rounding-level
-# differences, faster on this hardware); no finite-math assumption, NaN faults stay NaN.
-# Functions inlined into them (hybrid.plant_rates, ...) compile with these flags.
-CONTRACT: Final = {'contract'}
 # Events are located to this fraction of a step (1e-13 s at a 1 ms step).
 LOCATION_TOLERANCE: Final = 1.0e-10
 # A caller-owned carry between calls of :func:`integrate`: slot 0 is 1 when the rest is
@@ -101,7 +97,7 @@ def _rk4(x: State, k1: State, voltage: Vec, modes: Modes, dt: float, joints: Flo
 #: a function for the rarer steps of event location (inlining them would compile the same
 #: stages three times over for no speed).
 rk4_inlined = njit(cache=True, inline='always')(_rk4)
-rk4 = njit(cache=True, fastmath=CONTRACT)(_rk4)
+rk4 = njit(cache=True)(_rk4)
 
 
 @njit(cache=True, inline='always')
@@ -116,7 +112,7 @@ def _flush_currents(x: State) -> State:
             _flushed(x[8]))
 
 
-@njit(cache=True, fastmath=CONTRACT)
+@njit(cache=True)
 def _locate(x0: State, k1: State, voltage: Vec, modes: Modes, dt: float, event: int,
             g_start: float, g_end: float, joints: FloatArray, plant: FloatArray) -> float:
     """Return a step fraction just past the crossing of ``event`` (its function < 0 there)."""
@@ -176,7 +172,7 @@ def unstepped(x: FloatArray, modes: IntArray) -> tuple[State, Modes, State, Even
     return state, as_modes(modes), state, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), bool(0)
 
 
-@njit(cache=True, fastmath=CONTRACT)
+@njit(cache=True)
 def step(state: State, modes: Modes, k1: State, g_end: Events, cached: bool, voltage: Vec,
          torque: Vec, h: float, lost: float, joints: FloatArray, plant: FloatArray
          ) -> tuple[State, Modes, State, Events, bool, float]:

@@ -20,7 +20,6 @@ from numpy.typing import NDArray
 
 from llrr_sim.model import hybrid, integrator
 from llrr_sim.model.packing import EXTERNAL, GEAR, KM, SUPPLY
-from llrr_sim.model.vec3 import FAST_MATH
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -42,7 +41,7 @@ def new_block() -> FloatArray:
     return np.empty(SHAPE)
 
 
-@njit(cache=True, fastmath=FAST_MATH, inline='always')
+@njit(cache=True, inline='always')
 def state_rows(x: FloatArray, modes: IntArray, external: FloatArray, joints: FloatArray,
                plant: FloatArray, out: FloatArray) -> bool:
     """Write the rows that state ``x`` in ``modes`` defines alone into ``out``.
@@ -71,7 +70,7 @@ def state_rows(x: FloatArray, modes: IntArray, external: FloatArray, joints: Flo
     return finite
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def sample_rows(x: FloatArray, modes: IntArray, voltage: FloatArray, saturated: FloatArray,
                 joints: FloatArray, plant: FloatArray, out: FloatArray) -> bool:
     """Write the outputs of state ``x`` in ``modes`` into ``out``; return whether x is finite.
@@ -96,7 +95,7 @@ def sample_rows(x: FloatArray, modes: IntArray, voltage: FloatArray, saturated: 
     return finite
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def series_rows(states: FloatArray, modes: IntArray, torques: FloatArray, held: IntArray,
                 joints: FloatArray, plant: FloatArray, out: FloatArray) -> None:
     """Write :func:`state_rows` of each sample of a run into ``out`` (len(ROWS), N, joints).
@@ -109,7 +108,7 @@ def series_rows(states: FloatArray, modes: IntArray, torques: FloatArray, held: 
         state_rows(states[n], modes[n], torques[held[n]], joints, plant, out[:, n, :])
 
 
-@njit(cache=True, fastmath=FAST_MATH)
+@njit(cache=True)
 def advance_sampled(x: FloatArray, modes: IntArray, command: FloatArray, torque: FloatArray,
                     n_steps: int, h: float, joints: FloatArray, plant: FloatArray,
                     voltage: FloatArray, saturated: FloatArray, out: FloatArray
