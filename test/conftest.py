@@ -1,6 +1,7 @@
 """Test-wide settings: DDS stays on this machine, on a domain of this test run."""
 
 import os
+import signal
 import sys
 
 # Network rule: set before anything loads rclpy, also inherited by every node subprocess.
@@ -9,6 +10,10 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
 os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(
     p for p in (sys.prefix, os.environ.get('AMENT_PREFIX_PATH')) if p)
 os.environ.setdefault('MPLBACKEND', 'Agg')
+# A shell starts a background job (`nohup ... &` in a CI script) with SIGINT ignored, and an
+# ignored signal stays ignored across exec: every node and `llrr` child would then ignore the
+# Ctrl-C the tests send them and hang. A handler (unlike SIG_IGN) is reset by exec.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_sessionstart(session):
