@@ -31,6 +31,7 @@ and puts every quantity on one time axis, in contract joint order (hip, knee, an
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -212,15 +213,16 @@ def twin_columns(series: TopicSeries) -> TopicSeries:
 def joint_voltages(values: Sequence[float] | NDArray[Any]) -> Array | None:
     """Return the per-joint commands of one ``voltages`` message, or ``None`` if unusable.
 
-    As the plant takes it: all or nothing, one finite value per joint (contract order).
+    As the plant takes it: all or nothing, by the model's one voltage rule (one finite value
+    per joint, contract order; the supply limit is the plant's, not the bag's).
     """
-    from llrr_msgs_py.names import JOINT_NAMES
+    from llrr_sim.model.simulator import clamp_to_supply
 
     try:
-        row = np.array(values, dtype=np.float64)
+        row, _ = clamp_to_supply(values, math.inf)
     except (TypeError, ValueError):
         return None
-    return row if row.shape == (len(JOINT_NAMES),) and np.isfinite(row).all() else None
+    return row
 
 
 #: One topic's commands: log times (N,) int64 ns and values (N,).
