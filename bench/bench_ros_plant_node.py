@@ -1,16 +1,22 @@
 """Benchmark of the plant node at 1 kHz against a bare rclpy 1 kHz timer, in one run.
 
-    python bench/bench_ros_plant_node.py [--duration 60]
+    python bench/bench_ros_plant_node.py [--duration 60] [--dds-profile config/fastdds_1khz.xml]
 
 Each target runs as its own process, one after the other, on the caller's ROS_DOMAIN_ID
 (LOCALHOST):
 1. ``bare``: a node whose 1 kHz timer publishes a JointState stamped ``ticks * 1 ms`` and
    echoes the last hip command in ``effort[0]``;
-2. ``plant``: ``llrr-plant`` with integration_step 1 ms, publish_rate 1000 Hz, rtf 1, once
+2. ``echo``: the floor of any reaction, a node (EventsExecutor, like the plant) that on each
+   hip command at once publishes a JointState echoing it (no timer, no physics; the plant's
+   QoS). It publishes only when commanded, so it has latency numbers and no rate;
+3. ``plant``: ``llrr-plant`` with integration_step 1 ms, publish_rate 1000 Hz, rtf 1, once
    with each executor (``--executor events``, the default, and ``single``);
-3. with ``--before SRC`` (a source tree holding ``llrr_sim/`` and ``llrr_msgs_py/`` package
+4. with ``--before SRC`` (a source tree holding ``llrr_sim/`` and ``llrr_msgs_py/`` package
    folders, e.g. ``git archive <commit> src``), the same plant runs from that tree too, in
-   the same run, so that a refactoring is judged against the code before it.
+   the same run, so that a refactoring is judged against the code before it;
+5. with ``--dds-profile XML``, the echo and each plant run once more with
+   ``FASTRTPS_DEFAULT_PROFILES_FILE=XML`` (rows ``+ profile``). Every other target, and this
+   process, run without any profile file, whatever the caller's environment holds.
 This process subscribes to their joint_states and measures over ``--duration``: achieved
 rate (received), drift of the stamps (simulated time) against the publisher's wall clock
 (DDS source timestamps, median over the first and the last second), publish-period jitter
@@ -18,11 +24,11 @@ rate (received), drift of the stamps (simulated time) against the publisher's wa
 latency of ``--commands`` hip voltage commands (default 1000, one every 20 ms, each sent
 right after a state came in; the p99 of 100 was their second worst) to the first state
 reflecting them (plant: ``telemetry``
-row ``voltage``; bare: ``effort[0]``), twice: ``published`` is that state's DDS source
-timestamp minus the wall-clock time the command was sent (the target's reaction: command
-delivery, the wait for the next step boundary, the step, the write), ``received`` the time
-this process's callback got it (adds the delivery to this process and its executor's
-wake-up). Not a test.
+row ``voltage``; bare and echo: ``effort[0]``), twice: ``published`` is that state's DDS
+source timestamp minus the wall-clock time the command was sent (the target's reaction:
+command delivery, the wait for the next step boundary, the step, the write), ``received``
+the time this process's callback got it (adds the delivery to this process and its
+executor's wake-up). Not a test.
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND_PERIOD = 0.02
+PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 VOLTS = (0.0, 3.0)
 
 
@@ -84,6 +91,33 @@ def run_bare() -> None:
         rclpy.try_shutdown()
 
 
+def run_echo() -> None:
+    """The reaction floor: each hip command is echoed at once in a JointState's effort[0]."""
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from llrr_msgs_py.qos import COMMAND_QOS, STATE_QOS
+    from llrr_sim.nodes.shutdown import events_executor, start_node
+
+    def echo_node(context: Context) -> Node:
+        node = Node('echo', context=context)
+        publisher = node.create_publisher(JointState, 'joint_states', STATE_QOS)
+
+        def echo(command: Float64) -> None:
+            publisher.publish(JointState(
+                name=['hip', 'knee', 'ankle'], position=[0.0] * 3, velocity=[0.0] * 3,
+                effort=[command.data, 0.0, 0.0]))
+
+        node.create_subscription(Float64, 'hip/voltage', echo, COMMAND_QOS)
+        return node
+
+    started = start_node(echo_node, 'echo', None, (), executor=events_executor)
+    if started is not None:
+        started.spin_until_stopped()
+
+
 @dataclass
 class Measurement:
     """What the bench process saw of one target."""
@@ -104,7 +138,8 @@ def _cpu_seconds(pid: int) -> float:
 
 def measure(argv: list[str], duration: float, commands: int, reacts_on_telemetry: bool,
             **extra_env: str) -> Measurement:
-    """Run ``argv`` on the caller's domain for ``duration`` s of measurement."""
+    """Run ``argv`` on the caller's domain for ``duration`` s of states (0: none), then
+    ``commands`` commands."""
     domain = int(os.environ.get('ROS_DOMAIN_ID', '0'))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain),
                **extra_env)
@@ -182,25 +217,27 @@ def _spin_for(session: Any, seconds: float) -> None:
 
 
 def summarize(m: Measurement, nominal: float) -> dict[str, float]:
-    """Return the numbers of one target."""
+    """Return the numbers of one target (rate, drift and periods NaN without states)."""
     receive, published, stamps = np.array(m.receive), np.array(m.published), np.array(m.stamps)
     periods = np.diff(published) * 1e3
     # Stamps (simulated time) against the publisher's wall clock, one second at each end.
     offset = stamps - published
     window = max(1, int(nominal))
-    drift = (np.median(offset[-window:]) - np.median(offset[:window])) * 1e3
     latency, published_after = np.array(m.reacted) * 1e3, np.array(m.published_after) * 1e3
 
     def percentile(values: np.ndarray, q: float) -> float:
         return float(np.percentile(values, q)) if len(values) else float('nan')
 
+    paced = len(receive) > 1
+    rate = (len(receive) - 1) / (receive[-1] - receive[0]) if paced else float('nan')
     return {
-        'rate_hz': (len(receive) - 1) / (receive[-1] - receive[0]),
-        'rate_pct': 100 * (len(receive) - 1) / (receive[-1] - receive[0]) / nominal,
-        'drift_ms': float(drift),
-        'period_p50_ms': float(np.percentile(periods, 50)),
-        'period_p99_ms': float(np.percentile(periods, 99)),
-        'period_max_ms': float(periods.max()),
+        'rate_hz': rate,
+        'rate_pct': 100 * rate / nominal,
+        'drift_ms': float(np.median(offset[-window:]) - np.median(offset[:window])) * 1e3
+        if paced else float('nan'),
+        'period_p50_ms': percentile(periods, 50),
+        'period_p99_ms': percentile(periods, 99),
+        'period_max_ms': percentile(periods, 100),
         'published_p50_ms': percentile(published_after, 50),
         'published_p99_ms': percentile(published_after, 99),
         'published_max_ms': percentile(published_after, 100),
@@ -208,7 +245,7 @@ def summarize(m: Measurement, nominal: float) -> dict[str, float]:
         'received_p99_ms': percentile(latency, 99),
         'received_max_ms': percentile(latency, 100),
         'commands_reacted': float(len(latency)),
-        'cpu_pct': 100 * m.cpu_seconds / m.wall_seconds,
+        'cpu_pct': 100 * m.cpu_seconds / m.wall_seconds if paced else float('nan'),
     }
 
 
@@ -221,17 +258,27 @@ def main() -> int:
                         help='commands per target for the latency (default 1000)')
     parser.add_argument('--executors', nargs='+', choices=('events', 'single'),
                         default=['events', 'single'], help='plant executors to run')
-    parser.add_argument('--role', choices=('bench', 'bare'), default='bench',
+    parser.add_argument('--dds-profile', type=Path, metavar='XML',
+                        help='also run the echo and each plant with this Fast DDS profile')
+    parser.add_argument('--role', choices=('bench', 'bare', 'echo'), default='bench',
                         help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.role == 'bare':
-        run_bare()
+    if args.role != 'bench':
+        {'bare': run_bare, 'echo': run_echo}[args.role]()
         return 0
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    os.environ.pop(PROFILE_VARIABLE, None)  # a caller's profile would blur the comparison
+    profiles: dict[str, dict[str, str]] = {'': {}}
+    if args.dds_profile:
+        profiles[' + profile'] = {PROFILE_VARIABLE: str(args.dds_profile.resolve())}
     load = os.getloadavg()[0]
     bare = measure([sys.executable, __file__, '--role', 'bare'], args.duration, args.commands,
                    False)
     rows = {'bare 1 kHz timer': summarize(bare, 1000.0)}
+    for suffix, env in profiles.items():
+        rows[f'echo{suffix}'] = summarize(measure(
+            [sys.executable, __file__, '--role', 'echo'], 0.0, args.commands, False, **env),
+            1000.0)
     trees = {'': {}}
     if args.before:
         source = args.before.resolve()
@@ -243,17 +290,21 @@ def main() -> int:
                       '--ros-args', '--params-file', str(ROOT / 'config' / 'llrr.yaml'),
                       '-p', 'integration_step:=0.001', '-p', 'publish_rate:=1000.0',
                       '-p', 'command_timeout:=0.0', '-p', 'real_time_factor:=1.0']
-        for label, env in trees.items():
-            rows[f'{label}plant ({executor})'] = summarize(
-                measure(plant_argv, args.duration, args.commands, True, **env), 1000.0)
+        for label, tree_env in trees.items():
+            for suffix, env in profiles.items():
+                rows[f'{label}plant ({executor}){suffix}'] = summarize(measure(
+                    plant_argv, args.duration, args.commands, True, **tree_env, **env),
+                    1000.0)
     keys = list(rows['bare 1 kHz timer'])
-    print(f'{"":25}' + ''.join(f'{k:>17}' for k in keys))
+    print(f'{"":30}' + ''.join(f'{k:>17}' for k in keys))
     for name, row in rows.items():
-        print(f'{name:25}' + ''.join(f'{row[k]:17.3f}' for k in keys))
+        print(f'{name:30}' + ''.join(f'{row[k]:17.3f}' for k in keys))
     bare_row = rows['bare 1 kHz timer']
     for name, row in list(rows.items())[1:]:
-        print(f'{name + " / bare":25}' + ''.join(
+        print(f'{name + " / bare":30}' + ''.join(
             f'{row[k] / bare_row[k]:17.3f}' if bare_row[k] else f'{"-":>17}' for k in keys))
+        if name.startswith('echo'):
+            continue
         print(f'  targets: rate >= 99.5 %: {row["rate_pct"] >= 99.5}; |drift| < 1 ms over '
               f'{args.duration:g} s: {abs(row["drift_ms"]) < 1.0}; CPU <= 25 % of a core: '
               f'{row["cpu_pct"] <= 25.0}; CPU <= 0.5x bare: '
