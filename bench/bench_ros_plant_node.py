@@ -8,7 +8,9 @@ Each target runs as its own process, one after the other, on the caller's ROS_DO
    echoes the last hip command in ``effort[0]``;
 2. ``echo``: the floor of any reaction, a node (EventsExecutor, like the plant) that on each
    hip command at once publishes a JointState echoing it (no timer, no physics; the plant's
-   QoS). It publishes only when commanded, so it has latency numbers and no rate;
+   QoS). It publishes only when commanded, so it has latency numbers and no rate. Row
+   ``echo + step wait`` adds to each of its latencies a wait in [0, 1 ms) at evenly spread
+   phases: the best a plant that publishes whole 1 ms steps can do with that delivery;
 3. ``plant``: ``llrr-plant`` with integration_step 1 ms, publish_rate 1000 Hz, rtf 1, once
    with each executor (``--executor events``, the default, and ``single``);
 4. with ``--before SRC`` (a source tree holding ``llrr_sim/`` and ``llrr_msgs_py/`` package
@@ -129,6 +131,18 @@ class Measurement:
     published_after: list[float] = field(default_factory=list)
     cpu_seconds: float = 0.0
     wall_seconds: float = 0.0
+
+
+def with_step_wait(m: Measurement, period: float = 0.001) -> Measurement:
+    """Return ``m``'s reactions as a plant that publishes whole steps would give them at best.
+
+    Such a plant publishes a command's effect at the first step boundary after it arrived:
+    each latency plus a wait in [0, ``period``), here at evenly spread phases (golden-ratio
+    sequence, deterministic), as for commands that come at any time of a step.
+    """
+    waits = (np.arange(len(m.reacted)) * 0.6180339887498949 % 1.0) * period
+    return Measurement(reacted=list(np.add(m.reacted, waits)),
+                       published_after=list(np.add(m.published_after, waits)))
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -276,9 +290,10 @@ def main() -> int:
                    False)
     rows = {'bare 1 kHz timer': summarize(bare, 1000.0)}
     for suffix, env in profiles.items():
-        rows[f'echo{suffix}'] = summarize(measure(
-            [sys.executable, __file__, '--role', 'echo'], 0.0, args.commands, False, **env),
-            1000.0)
+        echo = measure([sys.executable, __file__, '--role', 'echo'], 0.0, args.commands, False,
+                       **env)
+        rows[f'echo{suffix}'] = summarize(echo, 1000.0)
+        rows[f'echo{suffix} + step wait'] = summarize(with_step_wait(echo), 1000.0)
     trees = {'': {}}
     if args.before:
         source = args.before.resolve()
