@@ -9,7 +9,7 @@ import pytest
 from rosharness import CONFIG, ROOT, fresh_domain, ros_env, script
 from test_cli import llrr, times_echoed
 
-from llrr_sim.cli.fleet import FleetError, plan
+from llrr_sim.cli.fleet import DDS_PROFILE, FleetError, dds_environment, plan
 
 pytestmark = pytest.mark.ros
 
@@ -56,3 +56,17 @@ def test_plan_checks_every_file_before_anything_starts(tmp_path):
         plan(2, 'llrr_', [shared], [str(tmp_path / 'p0.yaml')], [])
     with pytest.raises(FleetError, match="--set 'hip.mass': expected NAME:=VALUE"):
         plan(1, 'llrr_', [shared], [], ['hip.mass'])
+
+
+def test_dds_profile_goes_to_the_twins_only_under_fast_dds(tmp_path):
+    profile = ROOT / DDS_PROFILE
+    assert profile.is_file()
+    wanted = {'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)}
+    for rmw in ({}, {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'},
+                {'RMW_IMPLEMENTATION': 'rmw_fastrtps_dynamic_cpp'}):
+        assert dds_environment(profile, rmw) == (wanted, None)
+    assert dds_environment(None, {}) == ({}, None)
+    env, note = dds_environment(profile, {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'})
+    assert env == {} and note is not None and 'rmw_cyclonedds_cpp' in note
+    with pytest.raises(FleetError, match=r'--dds-profile: file not found: .*nothing\.xml'):
+        dds_environment(tmp_path / 'nothing.xml', {})

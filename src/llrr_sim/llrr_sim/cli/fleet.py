@@ -6,14 +6,17 @@ pattern holding ``{i}``), then the ``--set`` overrides. One process per twin: ea
 own DDS participant and its own interpreter, so one slow twin does not hold up the others'
 pacing. Ctrl-C (or SIGTERM) stops them all with SIGINT and waits for each to finish; the
 status is 0 when every twin stopped cleanly. Talk to a twin with ``llrr -n /llrr_1 ...``.
+``--dds-profile`` gives the twins the Fast DDS profile for 1 kHz (``config/fastdds_1khz.xml``:
+a sixth less CPU for four twins at 1 kHz; docs/interface.md), and only under Fast DDS.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, TextIO
@@ -23,6 +26,9 @@ from llrr_sim.cli.children import Children
 
 #: How often the fleet looks for a twin that exited on its own, s.
 _POLL_PERIOD: Final = 0.2
+#: The profile ``--dds-profile`` gives without a file, and the variable Fast DDS reads it from.
+DDS_PROFILE: Final = Path('config/fastdds_1khz.xml')
+_PROFILE_VARIABLE: Final = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 
 
 class FleetError(RuntimeError):
@@ -71,12 +77,34 @@ def plan(count: int | None, prefix: str, params: Sequence[Path], twin_params: Se
     return twins
 
 
+def dds_environment(profile: Path | None, environ: Mapping[str, str] = os.environ
+                    ) -> tuple[dict[str, str], str | None]:
+    """Return the twins' environment for Fast DDS ``profile`` (None: none), and a note.
+
+    The profile is Fast DDS's: under another RMW (``RMW_IMPLEMENTATION``; unset is Jazzy's
+    default, Fast DDS) it is left out and the note says so.
+
+    :raises FleetError: if the profile file does not exist.
+    """
+    if profile is None:
+        return {}, None
+    if not profile.is_file():
+        raise FleetError(f'--dds-profile: file not found: {profile}')
+    rmw = environ.get('RMW_IMPLEMENTATION') or 'rmw_fastrtps_cpp'
+    if not rmw.startswith('rmw_fastrtps'):
+        return {}, f'--dds-profile left out: it is a Fast DDS profile and the RMW is {rmw}'
+    return {_PROFILE_VARIABLE: str(profile.resolve())}, None
+
+
 def run_fleet(args: argparse.Namespace, out: TextIO) -> int:
     """Start the twins, wait for Ctrl-C (or ``--duration``), stop them all; return the status.
 
     :raises FleetError: if the plan is invalid or a twin exits on its own.
     """
     twins = plan(args.count, args.prefix, args.params, args.twin_params, args.set)
+    env, note = dds_environment(args.dds_profile)
+    if note:
+        print(f'llrr fleet: {note}', file=out, flush=True)
     from llrr_sim.nodes.shutdown import StopRequest  # a node's SIGINT/SIGTERM flag
 
     stop = StopRequest()
@@ -84,7 +112,7 @@ def run_fleet(args: argparse.Namespace, out: TextIO) -> int:
     failed: str | None = None
     with Children() as children:
         for twin in twins:
-            proc = children.start([*command, *twin.argv])
+            proc = children.start([*command, *twin.argv], env=env)
             print(f'llrr fleet: {twin.namespace} (pid {proc.pid}): '
                   + ' '.join(map(str, twin.params_files)), file=out, flush=True)
         print(f'llrr fleet: {len(twins)} twins; llrr -n {twins[0].namespace} echo; '
@@ -132,6 +160,9 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
                        help='parameters for every twin, last (e.g. publish_rate:=1000.0)')
     fleet.add_argument('--prefix', default='llrr_',
                        help='namespace prefix; twin i is /<prefix><i> (default %(default)s)')
+    fleet.add_argument('--dds-profile', nargs='?', type=Path, const=DDS_PROFILE, metavar='XML',
+                       help='run the twins with this Fast DDS XML profile (default '
+                       f'{DDS_PROFILE}: less CPU at 1 kHz); left out under another RMW')
     fleet.add_argument('--duration', type=positive, metavar='SECONDS',
                        help='stop the fleet after this long (default: at Ctrl-C)')
     fleet.set_defaults(func=run_fleet)
