@@ -311,12 +311,12 @@ def main() -> int:
                     plant_argv, args.duration, args.commands, True, **tree_env, **env),
                     1000.0)
     keys = list(rows['bare 1 kHz timer'])
-    print(f'{"":30}' + ''.join(f'{k:>17}' for k in keys))
+    print(f'{"":34}' + ''.join(f'{k:>17}' for k in keys))
     for name, row in rows.items():
-        print(f'{name:30}' + ''.join(f'{row[k]:17.3f}' for k in keys))
+        print(f'{name:34}' + ''.join(f'{row[k]:17.3f}' for k in keys))
     bare_row = rows['bare 1 kHz timer']
     for name, row in list(rows.items())[1:]:
-        print(f'{name + " / bare":30}' + ''.join(
+        print(f'{name + " / bare":34}' + ''.join(
             f'{row[k] / bare_row[k]:17.3f}' if bare_row[k] else f'{"-":>17}' for k in keys))
         if name.startswith('echo'):
             continue
