@@ -299,7 +299,8 @@ def test_namespaced_plant_is_reached_with_namespace(tmp_path):
     argv = plant_argv(*params_args(*FIG5_FILES, start_paused='true'), '-r', '__ns:=/llrr')
     with node_process(argv, domain, log=tmp_path / 'plant.log'):
         assert llrr(domain, '--namespace', '/llrr', 'step', '20').returncode == 0
-        echoed = llrr(domain, '--namespace', '/llrr', 'echo', '--count', '1').stdout
+        # The plant's options go on either side of the command's name.
+        echoed = llrr(domain, 'echo', '-n', '/llrr', '--count', '1').stdout
         assert times_echoed(echoed) == [20 * STEP]
         missing = llrr(domain, '--timeout', '1', 'reset')  # not in the root namespace
         assert missing.returncode == 1 and '/llrr_plant/reset' in missing.stderr

@@ -40,11 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='llrr', description='Drive the LLRR digital twin over ROS 2 topics and services '
         '(uses ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE).')
-    parser.add_argument('--node', default=PLANT_NODE, help='plant node name (default %(default)s)')
-    parser.add_argument('--namespace', '-n', default='/',
-                        help='namespace of the plant and its topics (default /)')
-    parser.add_argument('--timeout', type=positive, default=10.0,
-                        help='seconds to wait for the plant (default %(default)s)')
+    _add_plant_options(parser, defaults=True)
     commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
     pub = commands.add_parser('pub', help='hold a voltage on one joint, or play a CSV profile')
@@ -115,7 +111,31 @@ def build_parser() -> argparse.ArgumentParser:
     register_identify(commands, player=_play_excitation)
     register_trial(commands)
     fleet.register(commands)
+    for command in _PLANT_COMMANDS:
+        _add_plant_options(commands.choices[command], defaults=False)
     return parser
+
+
+# The commands that talk to a running plant: they take its options after their own name as
+# well (``llrr echo -n /llrr_0``, as ``ros2 topic echo`` users type), not only before it.
+_PLANT_COMMANDS = ('pub', 'echo', 'param', 'reset', 'pause', 'resume', 'step', 'excite')
+
+
+def _add_plant_options(parser: argparse.ArgumentParser, defaults: bool) -> None:
+    """Add ``--node``, ``--namespace``/``-n`` and ``--timeout`` to ``parser``.
+
+    Only the top-level parser sets defaults: a sub-command's copy sets a value only when it is
+    given, so the option works on either side of the command's name.
+    """
+    def default(value: object) -> object:
+        return value if defaults else argparse.SUPPRESS
+
+    parser.add_argument('--node', default=default(PLANT_NODE),
+                        help=f'plant node name (default {PLANT_NODE})')
+    parser.add_argument('--namespace', '-n', default=default('/'),
+                        help='namespace of the plant and its topics (default /)')
+    parser.add_argument('--timeout', type=positive, default=default(10.0),
+                        help='seconds to wait for the plant (default 10.0)')
 
 
 def _demo_params() -> tuple[str, ...]:
