@@ -24,9 +24,9 @@ rate (received), drift of the stamps (simulated time) against the publisher's wa
 (DDS source timestamps, median over the first and the last second), publish-period jitter
 (source timestamps), and the target's CPU use from /proc. Then, reading one topic only, the
 latency of ``--commands`` hip voltage commands (default 1000, one every 20 ms, each sent
-right after a state came in; the p99 of 100 was their second worst) to the first state
-reflecting them (plant: ``telemetry``
-row ``voltage``; bare and echo: ``effort[0]``), twice: ``published`` is that state's DDS
+right after a state came in; 0 and 3 V in turn, command i plus i uV so that each is unique;
+the p99 of 100 was their second worst) to the first state reflecting them (plant:
+``telemetry`` row ``voltage``; bare and echo: ``effort[0]``), twice: ``published`` is that state's DDS
 source timestamp minus the wall-clock time the command was sent (the target's reaction:
 command delivery, the wait for the next step boundary, the step, the write), ``received``
 the time this process's callback got it (adds the delivery to this process and its
@@ -51,6 +51,9 @@ ROOT = Path(__file__).resolve().parents[1]
 COMMAND_PERIOD = 0.02
 PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 VOLTS = (0.0, 3.0)
+#: Added to command i's voltage, i times: no two commands are equal, so a late state that
+#: reflects an earlier command is never taken for this one's reaction.
+VOLTS_TAG = 1e-6
 
 
 def run_bare() -> None:
@@ -217,7 +220,7 @@ def _observe(proc: subprocess.Popen[bytes], domain: int, duration: float, comman
                 lambda m, info: reacted(float(m.data[hip_voltage]), info), STATE_QOS)
             _spin_for(session, 1.0)
         for index in range(commands):
-            volts = VOLTS[index % 2]
+            volts = VOLTS[index % 2] + index * VOLTS_TAG
             pending.update(volts=volts, sent=time.monotonic(), sent_wall=time.time())
             client.publish_voltages({'hip': volts, 'knee': 0.0, 'ankle': 0.0})
             _spin_for(session, COMMAND_PERIOD)
