@@ -26,11 +26,11 @@ rate (received), drift of the stamps (simulated time) against the publisher's wa
 latency of ``--commands`` hip voltage commands (default 1000, one every 20 ms, each sent
 right after a state came in; 0 and 3 V in turn, command i plus i uV so that each is unique;
 the p99 of 100 was their second worst) to the first state reflecting them (plant:
-``telemetry`` row ``voltage``; bare and echo: ``effort[0]``), twice: ``published`` is that state's DDS
-source timestamp minus the wall-clock time the command was sent (the target's reaction:
-command delivery, the wait for the next step boundary, the step, the write), ``received``
-the time this process's callback got it (adds the delivery to this process and its
-executor's wake-up). Not a test.
+``telemetry`` row ``voltage``; bare and echo: ``effort[0]``), twice: ``published`` is that
+state's DDS source timestamp minus the wall-clock time the command was sent (the target's
+reaction: command delivery, the wait for the next step boundary, the step, the write),
+``received`` the time this process's callback got it (adds the delivery to this process
+and its executor's wake-up). Not a test.
 """
 
 from __future__ import annotations
@@ -155,8 +155,7 @@ def _cpu_seconds(pid: int) -> float:
 
 def measure(argv: list[str], duration: float, commands: int, reacts_on_telemetry: bool,
             **extra_env: str) -> Measurement:
-    """Run ``argv`` on the caller's domain for ``duration`` s of states (0: none), then
-    ``commands`` commands."""
+    """Run ``argv`` on the caller's domain: ``duration`` s of states (0: none), then commands."""
     domain = int(os.environ.get('ROS_DOMAIN_ID', '0'))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain),
                **extra_env)
