@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from llrr_sim.cli import children as children_module
-from llrr_sim.cli.children import Children, script, stop
+from llrr_sim.cli.children import Children, RecorderLog, script, stop
 
 #: Exits with status 3 on SIGINT (6 if it ignores SIGINT and times out), after saying 'up'.
 CHILD = '''
@@ -78,3 +78,27 @@ def test_a_missing_script_is_the_callers_error():
     with pytest.raises(Missing, match='no-such-llrr-script is not installed beside'):
         script('no-such-llrr-script', Missing)
     assert Path(script(Path(sys.executable).name, Missing)) == Path(sys.executable)
+
+
+def test_recorder_log_tells_each_topic_once_its_first_message_line_is_complete(tmp_path):
+    """The lines the recorder logs (``first message on <topic>``), as they reach the file:
+    in pieces, between the plant's lines, and with a topic whose name starts like ours."""
+    path = tmp_path / 'demo.log'
+    path.write_text('')
+    with path.open('a') as log, path.open() as reading:
+        recorded = RecorderLog(reading, ['/joint_states', '/telemetry'])
+
+        def append(text: str) -> list[str]:
+            log.write(text)
+            log.flush()
+            return recorded.missing()
+
+        assert append('[INFO] [1.0] [llrr_plant]: ready: /llrr_plant\n') == \
+            ['/joint_states', '/telemetry']
+        assert append('[INFO] [1.1] [llrr_recorder]: first message on /joint_states_filtered\n'
+                      '[INFO] [1.2] [llrr_recorder]: first message on /teleme') == \
+            ['/joint_states', '/telemetry']
+        assert append('try\n[INFO] [1.3] [llrr_recorder]: first message on /joint_st') == \
+            ['/joint_states']
+        assert append('ates\n') == []
+        assert append('anything\n') == []

@@ -4,6 +4,12 @@
 its own DDS participant). They inherit our environment (the network defaults included),
 stop with SIGINT as a node stops at Ctrl-C, so that a recorder closes its bag, and are
 killed if they do not within :data:`STOP_TIMEOUT`.
+
+A recorder child's log says when its bag holds a topic's first message
+(:class:`RecorderLog`): ``llrr demo`` and ``llrr excite --play`` send their first command
+only then. That the recorder subscribes a topic (in the ROS graph) is not enough: discovery
+is asymmetric, and under load the recorder's subscription matched the plant's publisher
+after the first command had gone out.
 """
 
 from __future__ import annotations
@@ -15,10 +21,14 @@ import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Final
+from typing import IO, Final, TextIO
 
 #: Seconds a node gets to stop after SIGINT before it is killed.
 STOP_TIMEOUT: Final = 15.0
+#: Environment of a child whose log :class:`RecorderLog` reads: line by line and uncoloured
+#: (with ``RCUTILS_LOGGING_USE_STDOUT=1`` it would otherwise be block-buffered).
+LINE_BUFFERED_LOG: Final = {'RCUTILS_LOGGING_BUFFERED_STREAM': '1',
+                            'RCUTILS_COLORIZED_OUTPUT': '0'}
 
 Process = subprocess.Popen[bytes]
 
@@ -98,3 +108,29 @@ class Children:
     def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
                  trace: TracebackType | None) -> None:
         self.stop()
+
+
+class RecorderLog:
+    """Which topics a recorder's bag holds a first message of, read from its log as it grows.
+
+    The recorder logs ``first message on <topic>`` once that message is in its bag
+    (:func:`~llrr_sim.nodes.recorder_node.first_message_line`). The log may hold other
+    processes' lines too (``llrr demo`` gives plant and recorder one log).
+    """
+
+    def __init__(self, log: TextIO, topics: Sequence[str]) -> None:
+        """Watch ``log`` (open for reading, at its start) for the first message of ``topics``."""
+        from llrr_sim.nodes.recorder_node import first_message_line  # rclpy: not for fleet
+
+        self._log = log
+        self._waiting = {first_message_line(t): t for t in topics}
+        self._partial = ''
+
+    def missing(self) -> list[str]:
+        """Read what was appended since the last call; return the topics not recorded yet."""
+        if self._waiting:
+            *lines, self._partial = (self._partial + self._log.read()).split('\n')
+            for line in lines:
+                for ending in [e for e in self._waiting if line.rstrip().endswith(e)]:
+                    del self._waiting[ending]
+        return list(self._waiting.values())

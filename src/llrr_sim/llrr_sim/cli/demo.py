@@ -6,6 +6,12 @@ cache is cold, so that the plant does not compile them silently), starts ``llrr-
 and 0 V on knee and ankle, resumes the plant, lets it run paced to the wall clock for
 ``--duration`` simulated seconds, pauses it, stops both processes, plots the bag and prints
 where bag and plot are. Every wait says what it waits for.
+
+Before the first command the recorder's bag holds the plant's first sample on each of
+:data:`RECORDED_FIRST` (its log says so: :class:`~llrr_sim.cli.children.RecorderLog`), and
+every voltage subscription, the recorder's too, has matched our publishers
+(:meth:`~llrr_sim.client.PlantClient.wait_for_command_subscribers`); the plant resumes once
+its telemetry shows it holds the command.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final, TextIO
 
-from llrr_sim.cli.children import Children, script, stop
+from llrr_sim.cli.children import LINE_BUFFERED_LOG, Children, RecorderLog, script, stop
 from llrr_sim.client import ClientError, PlantClient, Session
 
 if TYPE_CHECKING:
@@ -36,6 +42,8 @@ DOMAIN_RANGE: Final = (150, 230)
 START_ALLOWANCE: Final = 120.0
 #: A wait longer than this says again what it is waiting for.
 _REMIND_EVERY: Final = 10.0
+#: The plant's sample topics whose first message the bag holds before the first command.
+RECORDED_FIRST: Final = ('/joint_states', '/motor_states', '/telemetry')
 
 
 class DemoError(RuntimeError):
@@ -96,9 +104,12 @@ def run_demo(args: argparse.Namespace, out: TextIO) -> DemoResult:
         log = stack.enter_context(log_path.open('wb'))
         children = stack.enter_context(Children())
         children.start(plant_argv, log)
-        recorder = children.start(recorder_argv, log)
+        recorder = children.start(recorder_argv, log, env=LINE_BUFFERED_LOG)
+        recorded = RecorderLog(stack.enter_context(log_path.open(encoding='utf-8',
+                                                                 errors='replace')),
+                               RECORDED_FIRST)
         try:
-            final_time = _experiment(args, out, children)
+            final_time = _experiment(args, out, children, recorded)
         except ClientError as error:
             raise DemoError(f'{error} (logs: {log_path})') from None
         if stop(recorder) != 0:
@@ -109,7 +120,8 @@ def run_demo(args: argparse.Namespace, out: TextIO) -> DemoResult:
     return DemoResult(bag, plot, final_time)
 
 
-def _experiment(args: argparse.Namespace, out: TextIO, children: Children) -> float:
+def _experiment(args: argparse.Namespace, out: TextIO, children: Children,
+                recorded: RecorderLog) -> float:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -148,14 +160,13 @@ def _experiment(args: argparse.Namespace, out: TextIO, children: Children) -> fl
                 return predicate()
             client.spin_until(check, timeout, what)
 
-        # The recorder subscribes a topic once any endpoint shows its type; only the plant's
-        # publisher shows motor_states (we do not subscribe it), so once the recorder
-        # subscribes it, the recorder has discovered the plant too.
-        until(lambda: node.count_subscribers(names.JOINT_STATES) >= 2 and
-              node.count_subscribers(names.TELEMETRY) >= 2 and
-              node.count_subscribers(names.MOTOR_STATES) >= 1,
-              'the plant and the recorder to come up', timeout=args.timeout + START_ALLOWANCE)
-        client.wait_for_command_subscribers(minimum=2)  # the plant and the recorder
+        until(lambda: not recorded.missing(), 'the plant and the recorder to come up (the bag '
+              f'to hold the first {", ".join(RECORDED_FIRST)})',
+              timeout=args.timeout + START_ALLOWANCE)
+        matched = client.wait_for_command_subscribers(minimum=2)  # the plant and the recorder
+        if matched.startswith('not all'):
+            raise ClientError('timed out waiting for the recorder to subscribe the voltage '
+                              f'topics ({matched})')
         node.create_timer(0.02, lambda: client.publish_voltages(volts))
         until(lambda: latest.commanded(list(volts.values())), 'the plant to hold the command',
               timeout=args.timeout + START_ALLOWANCE)

@@ -20,17 +20,12 @@ from typing import Final, TextIO
 
 from llrr_msgs_py import names
 from llrr_sim.cli.actions import publish
-from llrr_sim.cli.children import Children, Process, script, stop
+from llrr_sim.cli.children import LINE_BUFFERED_LOG, Children, Process, RecorderLog, script, stop
 from llrr_sim.client import ClientError, PlantClient, Session
 from llrr_sim.identify.errors import IdentifyError
-from llrr_sim.nodes.recorder_node import first_message_line
 
 #: Seconds (beyond ``--timeout``) the recorder may take to start and record a joint state.
 RECORDER_ALLOWANCE: Final = 30.0
-#: The recorder's log reaches its file line by line and uncoloured, as :func:`_wait_for_recorder`
-#: reads it (with ``RCUTILS_LOGGING_USE_STDOUT=1`` it would otherwise be block-buffered).
-LINE_BUFFERED_LOG: Final = {'RCUTILS_LOGGING_BUFFERED_STREAM': '1',
-                            'RCUTILS_COLORIZED_OUTPUT': '0'}
 
 
 def play(profile_csv: Path, bag: Path, args: argparse.Namespace, out: TextIO) -> None:
@@ -73,9 +68,9 @@ def _wait_for_recorder(recorder: Process, log_path: Path, args: argparse.Namespa
     The bag must hold the state the excitation starts from before its first command, so a
     subscribed ``joint_states`` is not enough: on a loaded machine the recorder's
     subscription matched the plant's publisher up to 2 s after the first command went out.
-    The recorder logs ``first message on <topic>`` (into ``log_path``) once a topic's first
-    message is in its bag. It subscribes a topic once an endpoint shows its type, so by then
-    it has found the plant.
+    The recorder's log (``log_path``) says when the first message is in its bag
+    (:class:`~llrr_sim.cli.children.RecorderLog`). It subscribes a topic once an endpoint
+    shows its type, so by then it has found the plant.
     """
     deadline = time.monotonic() + args.timeout + RECORDER_ALLOWANCE
     with Session('llrr_excite') as session, log_path.open(encoding='utf-8',
@@ -83,37 +78,20 @@ def _wait_for_recorder(recorder: Process, log_path: Path, args: argparse.Namespa
         client = PlantClient(session.node, session.executor, plant=args.node,
                              namespace=args.namespace, timeout=args.timeout)
         state_topic = client.topic(names.JOINT_STATES)
-        state_recorded = _LogLine(log, first_message_line(state_topic))
+        recorded = RecorderLog(log, [state_topic])
         voltage_topics = list(client.voltage_topics().values())
 
         def subscribed(topic: str) -> bool:
             return any(info.node_name == names.RECORDER_NODE
                        for info in session.node.get_subscriptions_info_by_topic(topic))
 
-        while not (state_recorded.seen() and all(map(subscribed, voltage_topics))):
+        while recorded.missing() or not all(map(subscribed, voltage_topics)):
             if recorder.poll() is not None:
                 raise IdentifyError(f'llrr-recorder exited early (status {recorder.returncode};'
                                     f' log: {log_path})')
             if time.monotonic() > deadline:
-                raise ClientError(
-                    'timed out waiting for llrr-recorder to subscribe ' + ', '.join(
-                        voltage_topics) if state_recorded.seen() else
-                    f'timed out waiting for llrr-recorder to record a joint state on '
-                    f'{state_topic} (log: {log_path})')
+                raise ClientError('timed out waiting for llrr-recorder to ' + (
+                    f'record a joint state on {state_topic} (log: {log_path})'
+                    if recorded.missing() else f'subscribe {", ".join(voltage_topics)}'))
             session.executor.spin_once(timeout_sec=0.05)
 
-
-class _LogLine:
-    """Whether a line ending with ``text`` has been appended to ``log`` (read as it grows)."""
-
-    def __init__(self, log: TextIO, text: str) -> None:
-        self._log, self._text = log, text
-        self._partial = ''
-        self._seen = False
-
-    def seen(self) -> bool:
-        """Read what was appended since the last call; return True once the line came."""
-        if not self._seen:
-            *lines, self._partial = (self._partial + self._log.read()).split('\n')
-            self._seen = any(line.rstrip().endswith(self._text) for line in lines)
-        return self._seen
