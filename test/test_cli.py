@@ -14,6 +14,7 @@ from rosharness import CONFIG, ROOT, Harness, fresh_domain, node_process, ros_en
 from test_plant_node import FIG5_FILES, STEP, params_args, plant_argv
 
 from llrr_msgs_py.conversions import TELEMETRY_FIELDS
+from llrr_sim.cli.demo import RECORDED_FIRST
 from llrr_sim.twin.config import PARAMETER_SPECS
 
 pytestmark = pytest.mark.ros
@@ -265,6 +266,10 @@ def test_demo_records_the_papers_step_as_the_offline_simulator_predicts(tmp_path
     assert f'bag:  {bag}' in result.stdout and f'plot: {bag / "plot.png"}' in result.stdout
     assert (bag / 'plot.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     _, messages = read_with_rosbags(bag)
+    first = {topic: min(t for name, t, _ in messages if name == topic)
+             for topic in ('/hip/voltage', *RECORDED_FIRST)}
+    assert max(first[t] for t in RECORDED_FIRST) < first['/hip/voltage'], \
+        'the bag holds a command before the plant\'s first states'
     states = [deserialize(raw, 'sensor_msgs/msg/JointState')
               for topic, _, raw in messages if topic == '/joint_states']
     by_step = {round((s.header.stamp.sec + s.header.stamp.nanosec * 1e-9) / STEP):
