@@ -104,7 +104,7 @@ def test_a_subscription_that_cannot_match_keeps_the_wait_from_ending():
     from std_msgs.msg import Float64
 
     from llrr_msgs_py.qos import COMMAND_QOS
-    from llrr_sim.client import PlantClient, Session
+    from llrr_sim.client import ClientError, PlantClient, Session
 
     domain = fresh_domain()
     durable = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -114,5 +114,8 @@ def test_a_subscription_that_cannot_match_keeps_the_wait_from_ending():
         client = PlantClient(session.node, session.executor, timeout=3.0)
         client.spin_until(lambda: session.node.count_subscribers('/hip/voltage') == 2,
                           timeout=30.0)
-        assert client.wait_for_command_subscribers(joints=['hip']) == \
-            'not all matched: /hip/voltage 1 of 2'
+        status = client.wait_for_command_subscribers(joints=['hip'])
+        assert status.describe() == '/hip/voltage 1 of 2' and not status.complete()
+        with pytest.raises(ClientError, match=r'^timed out waiting for every subscription of '
+                           r'the voltage topics to match \(/hip/voltage 1 of 2\)$'):
+            client.wait_for_command_subscribers(joints=['hip'], required=True)

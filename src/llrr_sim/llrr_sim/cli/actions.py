@@ -73,14 +73,15 @@ def publish(args: argparse.Namespace, out: TextIO) -> None:
     source = _voltage_source(args)
     with Session('llrr_pub') as session:
         client = _client(session, args)
-        matched = client.wait_for_command_subscribers(args.wait_matching, source.joints)
-        if matched.startswith('not all'):
-            print(f'llrr pub: warning: {matched}; publishing anyway', file=sys.stderr)
+        status = client.wait_for_command_subscribers(args.wait_matching, source.joints)
+        if not status.complete(args.wait_matching):
+            print(f'llrr pub: warning: not all matched: {status.describe()} (waited for '
+                  f'{args.wait_matching} each); publishing anyway', file=sys.stderr)
         _warn_if_clamped(client, source)
         topics = client.voltage_topics()
         print(f'publishing on {", ".join(topics[j] for j in source.joints)} at {args.rate:g} Hz'
               + (f' for {args.duration:g} s' if args.duration else ' until Ctrl-C')
-              + (', then 0 V' if args.end == 'zero' else '') + f' (matched: {matched})',
+              + (', then 0 V' if args.end == 'zero' else '') + f' (matched: {status.describe()})',
               file=out, flush=True)
         start, sent = time.monotonic(), 0
         try:

@@ -160,13 +160,10 @@ def _experiment(args: argparse.Namespace, out: TextIO, children: Children,
                 return predicate()
             client.spin_until(check, timeout, what)
 
-        until(lambda: not recorded.missing(), 'the plant and the recorder to come up (the bag '
-              f'to hold the first {", ".join(RECORDED_FIRST)})',
+        until(lambda: not recorded.missing(),
+              "the plant and the recorder to come up (the bag to hold the plant's first states)",
               timeout=args.timeout + START_ALLOWANCE)
-        matched = client.wait_for_command_subscribers(minimum=2)  # the plant and the recorder
-        if matched.startswith('not all'):
-            raise ClientError('timed out waiting for the recorder to subscribe the voltage '
-                              f'topics ({matched})')
+        client.wait_for_command_subscribers(minimum=2, required=True)  # plant and recorder
         node.create_timer(0.02, lambda: client.publish_voltages(volts))
         until(lambda: latest.commanded(list(volts.values())), 'the plant to hold the command',
               timeout=args.timeout + START_ALLOWANCE)

@@ -23,7 +23,7 @@ from std_srvs.srv import Trigger
 
 from llrr_msgs_py import names
 from llrr_msgs_py.qos import COMMAND_QOS
-from llrr_sim.client.matching import MatchingWait
+from llrr_sim.client.matching import MatchingStatus, MatchingWait
 from llrr_sim.parameters import Kind, ParameterSpec, did_you_mean
 
 T = TypeVar('T')
@@ -187,17 +187,19 @@ class PlantClient:
         return {j: p.topic_name for j, p in self._voltage.items()}
 
     def wait_for_command_subscribers(self, minimum: int = 1,
-                                     joints: Sequence[str] = names.JOINT_NAMES) -> str:
+                                     joints: Sequence[str] = names.JOINT_NAMES, *,
+                                     required: bool = False) -> MatchingStatus:
         """Wait until every subscription the graph knows on ``<joint>/voltage`` has matched.
 
-        On the topics of ``joints``, at least ``minimum`` each (1: the plant's). A
-        subscription this process has not discovered yet cannot be waited for; discovery of a
-        second process can lag the first by seconds on a loaded machine, so a caller who knows
-        how many to expect says so.
+        On the topics of ``joints``, at least ``minimum`` each (1: the plant's). Matched
+        means matched with our publisher (:mod:`llrr_sim.client.matching`), not merely
+        shown by the graph. A subscription this process has not discovered yet cannot be
+        waited for; discovery of a second process can lag the first by seconds on a loaded
+        machine, so a caller who knows how many to expect says so.
 
-        :return: what was waited for (``'/hip/voltage 2 of 2, ...'``); if the timeout passes
-            with the plant matched but not everything else, that too, prefixed with
-            ``'not all matched: '``.
+        :param required: a timeout with the plant matched but not everything else is an
+            error too (else the status says so: ``status.complete(minimum)`` is False).
+        :return: the status at the end (``describe()``: ``'/hip/voltage 2 of 2, ...'``).
         :raises ClientError: if the plant has not subscribed within the timeout.
         """
         wait = MatchingWait(self.node, [self._voltage[j] for j in joints], minimum=minimum)
@@ -208,9 +210,13 @@ class PlantClient:
             if not all(status.matched.values()):
                 raise ClientError(f'timed out waiting for {self.plant} to subscribe '
                                   f'{status.describe()} ({self._is_it_running()})') from None
-            return f'not all matched: {status.describe()}' + (
-                f' (waited for {minimum} each)' if minimum > 1 else '')
-        return wait.status().describe()
+            if required:
+                raise ClientError('timed out waiting for every subscription of the voltage '
+                                  f'topics to match ({status.describe()}' + (
+                                      f', at least {minimum} each' if minimum > 1 else '')
+                                  + ')') from None
+            return status
+        return wait.status()
 
     def _is_it_running(self) -> str:
         hint = self.plants_hint()
