@@ -20,7 +20,11 @@ exercise started by ``~/start``), from /proc over ``--ros-seconds``, on the call
 ``ROS_DOMAIN_ID``, with the command topics it used (its ``/diagnostics``); then, in its
 place, of the floor of its traffic (:func:`floor_node`: per joint state the same
 pre-serialized writes, one on ``voltages`` or one per ``<joint>/voltage``, nothing else)
-over as long.
+over as long. With ``--before SRC`` (a source tree holding ``llrr_sim/`` and
+``llrr_msgs_py/``: ``git archive main src | tar -x -C /tmp/main``, then ``/tmp/main/src``),
+the controller runs ``--pairs`` times from this tree and from that one, alternating, each
+beside a fresh plant from this tree; the floor once, at the end. The load average is printed
+with every measurement (the machine is shared).
 
 Run: ``. .venv/bin/activate && python bench/bench_exercise.py [--repeats N] [--ros]``.
 """
@@ -66,8 +70,52 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def ros_cpu(seconds: float) -> None:
-    """Print the CPU share of plant and controller nodes during an exercise."""
+def ros_cpu(seconds: float, before: Path | None = None, pairs: int = 1) -> None:
+    """Print the CPU share of plant and controller nodes during an exercise, then the floor's.
+
+    With ``before`` (a source tree holding ``llrr_sim/`` and ``llrr_msgs_py/``), each of
+    ``pairs`` pairs runs the controller from this tree, then from that one (the plant from
+    this tree both times), so that a change is judged against the code before it in one run.
+    """
+    import rclpy
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env.setdefault('ROS_DOMAIN_ID', '81')
+    trees = {'controller': env}
+    if before is not None:
+        source = before.resolve()
+        trees['before'] = dict(env, PYTHONPATH=os.pathsep.join(
+            str(source / package) for package in ('llrr_sim', 'llrr_msgs_py')))
+    rclpy.init(domain_id=int(env['ROS_DOMAIN_ID']))
+    try:
+        runs = [(label, tree_env) for _ in range(pairs) for label, tree_env in trees.items()]
+        for k, (label, controller_env) in enumerate(runs):
+            _controller_run(label, env, controller_env, seconds, floor=k == len(runs) - 1)
+    finally:
+        rclpy.shutdown()
+
+
+def _start_plant(env: dict[str, str]) -> subprocess.Popen[bytes]:
+    bindir = Path(sys.executable).parent
+    return subprocess.Popen([str(bindir / 'llrr-plant'), '--ros-args', *_params(),
+                             '-p', 'publish_rate:=1000.0', '-p', 'start_paused:=true'],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _params() -> list[str]:
+    return [arg for path in FILES for arg in ('--params-file', path)]
+
+
+def _stop(*processes: subprocess.Popen[bytes]) -> None:
+    for proc in processes:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=10)
+
+
+def _controller_run(label: str, env: dict[str, str], controller_env: dict[str, str],
+                    seconds: float, *, floor: bool) -> None:
+    """Measure a controller (``controller_env``) beside a fresh plant, then (``floor``) the
+    floor of its traffic (:func:`floor_node`) in its place beside the same plant."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import String
@@ -75,18 +123,11 @@ def ros_cpu(seconds: float) -> None:
 
     from llrr_msgs_py.qos import DESCRIPTION_QOS, DIAGNOSTICS_QOS
 
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    env.setdefault('ROS_DOMAIN_ID', '81')
-    files = [arg for path in FILES for arg in ('--params-file', path)]
-    bindir = Path(sys.executable).parent
-    plant = subprocess.Popen([str(bindir / 'llrr-plant'), '--ros-args', *files,
-                              '-p', 'publish_rate:=1000.0', '-p', 'start_paused:=true'],
-                             env=env,
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    controller = subprocess.Popen([str(bindir / 'llrr-controller'), '--ros-args', *files],
-                                  env=env, stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.DEVNULL)
-    rclpy.init(domain_id=int(env['ROS_DOMAIN_ID']))
+    plant = _start_plant(env)
+    controller = subprocess.Popen(
+        [sys.executable, '-c', 'import sys; from llrr_sim.nodes.controller_node import main; '
+         'sys.exit(main())', '--ros-args', *_params()],
+        env=controller_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     node = rclpy.create_node('bench_exercise')
     safety: list[str] = []
     node.create_subscription(String, '/llrr_controller/safety',
@@ -103,6 +144,7 @@ def ros_cpu(seconds: float) -> None:
             future = client.call_async(Trigger.Request())
             rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
             result = future.result()
+            node.destroy_client(client)
             return f'{service}: {result.message if result else "no answer"}'
 
         # The paused plant is stale for the controller, which holds the leg; then run.
@@ -113,27 +155,23 @@ def ros_cpu(seconds: float) -> None:
         print(call('/llrr_controller/reset_fault'))
         print(call('/llrr_controller/start'))
         commands.clear()  # those of the measurement, read (the newest, queued) below
-        _print_shares({'plant': plant, 'controller': controller}, seconds)
+        _print_shares({'plant': plant, label: controller}, seconds)
         drained = time.monotonic() + 0.5
         while time.monotonic() < drained:  # the safety texts queued meanwhile, one a turn
             rclpy.spin_once(node, timeout_sec=0.05)
-        print(f'controller safety at the end: {safety[-1] if safety else "?"} (a fault '
+        print(f'{label} safety at the end: {safety[-1] if safety else "?"} (a fault '
               'would make these numbers those of holding)')
         used = sorted(set(commands))
-        print(f'controller commands on: {" then ".join(used) or "?"}')
-        combined = used == ['/voltages']
-        controller.send_signal(signal.SIGINT)
-        controller.wait(timeout=10)
-        controller = subprocess.Popen([sys.executable, __file__, '--floor-node',
-                                       'combined' if combined else 'per-joint'], env=env)
-        time.sleep(3.0)  # discovery
-        _print_shares({'plant': plant, 'floor': controller}, seconds)
+        print(f'{label} commands on: {" then ".join(used) or "?"}')
+        if floor:
+            _stop(controller)
+            controller = subprocess.Popen([sys.executable, __file__, '--floor-node', 'combined'
+                                           if used == ['/voltages'] else 'per-joint'], env=env)
+            time.sleep(3.0)  # discovery
+            _print_shares({'plant': plant, 'floor': controller}, seconds)
     finally:
         node.destroy_node()
-        rclpy.shutdown()
-        for proc in (controller, plant):
-            proc.send_signal(signal.SIGINT)
-            proc.wait(timeout=10)
+        _stop(controller, plant)
 
 
 def _print_shares(processes: dict[str, subprocess.Popen[bytes]], seconds: float) -> None:
@@ -141,6 +179,7 @@ def _print_shares(processes: dict[str, subprocess.Popen[bytes]], seconds: float)
     wall = time.monotonic()
     time.sleep(seconds)
     wall = time.monotonic() - wall
+    print(f'load average {os.getloadavg()[0]:.1f} (2 cores)')
     for name, proc in processes.items():
         share = (_cpu_seconds(proc.pid) - start[name]) / wall
         print(f'{name:<11} CPU {100 * share:5.1f} % of one core over {wall:.1f} s')
@@ -197,6 +236,12 @@ def main() -> None:
     parser.add_argument('--ros', action='store_true', help='also the two nodes\' CPU')
     parser.add_argument('--ros-seconds', type=float, default=10.0)
     parser.add_argument('--ros-only', action='store_true', help='only the two nodes\' CPU')
+    parser.add_argument('--before', type=Path, metavar='SRC',
+                        help='with --ros/--ros-only: also the controller from this source tree '
+                             '(holding llrr_sim/ and llrr_msgs_py/, e.g. git archive main src), '
+                             'alternating with this one')
+    parser.add_argument('--pairs', type=int, default=1,
+                        help='with --before: controller runs per tree, alternating (default 1)')
     parser.add_argument('--floor-node', choices=('combined', 'per-joint'),
                         help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -204,7 +249,7 @@ def main() -> None:
         floor_node(args.floor_node == 'combined')
         return
     if args.ros_only:
-        ros_cpu(args.ros_seconds)
+        ros_cpu(args.ros_seconds, args.before, args.pairs)
         return
     print(f'{"step":>7} {"what":<34} {"wall ms":>9} {"x real time":>12} {"CPU ms":>8} '
           f'{"x (CPU)":>8}')
@@ -228,7 +273,7 @@ def main() -> None:
                       f'{duration / wall:>12.0f} {cpu * 1e3:>8.1f} {duration / cpu:>8.0f}')
     print(f'simulated {duration:.2f} s per run; target: closed loop >= {TARGET:.0f}x real time')
     if args.ros:
-        ros_cpu(args.ros_seconds)
+        ros_cpu(args.ros_seconds, args.before, args.pairs)
 
 
 if __name__ == '__main__':

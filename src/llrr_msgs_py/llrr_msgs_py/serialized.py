@@ -242,9 +242,8 @@ class JointStateReader:
         # 8-aligned, so they sit a whole number of doubles apart).
         first = self._arrays[0]
         self._span = (self._arrays[-1] - first) // 8 + n
-        self._pick = np.array([(offset - first) // 8 + k
-                               for offset in self._arrays for k in range(n)])
-        self._shape = (3, n)
+        self._pick = np.array([[(offset - first) // 8 + k for k in range(n)]
+                               for offset in self._arrays])
         read = self.read(data)
         if read is None or read.time != seconds(message.header.stamp) or not np.array_equal(
                 np.array((read.position, read.velocity, read.effort)), values):
@@ -253,10 +252,22 @@ class JointStateReader:
 
     def read(self, data: bytes) -> JointArrays | None:
         """Return the arrays of the message in ``data``, or None if it has another layout."""
+        read = self.rows(data)
+        if read is None:
+            return None
+        time, rows = read
+        return JointArrays(time, rows[0], rows[1], rows[2])
+
+    def rows(self, data: bytes) -> tuple[float, NDArray[np.float64]] | None:
+        """Return the stamp (s) and the rows position, velocity, effort, or None as :meth:`read`.
+
+        The rows of one new array: what :meth:`read` returns, without building its
+        :class:`~llrr_msgs_py.conversions.JointArrays` (a 1 kHz reader's cheapest way).
+        """
         if len(data) != self._size or \
                 int.from_bytes(data, 'little') & self._mask != self._expected:
             return None
         sec, nanosec = STAMP.unpack_from(data, STAMP_OFFSET)
-        doubles = np.frombuffer(data, '<f8', self._span, self._arrays[0])
-        position, velocity, effort = doubles[self._pick].reshape(self._shape)
-        return JointArrays(sec + nanosec / _NS_PER_S, position, velocity, effort)
+        # Indexed by a (3, n) array of positions: one copy, and its rows cost no unpacking.
+        rows = np.frombuffer(data, '<f8', self._span, self._arrays[0])[self._pick]
+        return sec + nanosec / _NS_PER_S, rows

@@ -229,6 +229,14 @@ class ControllerNode(Node):
 
     # -- inputs -------------------------------------------------------------------------
     def _on_joint_states(self, data: bytes) -> None:
+        read = self._reader.rows(data)  # laid out as the plant's: the rows, no message
+        if read is None:
+            self._on_other_joint_states(data)
+            return
+        stamp, rows = read
+        self._measured(stamp, rows[0], rows[1])
+
+    def _on_other_joint_states(self, data: bytes) -> None:
         try:
             arrays = read_joint_state(self._reader, data)
         except MessageError as error:
@@ -239,24 +247,31 @@ class ControllerNode(Node):
             self.get_logger().warning('joint_states ignored: no position or velocity',
                                       throttle_duration_sec=1.0)
             return
-        if not arrays.time > self._sample_time:
+        self._measured(arrays.time, arrays.position, arrays.velocity)
+
+    def _measured(self, stamp: float, position: np.ndarray, velocity: np.ndarray) -> None:
+        if not stamp > self._sample_time:
             return  # not fresh: a paused plant repeats its last sample
-        self._position, self._velocity = arrays.position, arrays.velocity
-        self._sample_time, self._arrival = arrays.time, time.monotonic()
+        self._position, self._velocity = position, velocity
+        self._sample_time, self._arrival = stamp, time.monotonic()
         period = self._controller.config.controller.control_period
-        if arrays.time >= self._controlled + period * (1.0 - 1e-6):
-            self._controlled = arrays.time
-            self._control(arrays.time)
+        if stamp >= self._controlled + period * (1.0 - 1e-6):
+            self._controlled = stamp
+            self._control(stamp)
 
     def _take_motor_states(self) -> None:
         data = self._motor_states.newest()
         if data is None:
             return
+        # The plant's motor_states carry the currents in effort.
+        read = self._reader.rows(data)
+        if read is not None:
+            self._current = read[1][2]
+            return
         try:
-            arrays = read_joint_state(self._reader, data)
+            self._current = read_joint_state(self._reader, data).effort
         except MessageError:
             return
-        self._current = arrays.effort  # the plant's motor_states carry the currents
 
     def _now(self) -> float:
         """Return the controller's clock: the newest state's stamp plus the wall time since."""
@@ -387,11 +402,15 @@ class ControllerNode(Node):
         if self._periods % _MONITOR_DIVIDER:
             return
         # Only for a listener: the monitor topics cost as much as the commands otherwise.
+        reference = self._pub_reference.get_subscription_count()
+        error = self._pub_error.get_subscription_count()
+        if not (reference or error):
+            return
         stamp = self.get_clock().now().nanoseconds * 1e-9
-        if self._pub_reference.get_subscription_count():
+        if reference:
             self._pub_reference.publish(self._reference_cdr.pack(
                 stamp, controller.reference, controller.reference_velocity, volts))
-        if self._pub_error.get_subscription_count():
+        if error:
             self._pub_error.publish(self._error_cdr.pack(
                 stamp, controller.error, _ZEROS, _ZEROS))
 
