@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from llrr_sim.control.trajectory import DURATION, START, sample_vec
 from llrr_sim.model import hybrid, integrator
-from llrr_sim.model.dynamics import gravity_torques, joint_torques
+from llrr_sim.model.dynamics import gravity_torques, joint_torques, links
 from llrr_sim.model.hybrid import State
 from llrr_sim.model.packing import (
     COULOMB,
@@ -49,6 +49,11 @@ from llrr_sim.model.packing import (
     STATIC,
     SUPPLY,
     VISCOUS,
+    JointRows,
+    PlantRow,
+    held_torque,
+    joint_rows,
+    plant_row,
 )
 from llrr_sim.model.vec3 import Vec
 
@@ -262,35 +267,37 @@ def _slot(state: FloatArray, first: int) -> Vec:
 
 
 @njit(cache=True, inline='always')
-def _gravity(plant: FloatArray) -> Vec:
+def _gravity(plant: PlantRow) -> Vec:
     return plant[GX], plant[GY], plant[GZ]
 
 
 @njit(cache=True, inline='always')
 def _joint_feedforward(j: int, rigid: float, state: FloatArray, settings: FloatArray,
-                       joints: FloatArray, computed_torque: bool) -> float:
+                       joints: JointRows, computed_torque: bool) -> float:
     # The rigid-body torque plus rotor inertia (computed torque) and friction of joint j.
+    row = joints[j]
     qd_ref = state[REFERENCE_VELOCITY + j]
     tau = rigid
     if computed_torque:
-        tau += joints[j, GEAR] ** 2 * joints[j, ROTOR] * state[REFERENCE_ACCELERATION + j]
+        tau += row[GEAR] ** 2 * row[ROTOR] * state[REFERENCE_ACCELERATION + j]
     ramp = settings[FRICTION_VELOCITY]
     at_rest = abs(state[VELOCITY + j]) < ramp
-    level = joints[j, STATIC] if at_rest else joints[j, COULOMB]
+    level = row[STATIC] if at_rest else row[COULOMB]
     direction = min(max(qd_ref / ramp, -1.0), 1.0)
-    return float(tau + (direction * level + joints[j, VISCOUS] * qd_ref))
+    return float(tau + (direction * level + row[VISCOUS] * qd_ref))
 
 
 @njit(cache=True, inline='always')
-def _feedforward(state: FloatArray, settings: FloatArray, joints: FloatArray,
-                 plant: FloatArray) -> Vec:
+def _feedforward(state: FloatArray, settings: FloatArray, joints: JointRows,
+                 plant: PlantRow) -> Vec:
     q = _slot(state, POSITION)
     computed_torque = int(settings[FEEDFORWARD]) == FF_COMPUTED_TORQUE
     if computed_torque:
         rigid = joint_torques(q, _slot(state, REFERENCE_VELOCITY),
-                              _slot(state, REFERENCE_ACCELERATION), joints, _gravity(plant))
+                              _slot(state, REFERENCE_ACCELERATION), links(joints),
+                              _gravity(plant))
     else:
-        rigid = gravity_torques(q, joints, _gravity(plant))
+        rigid = gravity_torques(q, links(joints), _gravity(plant))
     return (_joint_feedforward(0, rigid[0], state, settings, joints, computed_torque),
             _joint_feedforward(1, rigid[1], state, settings, joints, computed_torque),
             _joint_feedforward(2, rigid[2], state, settings, joints, computed_torque))
@@ -314,9 +321,9 @@ def _hold_feedback(j: int, state: FloatArray, gains: FloatArray, soft: FloatArra
 
 
 @njit(cache=True, inline='always')
-def _hold_torque(state: FloatArray, gains: FloatArray, soft: FloatArray, joints: FloatArray,
-                 plant: FloatArray, band: float, stale: bool) -> Vec:
-    tau = gravity_torques(_slot(state, POSITION), joints, _gravity(plant))
+def _hold_torque(state: FloatArray, gains: FloatArray, soft: FloatArray, joints: JointRows,
+                 plant: PlantRow, band: float, stale: bool) -> Vec:
+    tau = gravity_torques(_slot(state, POSITION), links(joints), _gravity(plant))
     if stale:  # no fresh posture to feed back: hold against gravity only
         return tau
     return (tau[0] + _hold_feedback(0, state, gains, soft, band),
@@ -326,15 +333,17 @@ def _hold_torque(state: FloatArray, gains: FloatArray, soft: FloatArray, joints:
 
 def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: float,
            position: Vec, velocity: Vec, current: Vec, has_current: bool, stamp: float,
-           gains: FloatArray, settings: FloatArray, soft: FloatArray, joints: FloatArray,
-           plant: FloatArray) -> Vec:
+           gains: FloatArray, settings: FloatArray, soft: FloatArray, joints: JointRows,
+           plant: PlantRow) -> Vec:
     """Run one control period at time ``now``; return the motor voltages (V).
 
     ``stamp`` is the measurement's time; a measurement with a non-finite value is rejected
     (counted in ``state[REJECTED]``) and the last accepted one stands in until it goes
     stale. ``joints``/``plant`` are the packed model tables (:func:`llrr_sim.model.packing.
-    pack`) of the robot as the controller believes it to be. Tuples in and out, no
-    allocation: the node (:func:`control_step`) and the offline loops call this.
+    pack`, as :func:`~llrr_sim.model.packing.joint_rows` and
+    :func:`~llrr_sim.model.packing.plant_row` give them) of the robot as the controller
+    believes it to be. Tuples in and out, no allocation: the node (:func:`control_step`) and
+    the offline loops call this.
     """
     accepted = _accept(state, position, velocity, current, has_current, stamp)
     if state[MODE] == WAITING:
@@ -350,7 +359,8 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
         stale = state[VIOLATED + STALE * N_JOINTS] == 1.0
         tau = _hold_torque(state, gains, soft, joints, plant, settings[MAX_ERROR], stale)
         for j in range(N_JOINTS):
-            gain = joints[j, RESISTANCE] / (joints[j, GEAR] * joints[j, KM])
+            row = joints[j]
+            gain = row[RESISTANCE] / (row[GEAR] * row[KM])
             state[VOLTAGE + j] = min(max(gain * tau[j], -supply), supply)
             state[REFERENCE + j] = state[TARGET + j]
         return _slot(state, VOLTAGE)
@@ -361,10 +371,11 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
         error_rate = state[REFERENCE_VELOCITY + j] - state[VELOCITY + j]
         tau = (tau_ff[j] + gains[j, KP] * error + gains[j, KD] * error_rate
                + state[INTEGRAL + j])
-        gain = joints[j, RESISTANCE] / (joints[j, GEAR] * joints[j, KM])
+        row = joints[j]
+        gain = row[RESISTANCE] / (row[GEAR] * row[KM])
         u = gain * tau
         if feedforward:
-            u += joints[j, KE] * joints[j, GEAR] * state[REFERENCE_VELOCITY + j]
+            u += row[KE] * row[GEAR] * state[REFERENCE_VELOCITY + j]
         # Anti-windup: integrate unless saturated with the error pushing further out.
         if abs(u) <= supply or u * error < 0.0:
             limit = gains[j, INTEGRAL_LIMIT]
@@ -389,7 +400,7 @@ def control_step(state: FloatArray, events: FloatArray, segments: FloatArray, no
     return np.array(period(state, events, segments, now, (position[0], position[1], position[2]),
                            (velocity[0], velocity[1], velocity[2]),
                            (current[0], current[1], current[2]), has_current, stamp, gains,
-                           settings, soft, joints, plant))
+                           settings, soft, joint_rows(joints), plant_row(plant)))
 
 
 @njit(cache=True, inline='always')
@@ -433,9 +444,9 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
                 metrics: FloatArray, log: FloatArray) -> int:
     """Run ``n_periods`` control periods of ``steps`` integration steps against the plant.
 
-    The plant state ``x``/``modes`` (tables ``joints``/``plant``) and the controller's
-    ``state``/``events`` change in place. Row ``k`` (period ``k``'s start: time, reference,
-    position, velocity, the voltage applied over the period, current) goes into
+    The plant state ``x``/``modes`` (tables ``joints``/``plant``, only read) and the
+    controller's ``state``/``events`` change in place. Row ``k`` (period ``k``'s start: time,
+    reference, position, velocity, the voltage applied over the period, current) goes into
     ``metrics`` (zeros at the start, :data:`N_METRICS`) and, unless it has no rows, into
     ``log`` (:data:`N_LOG` columns). The disturbance is held (zero-order) from each of its
     times, zero before the first. The run ends ``fault_tail`` seconds after a fault; the
@@ -443,9 +454,13 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
     """
     row = -1
     voltage, torque = ZERO, ZERO
-    # The plant between steps as tuples (only the steps change it, and the tables' external
-    # torque): state, modes, and the rates and events at the last step's end.
+    # The plant between steps as tuples (only the steps change it): state, modes, the rates
+    # and events at the last step's end, the external torque the modes were resolved with;
+    # the tables as tuples too.
     plant_state, plant_modes, rates, event_values, cached = integrator.unstepped(x, modes)
+    held = held_torque(plant)
+    plant_rows, plant_constants = joint_rows(joints), plant_row(plant)
+    model_rows, model_constants = joint_rows(model_joints), plant_row(model_plant)
     lost = 0.0
     rows = n_periods + 1
     for k in range(n_periods + 1):
@@ -453,7 +468,7 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
         if k < n_periods:
             voltage = period_inlined(state, events, segments, t, plant_state[0:3],
                                      plant_state[3:6], plant_state[6:9], True, t, gains,
-                                     settings, soft, model_joints, model_plant)
+                                     settings, soft, model_rows, model_constants)
         _measure(metrics, log, k, t, state, plant_state, voltage)
         if k == n_periods or (state[MODE] == FAULT and t >= state[FAULT_TIME] + fault_tail):
             rows = k + 1
@@ -473,8 +488,9 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
                 chunk = max(1, min(chunk, until))
             for _ in range(chunk):
                 plant_state, plant_modes, rates, event_values, cached, lost = integrator.step(
-                    plant_state, plant_modes, rates, event_values, cached, voltage, torque, h,
-                    lost, joints, plant)
+                    plant_state, plant_modes, rates, event_values, cached, voltage, torque,
+                    held, h, lost, plant_rows, plant_constants)
+                held = torque
             done += chunk
     for i in range(hybrid.N_STATE):
         x[i] = plant_state[i]

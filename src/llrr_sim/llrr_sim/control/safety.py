@@ -16,8 +16,18 @@ from numpy.typing import NDArray
 
 from llrr_sim.control.config import ControlConfig, SafetyConfig
 from llrr_sim.control.trajectory import Motion, sample, sample_vec
-from llrr_sim.model.dynamics import joint_torques
-from llrr_sim.model.packing import COULOMB, GEAR, KE, KM, RESISTANCE, ROTOR, VISCOUS, pack
+from llrr_sim.model.dynamics import joint_torques, links
+from llrr_sim.model.packing import (
+    COULOMB,
+    GEAR,
+    KE,
+    KM,
+    RESISTANCE,
+    ROTOR,
+    VISCOUS,
+    joint_rows,
+    pack,
+)
 from llrr_sim.model.params import JOINT_NAMES, PlantParams
 
 FloatArray = NDArray[np.float64]
@@ -101,9 +111,10 @@ def _demand(segments: FloatArray, times: FloatArray, joints: FloatArray, gravity
     n = times.shape[0]
     speed, torque, volts = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     g = (gravity[0], gravity[1], gravity[2])
+    chain = links(joint_rows(joints))
     for k in range(n):
         q, qd, qdd = sample_vec(segments, times[k])
-        tau = joint_torques(q, qd, qdd, joints, g)
+        tau = joint_torques(q, qd, qdd, chain, g)
         for j in range(3):
             friction = np.sign(qd[j]) * joints[j, COULOMB] + joints[j, VISCOUS] * qd[j]
             torque[k, j] = tau[j] + joints[j, GEAR] ** 2 * joints[j, ROTOR] * qdd[j] + friction

@@ -26,6 +26,9 @@ from llrr_sim.model.packing import (
     SIN_ALPHA,
     THETA_OFFSET,
     D,
+    JointRow,
+    JointRows,
+    joint_rows,
 )
 from llrr_sim.model.vec3 import Vec, add, cross, dot, scale, sub
 
@@ -36,20 +39,20 @@ Matrix3 = tuple[float, float, float, float, float, float]
 # transverse inertia I_c). The kernels pass tuples, not the table, to their inner functions
 # (arrays passed between compiled functions are reference-counted).
 Link = tuple[float, float, float, float, float, float, float, float]
+Links = tuple[Link, Link, Link]
 
 
 @njit(cache=True, inline='always')
-def link_constants(joints: FloatArray, i: int) -> Link:
-    """Return the :data:`Link` tuple of row ``i`` of the joint table."""
-    return (joints[i, THETA_OFFSET], joints[i, COS_ALPHA], joints[i, SIN_ALPHA],
-            joints[i, LENGTH], joints[i, D], joints[i, COM], joints[i, MASS],
-            joints[i, INERTIA])
+def link_constants(row: JointRow) -> Link:
+    """Return the :data:`Link` tuple of one joint row."""
+    return (row[THETA_OFFSET], row[COS_ALPHA], row[SIN_ALPHA], row[LENGTH], row[D], row[COM],
+            row[MASS], row[INERTIA])
 
 
 @njit(cache=True, inline='always')
-def links(joints: FloatArray) -> tuple[Link, Link, Link]:
+def links(joints: JointRows) -> Links:
     """Return the :data:`Link` tuples of the three joints."""
-    return link_constants(joints, 0), link_constants(joints, 1), link_constants(joints, 2)
+    return link_constants(joints[0]), link_constants(joints[1]), link_constants(joints[2])
 
 
 @njit(cache=True)
@@ -152,26 +155,26 @@ def rnea(qd: Vec, qdd: Vec, gravity: Vec, l1: Link, l2: Link, l3: Link, f1: Fram
 
 
 @njit(cache=True)
-def rigid_body(q: Vec, qd: Vec, gravity: Vec, joints: FloatArray) -> tuple[Matrix3, Vec]:
+def rigid_body(q: Vec, qd: Vec, gravity: Vec, chain: Links) -> tuple[Matrix3, Vec]:
     """Return the entries of ``M(q)`` (:func:`mass_entries`) and ``h(q, qd)``, frames shared.
 
     The plant's one call per evaluation: the helpers are inlined here, once, not into every
     caller (a call passing the frames costs more than the frames).
     """
-    l1, l2, l3 = links(joints)
+    l1, l2, l3 = chain
     f1, f2, f3 = frames(q, l1, l2, l3)
     return (mass_entries(l1, l2, l3, f1, f2, f3),
             rnea(qd, (0.0, 0.0, 0.0), gravity, l1, l2, l3, f1, f2, f3))
 
 
 @njit(cache=True)
-def gravity_torques(q: Vec, joints: FloatArray, gravity: Vec) -> Vec:
+def gravity_torques(q: Vec, chain: Links, gravity: Vec) -> Vec:
     """Return ``G(q)`` of eq. (16) for tuples (no allocation), without a Newton-Euler pass.
 
     ``G_j = dV/dq_j`` with ``V = -sum_i m_i g . r_ci``: ``G_j = -z_{j-1} . ((S_j - m_j o_{j-1})
     x g)``, ``S_j`` and ``m_j`` the first mass moment and the mass of links j..3.
     """
-    l1, l2, l3 = links(joints)
+    l1, l2, l3 = chain
     f1, f2, f3 = frames(q, l1, l2, l3)
     mass3 = l3[6]
     mass2 = l2[6] + mass3
@@ -187,16 +190,16 @@ def gravity_torques(q: Vec, joints: FloatArray, gravity: Vec) -> Vec:
 @njit(cache=True)
 def mass_matrix(q: FloatArray, joints: FloatArray) -> FloatArray:
     """Return the link inertia matrix ``M(q)`` of eq. (10) (no rotor inertia)."""
-    l1, l2, l3 = links(joints)
+    l1, l2, l3 = links(joint_rows(joints))
     f1, f2, f3 = frames((q[0], q[1], q[2]), l1, l2, l3)
     m00, m01, m02, m11, m12, m22 = mass_entries(l1, l2, l3, f1, f2, f3)
     return np.array(((m00, m01, m02), (m01, m11, m12), (m02, m12, m22)))
 
 
 @njit(cache=True)
-def joint_torques(q: Vec, qd: Vec, qdd: Vec, joints: FloatArray, gravity: Vec) -> Vec:
+def joint_torques(q: Vec, qd: Vec, qdd: Vec, chain: Links, gravity: Vec) -> Vec:
     """Return ``M(q) qdd + V(q, qd) + G(q)`` for tuples (no allocation)."""
-    l1, l2, l3 = links(joints)
+    l1, l2, l3 = chain
     f1, f2, f3 = frames(q, l1, l2, l3)
     return rnea(qd, qdd, gravity, l1, l2, l3, f1, f2, f3)
 
@@ -206,7 +209,7 @@ def inverse_dynamics(q: FloatArray, qd: FloatArray, qdd: FloatArray, joints: Flo
                      gravity: FloatArray) -> FloatArray:
     """Return ``M(q) qdd + V(q, qd) + G(q)``."""
     return np.array(joint_torques((q[0], q[1], q[2]), (qd[0], qd[1], qd[2]),
-                                  (qdd[0], qdd[1], qdd[2]), joints,
+                                  (qdd[0], qdd[1], qdd[2]), links(joint_rows(joints)),
                                   (gravity[0], gravity[1], gravity[2])))
 
 
@@ -219,5 +222,5 @@ def bias(q: FloatArray, qd: FloatArray, joints: FloatArray, gravity: FloatArray)
 @njit(cache=True)
 def gravity_torque(q: FloatArray, joints: FloatArray, gravity: FloatArray) -> FloatArray:
     """Return ``G(q)`` of eq. (16) (:func:`gravity_torques`)."""
-    return np.array(gravity_torques((q[0], q[1], q[2]), joints,
+    return np.array(gravity_torques((q[0], q[1], q[2]), links(joint_rows(joints)),
                                     (gravity[0], gravity[1], gravity[2])))

@@ -20,7 +20,19 @@ from numpy.typing import NDArray
 
 from llrr_sim.model.hybrid import as_state, passive_moments, total_inertia
 from llrr_sim.model.kinematics import chain_frames
-from llrr_sim.model.packing import EXTERNAL, GEAR, GX, GZ, INDUCTANCE, KE, KM, MASS, RESISTANCE
+from llrr_sim.model.packing import (
+    EXTERNAL,
+    GEAR,
+    GX,
+    GZ,
+    INDUCTANCE,
+    KE,
+    KM,
+    MASS,
+    RESISTANCE,
+    joint_rows,
+    plant_row,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -49,7 +61,7 @@ def power_flows(x: FloatArray, voltage: FloatArray, torque: FloatArray, joints: 
     (friction while slipping; no power while held).
     """
     flows = np.zeros(6)
-    passive = passive_moments(as_state(x), joints, plant)
+    passive = passive_moments(as_state(x), joint_rows(joints), plant_row(plant))
     for j in range(3):
         qd, current = x[3 + j], x[6 + j]
         flows[0] += voltage[j] * current

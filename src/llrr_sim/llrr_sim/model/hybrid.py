@@ -19,10 +19,9 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from llrr_sim.model.dynamics import Matrix3, mass_matrix, rigid_body
+from llrr_sim.model.dynamics import Matrix3, links, mass_matrix, rigid_body
 from llrr_sim.model.packing import (
     COULOMB,
-    EXTERNAL,
     GEAR,
     GX,
     GY,
@@ -47,6 +46,11 @@ from llrr_sim.model.packing import (
     SPASTIC_THRESHOLD_POS,
     STATIC,
     VISCOUS,
+    JointRows,
+    PlantRow,
+    held_torque,
+    joint_rows,
+    plant_row,
 )
 from llrr_sim.model.passive import MAX_TERMS
 from llrr_sim.model.vec3 import Vec
@@ -123,24 +127,25 @@ def solve_masked(a: Matrix3, b: Vec, free0: bool, free1: bool, free2: bool) -> V
 
 
 @njit(cache=True, inline='always')
-def _passive_moment(j: int, x: State, joints: FloatArray) -> float:
+def _passive_moment(j: int, x: State, joints: JointRows) -> float:
     # tau_p of docs/model.md: elastic exponentials, damping, spastic resistance above v+-.
-    tau: float = joints[j, PASSIVE_OFFSET]
+    row = joints[j]
+    tau: float = row[PASSIVE_OFFSET]
     for k in range(MAX_TERMS):
-        scale = joints[j, PASSIVE_SCALE + k]
+        scale = row[PASSIVE_SCALE + k]
         if scale != 0.0:  # an unused term: no exp, no 0 * inf
             gain = PASSIVE_GAIN + 3 * k
-            tau += scale * np.exp(joints[j, PASSIVE_EXPONENT + k] + joints[j, gain] * x[0]
-                                  + joints[j, gain + 1] * x[1] + joints[j, gain + 2] * x[2])
+            tau += scale * np.exp(row[PASSIVE_EXPONENT + k] + row[gain] * x[0]
+                                  + row[gain + 1] * x[1] + row[gain + 2] * x[2])
     qd = x[3 + j]
-    tau -= joints[j, PASSIVE_DAMPING] * qd
-    tau -= joints[j, SPASTIC_GAIN_POS] * max(qd - joints[j, SPASTIC_THRESHOLD_POS], 0.0)
-    tau += joints[j, SPASTIC_GAIN_NEG] * max(-qd - joints[j, SPASTIC_THRESHOLD_NEG], 0.0)
+    tau -= row[PASSIVE_DAMPING] * qd
+    tau -= row[SPASTIC_GAIN_POS] * max(qd - row[SPASTIC_THRESHOLD_POS], 0.0)
+    tau += row[SPASTIC_GAIN_NEG] * max(-qd - row[SPASTIC_THRESHOLD_NEG], 0.0)
     return tau
 
 
 @njit(cache=True, inline='always')
-def passive_moments(x: State, joints: FloatArray, plant: FloatArray) -> Vec:
+def passive_moments(x: State, joints: JointRows, plant: PlantRow) -> Vec:
     """Return the passive joint moments ``tau_p`` at state ``x`` (zeros when disabled)."""
     if plant[PASSIVE] > 0.0:
         return _passive_moment(0, x, joints), _passive_moment(1, x, joints), _passive_moment(
@@ -149,37 +154,39 @@ def passive_moments(x: State, joints: FloatArray, plant: FloatArray) -> Vec:
 
 
 @njit(cache=True, inline='always')
-def applied_torques(x: State, joints: FloatArray, plant: FloatArray) -> Vec:
+def applied_torques(x: State, joints: JointRows, plant: PlantRow, external: Vec) -> Vec:
     """Return the joint torques applied besides motor and friction: external + passive."""
     if plant[PASSIVE] > 0.0:
         passive = passive_moments(x, joints, plant)
-        return (plant[EXTERNAL] + passive[0], plant[EXTERNAL + 1] + passive[1],
-                plant[EXTERNAL + 2] + passive[2])
-    return plant[EXTERNAL], plant[EXTERNAL + 1], plant[EXTERNAL + 2]
+        return (external[0] + passive[0], external[1] + passive[1], external[2] + passive[2])
+    return external
 
 
 @njit(cache=True, inline='always')
-def plant_accelerations(x: State, modes: Modes, joints: FloatArray, plant: FloatArray
-                        ) -> tuple[Vec, Vec]:
-    """Return ``(qdd, joint_torque)`` of :func:`accelerations` for a state tuple.
+def plant_accelerations(x: State, modes: Modes, joints: JointRows, plant: PlantRow,
+                        external: Vec) -> tuple[Vec, Vec]:
+    """Return ``(qdd, joint_torque)`` of :func:`accelerations` for tuples.
 
-    The hot path works on tuples: no array views, no reference counting.
+    The hot path works on tuples (:data:`~llrr_sim.model.packing.JointRows`,
+    ``external`` the external joint torque): no array views, no reference counting.
     """
     (m00, m01, m02, m11, m12, m22), h = rigid_body((x[0], x[1], x[2]), (x[3], x[4], x[5]),
-                                                   (plant[GX], plant[GY], plant[GZ]), joints)
-    m00 += joints[0, GEAR] ** 2 * joints[0, ROTOR]
-    m11 += joints[1, GEAR] ** 2 * joints[1, ROTOR]
-    m22 += joints[2, GEAR] ** 2 * joints[2, ROTOR]
+                                                   (plant[GX], plant[GY], plant[GZ]),
+                                                   links(joints))
+    r0, r1, r2 = joints
+    m00 += r0[GEAR] ** 2 * r0[ROTOR]
+    m11 += r1[GEAR] ** 2 * r1[ROTOR]
+    m22 += r2[GEAR] ** 2 * r2[ROTOR]
     free0, free1, free2 = is_free(modes[0]), is_free(modes[1]), is_free(modes[2])
     # Friction of the slipping joints: -s Fc - b qd.
-    t0 = -modes[0] * joints[0, COULOMB] - joints[0, VISCOUS] * x[3] if free0 else 0.0
-    t1 = -modes[1] * joints[1, COULOMB] - joints[1, VISCOUS] * x[4] if free1 else 0.0
-    t2 = -modes[2] * joints[2, COULOMB] - joints[2, VISCOUS] * x[5] if free2 else 0.0
+    t0 = -modes[0] * r0[COULOMB] - r0[VISCOUS] * x[3] if free0 else 0.0
+    t1 = -modes[1] * r1[COULOMB] - r1[VISCOUS] * x[4] if free1 else 0.0
+    t2 = -modes[2] * r2[COULOMB] - r2[VISCOUS] * x[5] if free2 else 0.0
     # Motor torque through the gearbox plus the applied torques.
-    applied = applied_torques(x, joints, plant)
-    drive0 = joints[0, GEAR] * joints[0, KM] * x[6] + applied[0]
-    drive1 = joints[1, GEAR] * joints[1, KM] * x[7] + applied[1]
-    drive2 = joints[2, GEAR] * joints[2, KM] * x[8] + applied[2]
+    applied = applied_torques(x, joints, plant, external)
+    drive0 = r0[GEAR] * r0[KM] * x[6] + applied[0]
+    drive1 = r1[GEAR] * r1[KM] * x[7] + applied[1]
+    drive2 = r2[GEAR] * r2[KM] * x[8] + applied[2]
     a0, a1, a2 = solve_masked((m00, m01, m02, m11, m12, m22),
                               (drive0 - h[0] + t0, drive1 - h[1] + t1, drive2 - h[2] + t2),
                               free0, free1, free2)
@@ -194,24 +201,22 @@ def plant_accelerations(x: State, modes: Modes, joints: FloatArray, plant: Float
 
 
 @njit(cache=True, inline='always')
-def current_rates(x: State, voltage: Vec, joints: FloatArray) -> Vec:
+def current_rates(x: State, voltage: Vec, joints: JointRows) -> Vec:
     """Return ``di/dt = (U - R i - Ke Kg qd) / L`` per motor.
 
     Eq. (22) written in current, with omega the motor speed ``Kg qd``.
     """
-    return ((voltage[0] - joints[0, RESISTANCE] * x[6]
-             - joints[0, KE] * joints[0, GEAR] * x[3]) / joints[0, INDUCTANCE],
-            (voltage[1] - joints[1, RESISTANCE] * x[7]
-             - joints[1, KE] * joints[1, GEAR] * x[4]) / joints[1, INDUCTANCE],
-            (voltage[2] - joints[2, RESISTANCE] * x[8]
-             - joints[2, KE] * joints[2, GEAR] * x[5]) / joints[2, INDUCTANCE])
+    r0, r1, r2 = joints
+    return ((voltage[0] - r0[RESISTANCE] * x[6] - r0[KE] * r0[GEAR] * x[3]) / r0[INDUCTANCE],
+            (voltage[1] - r1[RESISTANCE] * x[7] - r1[KE] * r1[GEAR] * x[4]) / r1[INDUCTANCE],
+            (voltage[2] - r2[RESISTANCE] * x[8] - r2[KE] * r2[GEAR] * x[5]) / r2[INDUCTANCE])
 
 
 @njit(cache=True, inline='always')
-def plant_rates(x: State, voltage: Vec, modes: Modes, joints: FloatArray,
-                plant: FloatArray) -> tuple[State, Vec]:
-    """Return ``(dx/dt, joint_torque)`` for a state tuple (:func:`current_rates`)."""
-    qdd, torque = plant_accelerations(x, modes, joints, plant)
+def plant_rates(x: State, voltage: Vec, modes: Modes, joints: JointRows, plant: PlantRow,
+                external: Vec) -> tuple[State, Vec]:
+    """Return ``(dx/dt, joint_torque)`` for tuples (:func:`plant_accelerations`)."""
+    qdd, torque = plant_accelerations(x, modes, joints, plant, external)
     di = current_rates(x, voltage, joints)
     return (x[3], x[4], x[5], qdd[0], qdd[1], qdd[2], di[0], di[1], di[2]), torque
 
@@ -232,8 +237,9 @@ def as_modes(modes: IntArray) -> Modes:
 def passive_series(states: FloatArray, joints: FloatArray, plant: FloatArray) -> FloatArray:
     """Return ``tau_p`` (N, 3) at each state row of ``states`` (N, 9)."""
     moments = np.zeros((states.shape[0], N_JOINTS))
+    rows, constants = joint_rows(joints), plant_row(plant)
     for n in range(states.shape[0]):
-        moments[n] = passive_moments(as_state(states[n]), joints, plant)
+        moments[n] = passive_moments(as_state(states[n]), rows, constants)
     return moments
 
 
@@ -247,7 +253,8 @@ def accelerations(x: FloatArray, modes: IntArray, joints: FloatArray,
     applies so that ``(M + diag(Kg^2 Im)) qdd + h = Kg Km i + applied + joint_torque``, with
     ``applied`` the external torque in ``plant`` plus the passive moments.
     """
-    qdd, torque = plant_accelerations(as_state(x), as_modes(modes), joints, plant)
+    qdd, torque = plant_accelerations(as_state(x), as_modes(modes), joint_rows(joints),
+                                      plant_row(plant), held_torque(plant))
     return np.array(qdd), np.array(torque)
 
 
@@ -262,20 +269,21 @@ def holding_interval(mode: int, static: float) -> tuple[float, float]:
 
 
 @njit(cache=True, inline='always')
-def _event_pair(j: int, x: State, mode: int, torque: float, joints: FloatArray,
+def _event_pair(j: int, x: State, mode: int, torque: float, joints: JointRows,
                 limits: bool) -> tuple[float, float]:
+    row = joints[j]
     if is_free(mode):
         stop = NO_EVENT
         if limits:
-            stop = joints[j, QMAX] - x[j] if mode == SLIP_POS else x[j] - joints[j, QMIN]
+            stop = row[QMAX] - x[j] if mode == SLIP_POS else x[j] - row[QMIN]
         return mode * x[3 + j], stop
-    low, high = holding_interval(mode, joints[j, STATIC])
+    low, high = holding_interval(mode, row[STATIC])
     return min(high - torque, torque - low), NO_EVENT
 
 
 @njit(cache=True, inline='always')
-def plant_events(x: State, modes: Modes, torque: Vec, joints: FloatArray,
-                 plant: FloatArray) -> Events:
+def plant_events(x: State, modes: Modes, torque: Vec, joints: JointRows,
+                 plant: PlantRow) -> Events:
     """Return the 6 event functions, each >= 0 while the modes stay valid.
 
     Entry j: a slipping joint's ``s qd`` (velocity reaches zero) or a held joint's margin to
@@ -294,7 +302,7 @@ def event_values(x: FloatArray, modes: IntArray, torque: FloatArray, joints: Flo
                  plant: FloatArray) -> FloatArray:
     """Return the event functions of :func:`plant_events` as an array."""
     return np.array(plant_events(as_state(x), as_modes(modes), (torque[0], torque[1], torque[2]),
-                                 joints, plant))
+                                 joint_rows(joints), plant_row(plant)))
 
 
 @njit(cache=True)

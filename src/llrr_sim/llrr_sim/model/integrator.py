@@ -12,8 +12,8 @@ the next step's k1 and start values (4 plant evaluations per step). The external
 is held over a step like the voltage; when it changes at a step boundary the modes of the
 joints at rest are resolved again (a step in torque can break a stuck joint away). A motor
 current below :data:`CURRENT_FLOOR` at a step's end is set to zero. The hot loop works on
-tuples (no array views, no reference counting). No randomness, no threads in a run:
-deterministic.
+tuples, the parameter tables included (:func:`~llrr_sim.model.packing.joint_rows`): no array
+views, no reference counting. No randomness, no threads in a run: deterministic.
 """
 
 from __future__ import annotations
@@ -38,7 +38,14 @@ from llrr_sim.model.hybrid import (
     plant_events,
     plant_rates,
 )
-from llrr_sim.model.packing import EXTERNAL
+from llrr_sim.model.packing import (
+    EXTERNAL,
+    JointRows,
+    PlantRow,
+    held_torque,
+    joint_rows,
+    plant_row,
+)
 from llrr_sim.model.vec3 import Vec
 
 FloatArray = NDArray[np.float64]
@@ -77,8 +84,8 @@ def _with_currents(k: State, di: Vec) -> State:
     return (k[0], k[1], k[2], k[3], k[4], k[5], di[0], di[1], di[2])
 
 
-def _rk4(x: State, k1: State, voltage: Vec, modes: Modes, dt: float, joints: FloatArray,
-         plant: FloatArray) -> State:
+def _rk4(x: State, k1: State, voltage: Vec, modes: Modes, dt: float, joints: JointRows,
+         plant: PlantRow, external: Vec) -> State:
     """Return the state after one classical RK4 step of ``dt``; ``k1`` is the rate at ``x``."""
     if all_held(modes):
         # q and qd stay put (their rates are exactly 0 in every stage), so the stages need
@@ -87,9 +94,9 @@ def _rk4(x: State, k1: State, voltage: Vec, modes: Modes, dt: float, joints: Flo
         k3 = _with_currents(k1, current_rates(_axpy(x, 0.5 * dt, k2), voltage, joints))
         k4 = _with_currents(k1, current_rates(_axpy(x, dt, k3), voltage, joints))
         return _combine(x, dt / 6.0, k1, k2, k3, k4)
-    k2 = plant_rates(_axpy(x, 0.5 * dt, k1), voltage, modes, joints, plant)[0]
-    k3 = plant_rates(_axpy(x, 0.5 * dt, k2), voltage, modes, joints, plant)[0]
-    k4 = plant_rates(_axpy(x, dt, k3), voltage, modes, joints, plant)[0]
+    k2 = plant_rates(_axpy(x, 0.5 * dt, k1), voltage, modes, joints, plant, external)[0]
+    k3 = plant_rates(_axpy(x, 0.5 * dt, k2), voltage, modes, joints, plant, external)[0]
+    k4 = plant_rates(_axpy(x, dt, k3), voltage, modes, joints, plant, external)[0]
     return _combine(x, dt / 6.0, k1, k2, k3, k4)
 
 
@@ -114,7 +121,8 @@ def _flush_currents(x: State) -> State:
 
 @njit(cache=True)
 def _locate(x0: State, k1: State, voltage: Vec, modes: Modes, dt: float, event: int,
-            g_start: float, g_end: float, joints: FloatArray, plant: FloatArray) -> float:
+            g_start: float, g_end: float, joints: JointRows, plant: PlantRow,
+            external: Vec) -> float:
     """Return a step fraction just past the crossing of ``event`` (its function < 0 there)."""
     low, high = 0.0, 1.0
     g_low, g_high = g_start, g_end
@@ -123,8 +131,8 @@ def _locate(x0: State, k1: State, voltage: Vec, modes: Modes, dt: float, event: 
         fraction = (low * g_high - high * g_low) / (g_high - g_low)
         if not low < fraction < high:
             fraction = 0.5 * (low + high)
-        located = rk4(x0, k1, voltage, modes, fraction * dt, joints, plant)
-        torque = plant_rates(located, voltage, modes, joints, plant)[1]
+        located = rk4(x0, k1, voltage, modes, fraction * dt, joints, plant, external)
+        torque = plant_rates(located, voltage, modes, joints, plant, external)[1]
         g = plant_events(located, modes, torque, joints, plant)[event]
         if g < 0.0:
             high, g_high = fraction, g
@@ -156,11 +164,13 @@ def _record(states: FloatArray, mode_log: IntArray, row: int, x: State, modes: M
 
 
 @njit(cache=True)
-def _apply_events(state: State, modes: Modes, fired: NDArray[np.bool_], joints: FloatArray,
-                  plant: FloatArray) -> tuple[State, Modes, float]:
-    # handle_events on tuples (it works in place on arrays); off the hot path.
+def _apply_events(state: State, modes: Modes, fired: NDArray[np.bool_], joints: JointRows,
+                  plant: PlantRow, external: Vec) -> tuple[State, Modes, float]:
+    # handle_events on tuples (it works in place on arrays, the tables rebuilt from the
+    # tuples); off the hot path.
     x = np.array(state)
-    new_modes, impact_loss = handle_events(x, np.array(modes), fired, joints, plant)
+    new_modes, impact_loss = handle_events(x, np.array(modes), fired, np.array(joints),
+                                           np.array(plant + external))
     return as_state(x), as_modes(new_modes), impact_loss
 
 
@@ -174,24 +184,23 @@ def unstepped(x: FloatArray, modes: IntArray) -> tuple[State, Modes, State, Even
 
 @njit(cache=True)
 def step(state: State, modes: Modes, k1: State, g_end: Events, cached: bool, voltage: Vec,
-         torque: Vec, h: float, lost: float, joints: FloatArray, plant: FloatArray
+         torque: Vec, held: Vec, h: float, lost: float, joints: JointRows, plant: PlantRow
          ) -> tuple[State, Modes, State, Events, bool, float]:
     """Integrate one step of ``h`` with ``voltage`` and external ``torque`` held; tuples in, out.
 
     ``k1``/``g_end`` are the rates and event functions at ``state`` if ``cached`` (from the
     previous step's end; only the current rates are evaluated again for a new voltage).
-    Return the state, modes, end rates, end events, whether those are valid, and ``lost``
-    plus the kinetic energy lost in impacts. ``plant``'s external-torque columns hold the
-    torque ``modes`` were resolved with (updated in place when ``torque`` differs). What
-    :func:`integrate` does per step, and the closed loop per step without arrays.
+    ``held`` is the external torque ``modes`` were resolved with (the previous step's
+    ``torque``; they are resolved again when ``torque`` differs). Return the state, modes,
+    end rates, end events, whether those are valid, and ``lost`` plus the kinetic energy lost
+    in impacts. What :func:`integrate` does per step, and the closed loop per step without
+    arrays (the tables as :func:`~llrr_sim.model.packing.joint_rows` and
+    :func:`~llrr_sim.model.packing.plant_row` give them).
     """
-    if (torque[0] != plant[EXTERNAL] or torque[1] != plant[EXTERNAL + 1]
-            or torque[2] != plant[EXTERNAL + 2]):
-        for j in range(N_JOINTS):
-            plant[EXTERNAL + j] = torque[j]
+    if torque[0] != held[0] or torque[1] != held[1] or torque[2] != held[2]:
         state, modes, impact_loss = _apply_events(state, modes,
                                                   np.zeros(2 * N_JOINTS, np.bool_), joints,
-                                                  plant)
+                                                  plant, torque)
         cached = False
         lost += impact_loss
     remaining = h
@@ -203,25 +212,26 @@ def step(state: State, modes: Modes, k1: State, g_end: Events, cached: bool, vol
             k1 = _with_currents(k1, current_rates(state, voltage, joints))
             g_start = g_end
         else:
-            k1, start_torque = plant_rates(state, voltage, modes, joints, plant)
+            k1, start_torque = plant_rates(state, voltage, modes, joints, plant, torque)
             g_start = plant_events(state, modes, start_torque, joints, plant)
-        trial = rk4_inlined(state, k1, voltage, modes, remaining, joints, plant)
-        k_end, torque_end = plant_rates(trial, voltage, modes, joints, plant)
+        trial = rk4_inlined(state, k1, voltage, modes, remaining, joints, plant, torque)
+        k_end, torque_end = plant_rates(trial, voltage, modes, joints, plant, torque)
         g_end = plant_events(trial, modes, torque_end, joints, plant)
         first, first_fraction = -1, 2.0
         for e in range(2 * N_JOINTS):
             if g_start[e] >= 0.0 and g_end[e] < 0.0:
                 fraction = _locate(state, k1, voltage, modes, remaining, e, g_start[e],
-                                   g_end[e], joints, plant)
+                                   g_end[e], joints, plant, torque)
                 if fraction < first_fraction:
                     first, first_fraction = e, fraction
         if first < 0:
             state, k1, cached = _flush_currents(trial), k_end, True
             break
-        state = rk4(state, k1, voltage, modes, first_fraction * remaining, joints, plant)
+        state = rk4(state, k1, voltage, modes, first_fraction * remaining, joints, plant,
+                    torque)
         fired = np.zeros(2 * N_JOINTS, dtype=np.bool_)
         fired[first] = True
-        state, modes, impact_loss = _apply_events(state, modes, fired, joints, plant)
+        state, modes, impact_loss = _apply_events(state, modes, fired, joints, plant, torque)
         cached = False
         lost += impact_loss
         remaining -= first_fraction * remaining
@@ -258,13 +268,15 @@ def integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: Flo
     lost = 0.0
     cached = carry[CARRY_VALID] == 1.0
     k1, g_end = _carried(carry)
+    rows, constants, held = joint_rows(joints), plant_row(plant), held_torque(plant)
     for k in range(n_steps):
         row = k if voltages.shape[0] > 1 else 0
         u = (voltages[row, 0], voltages[row, 1], voltages[row, 2])
         row = k if torques.shape[0] > 1 else 0
         torque = (torques[row, 0], torques[row, 1], torques[row, 2])
         state, current, k1, g_end, cached, lost = step(state, current, k1, g_end, cached, u,
-                                                       torque, h, lost, joints, plant)
+                                                       torque, held, h, lost, rows, constants)
+        held = torque
         while sample < n_samples and sample_steps[sample] == k + 1:
             _record(states, mode_log, sample, state, current)
             sample += 1
@@ -272,6 +284,7 @@ def integrate(x: FloatArray, modes: IntArray, voltages: FloatArray, torques: Flo
         x[i] = state[i]
     for j in range(N_JOINTS):
         modes[j] = current[j]
+        plant[EXTERNAL + j] = held[j]
     carry[CARRY_VALID] = 1.0 if cached else 0.0
     for i in range(N_STATE):
         carry[CARRY_RATES + i] = k1[i]

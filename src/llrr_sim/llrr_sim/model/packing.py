@@ -5,18 +5,26 @@ constants below are the only place that knows the layout. Each joint row also ca
 link's resolved inertia and its passive-moment coefficients (:mod:`llrr_sim.model.passive`);
 the plant vector carries the passive switch and the external torque held over the current
 step (an input, written by the integrator, zero after packing).
+
+Inside the kernels the tables travel as tuples (:func:`joint_rows`, :func:`plant_row`,
+:func:`held_torque`, unpacked once at an entry point): arrays passed between compiled
+functions are reference-counted with atomic instructions, a third of a step's time.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Final
+from collections.abc import Callable
+from typing import Final, cast
 
 import numpy as np
+from numba import njit
+from numba.np.unsafe.ndarray import to_fixed_tuple
 from numpy.typing import NDArray
 
 from llrr_sim.model.params import JointParams, PlantParams
 from llrr_sim.model.passive import MAX_TERMS, PassiveMoments
+from llrr_sim.model.vec3 import Vec
 
 ALPHA: Final = 0
 LENGTH: Final = 1
@@ -57,6 +65,33 @@ LIMITS: Final = 4
 PASSIVE: Final = 5  # 1.0 when the passive moments are enabled
 EXTERNAL: Final = 6  # 3 columns: external joint torque held over the current step
 N_PLANT_COLUMNS: Final = 9
+
+#: One joint row as a tuple (:data:`N_JOINT_COLUMNS` floats), the three rows, and the plant
+#: vector's constants (its columns before :data:`EXTERNAL`).
+JointRow = tuple[float, ...]
+JointRows = tuple[JointRow, JointRow, JointRow]
+PlantRow = tuple[float, ...]
+# numba's array-to-tuple intrinsic (length a compile-time constant), typed for its callers.
+_as_tuple = cast(Callable[[NDArray[np.float64], int], tuple[float, ...]], to_fixed_tuple)
+
+
+@njit(cache=True, inline='always')
+def joint_rows(joints: NDArray[np.float64]) -> JointRows:
+    """Return the joint table as :data:`JointRows`."""
+    return (_as_tuple(joints[0], N_JOINT_COLUMNS), _as_tuple(joints[1], N_JOINT_COLUMNS),
+            _as_tuple(joints[2], N_JOINT_COLUMNS))
+
+
+@njit(cache=True, inline='always')
+def plant_row(plant: NDArray[np.float64]) -> PlantRow:
+    """Return the plant vector's constants as :data:`PlantRow` (without the external torque)."""
+    return _as_tuple(plant, EXTERNAL)
+
+
+@njit(cache=True, inline='always')
+def held_torque(plant: NDArray[np.float64]) -> Vec:
+    """Return the external torque the plant vector holds."""
+    return plant[EXTERNAL], plant[EXTERNAL + 1], plant[EXTERNAL + 2]
 
 
 def pack_joint(joint: JointParams) -> NDArray[np.float64]:

@@ -19,7 +19,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from llrr_sim.model import hybrid, integrator
-from llrr_sim.model.packing import EXTERNAL, GEAR, KM, SUPPLY
+from llrr_sim.model.packing import EXTERNAL, GEAR, KM, SUPPLY, held_torque, joint_rows, plant_row
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -50,7 +50,7 @@ def state_rows(x: FloatArray, modes: IntArray, external: FloatArray, joints: Flo
     ``external`` is the external torque held over the last step. The rows of the last
     step's voltage and of the friction are left as they are. Return whether ``x`` is finite.
     """
-    passive = hybrid.passive_moments(hybrid.as_state(x), joints, plant)
+    passive = hybrid.passive_moments(hybrid.as_state(x), joint_rows(joints), plant_row(plant))
     finite = True
     for j in range(hybrid.N_JOINTS):
         gear = joints[j, GEAR]
@@ -81,8 +81,9 @@ def sample_rows(x: FloatArray, modes: IntArray, voltage: FloatArray, saturated: 
     """
     finite = state_rows(x, modes, plant[EXTERNAL:EXTERNAL + hybrid.N_JOINTS], joints, plant,
                         out)
-    _, torque = hybrid.plant_accelerations(hybrid.as_state(x), hybrid.as_modes(modes), joints,
-                                           plant)
+    _, torque = hybrid.plant_accelerations(hybrid.as_state(x), hybrid.as_modes(modes),
+                                           joint_rows(joints), plant_row(plant),
+                                           held_torque(plant))
     for j in range(hybrid.N_JOINTS):
         held = torque[j]
         if modes[j] == hybrid.AT_MAX:
