@@ -51,6 +51,7 @@ from llrr_sim.model.packing import (
     VISCOUS,
     JointRows,
     PlantRow,
+    as_tuple,
     held_torque,
     joint_rows,
     plant_row,
@@ -58,6 +59,10 @@ from llrr_sim.model.packing import (
 from llrr_sim.model.vec3 import Vec
 
 FloatArray = NDArray[np.float64]
+#: A read-only table of three joint rows as tuples (the gains, the soft range) and the
+#: settings as a tuple: arrays passed on in the loop are reference-counted every period.
+Rows = tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]
+Settings = tuple[float, ...]
 
 N_JOINTS: Final = 3
 ZERO: Final[Vec] = (0.0, 0.0, 0.0)
@@ -230,8 +235,8 @@ def _reference(state: FloatArray, segments: FloatArray, now: float) -> None:
 
 
 @njit(cache=True, inline='always')
-def _monitor(state: FloatArray, events: FloatArray, now: float, settings: FloatArray,
-             soft: FloatArray) -> None:
+def _monitor(state: FloatArray, events: FloatArray, now: float, settings: Settings,
+             soft: Rows) -> None:
     age = now - state[LAST_VALID]
     if age > settings[SENSOR_TIMEOUT]:
         _record(state, events, now, STALE, ALL_JOINTS, age)
@@ -240,9 +245,10 @@ def _monitor(state: FloatArray, events: FloatArray, now: float, settings: FloatA
     for j in range(N_JOINTS):
         q, qd = state[POSITION + j], state[VELOCITY + j]
         # Outside the soft range and not on the way back in (an approach may start outside).
-        if (q > soft[j, 1] and qd > 0.0) or (q < soft[j, 0] and qd < 0.0):
+        low, high = soft[j]
+        if (q > high and qd > 0.0) or (q < low and qd < 0.0):
             _record(state, events, now, RANGE, j, q)
-        elif soft[j, 0] <= q <= soft[j, 1]:
+        elif low <= q <= high:
             state[_flag(RANGE, j)] = 0.0
         if abs(qd) > settings[MAX_SPEED]:
             _record(state, events, now, SPEED, j, qd)
@@ -272,7 +278,7 @@ def _gravity(plant: PlantRow) -> Vec:
 
 
 @njit(cache=True, inline='always')
-def _joint_feedforward(j: int, rigid: float, state: FloatArray, settings: FloatArray,
+def _joint_feedforward(j: int, rigid: float, state: FloatArray, settings: Settings,
                        joints: JointRows, computed_torque: bool) -> float:
     # The rigid-body torque plus rotor inertia (computed torque) and friction of joint j.
     row = joints[j]
@@ -288,7 +294,7 @@ def _joint_feedforward(j: int, rigid: float, state: FloatArray, settings: FloatA
 
 
 @njit(cache=True, inline='always')
-def _feedforward(state: FloatArray, settings: FloatArray, joints: JointRows,
+def _feedforward(state: FloatArray, settings: Settings, joints: JointRows,
                  plant: PlantRow) -> Vec:
     q = _slot(state, POSITION)
     computed_torque = int(settings[FEEDFORWARD]) == FF_COMPUTED_TORQUE
@@ -304,10 +310,10 @@ def _feedforward(state: FloatArray, settings: FloatArray, joints: JointRows,
 
 
 @njit(cache=True, inline='always')
-def _hold_feedback(j: int, state: FloatArray, gains: FloatArray, soft: FloatArray,
-                   band: float) -> float:
+def _hold_feedback(j: int, state: FloatArray, gains: Rows, soft: Rows, band: float) -> float:
     q = state[POSITION + j]
-    towards = 1.0 if soft[j, 1] - q < q - soft[j, 0] else -1.0
+    low, high = soft[j]
+    towards = 1.0 if high - q < q - low else -1.0
     # Follow the leg away from its nearer limit (never pull it back towards it); towards
     # the limit resist, but drag the target along beyond ``band`` so that the leg is not
     # snapped back far when a spasm lets go.
@@ -316,12 +322,12 @@ def _hold_feedback(j: int, state: FloatArray, gains: FloatArray, soft: FloatArra
         state[TARGET + j] = q
     elif offset > band:
         state[TARGET + j] = q - towards * band
-    feedback = gains[j, KP] * (state[TARGET + j] - q) - gains[j, KD] * state[VELOCITY + j]
+    feedback = gains[j][KP] * (state[TARGET + j] - q) - gains[j][KD] * state[VELOCITY + j]
     return 0.0 if feedback * towards > 0.0 else feedback
 
 
 @njit(cache=True, inline='always')
-def _hold_torque(state: FloatArray, gains: FloatArray, soft: FloatArray, joints: JointRows,
+def _hold_torque(state: FloatArray, gains: Rows, soft: Rows, joints: JointRows,
                  plant: PlantRow, band: float, stale: bool) -> Vec:
     tau = gravity_torques(_slot(state, POSITION), links(joints), _gravity(plant))
     if stale:  # no fresh posture to feed back: hold against gravity only
@@ -333,13 +339,14 @@ def _hold_torque(state: FloatArray, gains: FloatArray, soft: FloatArray, joints:
 
 def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: float,
            position: Vec, velocity: Vec, current: Vec, has_current: bool, stamp: float,
-           gains: FloatArray, settings: FloatArray, soft: FloatArray, joints: JointRows,
+           gains: Rows, settings: Settings, soft: Rows, joints: JointRows,
            plant: PlantRow) -> Vec:
     """Run one control period at time ``now``; return the motor voltages (V).
 
     ``stamp`` is the measurement's time; a measurement with a non-finite value is rejected
     (counted in ``state[REJECTED]``) and the last accepted one stands in until it goes
-    stale. ``joints``/``plant`` are the packed model tables (:func:`llrr_sim.model.packing.
+    stale. ``gains``, ``settings`` and ``soft`` come as :func:`limits` gives them;
+    ``joints``/``plant`` are the packed model tables (:func:`llrr_sim.model.packing.
     pack`, as :func:`~llrr_sim.model.packing.joint_rows` and
     :func:`~llrr_sim.model.packing.plant_row` give them) of the robot as the controller
     believes it to be. Tuples in and out, no allocation: the node (:func:`control_step`) and
@@ -369,7 +376,7 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
     for j in range(N_JOINTS):
         error = state[ERROR + j]
         error_rate = state[REFERENCE_VELOCITY + j] - state[VELOCITY + j]
-        tau = (tau_ff[j] + gains[j, KP] * error + gains[j, KD] * error_rate
+        tau = (tau_ff[j] + gains[j][KP] * error + gains[j][KD] * error_rate
                + state[INTEGRAL + j])
         row = joints[j]
         gain = row[RESISTANCE] / (row[GEAR] * row[KM])
@@ -378,8 +385,8 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
             u += row[KE] * row[GEAR] * state[REFERENCE_VELOCITY + j]
         # Anti-windup: integrate unless saturated with the error pushing further out.
         if abs(u) <= supply or u * error < 0.0:
-            limit = gains[j, INTEGRAL_LIMIT]
-            integral = state[INTEGRAL + j] + gains[j, KI] * error * settings[PERIOD]
+            limit = gains[j][INTEGRAL_LIMIT]
+            integral = state[INTEGRAL + j] + gains[j][KI] * error * settings[PERIOD]
             state[INTEGRAL + j] = min(max(integral, -limit), limit)
         state[VOLTAGE + j] = min(max(u, -supply), supply)
     return _slot(state, VOLTAGE)
@@ -391,16 +398,28 @@ period = njit(cache=True)(_period)
 period_inlined = njit(cache=True, inline='always')(_period)
 
 
+@njit(cache=True, inline='always')
+def limits(gains: FloatArray, settings: FloatArray, soft: FloatArray
+           ) -> tuple[Rows, Settings, Rows]:
+    """Return ``gains``, ``settings`` and ``soft`` (3, 2) as tuples (:func:`period` takes them)."""
+    return ((as_tuple(gains[0], N_GAINS), as_tuple(gains[1], N_GAINS),
+             as_tuple(gains[2], N_GAINS)),
+            as_tuple(settings, N_SETTINGS),
+            (as_tuple(soft[0], 2), as_tuple(soft[1], 2), as_tuple(soft[2], 2)))
+
+
 @njit(cache=True)
 def control_step(state: FloatArray, events: FloatArray, segments: FloatArray, now: float,
                  position: FloatArray, velocity: FloatArray, current: FloatArray,
                  has_current: bool, stamp: float, gains: FloatArray, settings: FloatArray,
                  soft: FloatArray, joints: FloatArray, plant: FloatArray) -> FloatArray:
     """Run :func:`period` with arrays (3,) in and out: the node's and ``Controller``'s call."""
+    gain_rows, setting_values, soft_rows = limits(gains, settings, soft)
     return np.array(period(state, events, segments, now, (position[0], position[1], position[2]),
                            (velocity[0], velocity[1], velocity[2]),
-                           (current[0], current[1], current[2]), has_current, stamp, gains,
-                           settings, soft, joint_rows(joints), plant_row(plant)))
+                           (current[0], current[1], current[2]), has_current, stamp,
+                           gain_rows, setting_values, soft_rows, joint_rows(joints),
+                           plant_row(plant)))
 
 
 @njit(cache=True, inline='always')
@@ -461,14 +480,16 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
     held = held_torque(plant)
     plant_rows, plant_constants = joint_rows(joints), plant_row(plant)
     model_rows, model_constants = joint_rows(model_joints), plant_row(model_plant)
+    gain_rows, setting_values, soft_rows = limits(gains, settings, soft)
     lost = 0.0
     rows = n_periods + 1
     for k in range(n_periods + 1):
         t = k * steps * h
         if k < n_periods:
             voltage = period_inlined(state, events, segments, t, plant_state[0:3],
-                                     plant_state[3:6], plant_state[6:9], True, t, gains,
-                                     settings, soft, model_rows, model_constants)
+                                     plant_state[3:6], plant_state[6:9], True, t,
+                                     gain_rows, setting_values, soft_rows, model_rows,
+                                     model_constants)
         _measure(metrics, log, k, t, state, plant_state, voltage)
         if k == n_periods or (state[MODE] == FAULT and t >= state[FAULT_TIME] + fault_tail):
             rows = k + 1

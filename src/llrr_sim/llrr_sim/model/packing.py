@@ -72,20 +72,20 @@ JointRow = tuple[float, ...]
 JointRows = tuple[JointRow, JointRow, JointRow]
 PlantRow = tuple[float, ...]
 # numba's array-to-tuple intrinsic (length a compile-time constant), typed for its callers.
-_as_tuple = cast(Callable[[NDArray[np.float64], int], tuple[float, ...]], to_fixed_tuple)
+as_tuple = cast(Callable[[NDArray[np.float64], int], tuple[float, ...]], to_fixed_tuple)
 
 
 @njit(cache=True, inline='always')
 def joint_rows(joints: NDArray[np.float64]) -> JointRows:
     """Return the joint table as :data:`JointRows`."""
-    return (_as_tuple(joints[0], N_JOINT_COLUMNS), _as_tuple(joints[1], N_JOINT_COLUMNS),
-            _as_tuple(joints[2], N_JOINT_COLUMNS))
+    return (as_tuple(joints[0], N_JOINT_COLUMNS), as_tuple(joints[1], N_JOINT_COLUMNS),
+            as_tuple(joints[2], N_JOINT_COLUMNS))
 
 
 @njit(cache=True, inline='always')
 def plant_row(plant: NDArray[np.float64]) -> PlantRow:
     """Return the plant vector's constants as :data:`PlantRow` (without the external torque)."""
-    return _as_tuple(plant, EXTERNAL)
+    return as_tuple(plant, EXTERNAL)
 
 
 @njit(cache=True, inline='always')
