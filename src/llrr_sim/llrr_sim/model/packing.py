@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Final, cast
+from typing import Any, Final, cast
 
 import numpy as np
-from numba import njit
-from numba.np.unsafe.ndarray import to_fixed_tuple
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from llrr_sim.model.params import JointParams, PlantParams
@@ -71,8 +72,35 @@ N_PLANT_COLUMNS: Final = 9
 JointRow = tuple[float, ...]
 JointRows = tuple[JointRow, JointRow, JointRow]
 PlantRow = tuple[float, ...]
-# numba's array-to-tuple intrinsic (length a compile-time constant), typed for its callers.
-as_tuple = cast(Callable[[NDArray[np.float64], int], tuple[float, ...]], to_fixed_tuple)
+# numba's code-generation helpers carry no annotations.
+_cgutils: Any = cgutils
+
+
+@intrinsic
+def _leading_items(typingctx: object, array: types.Type, length: types.Type) -> object:
+    # The first ``length`` (a compile-time constant) items of a 1-D array as a tuple, one
+    # load each (numba's to_fixed_tuple copies the tuple per item: 1.4 us for a joint table).
+    if not (isinstance(array, types.Array) and array.ndim == 1
+            and isinstance(length, types.IntegerLiteral)):
+        return None
+    tuple_type = types.UniTuple(array.dtype, length.literal_value)  # type: ignore[no-untyped-call]
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        array_type = signature.args[0]
+        view = context.make_array(array_type)(context, builder, args[0])
+        shape = _cgutils.unpack_tuple(builder, view.shape)
+        strides = _cgutils.unpack_tuple(builder, view.strides)
+        items = [context.unpack_value(builder, array_type.dtype, _cgutils.get_item_pointer2(
+            context, builder, view.data, shape, strides, array_type.layout,
+            [context.get_constant(types.intp, i)])) for i in range(tuple_type.count)]
+        return context.make_tuple(builder, tuple_type, items)
+
+    return tuple_type(array, length), codegen
+
+
+#: ``as_tuple(array, n)``: the first ``n`` (a constant, at most ``len(array)``) items of a 1-D
+#: array as a tuple, in compiled code.
+as_tuple = cast(Callable[[NDArray[np.float64], int], tuple[float, ...]], _leading_items)
 
 
 @njit(cache=True, inline='always')
