@@ -49,18 +49,23 @@ def test_example_exercise_tracks_within_a_degree_and_stays_in_the_soft_range(exa
     assert np.min(np.max(np.abs(result.position - end), axis=1)) < math.radians(0.5)
 
 
-@pytest.mark.parametrize('example', ['cpm_knee', 'cpm_hip_knee'])
-def test_the_closed_loop_integrates_the_plant_as_the_simulator_does(example):
-    # The compiled loop carries the step's end rates from one period to the next; a
-    # Simulator stepped period by period with the logged voltages starts every call afresh.
+@pytest.mark.parametrize('example, pushed', [('cpm_knee', 0.0), ('cpm_hip_knee', 0.0),
+                                             ('cpm_knee', 6.0)])
+def test_the_closed_loop_integrates_the_plant_as_the_simulator_does(example, pushed):
+    # The compiled loop carries the step's end rates and the held external torque from one
+    # period to the next; a Simulator stepped period by period with the logged voltages (and
+    # the same knee push from 1 s to 2 s) starts every call afresh.
     s = settings(example)
     step = s.plant.integration_step
-    result = run_exercise(s.plant.params, s.control, step, duration=3.0)
+    result = run_exercise(s.plant.params, s.control, step, spasm(KNEE, pushed, 1.0, 1.0),
+                          duration=3.0)
     assert round(1.0 / (s.control.controller.control_rate * step)) == 1  # a step a period
     sim = Simulator(s.plant.params, step)
     worst = 0.0
     for k in range(len(result.time) - 1):
-        sim.advance(result.voltage[k], 1)
+        torque = np.zeros(3)
+        torque[KNEE] = pushed if 1.0 <= result.time[k] + 1e-9 * step < 2.0 else 0.0
+        sim.advance(result.voltage[k], 1, torque)
         state = sim.sample()
         worst = max(worst, np.max(np.abs(state.position - result.position[k + 1])),
                     np.max(np.abs(state.current - result.current[k + 1])))
