@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from llrr_sim.control.trajectory import DURATION, START, sample_vec
 from llrr_sim.model import hybrid, integrator
-from llrr_sim.model.dynamics import gravity_torques, joint_torques
+from llrr_sim.model.dynamics import gravity_torques, joint_torques, links
 from llrr_sim.model.hybrid import State
 from llrr_sim.model.packing import (
     COULOMB,
@@ -49,10 +49,20 @@ from llrr_sim.model.packing import (
     STATIC,
     SUPPLY,
     VISCOUS,
+    JointRows,
+    PlantRow,
+    as_tuple,
+    held_torque,
+    joint_rows,
+    plant_row,
 )
 from llrr_sim.model.vec3 import Vec
 
 FloatArray = NDArray[np.float64]
+#: A read-only table of three joint rows as tuples (the gains, the soft range) and the
+#: settings as a tuple: arrays passed on in the loop are reference-counted every period.
+Rows = tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]
+Settings = tuple[float, ...]
 
 N_JOINTS: Final = 3
 ZERO: Final[Vec] = (0.0, 0.0, 0.0)
@@ -225,8 +235,8 @@ def _reference(state: FloatArray, segments: FloatArray, now: float) -> None:
 
 
 @njit(cache=True, inline='always')
-def _monitor(state: FloatArray, events: FloatArray, now: float, settings: FloatArray,
-             soft: FloatArray) -> None:
+def _monitor(state: FloatArray, events: FloatArray, now: float, settings: Settings,
+             soft: Rows) -> None:
     age = now - state[LAST_VALID]
     if age > settings[SENSOR_TIMEOUT]:
         _record(state, events, now, STALE, ALL_JOINTS, age)
@@ -235,9 +245,10 @@ def _monitor(state: FloatArray, events: FloatArray, now: float, settings: FloatA
     for j in range(N_JOINTS):
         q, qd = state[POSITION + j], state[VELOCITY + j]
         # Outside the soft range and not on the way back in (an approach may start outside).
-        if (q > soft[j, 1] and qd > 0.0) or (q < soft[j, 0] and qd < 0.0):
+        low, high = soft[j]
+        if (q > high and qd > 0.0) or (q < low and qd < 0.0):
             _record(state, events, now, RANGE, j, q)
-        elif soft[j, 0] <= q <= soft[j, 1]:
+        elif low <= q <= high:
             state[_flag(RANGE, j)] = 0.0
         if abs(qd) > settings[MAX_SPEED]:
             _record(state, events, now, SPEED, j, qd)
@@ -262,45 +273,47 @@ def _slot(state: FloatArray, first: int) -> Vec:
 
 
 @njit(cache=True, inline='always')
-def _gravity(plant: FloatArray) -> Vec:
+def _gravity(plant: PlantRow) -> Vec:
     return plant[GX], plant[GY], plant[GZ]
 
 
 @njit(cache=True, inline='always')
-def _joint_feedforward(j: int, rigid: float, state: FloatArray, settings: FloatArray,
-                       joints: FloatArray, computed_torque: bool) -> float:
+def _joint_feedforward(j: int, rigid: float, state: FloatArray, settings: Settings,
+                       joints: JointRows, computed_torque: bool) -> float:
     # The rigid-body torque plus rotor inertia (computed torque) and friction of joint j.
+    row = joints[j]
     qd_ref = state[REFERENCE_VELOCITY + j]
     tau = rigid
     if computed_torque:
-        tau += joints[j, GEAR] ** 2 * joints[j, ROTOR] * state[REFERENCE_ACCELERATION + j]
+        tau += row[GEAR] ** 2 * row[ROTOR] * state[REFERENCE_ACCELERATION + j]
     ramp = settings[FRICTION_VELOCITY]
     at_rest = abs(state[VELOCITY + j]) < ramp
-    level = joints[j, STATIC] if at_rest else joints[j, COULOMB]
+    level = row[STATIC] if at_rest else row[COULOMB]
     direction = min(max(qd_ref / ramp, -1.0), 1.0)
-    return float(tau + (direction * level + joints[j, VISCOUS] * qd_ref))
+    return float(tau + (direction * level + row[VISCOUS] * qd_ref))
 
 
 @njit(cache=True, inline='always')
-def _feedforward(state: FloatArray, settings: FloatArray, joints: FloatArray,
-                 plant: FloatArray) -> Vec:
+def _feedforward(state: FloatArray, settings: Settings, joints: JointRows,
+                 plant: PlantRow) -> Vec:
     q = _slot(state, POSITION)
     computed_torque = int(settings[FEEDFORWARD]) == FF_COMPUTED_TORQUE
     if computed_torque:
         rigid = joint_torques(q, _slot(state, REFERENCE_VELOCITY),
-                              _slot(state, REFERENCE_ACCELERATION), joints, _gravity(plant))
+                              _slot(state, REFERENCE_ACCELERATION), links(joints),
+                              _gravity(plant))
     else:
-        rigid = gravity_torques(q, joints, _gravity(plant))
+        rigid = gravity_torques(q, links(joints), _gravity(plant))
     return (_joint_feedforward(0, rigid[0], state, settings, joints, computed_torque),
             _joint_feedforward(1, rigid[1], state, settings, joints, computed_torque),
             _joint_feedforward(2, rigid[2], state, settings, joints, computed_torque))
 
 
 @njit(cache=True, inline='always')
-def _hold_feedback(j: int, state: FloatArray, gains: FloatArray, soft: FloatArray,
-                   band: float) -> float:
+def _hold_feedback(j: int, state: FloatArray, gains: Rows, soft: Rows, band: float) -> float:
     q = state[POSITION + j]
-    towards = 1.0 if soft[j, 1] - q < q - soft[j, 0] else -1.0
+    low, high = soft[j]
+    towards = 1.0 if high - q < q - low else -1.0
     # Follow the leg away from its nearer limit (never pull it back towards it); towards
     # the limit resist, but drag the target along beyond ``band`` so that the leg is not
     # snapped back far when a spasm lets go.
@@ -309,14 +322,14 @@ def _hold_feedback(j: int, state: FloatArray, gains: FloatArray, soft: FloatArra
         state[TARGET + j] = q
     elif offset > band:
         state[TARGET + j] = q - towards * band
-    feedback = gains[j, KP] * (state[TARGET + j] - q) - gains[j, KD] * state[VELOCITY + j]
+    feedback = gains[j][KP] * (state[TARGET + j] - q) - gains[j][KD] * state[VELOCITY + j]
     return 0.0 if feedback * towards > 0.0 else feedback
 
 
 @njit(cache=True, inline='always')
-def _hold_torque(state: FloatArray, gains: FloatArray, soft: FloatArray, joints: FloatArray,
-                 plant: FloatArray, band: float, stale: bool) -> Vec:
-    tau = gravity_torques(_slot(state, POSITION), joints, _gravity(plant))
+def _hold_torque(state: FloatArray, gains: Rows, soft: Rows, joints: JointRows,
+                 plant: PlantRow, band: float, stale: bool) -> Vec:
+    tau = gravity_torques(_slot(state, POSITION), links(joints), _gravity(plant))
     if stale:  # no fresh posture to feed back: hold against gravity only
         return tau
     return (tau[0] + _hold_feedback(0, state, gains, soft, band),
@@ -326,15 +339,18 @@ def _hold_torque(state: FloatArray, gains: FloatArray, soft: FloatArray, joints:
 
 def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: float,
            position: Vec, velocity: Vec, current: Vec, has_current: bool, stamp: float,
-           gains: FloatArray, settings: FloatArray, soft: FloatArray, joints: FloatArray,
-           plant: FloatArray) -> Vec:
+           gains: Rows, settings: Settings, soft: Rows, joints: JointRows,
+           plant: PlantRow) -> Vec:
     """Run one control period at time ``now``; return the motor voltages (V).
 
     ``stamp`` is the measurement's time; a measurement with a non-finite value is rejected
     (counted in ``state[REJECTED]``) and the last accepted one stands in until it goes
-    stale. ``joints``/``plant`` are the packed model tables (:func:`llrr_sim.model.packing.
-    pack`) of the robot as the controller believes it to be. Tuples in and out, no
-    allocation: the node (:func:`control_step`) and the offline loops call this.
+    stale. ``gains``, ``settings`` and ``soft`` come as :func:`limits` gives them;
+    ``joints``/``plant`` are the packed model tables (:func:`llrr_sim.model.packing.
+    pack`, as :func:`~llrr_sim.model.packing.joint_rows` and
+    :func:`~llrr_sim.model.packing.plant_row` give them) of the robot as the controller
+    believes it to be. Tuples in and out, no allocation: the node (:func:`control_step`) and
+    the offline loops call this.
     """
     accepted = _accept(state, position, velocity, current, has_current, stamp)
     if state[MODE] == WAITING:
@@ -350,7 +366,8 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
         stale = state[VIOLATED + STALE * N_JOINTS] == 1.0
         tau = _hold_torque(state, gains, soft, joints, plant, settings[MAX_ERROR], stale)
         for j in range(N_JOINTS):
-            gain = joints[j, RESISTANCE] / (joints[j, GEAR] * joints[j, KM])
+            row = joints[j]
+            gain = row[RESISTANCE] / (row[GEAR] * row[KM])
             state[VOLTAGE + j] = min(max(gain * tau[j], -supply), supply)
             state[REFERENCE + j] = state[TARGET + j]
         return _slot(state, VOLTAGE)
@@ -359,16 +376,17 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
     for j in range(N_JOINTS):
         error = state[ERROR + j]
         error_rate = state[REFERENCE_VELOCITY + j] - state[VELOCITY + j]
-        tau = (tau_ff[j] + gains[j, KP] * error + gains[j, KD] * error_rate
+        tau = (tau_ff[j] + gains[j][KP] * error + gains[j][KD] * error_rate
                + state[INTEGRAL + j])
-        gain = joints[j, RESISTANCE] / (joints[j, GEAR] * joints[j, KM])
+        row = joints[j]
+        gain = row[RESISTANCE] / (row[GEAR] * row[KM])
         u = gain * tau
         if feedforward:
-            u += joints[j, KE] * joints[j, GEAR] * state[REFERENCE_VELOCITY + j]
+            u += row[KE] * row[GEAR] * state[REFERENCE_VELOCITY + j]
         # Anti-windup: integrate unless saturated with the error pushing further out.
         if abs(u) <= supply or u * error < 0.0:
-            limit = gains[j, INTEGRAL_LIMIT]
-            integral = state[INTEGRAL + j] + gains[j, KI] * error * settings[PERIOD]
+            limit = gains[j][INTEGRAL_LIMIT]
+            integral = state[INTEGRAL + j] + gains[j][KI] * error * settings[PERIOD]
             state[INTEGRAL + j] = min(max(integral, -limit), limit)
         state[VOLTAGE + j] = min(max(u, -supply), supply)
     return _slot(state, VOLTAGE)
@@ -380,16 +398,28 @@ period = njit(cache=True)(_period)
 period_inlined = njit(cache=True, inline='always')(_period)
 
 
+@njit(cache=True, inline='always')
+def limits(gains: FloatArray, settings: FloatArray, soft: FloatArray
+           ) -> tuple[Rows, Settings, Rows]:
+    """Return ``gains``, ``settings`` and ``soft`` (3, 2) as tuples (:func:`period` takes them)."""
+    return ((as_tuple(gains[0], N_GAINS), as_tuple(gains[1], N_GAINS),
+             as_tuple(gains[2], N_GAINS)),
+            as_tuple(settings, N_SETTINGS),
+            (as_tuple(soft[0], 2), as_tuple(soft[1], 2), as_tuple(soft[2], 2)))
+
+
 @njit(cache=True)
 def control_step(state: FloatArray, events: FloatArray, segments: FloatArray, now: float,
                  position: FloatArray, velocity: FloatArray, current: FloatArray,
                  has_current: bool, stamp: float, gains: FloatArray, settings: FloatArray,
                  soft: FloatArray, joints: FloatArray, plant: FloatArray) -> FloatArray:
     """Run :func:`period` with arrays (3,) in and out: the node's and ``Controller``'s call."""
+    gain_rows, setting_values, soft_rows = limits(gains, settings, soft)
     return np.array(period(state, events, segments, now, (position[0], position[1], position[2]),
                            (velocity[0], velocity[1], velocity[2]),
-                           (current[0], current[1], current[2]), has_current, stamp, gains,
-                           settings, soft, joints, plant))
+                           (current[0], current[1], current[2]), has_current, stamp,
+                           gain_rows, setting_values, soft_rows, joint_rows(joints),
+                           plant_row(plant)))
 
 
 @njit(cache=True, inline='always')
@@ -433,9 +463,9 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
                 metrics: FloatArray, log: FloatArray) -> int:
     """Run ``n_periods`` control periods of ``steps`` integration steps against the plant.
 
-    The plant state ``x``/``modes`` (tables ``joints``/``plant``) and the controller's
-    ``state``/``events`` change in place. Row ``k`` (period ``k``'s start: time, reference,
-    position, velocity, the voltage applied over the period, current) goes into
+    The plant state ``x``/``modes`` (tables ``joints``/``plant``, only read) and the
+    controller's ``state``/``events`` change in place. Row ``k`` (period ``k``'s start: time,
+    reference, position, velocity, the voltage applied over the period, current) goes into
     ``metrics`` (zeros at the start, :data:`N_METRICS`) and, unless it has no rows, into
     ``log`` (:data:`N_LOG` columns). The disturbance is held (zero-order) from each of its
     times, zero before the first. The run ends ``fault_tail`` seconds after a fault; the
@@ -443,17 +473,23 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
     """
     row = -1
     voltage, torque = ZERO, ZERO
-    # The plant between steps as tuples (only the steps change it, and the tables' external
-    # torque): state, modes, and the rates and events at the last step's end.
+    # The plant between steps as tuples (only the steps change it): state, modes, the rates
+    # and events at the last step's end, the external torque the modes were resolved with;
+    # the tables as tuples too.
     plant_state, plant_modes, rates, event_values, cached = integrator.unstepped(x, modes)
+    held = held_torque(plant)
+    plant_rows, plant_constants = joint_rows(joints), plant_row(plant)
+    model_rows, model_constants = joint_rows(model_joints), plant_row(model_plant)
+    gain_rows, setting_values, soft_rows = limits(gains, settings, soft)
     lost = 0.0
     rows = n_periods + 1
     for k in range(n_periods + 1):
         t = k * steps * h
         if k < n_periods:
             voltage = period_inlined(state, events, segments, t, plant_state[0:3],
-                                     plant_state[3:6], plant_state[6:9], True, t, gains,
-                                     settings, soft, model_joints, model_plant)
+                                     plant_state[3:6], plant_state[6:9], True, t,
+                                     gain_rows, setting_values, soft_rows, model_rows,
+                                     model_constants)
         _measure(metrics, log, k, t, state, plant_state, voltage)
         if k == n_periods or (state[MODE] == FAULT and t >= state[FAULT_TIME] + fault_tail):
             rows = k + 1
@@ -473,8 +509,9 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
                 chunk = max(1, min(chunk, until))
             for _ in range(chunk):
                 plant_state, plant_modes, rates, event_values, cached, lost = integrator.step(
-                    plant_state, plant_modes, rates, event_values, cached, voltage, torque, h,
-                    lost, joints, plant)
+                    plant_state, plant_modes, rates, event_values, cached, voltage, torque,
+                    held, h, lost, plant_rows, plant_constants)
+                held = torque
             done += chunk
     for i in range(hybrid.N_STATE):
         x[i] = plant_state[i]

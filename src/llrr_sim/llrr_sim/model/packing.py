@@ -5,18 +5,27 @@ constants below are the only place that knows the layout. Each joint row also ca
 link's resolved inertia and its passive-moment coefficients (:mod:`llrr_sim.model.passive`);
 the plant vector carries the passive switch and the external torque held over the current
 step (an input, written by the integrator, zero after packing).
+
+Inside the kernels the tables travel as tuples (:func:`joint_rows`, :func:`plant_row`,
+:func:`held_torque`, unpacked once at an entry point): arrays passed between compiled
+functions are reference-counted with atomic instructions, a third of a step's time.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Final
+from collections.abc import Callable
+from typing import Any, Final, cast
 
 import numpy as np
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from llrr_sim.model.params import JointParams, PlantParams
 from llrr_sim.model.passive import MAX_TERMS, PassiveMoments
+from llrr_sim.model.vec3 import Vec
 
 ALPHA: Final = 0
 LENGTH: Final = 1
@@ -57,6 +66,60 @@ LIMITS: Final = 4
 PASSIVE: Final = 5  # 1.0 when the passive moments are enabled
 EXTERNAL: Final = 6  # 3 columns: external joint torque held over the current step
 N_PLANT_COLUMNS: Final = 9
+
+#: One joint row as a tuple (:data:`N_JOINT_COLUMNS` floats), the three rows, and the plant
+#: vector's constants (its columns before :data:`EXTERNAL`).
+JointRow = tuple[float, ...]
+JointRows = tuple[JointRow, JointRow, JointRow]
+PlantRow = tuple[float, ...]
+# numba's code-generation helpers carry no annotations.
+_cgutils: Any = cgutils
+
+
+@intrinsic
+def _leading_items(typingctx: object, array: types.Type, length: types.Type) -> object:
+    # The first ``length`` (a compile-time constant) items of a 1-D array as a tuple, one
+    # load each (numba's to_fixed_tuple copies the tuple per item: 1.4 us for a joint table).
+    if not (isinstance(array, types.Array) and array.ndim == 1
+            and isinstance(length, types.IntegerLiteral)):
+        return None
+    tuple_type = types.UniTuple(array.dtype, length.literal_value)  # type: ignore[no-untyped-call]
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        array_type = signature.args[0]
+        view = context.make_array(array_type)(context, builder, args[0])
+        shape = _cgutils.unpack_tuple(builder, view.shape)
+        strides = _cgutils.unpack_tuple(builder, view.strides)
+        items = [context.unpack_value(builder, array_type.dtype, _cgutils.get_item_pointer2(
+            context, builder, view.data, shape, strides, array_type.layout,
+            [context.get_constant(types.intp, i)])) for i in range(tuple_type.count)]
+        return context.make_tuple(builder, tuple_type, items)
+
+    return tuple_type(array, length), codegen
+
+
+#: ``as_tuple(array, n)``: the first ``n`` (a constant, at most ``len(array)``) items of a 1-D
+#: array as a tuple, in compiled code.
+as_tuple = cast(Callable[[NDArray[np.float64], int], tuple[float, ...]], _leading_items)
+
+
+@njit(cache=True, inline='always')
+def joint_rows(joints: NDArray[np.float64]) -> JointRows:
+    """Return the joint table as :data:`JointRows`."""
+    return (as_tuple(joints[0], N_JOINT_COLUMNS), as_tuple(joints[1], N_JOINT_COLUMNS),
+            as_tuple(joints[2], N_JOINT_COLUMNS))
+
+
+@njit(cache=True, inline='always')
+def plant_row(plant: NDArray[np.float64]) -> PlantRow:
+    """Return the plant vector's constants as :data:`PlantRow` (without the external torque)."""
+    return as_tuple(plant, EXTERNAL)
+
+
+@njit(cache=True, inline='always')
+def held_torque(plant: NDArray[np.float64]) -> Vec:
+    """Return the external torque the plant vector holds."""
+    return plant[EXTERNAL], plant[EXTERNAL + 1], plant[EXTERNAL + 2]
 
 
 def pack_joint(joint: JointParams) -> NDArray[np.float64]:
