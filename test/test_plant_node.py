@@ -82,8 +82,10 @@ class PlantProbe:
 
         deep = QoSProfile(depth=1000, reliability=STATE_QOS.reliability)
         node.create_subscription(JointState, 'joint_states', on_state, deep)
-        node.create_subscription(JointState, 'motor_states',
-                                 lambda m: self.motors.append(joint_arrays(m)), deep)
+        node.create_subscription(
+            JointState, 'motor_states',
+            lambda m, info: self.motors.append((info['source_timestamp'] * 1e-9,
+                                                joint_arrays(m))), deep)
         node.create_subscription(Float64MultiArray, 'telemetry', on_telemetry, deep)
         node.create_subscription(
             Clock, '/clock', lambda m: self.clock.append((time.monotonic(), seconds(m.clock))),
@@ -114,16 +116,21 @@ class PlantProbe:
             log.clear()
         self.client.step(count)
         self.spin(0.1)
-        self.client.spin_until(lambda: len(self.telemetry_log) >= len(self.states)
-                               and len(self.motors) >= len(self.states), what='telemetry')
+        self.client.spin_until(
+            lambda: bool(self.states and self.motors and self.telemetry_log)
+            and min(self.motors[-1][0], self.telemetry_log[-1][0]) >= self.states[-1][0],
+            what='the newest sample on every topic')
+        # A sample's three messages go out in this order, so its motor_states and telemetry
+        # are the first ones written at or after its joint_states. Not by position in the
+        # logs: a repeat's messages can fall on both sides of the clearing above.
         states, motors, telemetry = [], [], []
-        logs = zip(self.states, self.motors, self.telemetry_log, strict=False)  # still coming
-        for (_, state), motor, (_, rows) in logs:
+        for written, state in self.states:
             if state.time > (states[-1].time if states else start):
+                motor = next(m for w, m in self.motors if w >= written)
                 assert motor.time == state.time
                 states.append(state)
                 motors.append(motor)
-                telemetry.append(rows)
+                telemetry.append(next(rows for w, rows in self.telemetry_log if w >= written))
         assert states[-1].time == pytest.approx(start + count * STEP, abs=1e-12)
         return states, motors, telemetry
 
