@@ -44,9 +44,9 @@ from pathlib import Path
 
 import numpy as np
 
+from llrr_sim import loader
 from llrr_sim.control.closed_loop import run_exercise
 from llrr_sim.exercise import cli
-from llrr_sim.exercise.settings import load_exercise_settings
 from llrr_sim.model.simulator import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -255,7 +255,7 @@ def main() -> None:
           f'{"x (CPU)":>8}')
     with tempfile.TemporaryDirectory() as folder:
         for step in (0.0005, 0.001):
-            settings = load_exercise_settings(FILES, [('integration_step', step)])
+            settings = loader.load(FILES, [('integration_step', step)])
             plant, control = settings.plant.params, settings.control
             duration = float(run_exercise(plant, control, step).time[-1])  # also compiles
             simulate(plant, np.zeros(3), 1.0, 1000.0, step)

@@ -43,12 +43,12 @@ from pathlib import Path
 
 import numpy as np
 
+from llrr_sim.loader import load_plant
 from llrr_sim.model.params import PlantParams
 from llrr_sim.model.reference import reference_drive, reference_simulate
 from llrr_sim.model.simulator import Simulator, simulate, simulate_drive
 from llrr_sim.simulate import cli
 from llrr_sim.simulate.profile import VoltageProfile
-from llrr_sim.simulate.settings import load_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / 'config' / 'llrr.yaml'
@@ -79,8 +79,8 @@ class Scenario:
 
 def scenarios(quick: bool) -> list[Scenario]:
     """Return the accuracy scenarios (shorter with ``quick``)."""
-    shipped = load_settings([str(SHIPPED)]).params
-    fig5 = load_settings([str(SHIPPED), str(FIG5)]).params
+    shipped = load_plant([str(SHIPPED)]).params
+    fig5 = load_plant([str(SHIPPED), str(FIG5)]).params
     no_gravity = dataclasses.replace(fig5, gravity=(0.0, 0.0, 0.0))
     hip = shipped.hip
     span = 1.0 if quick else 2.0
@@ -140,7 +140,7 @@ def checked(code: int) -> None:
 
 def shipped_label() -> str:
     """Return the name of the shipped step in the case names, e.g. ``1 ms``."""
-    return f'{load_settings([str(SHIPPED)]).integration_step * 1e3:g} ms'
+    return f'{load_plant([str(SHIPPED)]).integration_step * 1e3:g} ms'
 
 
 def target_case(suffix: str) -> str:
@@ -151,7 +151,7 @@ def target_case(suffix: str) -> str:
 def speed(quick: bool, repeats: int) -> dict[str, list[float]]:
     """Return the marginal x real time of each case over ``repeats`` interleaved rounds."""
     short, long = (1.0, 5.0) if quick else (2.0, 22.0)
-    settings = load_settings([str(SHIPPED)])
+    settings = load_plant([str(SHIPPED)])
     with tempfile.TemporaryDirectory() as folder:
         profile = Path(folder, 'pulses.csv')
         table = pulses(long)
@@ -212,7 +212,7 @@ def print_speed(title: str, marginal: dict[str, list[float]]) -> None:
 
 def rest(params: PlantParams, seconds: float) -> None:
     """Print ns per step at rest after a pulse against rest from zero currents."""
-    step = load_settings([str(SHIPPED)]).integration_step
+    step = load_plant([str(SHIPPED)]).integration_step
 
     def settled() -> Simulator:
         sim = Simulator(params, step)
@@ -263,7 +263,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.speed_only:
         print(json.dumps(speed(args.quick, args.repeats)))
         return
-    shipped = load_settings([str(SHIPPED)])
+    shipped = load_plant([str(SHIPPED)])
     print(f'config/llrr.yaml: integration_step {shipped.integration_step * 1e3:g} ms')
     if not args.no_accuracy:
         accuracy(args.quick)

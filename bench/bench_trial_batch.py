@@ -30,9 +30,9 @@ from pathlib import Path
 import numba
 from bench_exercise import best_of  # the same timing as the exercise benchmark
 
+from llrr_sim import loader
 from llrr_sim.control.batch import ExerciseCase, outcome, run_batch
 from llrr_sim.control.closed_loop import run_exercise
-from llrr_sim.exercise.settings import load_exercise_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 EXERCISES = ('cpm_knee', 'cpm_ankle', 'cpm_hip_knee')
@@ -46,7 +46,7 @@ def cases(step: float, copies: int) -> list[ExerciseCase]:
     for exercise in EXERCISES:
         files = [ROOT / 'config/llrr.yaml', ROOT / f'config/{exercise}.yaml']
         for extra, overrides in (([], []), ([ROOT / 'config/patient_small.yaml'], PATIENT)):
-            settings = load_exercise_settings([*files, *extra], overrides)
+            settings = loader.load([*files, *extra], overrides)
             distinct.append(ExerciseCase(settings.plant.params, settings.control, step))
     return distinct * copies
 

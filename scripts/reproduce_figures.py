@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from llrr_sim.loader import load_plant
 from llrr_sim.model.params import JOINT_NAMES, JointParams, PlantParams
 from llrr_sim.model.reference import reference_simulate
 from llrr_sim.model.simulator import Simulator, simulate_drive
 from llrr_sim.simulate.plot import save_png, trajectory_figure
-from llrr_sim.simulate.settings import load_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG5_FILES = (ROOT / 'config' / 'llrr.yaml', ROOT / 'config' / 'paper_fig5.yaml')
@@ -129,7 +129,7 @@ def with_friction(params: PlantParams, joints: Sequence[str], static: float) -> 
 def fig4(docs: Path) -> dict[float, dict[str, float]]:
     """Draw docs/fig4_motor.png; return per voltage the simulated and analytic numbers."""
     joint = PlantParams().hip
-    configured_step = load_settings(FIG5_FILES[:1]).integration_step
+    configured_step = load_plant(FIG5_FILES[:1]).integration_step
     figure = Figure(figsize=(11.0, 8.5), layout='constrained')
     axes = figure.subplots(3, 2, sharex='col')
     numbers: dict[float, dict[str, float]] = {}
@@ -182,10 +182,10 @@ def fig4(docs: Path) -> dict[float, dict[str, float]]:
 
 def fig5(docs: Path, gravity: bool) -> dict[str, object]:
     """Draw docs/fig5_gravity_<on|off>.png; return the numbers of the run and the demands."""
-    params = load_settings(FIG5_FILES).params
+    params = load_plant(FIG5_FILES).params
     if not gravity:
         params = dataclasses.replace(params, gravity=NO_GRAVITY)
-    step = load_settings(FIG5_FILES).integration_step
+    step = load_plant(FIG5_FILES).integration_step
     run = sampled_run(params, step, FIG5_VOLTS, DURATION, FIG5_RATE)
     held_outer = sampled_run(with_friction(params, ('knee', 'ankle'), UNREACHABLE_FRICTION),
                              step, FIG5_VOLTS, DURATION, FIG5_RATE)

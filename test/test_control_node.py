@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from rosharness import CONFIG, Harness, fresh_domain, node_process, script
 
+from llrr_sim import loader
 from llrr_sim.control.closed_loop import run_exercise
-from llrr_sim.exercise.settings import load_exercise_settings
 
 pytestmark = pytest.mark.ros
 
@@ -114,7 +114,7 @@ def test_knee_exercise_through_ros_matches_the_offline_run(twin_and_controller):
     errors = np.degrees(np.array([e for t, e in log['error'] if t >= started]))
     assert len(errors) > 300
     ros_rms = np.sqrt(np.mean(errors ** 2, axis=0))
-    s = load_exercise_settings(FILES, [*OVERRIDES, *START])
+    s = loader.load(FILES, [*OVERRIDES, *START])
     offline = run_exercise(s.plant.params, s.control, s.plant.integration_step)
     assert offline.completed
     offline_rms = np.degrees(np.sqrt(np.mean(offline.error ** 2, axis=0)))

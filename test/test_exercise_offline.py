@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from llrr_sim import loader
 from llrr_sim.control.closed_loop import Disturbance, run_exercise, spasm
 from llrr_sim.exercise import cli
-from llrr_sim.exercise.settings import load_exercise_settings
 from llrr_sim.model.lagrange import gravity_vector
 from llrr_sim.model.packing import pack
 from llrr_sim.model.simulator import Simulator
@@ -22,7 +22,7 @@ KNEE = 1
 
 
 def settings(example, *overrides):
-    return load_exercise_settings([ROOT / 'config/llrr.yaml', ROOT / f'config/{example}.yaml'],
+    return loader.load([ROOT / 'config/llrr.yaml', ROOT / f'config/{example}.yaml'],
                                   list(overrides))
 
 

@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from llrr_sim.loader import load_plant
 from llrr_sim.model.simulator import simulate
 from llrr_sim.parameters import Kind
 from llrr_sim.paramfile import load_params_files
 from llrr_sim.patient import known_names
 from llrr_sim.patient.params import PatientParams, effective_plant, to_flat
 from llrr_sim.simulate.cli import main as simulate_main
-from llrr_sim.simulate.settings import load_settings
 from llrr_sim.twin.config import PARAMETER_SPECS, build_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,7 +38,7 @@ def test_patient_names_are_declared_plant_node_parameters_once() -> None:
 @pytest.mark.parametrize('size', sorted(EXAMPLES))
 def test_example_files_give_the_same_plant_to_the_node_and_the_simulator(size: str) -> None:
     files = [LLRR, ROOT / 'config' / f'patient_{size}.yaml']
-    settings = load_settings(files)
+    settings = load_plant(files)
     assert settings.warnings == ()
     values = load_params_files(files)
     assert build_config(values).plant == settings.params == effective_plant(values)
@@ -52,7 +52,7 @@ def test_patient_off_in_the_files_is_the_empty_robot_bit_for_bit(tmp_path: Path)
     off = tmp_path / 'off.yaml'
     off.write_text((ROOT / 'config' / 'patient_large.yaml').read_text().replace(
         'enabled: true', 'enabled: false'))
-    empty, strapped_off = load_settings([LLRR]), load_settings([LLRR, off])
+    empty, strapped_off = load_plant([LLRR]), load_plant([LLRR, off])
     assert strapped_off.params == empty.params
     voltage = (5.0, -3.0, 1.0)
     runs = [simulate(s.params, duration=0.5, voltage=voltage, rate=500.0,

@@ -165,7 +165,7 @@ def bad_yaml(tmp_path):
     (['--voltage', 'hip=1', '--duration', '1', '--set', 'limits_enabled=maybe'], 2,
      "'limits_enabled' = 'maybe': must be a boolean"),
     (['--voltage', 'hip=1', '--duration', '1', '--set', 'gravity'], 2,
-     "--set expects NAME=VALUE, got 'gravity'"),
+     "--set expects NAME=VALUE or NAME:=VALUE, got 'gravity'"),
     (['--params', 'missing.yaml', '--voltage', 'hip=1', '--duration', '1'], 2,
      'cannot read params file missing.yaml'),
     (['--params', bad_yaml, '--voltage', 'hip=1', '--duration', '1'], 2, 'is not valid YAML'),

@@ -56,7 +56,7 @@ def test_fig4_simulation_matches_the_exact_solution_at_the_configured_step(volts
 
 
 def fig5_params(gravity):
-    params = figures.load_settings(figures.FIG5_FILES).params
+    params = figures.load_plant(figures.FIG5_FILES).params
     return params if gravity else dataclasses.replace(params, gravity=figures.NO_GRAVITY)
 
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from llrr_sim.simulate.errors import InputError
+from llrr_sim.parameters import InputError
 from llrr_sim.simulate.profile import VoltageProfile, parse_voltage_steps, read_profile
 
 

@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from llrr_sim import loader
 from llrr_sim.control.batch import ExerciseCase, outcome, run_batch
 from llrr_sim.control.closed_loop import run_exercise, spasm
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.exercise import cli
-from llrr_sim.exercise.settings import load_exercise_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 KNEE = 1
@@ -29,7 +29,7 @@ SPASTIC_FILES = ['config/llrr.yaml', 'config/cpm_knee.yaml', 'config/patient_sma
 
 
 def _case(files, overrides, step=None, disturbance=None):
-    settings = load_exercise_settings([ROOT / f for f in files], [ONE_CYCLE, *overrides])
+    settings = loader.load([ROOT / f for f in files], [ONE_CYCLE, *overrides])
     return ExerciseCase(settings.plant.params, settings.control,
                         step or settings.plant.integration_step, disturbance)
 

@@ -18,8 +18,8 @@ import pytest
 import yaml
 from distributed import Client
 
+from llrr_sim import loader
 from llrr_sim.control.batch import ExerciseCase, run_batch
-from llrr_sim.exercise.settings import load_exercise_settings
 from llrr_sim.trials.engine import local_cluster, run_study
 from llrr_sim.trials.spec import load_study
 from llrr_sim.trials.store import METRIC_COLUMNS, read_results
@@ -81,7 +81,7 @@ def expected(study_file):
     inputs = study.inputs(study.unit_design())
     cases = []
     for run in range(study.total_runs):
-        settings = load_exercise_settings(
+        settings = loader.load(
             study.fixed, study.assignments({name: inputs[name][run] for name in inputs}))
         cases.append(ExerciseCase(settings.plant.params, settings.control,
                                   settings.plant.integration_step))

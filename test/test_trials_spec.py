@@ -12,10 +12,10 @@ import yaml
 from scipy import stats
 from scipy.stats import qmc
 
+from llrr_sim import loader
 from llrr_sim.cli.main import main as llrr
 from llrr_sim.control.batch import ExerciseCase, run_batch
 from llrr_sim.exercise.cli import main as llrr_exercise
-from llrr_sim.exercise.settings import load_exercise_settings
 from llrr_sim.trials import sampling
 from llrr_sim.trials.spec import SpecError, load_study
 from llrr_sim.trials.store import ResultStore, StoreError, replay_command
@@ -199,7 +199,7 @@ def test_the_replay_command_reruns_a_design_row_alone_in_llrr_exercise(tmp_path,
     status = llrr_exercise([*command[1:], '--report', str(report)])
     capsys.readouterr()
     # Independently: the same run from the files and the assignments, no flattening.
-    settings = load_exercise_settings(study.fixed, study.assignments(row))
+    settings = loader.load(study.fixed, study.assignments(row))
     alone = run_batch([ExerciseCase(settings.plant.params, settings.control,
                                     settings.plant.integration_step)])[0]
     data = yaml.safe_load(report.read_text())

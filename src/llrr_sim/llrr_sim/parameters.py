@@ -30,8 +30,12 @@ class Kind(Enum):
     STRING_ARRAY = 'string[]'
 
 
-class UnknownParameterError(ValueError):
-    """Parameters given to a node that it does not declare (typos, most often)."""
+class InputError(ValueError):
+    """Something the user gave (an argument, a file, a value) is wrong; one-line message."""
+
+
+class UnknownParameterError(InputError):
+    """Parameters given to a node or tool that it does not have (typos, most often)."""
 
     def __init__(self, message: str, names: Sequence[str]) -> None:
         super().__init__(message)

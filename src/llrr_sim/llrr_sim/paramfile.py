@@ -5,7 +5,7 @@ The plant node and ``llrr-simulate`` read the same files, so one file serves bot
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +35,27 @@ def load_params_files(paths: Iterable[str | Path], node_name: str = PLANT_NODE, 
     merged: dict[str, Any] = {}
     for path in paths:
         merged.update(_load_one(Path(path), node_name, required))
+    return merged
+
+
+def load_node_sections(paths: Iterable[str | Path], node_names: Sequence[str]
+                       ) -> list[dict[str, Any]]:
+    """Merge, for each of ``node_names``, the parameters ``paths`` give it (as above).
+
+    Each file must have a section for at least one of the nodes: a file for none of them
+    is a mistake (a study file, say), not a file of other nodes.
+
+    :raises ParamsFileError: if a file cannot be read, is malformed or is for none of them.
+    """
+    merged: list[dict[str, Any]] = [{} for _ in node_names]
+    for path in paths:
+        found = [_sections(Path(path), node, required=False) for node in node_names]
+        if not any(found):
+            raise ParamsFileError(f'params file {path}: no section for node '
+                                  f'{" or ".join(map(repr, node_names))} (nor /**)')
+        for values, sections in zip(merged, found, strict=True):
+            for _key, parameters in sections:
+                values.update(parameters)
     return merged
 
 

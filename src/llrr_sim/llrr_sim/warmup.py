@@ -21,9 +21,9 @@ def _closed_loop() -> None:
     # Imported here: the model's warm-up alone must not pay for importing the control layer.
     from llrr_sim.control.batch import ExerciseCase, run_batch
     from llrr_sim.control.closed_loop import run_exercise
-    from llrr_sim.exercise.settings import load_exercise_settings
+    from llrr_sim.loader import load
 
-    settings = load_exercise_settings([])
+    settings = load([])
     plant, control, step = settings.plant.params, settings.control, settings.plant.integration_step
     run_exercise(plant, control, step, duration=0.01)     # the logging loop (llrr-exercise)
     run_batch([ExerciseCase(plant, control, step)])       # the metrics loop (llrr trial)

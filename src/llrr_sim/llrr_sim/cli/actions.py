@@ -178,7 +178,7 @@ def param_set(args: argparse.Namespace, out: TextIO) -> None:
     the words ``llrr-simulate`` uses (``must be a number``).
     """
     from llrr_sim.client.plant import typed_value
-    from llrr_sim.simulate.settings import parse_assignment
+    from llrr_sim.loader import parse_assignment
 
     name, value = parse_assignment(f'{args.name}={args.value}')
     with Session('llrr_param') as session:

@@ -158,7 +158,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from llrr_sim.client import ClientError
     from llrr_sim.identify.errors import IdentifyError
     from llrr_sim.model.errors import ParameterError
-    from llrr_sim.simulate.errors import InputError
+    from llrr_sim.parameters import InputError
 
     return (ClientError, DemoError, fleet.FleetError, BagError, ParameterError, InputError,
             OSError, IdentifyError)

@@ -21,21 +21,18 @@ import numpy as np
 from llrr_sim.control.closed_loop import Disturbance, ExerciseRun, run_exercise
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.exercise.output import figure, report, write_csv
-from llrr_sim.exercise.settings import ExerciseSettings, load_exercise_settings
-from llrr_sim.model.errors import ParameterError
-from llrr_sim.paramfile import ParamsFileError
+from llrr_sim.loader import LOAD_ERRORS, ExerciseSettings, load, parse_assignment
+from llrr_sim.parameters import InputError
 from llrr_sim.simulate.cli import _check_writable, _Parser, _UsageError
-from llrr_sim.simulate.errors import InputError
 from llrr_sim.simulate.plot import save_png
 from llrr_sim.simulate.profile import read_profile
-from llrr_sim.simulate.settings import parse_assignment
 
 PROG: Final = 'llrr-exercise'
 EXIT_FAILED: Final = 1
 EXIT_USAGE: Final = 2
 EXIT_REFUSED: Final = 3
 EXIT_FAULT: Final = 4
-USER_ERRORS: Final = (InputError, ParameterError, ParamsFileError)
+USER_ERRORS: Final = (InputError, *LOAD_ERRORS)
 
 DESCRIPTION: Final = ('Run a continuous-passive-motion exercise in closed loop against the '
                       'LLRR model (controller, safety monitor, plant; no ROS); write a CSV '
@@ -108,11 +105,10 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
     """Run the exercise ``args`` describe and write the outputs; return the run.
 
     :raises MotionRefused: if the exercise may not start (nothing is written).
-    :raises InputError, ParameterError, ParamsFileError: for wrong input, before any work.
+    :raises InputError, LOAD_ERRORS: for wrong input, before any work.
     :raises OSError: if an output cannot be written.
     """
-    settings = load_exercise_settings(args.params,
-                                      [parse_assignment(item) for item in args.overrides])
+    settings = load(args.params, [parse_assignment(item) for item in args.overrides])
     disturbance = _disturbance(args.disturbance) if args.disturbance else None
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f'--duration {args.duration}: must be a finite number of seconds > 0')

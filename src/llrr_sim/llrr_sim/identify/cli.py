@@ -95,14 +95,11 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
 
 
 def _base(files: list[str]) -> tuple[object, float]:
-    from llrr_sim.model.errors import ParameterError
-    from llrr_sim.paramfile import ParamsFileError
-    from llrr_sim.simulate.errors import InputError
-    from llrr_sim.simulate.settings import load_settings
+    from llrr_sim.loader import LOAD_ERRORS, load_plant
 
     try:
-        settings = load_settings(files)
-    except (ParamsFileError, InputError, ParameterError) as error:
+        settings = load_plant(files)
+    except LOAD_ERRORS as error:
         raise IdentifyError(str(error)) from None
     return settings.params, settings.integration_step
 

@@ -63,13 +63,13 @@ from llrr_sim.control import config as control_config
 from llrr_sim.control.controller import Controller, steps_per_period
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.control.trajectory import Motion, waypoint_motion
+from llrr_sim.loader import PlantSettings, load_plant
 from llrr_sim.model import warmup
-from llrr_sim.model.params import PlantParams, from_flat
-from llrr_sim.model.simulator import DEFAULT_INTEGRATION_STEP
+from llrr_sim.model.params import PlantParams
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
 from llrr_sim.nodes.shutdown import events_executor, start_node
 from llrr_sim.parameters import Kind, ParameterSpec
-from llrr_sim.paramfile import load_params_files
+from llrr_sim.paramfile import ParamsFileError
 
 REFERENCE_TOPIC: Final = '~/reference'
 ERROR_TOPIC: Final = '~/error'
@@ -129,9 +129,12 @@ HELP: Final = NodeHelp(
     docs='docs/control.md')
 
 
-def _plant_model(params_files: Sequence[str]) -> tuple[PlantParams, float]:
-    values = load_params_files(params_files, names.PLANT_NODE, required=False)
-    return from_flat(values), float(values.get('integration_step', DEFAULT_INTEGRATION_STEP))
+def plant_model(params_files: Sequence[str]) -> PlantSettings:
+    """Return the controller's model: the plant ``llrr-exercise`` builds from the same files.
+
+    :raises ParamsFileError, ParameterError: for an unreadable file or a bad value.
+    """
+    return load_plant(params_files)
 
 
 def _load_kernels(plant: PlantParams, config: control_config.ControlConfig) -> None:
@@ -156,7 +159,10 @@ class ControllerNode(Node):
         super().__init__(names.CONTROLLER_NODE, **kwargs)
         command_line_args = [*argv, *(kwargs.get('cli_args') or ())]
         files = ros_arguments(command_line_args, self.get_name()).params_files
-        self._plant, self._integration_step = _plant_model(files)
+        model = plant_model(files)
+        self._plant, self._integration_step = model.params, model.integration_step
+        for warning in model.warnings:
+            self.get_logger().warning(warning)
         self._declared = DeclaredParameters(
             self, PARAMETER_SPECS, self._build, self._apply, argv=command_line_args,
             before_build=lambda: warmup.ensure_compiled(self.get_logger().info))
@@ -541,7 +547,7 @@ def main(args: Sequence[str] | None = None) -> int:
     """Run the controller node until SIGINT/SIGTERM; a bad invocation exits with status 2."""
     _options, argv = command_line(HELP, args)
     started = start_node(lambda context: ControllerNode(context=context, argv=argv),
-                         HELP.prog, argv, (), executor=events_executor)
+                         HELP.prog, argv, (ParamsFileError,), executor=events_executor)
     return 1 if started is None else started.spin_until_stopped(started.node.turn)
 
 

@@ -35,12 +35,14 @@ from llrr_sim.identify.shadow import (
     ShadowTwin,
     Thresholds,
 )
+from llrr_sim.loader import load_plant
 from llrr_sim.model import warmup
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import PlantParams
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line
 from llrr_sim.nodes.shutdown import events_executor, start_node
 from llrr_sim.parameters import Kind, ParameterSpec
+from llrr_sim.paramfile import ParamsFileError
 
 _DIAGNOSTICS_PERIOD: Final = 0.2
 _PENDING: Final = 200
@@ -103,13 +105,9 @@ def build_config(values: Mapping[str, Any]) -> ShadowConfig:
 
     :raises ParameterError: naming the first bad value.
     """
-    from llrr_sim.paramfile import ParamsFileError
-    from llrr_sim.simulate.errors import InputError
-    from llrr_sim.simulate.settings import load_settings
-
     try:
-        params = load_settings(values['params_files']).params
-    except (ParamsFileError, InputError) as error:
+        params = load_plant(values['params_files']).params
+    except ParamsFileError as error:
         raise ParameterError('params_files', values['params_files'], str(error)) from None
     for name in ('resync_period', 'window'):
         if not values[name] > 0.0:

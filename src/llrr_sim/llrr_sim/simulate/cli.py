@@ -18,16 +18,14 @@ from typing import Final, NoReturn, TextIO
 
 import numpy as np
 
-from llrr_sim.model.errors import ParameterError
+from llrr_sim.loader import LOAD_ERRORS, PlantSettings, load_plant, parse_assignment
 from llrr_sim.model.params import JOINT_NAMES, to_flat
 from llrr_sim.model.simulator import Trajectory, simulate
 from llrr_sim.model.warmup import COMPILE_NOTE, noting_compiles
-from llrr_sim.paramfile import ParamsFileError
-from llrr_sim.simulate.errors import InputError
+from llrr_sim.parameters import InputError
 from llrr_sim.simulate.output import FORMATS, RunInfo, output_writer, write_csv
 from llrr_sim.simulate.profile import VoltageProfile, parse_voltage_steps, read_profile
 from llrr_sim.simulate.progress import ProgressLine
-from llrr_sim.simulate.settings import Settings, load_settings, parse_assignment
 
 PROG: Final = 'llrr-simulate'
 EXIT_FAILED: Final = 1
@@ -37,7 +35,7 @@ EXIT_USAGE: Final = 2
 MAX_SAMPLES: Final = 2_000_000
 # A run longer than this (wall seconds) shows progress on a terminal.
 PROGRESS_DELAY: Final = 0.5
-USER_ERRORS: Final = (InputError, ParameterError, ParamsFileError)
+USER_ERRORS: Final = (InputError, *LOAD_ERRORS)
 
 DESCRIPTION: Final = ('Run the LLRR plant offline on motor voltages; write its outputs as CSV, '
                       'NumPy .npz or Parquet, and optionally a PNG plot.')
@@ -137,10 +135,10 @@ def run(args: argparse.Namespace, *, stdout: TextIO, stderr: TextIO,
 
     ``command`` (the arguments) is recorded in the binary outputs.
 
-    :raises InputError, ParameterError, ParamsFileError: for wrong input, before any work.
+    :raises InputError, LOAD_ERRORS: for wrong input, before any work.
     :raises OSError: if an output cannot be written.
     """
-    settings = load_settings(args.params, [parse_assignment(item) for item in args.overrides])
+    settings = load_plant(args.params, [parse_assignment(item) for item in args.overrides])
     voltage = read_profile(args.profile) if args.profile else parse_voltage_steps(args.voltage)
     _check_samples(args.duration, args.rate)
     writer = output_writer(Path(args.output)) if args.output else None
@@ -203,7 +201,7 @@ def _check_writable(path: Path) -> None:
         raise InputError(f'{path}: not writable')
 
 
-def _saturation_warnings(voltage: VoltageProfile, settings: Settings) -> list[str]:
+def _saturation_warnings(voltage: VoltageProfile, settings: PlantSettings) -> list[str]:
     limit = settings.params.supply_voltage
     peaks = np.max(np.abs(voltage.volts), axis=0)
     return [f'{joint} voltage {peak:g} V exceeds supply_voltage {limit:g} V; clamped'

@@ -19,7 +19,7 @@ import numpy as np
 
 from llrr_sim.model.params import JOINT_NAMES
 from llrr_sim.model.simulator import Trajectory
-from llrr_sim.simulate.errors import InputError
+from llrr_sim.parameters import InputError
 
 # Per joint, in this order.
 QUANTITIES: Final = ('position', 'velocity', 'current', 'effort')

@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from llrr_sim.model.params import JOINT_NAMES
-from llrr_sim.simulate.errors import InputError
+from llrr_sim.parameters import InputError
 
 PROFILE_COLUMNS: Final = ('time', *JOINT_NAMES)
 

@@ -27,8 +27,7 @@ from distributed import Client, Future, LocalCluster, as_completed
 from numpy.typing import NDArray
 
 from llrr_sim.control.batch import ExerciseCase, Outcome, refused, run_batch
-from llrr_sim.model.errors import ParameterError
-from llrr_sim.simulate.errors import InputError
+from llrr_sim.loader import LOAD_ERRORS
 from llrr_sim.trials.sampling import run_seeds
 from llrr_sim.trials.spec import Study
 from llrr_sim.trials.store import ResultStore, chunk_table
@@ -60,7 +59,7 @@ def run_chunk(study: Study, inputs: Mapping[str, NDArray[Any]]) -> list[Outcome]
     for index in range(count):
         try:
             settings = study.settings({name: column[index] for name, column in inputs.items()})
-        except (InputError, ParameterError) as error:
+        except LOAD_ERRORS as error:
             invalid[index] = refused(f'invalid parameters: {error}')
             continue
         cases.append(ExerciseCase(settings.plant.params, settings.control,

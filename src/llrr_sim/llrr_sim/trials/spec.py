@@ -31,16 +31,9 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from llrr_msgs_py.names import CONTROLLER_NODE
-from llrr_sim.control import config as control_config
-from llrr_sim.exercise.settings import ExerciseSettings, load_exercise_settings
-from llrr_sim.model import params as plant_params
-from llrr_sim.model.errors import ParameterError
+from llrr_sim import loader
+from llrr_sim.loader import LOAD_ERRORS, ExerciseSettings
 from llrr_sim.parameters import did_you_mean
-from llrr_sim.paramfile import ParamsFileError, load_params_files
-from llrr_sim.patient import known_names as patient_names
-from llrr_sim.simulate.errors import InputError
-from llrr_sim.simulate.settings import INTEGRATION_STEP
 from llrr_sim.trials import sampling
 from llrr_sim.trials.sampling import Choice, Distribution, FloatArray, Variable
 
@@ -52,15 +45,6 @@ Assignment = tuple[str, Any]
 
 class SpecError(ValueError):
     """A study file is unreadable or wrong; the one-line message names the key."""
-
-
-def _plant_names() -> frozenset[str]:
-    return plant_params.known_names() | patient_names() | {INTEGRATION_STEP}
-
-
-def flat_names() -> frozenset[str]:
-    """Return every name a study may fix or vary (those of ``llrr-exercise --set``)."""
-    return _plant_names() | control_config.known_names()
 
 
 @dataclass(frozen=True)
@@ -111,7 +95,7 @@ class Study:
 
     def settings(self, inputs: Mapping[str, Any]) -> ExerciseSettings:
         """Return the settings of the run with varied values ``inputs`` (no file read)."""
-        return load_exercise_settings([], [*self.base, *self.assignments(inputs)])
+        return loader.load([], [*self.base, *self.assignments(inputs)])
 
     def fingerprint(self) -> str:
         """Return a hash of everything that decides the rows (not the ``report`` section)."""
@@ -193,13 +177,10 @@ def _parse(source: Path, raw: Any) -> Study:
 def _base(files: Sequence[Path], overrides: Sequence[Assignment]) -> tuple[Assignment, ...]:
     """Check the fixed part as llrr-exercise would; return the files' known flat values."""
     try:
-        load_exercise_settings(files, overrides)
-        plant = load_params_files(files)
-        control = load_params_files(files, CONTROLLER_NODE, required=False)
-    except (InputError, ParameterError, ParamsFileError) as error:
+        loader.load(files, overrides)
+        return loader.known_values(files)
+    except LOAD_ERRORS as error:
         raise SpecError(f'fixed: {_first_line(error)}') from None
-    return (*[(k, v) for k, v in plant.items() if k in _plant_names()],
-            *[(k, v) for k, v in control.items() if k in control_config.known_names()])
 
 
 def _try_extremes(study: Study) -> None:
@@ -213,7 +194,7 @@ def _try_extremes(study: Study) -> None:
         for value in values:
             try:
                 study.settings({**first, variable.name: value})
-            except (InputError, ParameterError) as error:
+            except LOAD_ERRORS as error:
                 raise SpecError(f'varied.{variable.name}: the design reaches {value!r}, '
                                 f'which is invalid: {_first_line(error)}') from None
 
@@ -291,9 +272,9 @@ def _sampling(spec: Mapping[str, Any], variables: Sequence[Variable]
 
 
 def _known(name: Any, section: str) -> str:
-    if not isinstance(name, str) or name not in flat_names():
+    if not isinstance(name, str) or name not in loader.known_names():
         raise SpecError(f'{section}.{name}: unknown parameter'
-                        f'{did_you_mean(str(name), flat_names())}')
+                        f'{did_you_mean(str(name), loader.known_names())}')
     return name
 
 
