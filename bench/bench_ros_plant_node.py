@@ -65,7 +65,7 @@ def run_bare() -> None:
     from std_msgs.msg import Float64
 
     from llrr_msgs_py.qos import COMMAND_QOS, STATE_QOS
-    from llrr_sim.nodes.shutdown import StopRequest
+    from llrr_sim.processes import StopRequest
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()

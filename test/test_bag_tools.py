@@ -22,8 +22,8 @@ from bag_helpers import (
     write_plant_bag,
 )
 
-from llrr_sim.bag.cli import main
 from llrr_sim.bag.writer import BagWriter
+from llrr_sim.cli.bag import main
 
 
 @pytest.fixture
@@ -177,7 +177,7 @@ def test_bad_input_exits_1_with_a_message_and_no_traceback(bag, tmp_path, case):
     if case == 'truncated':
         data = (bag / 'twin_0.mcap').read_bytes()
         (bag / 'twin_0.mcap').write_bytes(data[:len(data) // 2])
-    result = subprocess.run([sys.executable, '-m', 'llrr_sim.bag.cli', *argv],
+    result = subprocess.run([sys.executable, '-m', 'llrr_sim.cli.bag', *argv],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 1
     assert result.stderr.startswith(f'llrr bag {argv[0]}: error: ')

@@ -159,8 +159,18 @@ def test_exercise_cli_refusal_and_bad_input_are_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == cli.EXIT_USAGE and 'did you mean controller.feedforward' in err
     assert err.count('\n') == 1
+    # A misspelt group: no controller name starts so, still the suggestion (issue 25, 10).
+    code = cli.main([*args, '--set', 'controler.kp=[1.0, 1.0, 1.0]'])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_USAGE and 'did you mean controller.kp' in err
     assert cli.main(['--help']) == 0
     assert 'disturbance CSV' in capsys.readouterr().out
+
+
+def test_exercise_cli_takes_the_ros_spelling_of_set(capsys):
+    # The end posture beyond the knee's soft range is refused: the value took effect.
+    code = cli.main(['--params', *KNEE_FILES, '--set', 'exercise.end_posture:=[-1.0,0.05,1.5]'])
+    assert code == cli.EXIT_REFUSED and 'knee' in capsys.readouterr().err
 
 
 def test_exercise_cli_reports_a_fault(tmp_path, capsys):

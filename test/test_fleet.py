@@ -54,8 +54,17 @@ def test_plan_checks_every_file_before_anything_starts(tmp_path):
         plan(2, 'llrr_', [shared], [str(tmp_path / 'p{i}.yaml')], [])
     with pytest.raises(FleetError, match='2 twins but 1 --twin-params'):
         plan(2, 'llrr_', [shared], [str(tmp_path / 'p0.yaml')], [])
-    with pytest.raises(FleetError, match="--set 'hip.mass': expected NAME:=VALUE"):
+    with pytest.raises(FleetError, match="--set expects NAME=VALUE or NAME:=VALUE, got "
+                                         "'hip.mass'"):
         plan(1, 'llrr_', [shared], [], ['hip.mass'])
+
+
+def test_set_takes_both_spellings_and_passes_the_ros_one_on():
+    # --set is NAME=VALUE in llrr-simulate and llrr-exercise: the fleet takes that too.
+    shared = CONFIG / 'llrr.yaml'
+    for spelling in ('publish_rate=1000.0', 'publish_rate:=1000.0'):
+        argv = plan(1, 'llrr_', [shared], [], [spelling])[0].argv
+        assert argv[-2:] == ('-p', 'publish_rate:=1000.0')
 
 
 def test_dds_profile_goes_to_the_twins_only_under_fast_dds(tmp_path):

@@ -1,97 +1,201 @@
-"""The layers of docs/architecture.md, checked on the import statements of every module.
+"""The floors of docs/architecture.md, checked on the import statements of every module.
 
-model <- twin runtime (and later control, patient, identify), bag, analysis <- nodes,
-simulate, cli, client: no arrow back up, and no rclpy below the nodes and the client
-(bag and analysis load it inside functions). Imports are read with ``ast`` (also the ones
-inside functions), so a lazy import cannot hide a violation.
+The rules are the table of the doc (between its ``layers`` markers), read here: one row per
+package with its floor and what it may import. Imports are read with ``ast`` (also the ones
+inside functions, and relative ones), so a lazy import cannot hide a violation.
 """
 
 from __future__ import annotations
 
 import ast
+import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[1] / 'src' / 'llrr_sim' / 'llrr_sim'
-
-#: package (folder under llrr_sim) -> module prefixes it must never import.
-FORBIDDEN = {
-    'model': ('rclpy', 'llrr_msgs_py', 'llrr_sim.nodes', 'llrr_sim.twin', 'llrr_sim.simulate',
-              'llrr_sim.cli', 'llrr_sim.client', 'llrr_sim.bag'),
-    'twin': ('rclpy', 'llrr_msgs_py.conversions', 'llrr_msgs_py.qos', 'llrr_sim.nodes',
-             'llrr_sim.simulate', 'llrr_sim.cli', 'llrr_sim.client', 'llrr_sim.bag'),
-    'simulate': ('rclpy', 'llrr_msgs_py.conversions', 'llrr_msgs_py.qos', 'llrr_sim.nodes',
-                 'llrr_sim.cli', 'llrr_sim.client'),
-    # bag and analysis load rclpy inside functions only (deserializing, QoS profiles).
-    'bag': ('llrr_sim.nodes', 'llrr_sim.twin', 'llrr_sim.cli', 'llrr_sim.client'),
-    'analysis': ('llrr_sim.nodes', 'llrr_sim.cli', 'llrr_sim.client'),
-    'client': ('llrr_sim.nodes', 'llrr_sim.cli'),
-    # control imports only the model (and the contract's names): docs/control.md.
-    'control': ('rclpy', 'llrr_msgs_py.conversions', 'llrr_msgs_py.qos', 'llrr_sim.nodes',
-                'llrr_sim.twin', 'llrr_sim.simulate', 'llrr_sim.cli', 'llrr_sim.client',
-                'llrr_sim.bag', 'llrr_sim.analysis', 'llrr_sim.exercise'),
-    'exercise': ('rclpy', 'llrr_sim.nodes', 'llrr_sim.cli', 'llrr_sim.client'),
-    # identify loads rclpy inside functions only (writing synthetic bags, odd CDR).
-    'identify': ('llrr_sim.nodes', 'llrr_sim.cli', 'llrr_sim.client', 'llrr_sim.twin'),
-    # trials run exercises offline, on Dask workers that need no ROS.
-    'trials': ('rclpy', 'llrr_msgs_py.conversions', 'llrr_msgs_py.qos', 'llrr_sim.nodes',
-               'llrr_sim.twin', 'llrr_sim.cli', 'llrr_sim.client', 'llrr_sim.bag'),
-}
-#: single modules with the same kind of rule.
-FORBIDDEN_MODULES = {
-    'parameters.py': ('rclpy', 'llrr_sim.nodes'),
-    'paramfile.py': ('rclpy', 'llrr_sim.nodes'),
-}
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / 'src' / 'llrr_sim' / 'llrr_sim'
+CONTRACT = ROOT / 'src' / 'llrr_msgs_py' / 'llrr_msgs_py'
+DOC = ROOT / 'docs' / 'architecture.md'
+BEGIN, END = '<!-- layers: begin', '<!-- layers: end -->'
+INSIDE_FUNCTIONS = '`rclpy` inside functions'
 
 
-def imported_modules(path: Path, package: str) -> set[str]:
-    """Return every module ``path`` imports, relative imports resolved against ``package``."""
+@dataclass(frozen=True)
+class Row:
+    """One package of the table: its floor and what it may import."""
+
+    floor: int
+    allowed: frozenset[str]        # packages of llrr_sim, llrr_msgs_py, llrr_msgs_py.names
+    rclpy: str                     # 'yes', 'functions' or 'no'
+
+
+def read_table(text: str) -> dict[str, Row]:
+    """Return the rows of the table between the markers of ``text``, by package."""
+    body = text[text.index(BEGIN):text.index(END)]
+    rows = {}
+    for line in body.splitlines():
+        cells = [c.strip() for c in line.strip().strip('|').split('|')]
+        if len(cells) != 4 or not cells[0].isdigit():
+            continue
+        name = cells[1].strip('`')
+        tokens = set(re.findall(r'`([^`]+)`', cells[3]))
+        rclpy = 'functions' if INSIDE_FUNCTIONS in cells[3] else \
+            'yes' if 'rclpy' in tokens else 'no'
+        rows[name] = Row(int(cells[0]), frozenset(tokens - {'rclpy'}), rclpy)
+    return rows
+
+
+def package_of(module: str) -> str | None:
+    """Return the table's name for ``module`` (``llrr_sim.twin.config`` -> ``twin``)."""
+    parts = module.split('.')
+    if parts[0] == 'llrr_msgs_py':
+        return 'llrr_msgs_py'
+    if parts[0] != 'llrr_sim' or len(parts) < 2:
+        return None
+    return parts[1] if (PACKAGE / parts[1]).is_dir() else f'{parts[1]}.py'
+
+
+def imports(path: Path, package: str) -> list[tuple[str, bool]]:
+    """Return (module, inside a function) for every import of ``path``."""
     tree = ast.parse(path.read_text(encoding='utf-8'), filename=str(path))
-    found: set[str] = set()
+    found = []
+    nested: set[int] = set()
     for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            nested.update(id(inner) for inner in ast.walk(node) if inner is not node)
+    for node in ast.walk(tree):
+        lazy = id(node) in nested
         if isinstance(node, ast.Import):
-            found.update(alias.name for alias in node.names)
+            found += [(alias.name, lazy) for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.split('.')[:len(package.split('.')) - node.level + 1]
                 module = '.'.join(base + ([node.module] if node.module else []))
             else:
                 module = node.module or ''
-            found.add(module)
-            found.update(f'{module}.{alias.name}' for alias in node.names)
+            found += [(module, lazy)] + [(f'{module}.{a.name}', lazy) for a in node.names]
     return found
 
 
-def violations(root: Path, folder: str, forbidden: tuple[str, ...]) -> list[str]:
-    """Return ``file: module`` for every forbidden import under ``root/folder``."""
-    paths = [root / folder] if folder.endswith('.py') else sorted((root / folder).rglob('*.py'))
+def modules(root: Path, top: str) -> dict[str, Path]:
+    """Return every module under ``root`` by its dotted name (``top`` first)."""
+    found = {}
+    for path in sorted(root.rglob('*.py')):
+        parts = [top, *path.relative_to(root).with_suffix('').parts]
+        found['.'.join(parts[:-1] if parts[-1] == '__init__' else parts)] = path
+    return found
+
+
+def violations(rows: dict[str, Row], package: str, files: dict[str, Path]) -> list[str]:
+    """Return ``module: import (why)`` for every import of ``files`` that ``rows`` forbid."""
+    row = rows[package]
     bad = []
-    for path in paths:
-        package = '.'.join(('llrr_sim', *path.relative_to(root).parent.parts))
-        for module in sorted(imported_modules(path, package)):
-            if any(module == f or module.startswith(f + '.') for f in forbidden):
-                bad.append(f'{path.relative_to(root)}: {module}')
-    return bad
+    for name, path in files.items():
+        owner = name if path.name == '__init__.py' else name.rpartition('.')[0]
+        for module, lazy in imports(path, owner):
+            target = package_of(module)
+            if module == 'rclpy' or module.startswith('rclpy.'):
+                if row.rclpy == 'no':
+                    bad.append(f'{name}: {module} (rclpy not allowed)')
+                elif row.rclpy == 'functions' and not lazy:
+                    bad.append(f'{name}: {module} (rclpy at module level)')
+            elif target is None or target == package:
+                continue
+            elif target == 'llrr_msgs_py':
+                names_only = module in ('llrr_msgs_py', 'llrr_msgs_py.names') or \
+                    module.startswith('llrr_msgs_py.names.')
+                if 'llrr_msgs_py' not in row.allowed and not (
+                        names_only and 'llrr_msgs_py.names' in row.allowed):
+                    bad.append(f'{name}: {module}')
+            elif target not in row.allowed:
+                bad.append(f'{name}: {module}')
+    return sorted(set(bad))
 
 
-@pytest.mark.parametrize(('folder', 'forbidden'),
-                         [*FORBIDDEN.items(), *FORBIDDEN_MODULES.items()])
-def test_no_import_goes_up_a_layer(folder, forbidden):
-    assert (PACKAGE / folder).exists(), folder
-    assert violations(PACKAGE, folder, forbidden) == []
+def files_of(package: str) -> dict[str, Path]:
+    if package == 'llrr_msgs_py':
+        return modules(CONTRACT, 'llrr_msgs_py')
+    every = modules(PACKAGE, 'llrr_sim')
+    prefix = f'llrr_sim.{package.removesuffix(".py")}'
+    return {n: p for n, p in every.items() if n == prefix or n.startswith(prefix + '.')}
+
+
+ROWS = read_table(DOC.read_text(encoding='utf-8'))
+
+
+def test_every_package_has_a_row_and_every_row_a_package():
+    packages = {p.name for p in PACKAGE.iterdir()
+                if (p.is_dir() and (p / '__init__.py').exists())
+                or (p.suffix == '.py' and p.name != '__init__.py')}
+    assert packages | {'llrr_msgs_py'} == set(ROWS)
+
+
+@pytest.mark.parametrize('package', sorted(ROWS))
+def test_a_row_allows_only_lower_floors(package):
+    row = ROWS[package]
+    above = [name for name in row.allowed - {'llrr_msgs_py.names'}
+             if ROWS[name].floor >= row.floor]
+    assert above == []
+
+
+@pytest.mark.parametrize('package', sorted(ROWS))
+def test_no_import_the_table_does_not_allow(package):
+    assert violations(ROWS, package, files_of(package)) == []
+
+
+def test_no_import_cycle_between_modules():
+    every = {**modules(PACKAGE, 'llrr_sim'), **modules(CONTRACT, 'llrr_msgs_py')}
+    graph: dict[str, set[str]] = {}
+    for name, path in every.items():
+        owner = name if path.name == '__init__.py' else name.rpartition('.')[0]
+        graph[name] = {target for module, _ in imports(path, owner)
+                       for target in (module, module.rpartition('.')[0])
+                       if target in every and target != name and not name.startswith(target + '.')}
+    cycles = []
+    state: dict[str, int] = {}
+
+    def visit(node: str, trail: list[str]) -> None:
+        state[node] = 1
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == 1:
+                cycles.append(' -> '.join(trail[trail.index(nxt):] + [node, nxt]))
+            elif nxt not in state:
+                visit(nxt, trail + [node])
+        state[node] = 2
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [])
+    assert cycles == []
 
 
 def test_the_check_sees_direct_lazy_and_relative_imports(tmp_path):
     twin = tmp_path / 'twin'
     twin.mkdir()
+    (twin / '__init__.py').write_text('')
     (twin / 'ok.py').write_text('import numpy\nfrom llrr_sim.model import params\n')
     (twin / 'bad.py').write_text(
         'import rclpy.node\n'
         'def f():\n    from llrr_sim.nodes.plant_node import PlantNode\n'
-        'from ..nodes import declare\n')
-    assert violations(tmp_path, 'twin', FORBIDDEN['twin']) == [
-        'twin/bad.py: llrr_sim.nodes', 'twin/bad.py: llrr_sim.nodes.declare',
-        'twin/bad.py: llrr_sim.nodes.plant_node',
-        'twin/bad.py: llrr_sim.nodes.plant_node.PlantNode',
-        'twin/bad.py: rclpy.node']
+        'from ..nodes import declare\n'
+        'from llrr_msgs_py.qos import STATE_QOS\n')
+    rows = {'twin': Row(4, frozenset({'model', 'llrr_msgs_py.names'}), 'no')}
+    found = violations(rows, 'twin', modules(twin, 'llrr_sim.twin'))
+    assert found == [
+        'llrr_sim.twin.bad: llrr_msgs_py.qos', 'llrr_sim.twin.bad: llrr_msgs_py.qos.STATE_QOS',
+        'llrr_sim.twin.bad: llrr_sim.nodes', 'llrr_sim.twin.bad: llrr_sim.nodes.declare',
+        'llrr_sim.twin.bad: llrr_sim.nodes.plant_node',
+        'llrr_sim.twin.bad: llrr_sim.nodes.plant_node.PlantNode',
+        'llrr_sim.twin.bad: rclpy.node (rclpy not allowed)']
+
+
+def test_a_row_is_read_with_its_floor_and_rclpy_rule():
+    text = (f'{BEGIN} -->\n| floor | package | what | may import |\n|---|---|---|---|\n'
+            '| 2 | `bag` | bags | `rclpy` inside functions |\n'
+            '| 8 | `identify` | fits | `model`, `bag`, `llrr_msgs_py.names` |\n'
+            f'{END}\n')
+    assert read_table(text) == {
+        'bag': Row(2, frozenset(), 'functions'),
+        'identify': Row(8, frozenset({'model', 'bag', 'llrr_msgs_py.names'}), 'no')}

@@ -103,7 +103,7 @@ def test_sigkill_then_recover_keeps_everything_up_to_the_last_flush(tmp_path):
         publish_paced(volts, [float64_cdr(v) for v in range(published)], rate)
         proc.kill()
         proc.wait()
-    result = subprocess.run([sys.executable, '-m', 'llrr_sim.bag.cli', 'recover', str(bag)],
+    result = subprocess.run([sys.executable, '-m', 'llrr_sim.cli.bag', 'recover', str(bag)],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     _, messages = read_with_rosbags(bag)

@@ -160,6 +160,8 @@ def bad_yaml(tmp_path):
     (['--voltage', 'elbow=1', '--duration', '1'], 2, "unknown joint 'elbow'"),
     (['--voltage', 'hip=1', '--duration', '1', '--set', 'hip.mas=2'], 2,
      '--set hip.mas: unknown parameter (did you mean hip.mass'),
+    (['--voltage', 'hip=1', '--duration', '1', '--set', 'hip.mas:=2'], 2,
+     '--set hip.mas: unknown parameter (did you mean hip.mass'),
     (['--voltage', 'hip=1', '--duration', '1', '--set', 'hip.mass=-2'], 2,
      "parameter 'hip.mass' = -2"),
     (['--voltage', 'hip=1', '--duration', '1', '--set', 'limits_enabled=maybe'], 2,

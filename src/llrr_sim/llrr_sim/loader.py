@@ -32,7 +32,12 @@ from llrr_sim.model import params as plant_params
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import PlantParams
 from llrr_sim.model.simulator import DEFAULT_INTEGRATION_STEP, validate_integration_step
-from llrr_sim.parameters import InputError, UnknownParameterError, did_you_mean
+from llrr_sim.parameters import (
+    InputError,
+    UnknownParameterError,
+    did_you_mean,
+    split_assignment,
+)
 from llrr_sim.paramfile import ParamsFileError, load_node_sections
 from llrr_sim.patient import effective_plant
 from llrr_sim.patient import known_names as patient_names
@@ -83,18 +88,16 @@ def is_control_name(name: str) -> bool:
 
 
 def parse_assignment(text: str) -> Assignment:
-    """Split ``NAME=VALUE`` or ``NAME:=VALUE`` (as ROS) and type the value as YAML does.
+    """Split ``NAME=VALUE`` or ``NAME:=VALUE`` and type the value as YAML does.
 
-    ``[0, 0, 0]``, ``false`` and ``2`` are typed as YAML types them. Scalars YAML leaves as
+    The split is :func:`~llrr_sim.parameters.split_assignment`'s. ``[0, 0, 0]``, ``false`` and
+    ``2`` are typed as YAML types them. Scalars YAML leaves as
     strings but that read as numbers (``1e-3``, ``nan``) become floats, so exponent notation
     works and a non-finite value meets the parameter's rule instead of a confusing type error.
 
-    :raises InputError: if ``text`` is neither or the value is not YAML.
+    :raises InputError: if ``text`` is neither spelling or the value is not YAML.
     """
-    name, sep, raw = text.partition('=')
-    name = name.strip().removesuffix(':').strip()
-    if not sep or not name:
-        raise InputError(f'--set expects NAME=VALUE or NAME:=VALUE, got {text!r}')
+    name, raw = split_assignment(text)
     try:
         value = yaml.safe_load(raw)
     except yaml.YAMLError:

@@ -116,6 +116,18 @@ def _is_sequence(value: Any) -> bool:
         and hasattr(value, '__len__')
 
 
+def split_assignment(text: str) -> tuple[str, str]:
+    """Split ``NAME=VALUE`` or ``NAME:=VALUE`` (as ROS users type it) into name and text.
+
+    :raises InputError: if ``text`` is neither.
+    """
+    name, sep, raw = text.partition('=')
+    name = name.strip().removesuffix(':').strip()
+    if not sep or not name:
+        raise InputError(f'--set expects NAME=VALUE or NAME:=VALUE, got {text!r}')
+    return name, raw
+
+
 def did_you_mean(name: str, candidates: Iterable[str]) -> str:
     """Return ``' (did you mean a, b?)'`` for the candidates close to ``name``, else ``''``."""
     close = difflib.get_close_matches(name, sorted(candidates), n=3, cutoff=0.6)

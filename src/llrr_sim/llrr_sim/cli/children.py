@@ -23,6 +23,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Final, TextIO
 
+from llrr_sim.processes import first_message_line
+
 #: Seconds a node gets to stop after SIGINT before it is killed.
 STOP_TIMEOUT: Final = 15.0
 #: Environment of a child whose log :class:`RecorderLog` reads: line by line and uncoloured
@@ -114,14 +116,12 @@ class RecorderLog:
     """Which topics a recorder's bag holds a first message of, read from its log as it grows.
 
     The recorder logs ``first message on <topic>`` once that message is in its bag
-    (:func:`~llrr_sim.nodes.recorder_node.first_message_line`). The log may hold other
+    (:func:`~llrr_sim.processes.first_message_line`). The log may hold other
     processes' lines too (``llrr demo`` gives plant and recorder one log).
     """
 
     def __init__(self, log: TextIO, topics: Sequence[str]) -> None:
         """Watch ``log`` (open for reading, at its start) for the first message of ``topics``."""
-        from llrr_sim.nodes.recorder_node import first_message_line  # rclpy: not for fleet
-
         self._log = log
         self._waiting = {first_message_line(t): t for t in topics}
         self._partial = ''

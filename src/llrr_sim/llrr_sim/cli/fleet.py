@@ -23,6 +23,8 @@ from typing import Final, TextIO
 
 from llrr_sim.argtypes import count, positive
 from llrr_sim.cli.children import Children
+from llrr_sim.parameters import InputError, split_assignment
+from llrr_sim.processes import StopRequest
 
 #: How often the fleet looks for a twin that exited on its own, s.
 _POLL_PERIOD: Final = 0.2
@@ -59,9 +61,10 @@ def plan(count: int | None, prefix: str, params: Sequence[Path], twin_params: Se
     if twin_params and not pattern and len(twin_params) != count:
         raise FleetError(f'{count} twins but {len(twin_params)} --twin-params files (give one '
                          "per twin, or one pattern with {i})")
-    bad = [o for o in overrides if ':=' not in o or o.startswith(':=')]
-    if bad:
-        raise FleetError(f'--set {bad[0]!r}: expected NAME:=VALUE')
+    try:
+        assignments = [':='.join(split_assignment(o)) for o in overrides]
+    except InputError as error:
+        raise FleetError(str(error)) from None
     twins = []
     for index in range(count):
         own = [twin_params[0].format(i=index)] if pattern else list(twin_params[index:index + 1])
@@ -72,7 +75,7 @@ def plan(count: int | None, prefix: str, params: Sequence[Path], twin_params: Se
         namespace = f'/{prefix}{index}'
         argv = ('--ros-args', '-r', f'__ns:={namespace}',
                 *(a for p in files for a in ('--params-file', str(p))),
-                *(a for o in overrides for a in ('-p', o)))
+                *(a for o in assignments for a in ('-p', o)))
         twins.append(Twin(namespace, files, argv))
     return twins
 
@@ -105,7 +108,6 @@ def run_fleet(args: argparse.Namespace, out: TextIO) -> int:
     env, note = dds_environment(args.dds_profile)
     if note:
         print(f'llrr fleet: {note}', file=out, flush=True)
-    from llrr_sim.nodes.shutdown import StopRequest  # a node's SIGINT/SIGTERM flag
 
     stop = StopRequest()
     command = [sys.executable, '-m', 'llrr_sim.nodes.plant_node']
@@ -157,7 +159,8 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
                        help="each twin's own params file, read after --params: one per twin, "
                        "or one pattern where {i} is the twin's index")
     fleet.add_argument('--set', nargs='+', default=[], metavar='NAME:=VALUE',
-                       help='parameters for every twin, last (e.g. publish_rate:=1000.0)')
+                       help='parameters for every twin, last (e.g. publish_rate:=1000.0; '
+                            'NAME=VALUE works too)')
     fleet.add_argument('--prefix', default='llrr_',
                        help='namespace prefix; twin i is /<prefix><i> (default %(default)s)')
     fleet.add_argument('--dds-profile', nargs='?', type=Path, const=DDS_PROFILE, metavar='XML',

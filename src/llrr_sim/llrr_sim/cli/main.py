@@ -146,7 +146,7 @@ def _demo_params() -> tuple[str, ...]:
 
 def _register_bag_tools(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     try:
-        from llrr_sim.bag.cli import register
+        from llrr_sim.cli.bag import register
     except ImportError:  # the bag tools are optional for the rest of the command
         return
     register(commands)

@@ -64,7 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--params', nargs='+', default=[], metavar='FILE',
                         help='ROS 2 params files (plant and controller), later ones override')
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                        dest='overrides', help='override one parameter (repeatable)')
+                        dest='overrides',
+                        help='override one parameter (repeatable; NAME:=VALUE works too)')
     parser.add_argument('--disturbance', metavar='CSV',
                         help='external joint torques over time (a spasm, a hand)')
     parser.add_argument('--duration', type=float, metavar='SECONDS',

@@ -44,6 +44,7 @@ from llrr_sim.nodes.bag_settings import (
 )
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line
 from llrr_sim.nodes.shutdown import start_node
+from llrr_sim.processes import first_message_line
 
 PROG: Final = 'llrr-recorder'
 #: Messages one callback takes from its queue before letting timers and other topics run.
@@ -70,14 +71,6 @@ HELP: Final = NodeHelp(
         f'{PROG} --ros-args -p max_duration:=10.0 -p max_bag_duration:=2.0',
     ),
     docs='docs/bags.md (llrr-recorder)')
-
-
-def first_message_line(topic: str) -> str:
-    """Return the line the recorder logs when ``topic`` enters the bag with its first message.
-
-    ``llrr excite --play`` waits for it: the bag then holds a message of ``topic``.
-    """
-    return f'first message on {topic}'
 
 
 class _Recorded:

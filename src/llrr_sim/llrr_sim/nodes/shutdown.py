@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import ctypes
 import gc
-import signal
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from types import FrameType
 from typing import TYPE_CHECKING, Generic, TypeVar
 
 import rclpy
@@ -21,6 +19,7 @@ from rclpy.signals import SignalHandlerOptions
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.nodes.declare import usage_error
 from llrr_sim.parameters import UnknownParameterError
+from llrr_sim.processes import StopRequest
 
 RCLError = rclpy_implementation.RCLError
 #: Longest wait in the executor, s: how soon a stop request is seen.
@@ -33,28 +32,6 @@ _PACED_TIMER_SLACK_NS = 1_000
 
 if TYPE_CHECKING:
     from rclpy.node import Node
-
-
-class StopRequest:
-    """Set by SIGINT/SIGTERM; a node's spin loop ends at its next turn, so shutdown is orderly.
-
-    Nodes call ``rclpy.init(..., signal_handler_options=SignalHandlerOptions.NO)`` and use
-    this instead: rclpy's own handler shuts the context down while the executor may be
-    building a wait set, which raised RCLError instead of ExternalShutdownException, and a
-    recorder must still drain and finish its bag after the signal.
-    """
-
-    def __init__(self) -> None:
-        self.requested = False
-        for number in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(number, self._set)
-
-    def _set(self, _number: int, _frame: FrameType | None) -> None:
-        self.requested = True
-
-    def __call__(self) -> bool:
-        """Return whether a stop was requested."""
-        return self.requested
 
 
 NodeT = TypeVar('NodeT', bound='Node')

@@ -93,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--rate', type=_positive, default=1000.0, metavar='HZ',
                         help='output samples per second (default: 1000)')
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                        dest='overrides', help='override one parameter (repeatable)')
+                        dest='overrides',
+                        help='override one parameter (repeatable; NAME:=VALUE works too)')
     parser.add_argument('--output', metavar='FILE',
                         help=f'output file, {"/".join(FORMATS)} by its suffix '
                              '(default: CSV on standard output)')

@@ -36,8 +36,7 @@ from scipy import stats  # type: ignore[import-untyped]
 
 from llrr_sim.model.params import JOINT_NAMES
 from llrr_sim.trials import plots, store
-from llrr_sim.trials.report_cli import DEFAULT_BAR_DEG
-from llrr_sim.trials.report_markdown import markdown, show
+from llrr_sim.trials.report_markdown import DEFAULT_BAR_DEG, markdown, show
 from llrr_sim.trials.sensitivity import Indices, SensitivityError, indices
 from llrr_sim.trials.spec import SpecError, Study
 

@@ -11,8 +11,9 @@ import sys
 from pathlib import Path
 from typing import Final, TextIO
 
+from llrr_sim.trials.report_markdown import DEFAULT_BAR_DEG
+
 PROG: Final = 'llrr trial report'
-DEFAULT_BAR_DEG: Final = 2.0
 DESCRIPTION: Final = (
     "Report a study's results: pass rates by patient group, the worst runs with the "
     'llrr-exercise command replaying each, PNG plots and sensitivity indices (Sobol for a '

@@ -1,14 +1,18 @@
 """The Markdown text of a study report (``report.md``), from the data of ``report.json``.
 
 :func:`llrr_sim.trials.report.write_report` computes the report; this module only lays it
-out, so the text can be rebuilt from a ``report.json`` alone.
+out, so the text can be rebuilt from a ``report.json`` alone. It imports nothing heavy, so the
+report's parser (:mod:`llrr_sim.trials.report_cli`) takes its default from here too.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Final
+
+#: A run passes when every joint's rms error is within this (deg), unless report.rms_bar says.
+DEFAULT_BAR_DEG: Final = 2.0
 
 
 def show(value: Any) -> str:

@@ -1,12 +1,12 @@
 """``llrr bag info|plot|export|recover``: the bag tools of the ``llrr`` command.
 
 Every tool takes a bag directory or one ``.mcap`` file of it, as ``ros2 bag info`` does. The
-generic tools live in this package; ``plot`` and the telemetry columns of ``export`` are the
-twin's (:mod:`llrr_sim.analysis`), imported only when used.
+generic tools live in :mod:`llrr_sim.bag`; ``plot`` and the telemetry columns of ``export``
+are the twin's (:mod:`llrr_sim.analysis`), imported only when used.
 
 :func:`register` adds the ``bag`` command to the ``llrr`` parser; each sub-command stores its
 handler as ``func`` (``args.func(args)`` returns the exit status). :func:`main` runs the bag
-tools on their own (``python -m llrr_sim.bag.cli info BAG``).
+tools on their own (``python -m llrr_sim.cli.bag info BAG``).
 """
 
 from __future__ import annotations
