@@ -18,12 +18,12 @@ from typing import Final
 
 import numpy as np
 
+from llrr_sim.argtypes import Parser, UsageError, check_writable
 from llrr_sim.control.closed_loop import Disturbance, ExerciseRun, run_exercise
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.exercise.output import figure, report, write_csv
 from llrr_sim.loader import LOAD_ERRORS, ExerciseSettings, load, parse_assignment
 from llrr_sim.parameters import InputError
-from llrr_sim.simulate.cli import _check_writable, _Parser, _UsageError
 from llrr_sim.simulate.plot import save_png
 from llrr_sim.simulate.profile import read_profile
 
@@ -59,7 +59,7 @@ example:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``llrr-exercise``."""
-    parser = _Parser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
+    parser = Parser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--params', nargs='+', default=[], metavar='FILE',
                         help='ROS 2 params files (plant and controller), later ones override')
@@ -80,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``llrr-exercise`` with ``argv`` (default: the command line); return the exit code."""
     try:
         args = build_parser().parse_args(argv)
-    except _UsageError as error:
+    except UsageError as error:
         return _fail(f'{error} (see {PROG} --help)', EXIT_USAGE)
     except SystemExit as done:  # --help
         return done.code if isinstance(done.code, int) else 0
@@ -115,7 +115,7 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
         raise InputError(f'--duration {args.duration}: must be a finite number of seconds > 0')
     for target in (args.output, args.report, args.plot):
         if target:
-            _check_writable(Path(target))
+            check_writable(Path(target))
     for warning in settings.warnings:
         print(f'{PROG}: warning: {warning}', file=sys.stderr)
     run = run_exercise(settings.plant.params, settings.control,

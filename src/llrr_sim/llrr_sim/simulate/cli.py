@@ -14,10 +14,11 @@ import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Final, NoReturn, TextIO
+from typing import Final, TextIO
 
 import numpy as np
 
+from llrr_sim.argtypes import Parser, UsageError, check_writable, positive
 from llrr_sim.loader import LOAD_ERRORS, PlantSettings, load_plant, parse_assignment
 from llrr_sim.model.params import JOINT_NAMES, to_flat
 from llrr_sim.model.simulator import Trajectory, simulate
@@ -58,28 +59,9 @@ exit status: 0 ok, 2 wrong input, 1 the run or writing its output failed.
 """
 
 
-class _UsageError(Exception):
-    """Raised instead of argparse's print-usage-and-exit, so main() reports one line."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise _UsageError(message)
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f'{text!r} must be a finite number > 0')
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``llrr-simulate``."""
-    parser = _Parser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
+    parser = Parser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--params', nargs='+', default=[], metavar='FILE',
                         help='ROS 2 params files of the plant node, later ones override '
@@ -88,9 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     source.add_argument('--voltage', nargs='+', metavar='JOINT=VOLTS',
                         help='constant motor voltages from t = 0, e.g. hip=10 (others 0 V)')
     source.add_argument('--profile', metavar='CSV', help='voltage profile file')
-    parser.add_argument('--duration', type=_positive, required=True, metavar='SECONDS',
+    parser.add_argument('--duration', type=positive, required=True, metavar='SECONDS',
                         help='simulated time')
-    parser.add_argument('--rate', type=_positive, default=1000.0, metavar='HZ',
+    parser.add_argument('--rate', type=positive, default=1000.0, metavar='HZ',
                         help='output samples per second (default: 1000)')
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                         dest='overrides',
@@ -108,7 +90,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``llrr-simulate`` with ``argv`` (default: the command line); return the exit code."""
     try:
         args = build_parser().parse_args(argv)
-    except _UsageError as error:
+    except UsageError as error:
         return _fail(f'{error} (see {PROG} --help)', EXIT_USAGE)
     except SystemExit as done:  # --help
         return done.code if isinstance(done.code, int) else 0
@@ -145,7 +127,7 @@ def run(args: argparse.Namespace, *, stdout: TextIO, stderr: TextIO,
     writer = output_writer(Path(args.output)) if args.output else None
     for target in (args.output, args.plot):
         if target:
-            _check_writable(Path(target))
+            check_writable(Path(target))
     for warning in (*settings.warnings, *_saturation_warnings(voltage, settings),
                     *_grid_warnings(args.rate, settings.integration_step)):
         print(f'{PROG}: warning: {warning}', file=stderr)
@@ -189,17 +171,6 @@ def _check_samples(duration: float, rate: float) -> None:
     if samples > MAX_SAMPLES:
         raise InputError(f'--duration {duration:g} s at --rate {rate:g} Hz gives {samples} '
                          f'samples, more than {MAX_SAMPLES}; lower --rate')
-
-
-def _check_writable(path: Path) -> None:
-    # Fail before a long run, not after it.
-    if path.is_dir():
-        raise InputError(f'{path}: is a directory, not a file')
-    folder = path.parent
-    if not folder.is_dir():
-        raise InputError(f'{path}: folder {folder} does not exist')
-    if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
-        raise InputError(f'{path}: not writable')
 
 
 def _saturation_warnings(voltage: VoltageProfile, settings: PlantSettings) -> list[str]:
