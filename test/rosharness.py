@@ -86,6 +86,16 @@ def script(name: str) -> str:
     return str(Path(sys.executable).with_name(name))
 
 
+def ros_args(files: Sequence[Path], pairs: Sequence[tuple[str, object]] = ()) -> list[str]:
+    """Return ``--ros-args``, a ``--params-file`` per file and ``-p NAME:=VALUE`` per pair."""
+    args = ['--ros-args']
+    for path in files:
+        args += ['--params-file', str(path)]
+    for name, value in pairs:
+        args += ['-p', f'{name}:={value}']
+    return args
+
+
 @contextmanager
 def node_process(argv: Sequence[str], domain: int, *, log: Path | None = None,
                  **extra_env: str) -> Iterator[subprocess.Popen[bytes]]:

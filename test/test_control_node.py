@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 import pytest
-from rosharness import CONFIG, Harness, fresh_domain, node_process, script
+from rosharness import CONFIG, Harness, fresh_domain, node_process, ros_args, script
 
 from llrr_sim import loader
 from llrr_sim.control.closed_loop import run_exercise
@@ -26,12 +26,7 @@ FILES = (CONFIG / 'llrr.yaml', CONFIG / 'cpm_knee.yaml')
 
 
 def _ros_args(*pairs):
-    args = ['--ros-args']
-    for path in FILES:
-        args += ['--params-file', str(path)]
-    for name, value in pairs:
-        args += ['-p', f'{name}:={value}']
-    return args
+    return ros_args(FILES, pairs)
 
 
 @pytest.fixture

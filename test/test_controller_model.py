@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from rosharness import CONFIG, Harness, fresh_domain, node_process, script
+from rosharness import CONFIG, Harness, fresh_domain, node_process, ros_args, script
 
 from llrr_sim import loader
 from llrr_sim.control.closed_loop import run_exercise
@@ -63,20 +63,11 @@ PLANT = (('publish_rate', 250.0), ('step_count', PERIOD_STEPS), ('start_paused',
          ('command_timeout', 0.0))
 
 
-def _ros_args(files, pairs):
-    args = ['--ros-args']
-    for path in files:
-        args += ['--params-file', str(path)]
-    for name, value in pairs:
-        args += ['-p', f'{name}:={value}']
-    return args
-
-
 def _twin(tmp_path, files):
     domain = fresh_domain()
-    plant = node_process([script('llrr-plant'), *_ros_args(files, PLANT)], domain,
+    plant = node_process([script('llrr-plant'), *ros_args(files, PLANT)], domain,
                          log=tmp_path / 'plant.log')
-    controller = node_process([script('llrr-controller'), *_ros_args(files, CONTROL)], domain,
+    controller = node_process([script('llrr-controller'), *ros_args(files, CONTROL)], domain,
                               log=tmp_path / 'controller.log')
     return plant, controller, Harness(domain)
 

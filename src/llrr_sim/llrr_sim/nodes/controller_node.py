@@ -9,17 +9,18 @@ the measurement of :class:`~llrr_sim.control.controller.Controller`; a timer at
 safety state -> ``~/reference``, ``~/error`` (``sensor_msgs/JointState``), ``~/safety``
 (``std_msgs/String``, latched) and ``/diagnostics``.
 
-The controller's model of the robot (for the feedforward and the motor check) is read from
-the ``llrr_plant`` sections of the node's ``--params-file`` files: the file the twin runs on,
-or the identified parameters of a real robot.
+The controller's model of the robot (for the feedforward and the motor check) is the plant
+the one loader (:mod:`llrr_sim.loader`) builds from the ``llrr_plant`` sections of the node's
+``--params-file`` files, patient included: the file the twin runs on, or the identified
+parameters of a real robot.
 
-Clocks: the controller runs on the joint states' clock, one control period per fresh joint
-state whose stamp is at least a period after the last one controlled (a state is fresh when
-its stamp is newer than the last: a paused plant repeats its last sample). The voltage
-answers the state it was computed from at once, whatever the real-time factor of a twin. The
-spin loop watches for stale states (:meth:`ControllerNode.turn`, no timer): when none is
-fresh for ``safety.sensor_timeout`` of wall time, it runs the period itself, once per
-control period, which latches the fault and holds the leg against gravity.
+Clocks (:class:`~llrr_sim.control.runtime.PeriodClock`, ROS-free): the controller runs on the
+joint states' clock, one control period per fresh joint state at least a period after the
+last one controlled. The voltage answers the state it was computed from at once, whatever the
+real-time factor of a twin. The spin loop asks it about stale states
+(:meth:`ControllerNode.turn`, no timer): when none is fresh for ``safety.sensor_timeout`` of
+wall time, it runs the period itself, once per control period, which latches the fault and
+holds the leg against gravity.
 
 Cost at 1 kHz (docs/control.md): states are read straight from their CDR bytes, commands
 go out pre-serialized (:mod:`llrr_msgs_py.serialized`), in one write per period where the
@@ -61,6 +62,7 @@ from llrr_msgs_py.serialized import (
 )
 from llrr_sim.control import config as control_config
 from llrr_sim.control.controller import Controller, steps_per_period
+from llrr_sim.control.runtime import PeriodClock
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.control.trajectory import Motion, waypoint_motion
 from llrr_sim.loader import PlantSettings, load_plant
@@ -171,11 +173,7 @@ class ControllerNode(Node):
         self._position = np.full(3, math.nan)
         self._velocity = np.full(3, math.nan)
         self._current: np.ndarray | None = None
-        self._arrival = -math.inf      # steady time when the newest fresh state arrived
-        self._sample_time = -math.inf  # its stamp: the controller's clock
-        self._controlled = -math.inf   # stamp of the last state a period was run for
-        self._watched = -math.inf      # steady time of the last period run on stale states
-        self._looked = False           # the executor has looked for waiting states since due
+        self._timing = PeriodClock(time.monotonic)
         self._safety_text = ''
         self._safety_key = b''
         self._periods = 0
@@ -256,13 +254,11 @@ class ControllerNode(Node):
         self._measured(arrays.time, arrays.position, arrays.velocity)
 
     def _measured(self, stamp: float, position: np.ndarray, velocity: np.ndarray) -> None:
-        if not stamp > self._sample_time:
+        due = self._timing.measured(stamp, self._controller.config.controller.control_period)
+        if due is None:
             return  # not fresh: a paused plant repeats its last sample
         self._position, self._velocity = position, velocity
-        self._sample_time, self._arrival = stamp, time.monotonic()
-        period = self._controller.config.controller.control_period
-        if stamp >= self._controlled + period * (1.0 - 1e-6):
-            self._controlled = stamp
+        if due:
             self._control(stamp)
 
     def _take_motor_states(self) -> None:
@@ -279,12 +275,8 @@ class ControllerNode(Node):
         except MessageError:
             return
 
-    def _now(self) -> float:
-        """Return the controller's clock: the newest state's stamp plus the wall time since."""
-        return self._sample_time + (time.monotonic() - self._arrival)
-
     def _on_trajectory(self, msg: JointTrajectory) -> None:
-        now = self._now()
+        now = self._timing.now()
         controller = self._controller
         if not msg.points:  # joint_trajectory_controller: an empty trajectory stops
             controller.stop(now)
@@ -300,12 +292,12 @@ class ControllerNode(Node):
 
     # -- services -----------------------------------------------------------------------
     def _start(self) -> str:
-        motion = self._controller.start_exercise(self._now())
+        motion = self._controller.start_exercise(self._timing.now())
         reps = self._controller.config.exercise.repetitions
         return f'exercise started: {reps} repetitions, {motion.duration:.3g} s'
 
     def _stop(self) -> str:
-        self._controller.stop(self._now())
+        self._controller.stop(self._timing.now())
         return 'stopping'
 
     def _reset_fault(self) -> str:
@@ -373,29 +365,19 @@ class ControllerNode(Node):
         now = time.monotonic()
         if now >= self._path_check:
             self._choose_command_path()
-        return min(self._watch_states(now), self._path_check - now)
-
-    def _watch_states(self, now: float) -> float:
         config = self._controller.config
-        if self._controller.mode == 'waiting':
-            return math.inf  # nothing measured yet: nothing can go stale
-        due = max(self._arrival + config.safety.sensor_timeout,
-                  self._watched + config.controller.control_period)
-        if now < due:
-            return due - now
-        if not self._looked:
-            self._looked = True
-            return 0.0
-        self._looked = False
-        self._watched = now
-        self._control(self._now())
-        return config.controller.control_period
+        stale, wait = self._timing.watch(self._controller.mode != 'waiting',
+                                        config.safety.sensor_timeout,
+                                        config.controller.control_period)
+        if stale:
+            self._control(self._timing.now())
+        return min(wait, self._path_check - now)
 
     def _control(self, now: float) -> None:
         controller = self._controller
         self._take_motor_states()
         volts = controller.step(now, self._position, self._velocity, self._current,
-                                stamp=self._sample_time)
+                                stamp=self._timing.sample_time)
         if controller.mode == 'waiting':
             return  # nothing measured yet: command nothing
         if self._combined:
