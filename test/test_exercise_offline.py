@@ -159,6 +159,9 @@ def test_exercise_cli_refusal_and_bad_input_are_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == cli.EXIT_USAGE and 'did you mean controller.feedforward' in err
     assert err.count('\n') == 1
+    code = cli.main([*args, '--duration', 'inf'])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_USAGE and 'inf must be a positive finite number' in err
     # A misspelt group: no controller name starts so, still the suggestion (issue 25, 10).
     code = cli.main([*args, '--set', 'controler.kp=[1.0, 1.0, 1.0]'])
     err = capsys.readouterr().err

@@ -18,12 +18,11 @@ from typing import Final
 
 import numpy as np
 
-from llrr_sim.argtypes import Parser, UsageError, check_writable
+from llrr_sim.argtypes import Parser, UsageError, check_writable, positive
 from llrr_sim.control.closed_loop import Disturbance, ExerciseRun, run_exercise
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.exercise.output import figure, report, write_csv
 from llrr_sim.loader import LOAD_ERRORS, ExerciseSettings, load, parse_assignment
-from llrr_sim.parameters import InputError
 from llrr_sim.simulate.plot import save_png
 from llrr_sim.simulate.profile import read_profile
 
@@ -32,7 +31,7 @@ EXIT_FAILED: Final = 1
 EXIT_USAGE: Final = 2
 EXIT_REFUSED: Final = 3
 EXIT_FAULT: Final = 4
-USER_ERRORS: Final = (InputError, *LOAD_ERRORS)
+USER_ERRORS: Final = LOAD_ERRORS  # also what profiles and output checks raise (InputError)
 
 DESCRIPTION: Final = ('Run a continuous-passive-motion exercise in closed loop against the '
                       'LLRR model (controller, safety monitor, plant; no ROS); write a CSV '
@@ -68,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='override one parameter (repeatable; NAME:=VALUE works too)')
     parser.add_argument('--disturbance', metavar='CSV',
                         help='external joint torques over time (a spasm, a hand)')
-    parser.add_argument('--duration', type=float, metavar='SECONDS',
+    parser.add_argument('--duration', type=positive, metavar='SECONDS',
                         help='simulated time (default: the exercise plus 0.5 s)')
     parser.add_argument('--output', metavar='CSV', help='write the log as CSV')
     parser.add_argument('--report', metavar='JSON', help='write the report as JSON')
@@ -106,13 +105,11 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
     """Run the exercise ``args`` describe and write the outputs; return the run.
 
     :raises MotionRefused: if the exercise may not start (nothing is written).
-    :raises InputError, LOAD_ERRORS: for wrong input, before any work.
+    :raises LOAD_ERRORS: for wrong input (InputError among them), before any work.
     :raises OSError: if an output cannot be written.
     """
     settings = load(args.params, [parse_assignment(item) for item in args.overrides])
     disturbance = _disturbance(args.disturbance) if args.disturbance else None
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise InputError(f'--duration {args.duration}: must be a finite number of seconds > 0')
     for target in (args.output, args.report, args.plot):
         if target:
             check_writable(Path(target))

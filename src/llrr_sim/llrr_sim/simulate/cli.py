@@ -36,7 +36,7 @@ EXIT_USAGE: Final = 2
 MAX_SAMPLES: Final = 2_000_000
 # A run longer than this (wall seconds) shows progress on a terminal.
 PROGRESS_DELAY: Final = 0.5
-USER_ERRORS: Final = (InputError, *LOAD_ERRORS)
+USER_ERRORS: Final = LOAD_ERRORS  # also what profiles and output checks raise (InputError)
 
 DESCRIPTION: Final = ('Run the LLRR plant offline on motor voltages; write its outputs as CSV, '
                       'NumPy .npz or Parquet, and optionally a PNG plot.')
@@ -118,7 +118,7 @@ def run(args: argparse.Namespace, *, stdout: TextIO, stderr: TextIO,
 
     ``command`` (the arguments) is recorded in the binary outputs.
 
-    :raises InputError, LOAD_ERRORS: for wrong input, before any work.
+    :raises LOAD_ERRORS: for wrong input (InputError among them), before any work.
     :raises OSError: if an output cannot be written.
     """
     settings = load_plant(args.params, [parse_assignment(item) for item in args.overrides])
