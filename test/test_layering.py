@@ -37,6 +37,9 @@ FORBIDDEN = {
     # trials run exercises offline, on Dask workers that need no ROS.
     'trials': ('rclpy', 'llrr_msgs_py.conversions', 'llrr_msgs_py.qos', 'llrr_sim.nodes',
                'llrr_sim.twin', 'llrr_sim.cli', 'llrr_sim.client', 'llrr_sim.bag'),
+    # scene: the picture of the leg (llrr view, llrr animate) is ROS-free; its node adapts.
+    'scene': ('rclpy', 'llrr_msgs_py.conversions', 'llrr_msgs_py.qos', 'llrr_sim.nodes',
+              'llrr_sim.twin', 'llrr_sim.cli', 'llrr_sim.client', 'llrr_sim.exercise'),
 }
 #: single modules with the same kind of rule.
 FORBIDDEN_MODULES = {

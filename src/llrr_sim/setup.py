@@ -82,7 +82,11 @@ setup(
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
         'test': ['pytest>=8', 'ruff>=0.5', 'mypy>=1.10', 'pin>=3', 'mujoco>=3',
-                 'rosbags>=0.10', 'mcap-ros2-support>=0.5'],
+                 'rosbags>=0.10', 'mcap-ros2-support>=0.5',
+                 # llrr view's protocol test: the server and a plain WebSocket client.
+                 'foxglove-sdk>=0.30,<0.31', 'websockets>=17,<18'],
+        # llrr view: the live 3D scene over the Foxglove WebSocket protocol.
+        'view': ['foxglove-sdk>=0.30,<0.31'],
         # llrr trial: studies on a Dask cluster, results as Parquet, Sobol designs.
         'trials': ['dask[distributed]>=2024.8', 'pyarrow>=15', 'SALib>=1.5'],
     },

@@ -103,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--bag', help='bag directory to create (default bags/demo-<time>)')
     demo.set_defaults(func=_demo)
     _register_bag_tools(commands)
+    from llrr_sim.cli.view import register as register_view
     from llrr_sim.identify.cli import register as register_identify
     from llrr_sim.patient.cli import register as register_patient
     from llrr_sim.trials.cli import register as register_trial
@@ -110,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     register_patient(commands)
     register_identify(commands, player=_play_excitation)
     register_trial(commands)
+    register_view(commands)
     fleet.register(commands)
     for command in _PLANT_COMMANDS:
         _add_plant_options(commands.choices[command], defaults=False)

@@ -1,0 +1,207 @@
+"""``llrr view`` (the leg live in Foxglove or Lichtblick) and ``llrr animate`` (GIF or MP4).
+
+Both draw the scene description of :mod:`llrr_sim.scene.leg`. ``llrr view`` serves it over
+the Foxglove WebSocket protocol (the ``view`` extra): from a running twin by namespace, or
+playing a bag or a CSV with a time slider. ``llrr animate`` writes a side view beside the
+joint-angle traces. Docs: docs/view.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Final, TextIO
+
+from llrr_msgs_py import names
+from llrr_sim.argtypes import count, positive
+from llrr_sim.scene.leg import Leg, load_leg
+from llrr_sim.scene.run import Run, RunError, from_exercise, read_events, read_run
+from llrr_sim.simulate.errors import InputError
+from llrr_sim.simulate.settings import parse_assignment
+
+if TYPE_CHECKING:
+    from llrr_sim.scene.foxglove_sink import FoxgloveSink
+
+#: A trial report: its JSON file, or the folder holding it.
+TRIAL_REPORT: Final = 'report.json'
+VIEW_EPILOG: Final = """\
+sources: none = the running twin in --namespace (its joint_states, motor_states, telemetry,
+  the controller's ~/reference and ~/safety, the plant's parameters, followed live);
+  a bag (folder or .mcap) or an llrr-simulate / llrr-exercise CSV = played, with a time
+  slider in the viewer (--params/--set give the leg those runs were made with).
+open ws://127.0.0.1:8765 in Foxglove or Lichtblick; the layout config/foxglove/llrr.json
+  has the 3D panel and the plots (docs/view.md).
+"""
+ANIMATE_EPILOG: Final = """\
+RUN: a bag (folder or .mcap), an llrr-simulate or llrr-exercise CSV, or a trial report
+  (llrr trial report's folder or its report.json: --worst K reruns its K-th worst run).
+frames: one per --speed/--fps s of the run, from its start to its end; a GIF needs
+  nothing else, an MP4 needs ffmpeg on the PATH.
+example:
+  llrr-exercise --params config/llrr.yaml config/cpm_knee.yaml --output run.csv --report r.json
+  llrr animate run.csv --params config/llrr.yaml config/cpm_knee.yaml --report r.json -o leg.gif
+"""
+
+
+def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add ``view`` and ``animate`` to the ``llrr`` commands."""
+    view = commands.add_parser(
+        'view', help='serve the leg live in 3D (Foxglove WebSocket) from a twin, bag or CSV',
+        description='Serve the leg in the robot as a live 3D scene over the Foxglove '
+        'WebSocket protocol, with plot channels.', epilog=VIEW_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    view.add_argument('source', nargs='?', help='bag or CSV to play (default: the live twin)')
+    view.add_argument('--host', default='127.0.0.1', help='address to listen on (default '
+                      '%(default)s: this machine only)')
+    view.add_argument('--port', type=int, default=8765, help='port (default %(default)s)')
+    view.add_argument('--rate', type=positive, default=60.0,
+                      help='display rate in Hz: states in between are skipped (default '
+                      '%(default)s)')
+    view.add_argument('--speed', type=positive, default=1.0,
+                      help='playing a bag or CSV: times real time (default %(default)s)')
+    view.add_argument('--loop', action='store_true', help='playing: start over at the end')
+    view.add_argument('--controller', default=names.CONTROLLER_NODE,
+                      help='live: the controller node (default %(default)s)')
+    _add_run_options(view)
+    view.set_defaults(func=serve)
+
+    animate = commands.add_parser(
+        'animate', help='write a run as an animated GIF or MP4: the leg beside its angles',
+        description='Animate a run: the side view of the leg in the robot (ghost reference, '
+        'range-of-motion arcs, external torques, safety events) beside the joint angles.',
+        epilog=ANIMATE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    animate.add_argument('run', help='bag, CSV or trial report')
+    animate.add_argument('-o', '--output', required=True, help='leg.gif or leg.mp4')
+    animate.add_argument('--fps', type=count, default=20,
+                         help='frames per second of the animation (default %(default)s)')
+    animate.add_argument('--speed', type=positive, default=1.0,
+                         help='run seconds per animation second (default %(default)s)')
+    animate.add_argument('--worst', type=int, default=1, metavar='K',
+                         help='trial report: animate its K-th worst run (default 1)')
+    _add_run_options(animate)
+    animate.set_defaults(func=animate_run)
+
+
+def _add_run_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--params', nargs='+', default=[], metavar='FILE',
+                        help="params files of the run (the leg's sizes, ranges of motion)")
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        dest='overrides', help='override one parameter (repeatable)')
+    parser.add_argument('--report', metavar='JSON',
+                        help="llrr-exercise's report: its safety events are marked")
+    parser.add_argument('--disturbance', metavar='CSV',
+                        help='the external torques the run had (time,hip,knee,ankle; N m)')
+
+
+def _leg(args: argparse.Namespace) -> Leg:
+    return load_leg(args.params, [parse_assignment(item) for item in args.overrides])
+
+
+def _read(args: argparse.Namespace, path: str) -> Run:
+    from llrr_sim.control.closed_loop import Disturbance
+    from llrr_sim.simulate.profile import read_profile
+
+    disturbance = None
+    if args.disturbance:
+        profile = read_profile(args.disturbance, kind='disturbance')
+        import numpy as np
+
+        disturbance = Disturbance(np.array(profile.times), np.array(profile.volts))
+    events = read_events(args.report) if args.report else ()
+    return read_run(path, _leg(args), disturbance, events)
+
+
+def _trial_run(report: Path, worst: int) -> Run:
+    """Rerun the ``worst``-th worst run of a trial report with ``llrr-exercise``'s settings."""
+    from llrr_sim.control.closed_loop import run_exercise
+    from llrr_sim.exercise.settings import load_exercise_settings
+
+    try:
+        runs = json.loads(report.read_text(encoding='utf-8'))['worst']
+    except (OSError, ValueError, KeyError) as error:
+        raise RunError(f'{report}: not a trial report ({error})') from None
+    if not 1 <= worst <= len(runs):
+        raise RunError(f'--worst {worst}: the report lists {len(runs)} worst runs')
+    entry = runs[worst - 1]
+    words = shlex.split(entry['command'])[1:]  # after 'llrr-exercise'
+    from llrr_sim.exercise.cli import build_parser
+
+    options = build_parser().parse_args(words)
+    overrides = [parse_assignment(item) for item in options.overrides]
+    settings = load_exercise_settings(options.params, overrides)
+    run = run_exercise(settings.plant.params, settings.control,
+                       settings.plant.integration_step)
+    leg = load_leg(options.params, overrides)
+    return from_exercise(run, leg, title=f'trial run {entry["run"]}: {entry["outcome"]}')
+
+
+def animate_run(args: argparse.Namespace, out: TextIO) -> None:
+    """``llrr animate``: write the animation of ``args.run`` to ``args.output``."""
+    from llrr_sim.scene.animation import SUFFIXES, animate
+
+    if Path(args.output).suffix not in SUFFIXES:
+        raise InputError(f'-o {args.output}: the output must end in .gif or .mp4')
+    source = Path(args.run)
+    report = source / TRIAL_REPORT if source.is_dir() else source
+    if report.name == TRIAL_REPORT and report.is_file():
+        run = _trial_run(report, args.worst)
+    else:
+        run = _read(args, args.run)
+    target = animate(run, args.output, args.fps, args.speed)
+    print(f'{target}: {run.duration:.2f} s of run at {args.speed:g}x, {args.fps} fps',
+          file=out)
+
+
+def open_to_network(host: str) -> bool:
+    """Return whether listening on ``host`` lets other machines connect (not loopback)."""
+    if host == 'localhost':
+        return False
+    try:
+        return not ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return True  # a name: it may resolve to anything
+
+
+def serve(args: argparse.Namespace, out: TextIO) -> None:
+    """``llrr view``: serve the scene until Ctrl-C."""
+    try:
+        from llrr_sim.scene.foxglove_sink import FoxgloveSink
+    except ImportError:
+        raise InputError("llrr view needs the view extra: pip install 'llrr_sim[view]'"
+                         ) from None
+    from llrr_sim.scene.live import LiveView, Player
+
+    if open_to_network(args.host):
+        print(f'llrr view: warning: listening on {args.host}: other machines on the network '
+              'can connect and see the twin', file=sys.stderr)
+    player = None
+    if args.source:
+        run = _read(args, args.source)
+        player = Player(run, args.speed, args.loop)
+    try:
+        sink = FoxgloveSink(args.host, args.port, playback=player)
+    except RuntimeError as error:
+        raise InputError(f'cannot listen on {args.host}:{args.port}: {error}') from None
+    print(f'llrr view: ws://{args.host}:{sink.port} (Foxglove or Lichtblick: open '
+          'connection; layout config/foxglove/llrr.json)', file=out, flush=True)
+    try:
+        if player is None:
+            _serve_twin(args, sink)
+        else:
+            view = LiveView(player.run.leg, sink, args.rate)
+            while True:
+                time.sleep(player.tick(time.monotonic_ns(), view) / 1e9)
+    finally:
+        sink.stop()
+
+
+def _serve_twin(args: argparse.Namespace, sink: FoxgloveSink) -> None:
+    from llrr_sim.nodes.view_node import run_view
+
+    run_view(sink, args.rate, namespace=args.namespace, plant_node=args.node,
+             controller_node=args.controller)

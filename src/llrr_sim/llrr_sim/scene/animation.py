@@ -1,0 +1,185 @@
+"""``llrr animate``'s picture: the leg's side view beside its joint-angle traces, as GIF or MP4.
+
+Frame ``k`` shows the run at time ``start + k * speed / fps`` for ``k = 0 .. K`` with
+``K = floor(duration * fps / speed)``: a GIF plays the run ``speed`` times as fast as it
+happened. The side view is :func:`llrr_sim.scene.side_view.draw_side_view` of the scene
+description (the same shapes and colours as ``llrr view``); the traces have a moving cursor
+and the safety events as red lines; a frame within :data:`EVENT_MARK` s of run time after
+an event has a red border.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Final
+
+import numpy as np
+from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+from matplotlib.artist import Artist
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from llrr_sim.model.kinematics import foot_tip
+from llrr_sim.model.params import JOINT_NAMES
+from llrr_sim.scene.leg import FAULT, build_scene
+from llrr_sim.scene.run import Run
+from llrr_sim.scene.side_view import draw_side_view
+from llrr_sim.simulate.errors import InputError
+from llrr_sim.simulate.plot import JOINT_STYLES
+
+#: Output suffixes and what writes them.
+GIF: Final = '.gif'
+MP4: Final = '.mp4'
+SUFFIXES: Final = (GIF, MP4)
+DEFAULT_FPS: Final = 20
+DEFAULT_SPEED: Final = 1.0
+#: A safety event marks the frames this long after it (run time), s.
+EVENT_MARK: Final = 0.25
+#: The foot tip's path over this much of the past (run time, s) trails behind it: the way
+#: the leg moves, in a still frame too.
+TRAIL: Final = 0.75
+TRAIL_POINTS: Final = 16
+TRAIL_COLOUR: Final = (0.45, 0.3, 0.5)
+FIGURE_SIZE: Final = (9.6, 4.8)
+DPI: Final = 80
+#: Where the side view and the traces sit in the figure (fractions; fixed, so that a pixel
+#: means the same point of the leg in every frame).
+SIDE_BOX: Final = (0.01, 0.02, 0.47, 0.88)
+TRACE_LEFT: Final = 0.56
+TRACE_WIDTH: Final = 0.41
+
+
+class AnimationError(InputError):
+    """The animation cannot be written as asked (suffix, fps, speed)."""
+
+
+@dataclass(frozen=True)
+class Timing:
+    """When each frame is: ``count`` frames at ``fps``, ``speed`` times real time."""
+
+    start: float
+    duration: float
+    fps: int
+    speed: float
+
+    @property
+    def count(self) -> int:
+        """Number of frames: one at the start, then one per ``speed / fps`` s of the run."""
+        return math.floor(self.duration * self.fps / self.speed + 1e-9) + 1
+
+    def time(self, k: int) -> float:
+        """Run time of frame ``k``, s."""
+        return self.start + k * self.speed / self.fps
+
+
+class LegAnimation:
+    """The figure of a run and how to draw its frame ``k``."""
+
+    def __init__(self, run: Run, fps: int = DEFAULT_FPS, speed: float = DEFAULT_SPEED) -> None:
+        """Lay the figure out for ``run``.
+
+        :raises AnimationError: if ``fps`` or ``speed`` is not a finite number > 0.
+        """
+        for name, value in (('fps', fps), ('speed', speed)):
+            if not (math.isfinite(value) and value > 0):
+                raise AnimationError(f'--{name} {value}: must be a finite number > 0')
+        self.run = run
+        self.timing = Timing(run.start, run.duration, fps, speed)
+        self.figure = Figure(figsize=FIGURE_SIZE, dpi=DPI)
+        FigureCanvasAgg(self.figure)  # the writers read its pixels
+        self.side = self.figure.add_axes(SIDE_BOX)
+        self._layout_side()
+        height = 0.86 / len(JOINT_NAMES)
+        self.traces = [self.figure.add_axes((TRACE_LEFT, 0.1 + (2 - j) * height, TRACE_WIDTH,
+                                             height * 0.9)) for j in range(len(JOINT_NAMES))]
+        self._draw_traces()
+        self._cursors = [ax.axvline(run.start, color='black', linewidth=1.2)
+                         for ax in self.traces]
+        self._clock = self.figure.text(0.02, 0.95, '', fontsize=11, ha='left', va='top')
+        self.figure.suptitle(run.title, x=0.7, fontsize=10)
+        self._artists: list[Artist] = []
+
+    def _layout_side(self) -> None:
+        reach = sum(j.length for j in self.run.leg.plant.joints) + 0.05
+        self.side.set_xlim(-0.6 * reach, 0.9 * reach)
+        self.side.set_ylim(-reach, 0.3 * reach)
+        self.side.set_aspect('equal', adjustable='box')
+        self.side.set_xticks([])
+        self.side.set_yticks([])
+        self.side.text(0.98, 0.02, 'seen from the left, +x forward', transform=self.side.transAxes,
+                       ha='right', va='bottom', fontsize=7, color='0.4')
+
+    def _draw_traces(self) -> None:
+        run = self.run
+        for j, (joint, ax) in enumerate(zip(JOINT_NAMES, self.traces, strict=True)):
+            style = JOINT_STYLES[joint]
+            if run.reference is not None:
+                ax.plot(run.time, np.degrees(run.reference[:, j]), color=style['color'],
+                        linewidth=5.0, alpha=0.3, solid_capstyle='butt')
+            ax.plot(run.time, np.degrees(run.position[:, j]), color=style['color'],
+                    linestyle=style['linestyle'], linewidth=style['linewidth'])
+            ax.set_ylabel(f'{joint} [deg]', fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(True, alpha=0.3)
+            ax.set_xlim(run.start, run.start + max(run.duration, 1e-3))
+            for event in run.events:
+                ax.axvline(event.time, color='red', linewidth=1.0, alpha=0.8)
+            if j < len(JOINT_NAMES) - 1:
+                ax.tick_params(labelbottom=False)
+        self.traces[-1].set_xlabel('time [s]' + (' (pale: reference)' if run.reference
+                                                 is not None else ''), fontsize=8)
+
+    def draw(self, k: int) -> list[Artist]:
+        """Draw frame ``k`` and return the artists that changed."""
+        for artist in self._artists:
+            artist.remove()
+        t = self.timing.time(k)
+        posture = self.run.posture(t)
+        self._artists = draw_side_view(self.side, build_scene(self.run.leg, posture))
+        self._artists += self._trail(t)
+        for cursor in self._cursors:
+            cursor.set_xdata([t, t])
+        self._clock.set_text(f't = {t:.2f} s   ({self.timing.speed:g}x)')
+        marked = any(0.0 <= t - event.time <= EVENT_MARK for event in self.run.events)
+        for spine in self.side.spines.values():
+            spine.set_edgecolor(FAULT if marked else 'black')
+            spine.set_linewidth(5.0 if marked else 0.8)
+        return [*self._artists, *self._cursors, self._clock]
+
+    def _trail(self, t: float) -> list[Artist]:
+        run = self.run
+        times = np.linspace(max(t - TRAIL, run.start), t, TRAIL_POINTS)
+        points = np.array([foot_tip(run.leg.plant, run.position[run.index(u)]) for u in times])
+        return list(self.side.plot(points[:, 0], points[:, 1], color=TRAIL_COLOUR,
+                                   linewidth=2.0, linestyle=(0, (2, 2)),
+                                   zorder=1.5))
+
+    def save(self, target: str | Path) -> Path:
+        """Write the animation to ``target`` (``.gif`` with Pillow, ``.mp4`` with ffmpeg).
+
+        :raises AnimationError: for another suffix, or ``.mp4`` without ffmpeg on the PATH.
+        """
+        target = Path(target)
+        writer: PillowWriter | FFMpegWriter
+        if target.suffix == GIF:
+            writer = PillowWriter(fps=self.timing.fps)
+        elif target.suffix == MP4:
+            if shutil.which('ffmpeg') is None:
+                raise AnimationError(f'{target}: MP4 needs ffmpeg on the PATH (not found); '
+                                     'write a .gif instead')
+            writer = FFMpegWriter(fps=self.timing.fps)
+        else:
+            raise AnimationError(f'{target}: the output must end in .gif or .mp4')
+        animation = FuncAnimation(self.figure, self.draw, frames=self.timing.count,
+                                  blit=False, repeat=False)
+        animation.save(str(target), writer=writer, dpi=DPI)
+        return target
+
+
+def animate(run: Run, target: str | Path, fps: int = DEFAULT_FPS,
+            speed: float = DEFAULT_SPEED) -> Path:
+    """Write ``run`` as an animation to ``target``; see :class:`LegAnimation`."""
+    return LegAnimation(run, fps, speed).save(target)
