@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 # The commands that talk to a running plant: they take its options after their own name as
 # well (``llrr echo -n /llrr_0``, as ``ros2 topic echo`` users type), not only before it.
-_PLANT_COMMANDS = ('pub', 'echo', 'param', 'reset', 'pause', 'resume', 'step', 'excite')
+_PLANT_COMMANDS = ('pub', 'echo', 'param', 'reset', 'pause', 'resume', 'step', 'excite', 'view')
 
 
 def _add_plant_options(parser: argparse.ArgumentParser, defaults: bool) -> None:

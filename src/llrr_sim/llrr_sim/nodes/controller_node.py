@@ -45,6 +45,7 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.serialization import deserialize_message
+from rclpy.type_support import check_for_type_support
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 from std_srvs.srv import Trigger
@@ -466,6 +467,7 @@ class PolledSubscription:
     def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
         """Subscribe ``node`` to ``topic`` with ``qos``'s reliability and durability."""
         self._msg_type = msg_type
+        check_for_type_support(msg_type)  # rclpy's create_subscription does it; we bypass it
         newest_only = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                  reliability=qos.reliability, durability=qos.durability)
         with node.handle:
