@@ -9,6 +9,7 @@ joint-angle traces. Docs: docs/view.md.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import ipaddress
 import json
 import shlex
@@ -81,6 +82,7 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
                          help='frames per second of the animation (default %(default)s)')
     animate.add_argument('--speed', type=positive, default=1.0,
                          help='run seconds per animation second (default %(default)s)')
+    animate.add_argument('--title', help='title above the traces (default: the run\'s name)')
     animate.add_argument('--worst', type=int, default=1, metavar='K',
                          help='trial report: animate its K-th worst run (default 1)')
     _add_run_options(animate)
@@ -152,6 +154,8 @@ def animate_run(args: argparse.Namespace, out: TextIO) -> None:
         run = _trial_run(report, args.worst)
     else:
         run = _read(args, args.run)
+    if args.title:
+        run = dataclasses.replace(run, title=args.title)
     target = animate(run, args.output, args.fps, args.speed)
     print(f'{target}: {run.duration:.2f} s of run at {args.speed:g}x, {args.fps} fps',
           file=out)

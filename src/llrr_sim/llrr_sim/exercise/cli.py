@@ -24,6 +24,9 @@ from llrr_sim.exercise.output import figure, report, write_csv
 from llrr_sim.exercise.settings import ExerciseSettings, load_exercise_settings
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.paramfile import ParamsFileError
+from llrr_sim.scene import animation
+from llrr_sim.scene.leg import load_leg
+from llrr_sim.scene.run import from_exercise
 from llrr_sim.simulate.cli import _check_writable, _Parser, _UsageError
 from llrr_sim.simulate.errors import InputError
 from llrr_sim.simulate.plot import save_png
@@ -75,6 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--output', metavar='CSV', help='write the log as CSV')
     parser.add_argument('--report', metavar='JSON', help='write the report as JSON')
     parser.add_argument('--plot', metavar='PNG', help='plot the run to this PNG file')
+    parser.add_argument('--animate', metavar='GIF',
+                        help='animate the leg to this .gif (or .mp4 with ffmpeg): llrr animate')
     return parser
 
 
@@ -111,12 +116,14 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
     :raises InputError, ParameterError, ParamsFileError: for wrong input, before any work.
     :raises OSError: if an output cannot be written.
     """
-    settings = load_exercise_settings(args.params,
-                                      [parse_assignment(item) for item in args.overrides])
+    overrides = [parse_assignment(item) for item in args.overrides]
+    settings = load_exercise_settings(args.params, overrides)
     disturbance = _disturbance(args.disturbance) if args.disturbance else None
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f'--duration {args.duration}: must be a finite number of seconds > 0')
-    for target in (args.output, args.report, args.plot):
+    if args.animate and Path(args.animate).suffix not in animation.SUFFIXES:
+        raise InputError(f'--animate {args.animate}: must end in .gif or .mp4')
+    for target in (args.output, args.report, args.plot, args.animate):
         if target:
             _check_writable(Path(target))
     for warning in settings.warnings:
@@ -124,6 +131,9 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
     run = run_exercise(settings.plant.params, settings.control,
                        settings.plant.integration_step, disturbance, duration=args.duration)
     _write(args, run, settings)
+    if args.animate:
+        leg = load_leg(args.params, overrides)
+        animation.animate(from_exercise(run, leg, disturbance, PROG), args.animate)
     summary = report(run)
     worst = max(summary['joints'].values(), key=lambda metrics: metrics['max_error'])
     print(f'{PROG}: {"completed" if run.completed else "not completed"}, '

@@ -22,9 +22,9 @@ from matplotlib.artist import Artist
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from llrr_sim.model.kinematics import foot_tip
+from llrr_sim.model.kinematics import foot_tip, joint_frames
 from llrr_sim.model.params import JOINT_NAMES
-from llrr_sim.scene.leg import FAULT, build_scene
+from llrr_sim.scene.leg import FAULT, SAFETY_TEXT_POSITION, build_scene
 from llrr_sim.scene.run import Run
 from llrr_sim.scene.side_view import draw_side_view
 from llrr_sim.simulate.errors import InputError
@@ -38,6 +38,9 @@ DEFAULT_FPS: Final = 20
 DEFAULT_SPEED: Final = 1.0
 #: A safety event marks the frames this long after it (run time), s.
 EVENT_MARK: Final = 0.25
+#: Postures sampled to fit the side view's limits, and the margin around them (m).
+SPAN_SAMPLES: Final = 200
+SPAN_MARGIN: Final = 0.15
 #: The foot tip's path over this much of the past (run time, s) trails behind it: the way
 #: the leg moves, in a still frame too.
 TRAIL: Final = 0.75
@@ -103,9 +106,22 @@ class LegAnimation:
         self._artists: list[Artist] = []
 
     def _layout_side(self) -> None:
-        reach = sum(j.length for j in self.run.leg.plant.joints) + 0.05
-        self.side.set_xlim(-0.6 * reach, 0.9 * reach)
-        self.side.set_ylim(-reach, 0.3 * reach)
+        """Fit the limits to where the leg goes in the run (and the base, and the text)."""
+        run = self.run
+        rows = np.unique(np.linspace(0, len(run.time) - 1, SPAN_SAMPLES).astype(int))
+        postures = [run.position[rows]] + ([run.reference[rows]] if run.reference is not None
+                                           else [])
+        points = [np.zeros(2), SAFETY_TEXT_POSITION[:2] + (0.0, 0.05)]
+        for posture in np.vstack(postures):
+            points += [frame[:2, 3] for frame in joint_frames(run.leg.plant, posture)]
+        low, high = np.min(points, axis=0) - SPAN_MARGIN, np.max(points, axis=0) + SPAN_MARGIN
+        # Widen the narrower span to the box's shape: equal scales, the box as laid out.
+        shape = (FIGURE_SIZE[0] * SIDE_BOX[2]) / (FIGURE_SIZE[1] * SIDE_BOX[3])
+        span = high - low
+        wanted = np.array((max(span[0], span[1] * shape), max(span[1], span[0] / shape)))
+        centre = 0.5 * (low + high)
+        self.side.set_xlim(centre[0] - wanted[0] / 2, centre[0] + wanted[0] / 2)
+        self.side.set_ylim(centre[1] - wanted[1] / 2, centre[1] + wanted[1] / 2)
         self.side.set_aspect('equal', adjustable='box')
         self.side.set_xticks([])
         self.side.set_yticks([])
@@ -127,6 +143,9 @@ class LegAnimation:
             ax.set_xlim(run.start, run.start + max(run.duration, 1e-3))
             for event in run.events:
                 ax.axvline(event.time, color='red', linewidth=1.0, alpha=0.8)
+                if event.joint == joint or (event.joint == 'all' and j == 0):
+                    ax.annotate(f' {event.kind}', (event.time, 0.95), color='red', fontsize=7,
+                                xycoords=('data', 'axes fraction'), ha='left', va='top')
             if j < len(JOINT_NAMES) - 1:
                 ax.tick_params(labelbottom=False)
         self.traces[-1].set_xlabel('time [s]' + (' (pale: reference)' if run.reference

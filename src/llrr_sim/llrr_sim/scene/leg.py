@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
 
@@ -63,7 +63,7 @@ FOOT_MARKER: Final[RGBA] = (1.0, 0.0, 1.0, 1.0)
 
 #: Tissue density giving a segment's radius from its mass and length (a cylinder).
 TISSUE_DENSITY: Final = 1050.0
-ROBOT_LINK_RADIUS: Final = 0.018
+ROBOT_LINK_RADIUS: Final = 0.01
 JOINT_RADIUS: Final = 0.03
 #: Radius of the range-of-motion arcs at hip, knee and ankle, m.
 ARC_RADII: Final = (0.16, 0.13, 0.10)
@@ -73,6 +73,8 @@ SWEEP_PER_NM: Final = math.radians(12.0)
 MAX_SWEEP: Final = math.radians(300.0)
 #: Torques smaller than this (N m) draw no arrow.
 TORQUE_THRESHOLD: Final = 0.05
+#: Where the safety text stands in the base frame (above and behind the hip), m.
+SAFETY_TEXT_POSITION: Final = np.array((-0.55, 0.25, 0.0))
 #: Without a patient the leg is the robot only: its links, thicker.
 BARE_LINK_RADIUS: Final = 0.03
 
@@ -142,12 +144,15 @@ class SafetyState:
 
 @dataclass(frozen=True)
 class Posture:
-    """One moment to draw: joint angles (3,), and what goes with them when known."""
+    """One moment to draw: joint angles (3,), and what goes with them when known.
+
+    ``safety`` is ``None`` where no safety monitor runs (a plant driven open loop): no text.
+    """
 
     position: FloatArray
     reference: FloatArray | None = None
     torque: FloatArray | None = None
-    safety: SafetyState = field(default_factory=SafetyState)
+    safety: SafetyState | None = None
 
 
 @dataclass(frozen=True)
@@ -255,7 +260,7 @@ def scene_entities(leg: Leg, posture: Posture) -> tuple[Entity, ...]:
     They do not depend on the joint angles (every shape moves with its frame): a live view
     sends them again only when :func:`entities_key` changes.
     """
-    faulty = posture.safety.joint if posture.safety.fault else None
+    faulty = posture.safety.joint if posture.safety and posture.safety.fault else None
     entities = [_base_entity(posture.safety), *_leg_entities(leg, '', faulty),
                 *_range_entities(leg)]
     if posture.reference is not None:
@@ -283,12 +288,13 @@ def _parent_frame(i: int, suffix: str = '') -> str:
     return BASE if i == 0 else LINK_FRAMES[i - 1] + suffix
 
 
-def _base_entity(safety: SafetyState) -> Entity:
-    colour = SAFE if safety.fault is None else FAULT
+def _base_entity(safety: SafetyState | None) -> Entity:
     shapes: list[Shape] = [
-        Capsule(np.array((-0.12, 0.12, 0.0)), np.zeros(3), ROBOT_LINK_RADIUS, ROBOT),
-        Ball(np.zeros(3), JOINT_RADIUS, JOINT),
-        Label(np.array((-0.6, 0.26, 0.0)), safety.text, 0.06, colour)]
+        Capsule(np.array((-0.12, 0.12, 0.0)), np.zeros(3), 2 * ROBOT_LINK_RADIUS, ROBOT),
+        Ball(np.zeros(3), JOINT_RADIUS, JOINT)]
+    if safety is not None:
+        shapes.append(Label(SAFETY_TEXT_POSITION, safety.text, 0.06,
+                            SAFE if safety.fault is None else FAULT))
     return Entity('base', BASE, tuple(shapes))
 
 
@@ -334,7 +340,12 @@ def arc(radius: float, low: float, high: float, points: int = ARC_POINTS) -> Flo
 
 
 def _range_entities(leg: Leg) -> list[Entity]:
-    """Arcs of joint i in frame i-1: q_i (plus its DH offset) from that frame's x axis."""
+    """Arcs of joint i in frame i-1: q_i (plus its DH offset) from that frame's x axis.
+
+    None when the hard stops are off (``limits_enabled`` false): there is no range.
+    """
+    if not leg.plant.limits_enabled:
+        return []
     entities = []
     for i, joint in enumerate(leg.plant.joints):
         offset, radius = joint.dh_theta_offset, ARC_RADII[i]

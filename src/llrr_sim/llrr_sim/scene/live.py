@@ -84,7 +84,7 @@ class LiveView:
         self._torque: FloatArray | None = None
         self._voltages: FloatArray | None = None
         self._currents: FloatArray | None = None
-        self._safety = SafetyState()
+        self._safety: SafetyState | None = None  # until a controller tells it
         self._next_ns: float | None = None  # clock reading when the next update may go out
         self._entities_sent: tuple[Any, ...] | None = None
         self._entities_ns = 0
@@ -120,8 +120,8 @@ class LiveView:
         """Take the newest external joint torques (N m)."""
         self._torque = values
 
-    def safety(self, state: SafetyState) -> None:
-        """Take the safety monitor's state."""
+    def safety(self, state: SafetyState | None) -> None:
+        """Take the safety monitor's state (``None``: no monitor, no text)."""
         self._safety = state
 
     def posture(self) -> Posture:

@@ -75,8 +75,15 @@ class Run:
         """Return the sample that holds at time ``t`` (the last one at or before it)."""
         return max(int(np.searchsorted(self.time, t, side='right')) - 1, 0)
 
-    def safety(self, t: float) -> SafetyState:
-        """Return the safety state at ``t``: the last event at or before it, if any."""
+    @property
+    def monitored(self) -> bool:
+        """Whether a safety monitor watched the run (a controller: a reference or events)."""
+        return self.reference is not None or bool(self.events)
+
+    def safety(self, t: float) -> SafetyState | None:
+        """Return the safety state at ``t`` (the last event at or before it), if monitored."""
+        if not self.monitored:
+            return None
         past = [event for event in self.events if event.time <= t]
         return SafetyState(past[-1].kind, past[-1].joint) if past else SafetyState()
 

@@ -1,0 +1,118 @@
+"""``llrr animate``: the frame count of a GIF, and the leg drawn where the kinematics put it."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from llrr_sim.scene.animation import LegAnimation, Timing
+from llrr_sim.scene.leg import leg_from_values
+from llrr_sim.scene.run import Run
+
+PATIENT = {'patient.enabled': True, 'patient.height': 1.75}
+
+
+def foot_tip(lengths, q):
+    """The planar DH chain written out (alpha = d = offset = 0): the foot tip o_3."""
+    angles = np.cumsum(q)
+    return np.array((sum(length * math.cos(a) for length, a in zip(lengths, angles,
+                                                                     strict=True)),
+                     sum(length * math.sin(a) for length, a in zip(lengths, angles,
+                                                                     strict=True))))
+
+
+def swinging_run(duration: float, samples: int) -> Run:
+    leg = leg_from_values(PATIENT)
+    time = np.linspace(0.0, duration, samples)
+    position = np.column_stack((-1.6 + 0.6 * time / duration, -0.9 * time / duration,
+                                1.5 + 0.2 * time / duration))
+    return Run(leg, time, position, title='test swing')
+
+
+def gif_frames(path):
+    with Image.open(path) as image:
+        frames = []
+        for k in range(image.n_frames):
+            image.seek(k)
+            frames.append(np.array(image.convert('RGB')))
+        return frames
+
+
+@pytest.mark.parametrize(('duration', 'fps', 'speed', 'count'),
+                         [(1.0, 10, 0.5, 21), (1.5, 4, 2.0, 4), (0.99, 10, 1.0, 10)])
+def test_frame_count_follows_duration_fps_and_speed(duration, fps, speed, count):
+    # One frame at the start, then one per speed / fps s of the run while it lasts.
+    assert Timing(0.0, duration, fps, speed).count == count
+
+
+def test_gif_has_the_frames_of_its_timing_and_the_foot_where_the_kinematics_put_it(tmp_path):
+    run = swinging_run(1.0, 101)
+    animation = LegAnimation(run, fps=5, speed=0.5)
+    target = animation.save(tmp_path / 'leg.gif')
+    frames = gif_frames(target)
+    assert len(frames) == 11  # 1.0 s at half speed, 5 fps: 10 intervals
+    leg = run.leg
+    lengths = (leg.segments[0].length, leg.segments[1].length, leg.plant.ankle.length)
+    height = frames[0].shape[0]
+    for k in (0, 4, 10):
+        t = animation.timing.time(k)
+        q = run.position[run.index(t)]
+        np.testing.assert_allclose(run.time[run.index(t)], t, atol=1e-9)  # a sample's time
+        animation.draw(k)  # lays the axes out as in the saved frame
+        x, y = animation.side.transData.transform(foot_tip(lengths, q))
+        pixels = frames[k].astype(int)
+        marker = ((pixels[..., 0] > 200) & (pixels[..., 1] < 70) & (pixels[..., 2] > 200))
+        rows, columns = np.nonzero(marker)
+        assert len(rows) > 10, f'no foot marker in frame {k}'
+        assert abs(columns.mean() + 0.5 - x) <= 2.0
+        assert abs(rows.mean() + 0.5 - (height - y)) <= 2.0
+
+
+def llrr(*args, **env):
+    return subprocess.run([sys.executable, '-m', 'llrr_sim.cli.main', *args],
+                          capture_output=True, text=True, check=False,
+                          env={**os.environ, 'MPLBACKEND': 'Agg', **env})
+
+
+def exercise_csv(path, duration=0.5, rate=100):
+    time = np.arange(0.0, duration + 1e-9, 1.0 / rate)
+    rows = ['time,' + ','.join(f'{j}_{q}' for j in ('hip', 'knee', 'ankle')
+                               for q in ('reference', 'position', 'velocity', 'voltage',
+                                         'current'))]
+    for t in time:
+        joint = [-1.5 + t, -0.5 * t, 1.6]
+        rows.append(','.join([repr(float(t))] + [repr(float(v)) for q in joint
+                                          for v in (q + 0.05, q, 0.0, 1.0, 0.5)]))
+    path.write_text('\n'.join(rows) + '\n', encoding='utf-8')
+    return path
+
+
+def test_llrr_animate_writes_a_gif_of_an_exercise_csv(tmp_path):
+    run = exercise_csv(tmp_path / 'run.csv')
+    result = llrr('animate', str(run), '-o', str(tmp_path / 'leg.gif'), '--fps', '4',
+                  '--set', 'patient.enabled=true')
+    assert result.returncode == 0, result.stderr
+    assert len(gif_frames(tmp_path / 'leg.gif')) == 3  # 0.5 s at 4 fps, 1x
+
+
+def test_llrr_animate_refuses_in_one_line(tmp_path):
+    run = exercise_csv(tmp_path / 'run.csv')
+    result = llrr('animate', str(run), '-o', str(tmp_path / 'leg.png'))
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines() == [
+        f'llrr animate: error: -o {tmp_path / "leg.png"}: the output must end in .gif or .mp4']
+    # MP4 only with ffmpeg: none on this PATH.
+    result = llrr('animate', str(run), '-o', str(tmp_path / 'leg.mp4'),
+                  PATH=os.path.dirname(sys.executable))
+    assert result.returncode == 1
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert 'MP4 needs ffmpeg on the PATH' in result.stderr
+    assert not (tmp_path / 'leg.mp4').exists()
+    result = llrr('animate', str(tmp_path / 'missing.csv'), '-o', str(tmp_path / 'leg.gif'))
+    assert result.returncode == 1 and len(result.stderr.strip().splitlines()) == 1
