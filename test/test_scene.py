@@ -220,3 +220,34 @@ def test_safety_text_of_the_controller():
         SafetyState('tracking_error', 'knee')
     assert safety_from_text('following') == SafetyState()
     assert safety_from_text('holding: exercise completed') == SafetyState()
+
+
+def test_the_foxglove_layout_plots_and_shows_what_the_view_sends():
+    import json
+    from pathlib import Path
+
+    foxglove_sink = pytest.importorskip('llrr_sim.scene.foxglove_sink')
+    layout = json.loads((Path(__file__).resolve().parents[1] / 'config' / 'foxglove'
+                         / 'llrr.json').read_text(encoding='utf-8'))
+    panels = layout['configById']
+    plotted = {path['value'] for key, panel in panels.items() if key.startswith('Plot!')
+               for path in panel['paths']}
+    assert plotted == {f'{topic}.{joint}' for topic in foxglove_sink.PLOT_TOPICS
+                       for joint in ('hip', 'knee', 'ankle')}
+    assert set(panels['3D!llrr']['topics']) == {foxglove_sink.SCENE_TOPIC,
+                                                foxglove_sink.TRANSFORMS_TOPIC}
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node['first']) + leaves(
+            node['second'])
+
+    assert sorted(leaves(layout['layout'])) == sorted(panels)
+
+
+def test_view_warns_only_when_the_host_opens_it_to_the_network():
+    from llrr_sim.cli.view import open_to_network
+
+    assert not any(open_to_network(host) for host in ('127.0.0.1', '127.0.1.1', '::1',
+                                                       'localhost'))
+    assert all(open_to_network(host) for host in ('0.0.0.0', '192.168.1.5', '::',
+                                                   'robot.local'))

@@ -30,7 +30,7 @@ from llrr_sim.scene.leg import (
 #: Points of a capsule's outline per half circle.
 CAP_POINTS: Final = 12
 #: Line widths and text sizes of the scene are in metres; the 3D picture's points per metre.
-POINTS_PER_METRE_3D: Final = 100.0
+POINTS_PER_METRE_3D: Final = 160.0
 GHOST_LAYER: Final = 1.0
 SHAPE_LAYER: Final = 2.0
 LABEL_LAYER: Final = 10.0
@@ -93,10 +93,15 @@ def draw_side_view(ax: Axes, scene: Scene) -> list[Artist]:
 def draw_3d(ax: Any, scene: Scene) -> None:
     """Draw ``scene`` on a 3D axes in the world frame (z up): tubes, spheres, lines, text.
 
-    ``ax`` is an ``mpl_toolkits.mplot3d.Axes3D`` (matplotlib ships it without types).
+    ``ax`` is an ``mpl_toolkits.mplot3d.Axes3D`` (matplotlib ships it without types). Its
+    depth sorting per surface cannot order overlapping tubes, so the drawing order decides:
+    the ghost first, under the leg.
     """
     world = world_from_base()
-    for entity in scene.entities:
+    ax.computed_zorder = False
+    ghost_first = sorted(scene.entities,
+                         key=lambda entity: not entity.frame.endswith(REFERENCE_SUFFIX))
+    for entity in ghost_first:
         matrix = world @ scene.frame(entity.frame)
         for shape in entity.shapes:
             if isinstance(shape, Capsule):

@@ -1,0 +1,118 @@
+"""CPU of ``llrr view`` beside a 1 kHz plant, against the plant's own, measured in one run.
+
+    python bench/bench_view.py [--duration 60] [--rate 60]
+
+Starts ``llrr-plant`` (config/llrr.yaml + config/patient_median.yaml, publish_rate 1000 Hz,
+real time) and ``llrr view`` on it in a namespace of their own, on the caller's
+ROS_DOMAIN_ID (LOCALHOST), the view on a free loopback port; a WebSocket client in this
+process subscribes to every channel the view advertises (a viewer connected, so every
+message is encoded and sent). After a 5 s warm-up it reads both processes' CPU time from
+/proc over ``--duration`` s and prints each as a share of one core, the view's against the
+plant's, and the rate of each channel the client received (the transforms at the display
+rate, not at 1 kHz). Not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import struct
+import subprocess
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+from bench_plant_startup import cpu_seconds
+from websockets.sync.client import connect
+
+ROOT = Path(__file__).resolve().parents[1]
+NAMESPACE = '/bench_view'
+WARMUP = 5.0
+
+
+def script(name: str) -> str:
+    return str(Path(sys.executable).with_name(name))
+
+
+def view_url(log: Path, view: subprocess.Popen[bytes], timeout: float = 120.0) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if view.poll() is not None:
+            raise SystemExit(f'llrr view exited: {log.read_text()}')
+        found = re.search(r'ws://[\d.]+:(\d+)', log.read_text())
+        if found:
+            return f'ws://127.0.0.1:{found[1]}'
+        time.sleep(0.2)
+    raise SystemExit('llrr view printed no address')
+
+
+def subscribe_all(url: str, counts: Counter[str], stop: threading.Event) -> None:
+    with connect(url, subprotocols=['foxglove.sdk.v1'], max_size=None) as socket:
+        channels: dict[int, str] = {}
+        while len(channels) < 6:
+            message = json.loads(socket.recv(timeout=30))
+            if message['op'] == 'advertise':
+                channels.update({c['id']: c['topic'] for c in message['channels']})
+        topics = dict(enumerate(channels.values()))
+        socket.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+            {'id': k, 'channelId': channel} for k, channel in enumerate(channels)]}))
+        while not stop.is_set():
+            try:
+                frame = socket.recv(timeout=0.5)
+            except TimeoutError:
+                continue
+            if isinstance(frame, bytes) and frame[0] == 0x01:
+                counts[topics[struct.unpack_from('<I', frame, 1)[0]]] += 1
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--duration', type=float, default=60.0)
+    parser.add_argument('--rate', type=float, default=60.0, help='the view\'s display rate')
+    args = parser.parse_args()
+    config = ROOT / 'config'
+    plant_argv = [script('llrr-plant'), '--ros-args', '-r', f'__ns:={NAMESPACE}',
+                  '--params-file', str(config / 'llrr.yaml'),
+                  '--params-file', str(config / 'patient_median.yaml'),
+                  '-p', 'publish_rate:=1000.0']
+    log = Path('/tmp') / f'bench_view_{time.time_ns()}.log'
+    with log.open('wb') as out:
+        plant = subprocess.Popen(plant_argv, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL)
+        view = subprocess.Popen([script('llrr'), 'view', '-n', NAMESPACE, '--port', '0',
+                                 '--rate', str(args.rate)], stdout=out, stderr=out)
+        counts: Counter[str] = Counter()
+        stop = threading.Event()
+        try:
+            client = threading.Thread(target=subscribe_all,
+                                      args=(view_url(log, view), counts, stop), daemon=True)
+            client.start()
+            time.sleep(WARMUP)
+            start = {p.pid: cpu_seconds(p.pid) for p in (plant, view)}
+            received = Counter(counts)
+            began = time.monotonic()
+            time.sleep(args.duration)
+            wall = time.monotonic() - began
+            used = {p.pid: cpu_seconds(p.pid) - start[p.pid] for p in (plant, view)}
+            rates = {topic: (counts[topic] - received[topic]) / wall for topic in counts}
+        finally:
+            stop.set()
+            for process in (view, plant):
+                process.send_signal(2)
+                process.wait(timeout=20)
+    plant_share, view_share = used[plant.pid] / wall, used[view.pid] / wall
+    with open('/proc/loadavg', encoding='ascii') as stream:
+        load = stream.read().split()[:3]
+    print(f'over {wall:.1f} s (load average {" ".join(load)}):')
+    print(f'  llrr-plant at 1 kHz   {100 * plant_share:5.1f} % of a core')
+    print(f'  llrr view at {args.rate:g} Hz   {100 * view_share:5.1f} % of a core '
+          f'({view_share / plant_share:.2f}x the plant)')
+    for topic in sorted(rates):
+        print(f'  received {topic:22s} {rates[topic]:6.1f} /s')
+
+
+if __name__ == '__main__':
+    main()
