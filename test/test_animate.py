@@ -116,3 +116,24 @@ def test_llrr_animate_refuses_in_one_line(tmp_path):
     assert not (tmp_path / 'leg.mp4').exists()
     result = llrr('animate', str(tmp_path / 'missing.csv'), '-o', str(tmp_path / 'leg.gif'))
     assert result.returncode == 1 and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_llrr_animate_reruns_a_trials_worst_run(tmp_path):
+    import json
+    from pathlib import Path
+
+    config = Path(__file__).resolve().parents[1] / 'config'
+    command = (f'llrr-exercise --params {config / "llrr.yaml"} {config / "cpm_knee.yaml"} '
+               '--set exercise.repetitions=1 --set exercise.hold_time=0.2')
+    report = tmp_path / 'report'
+    report.mkdir()
+    (report / 'report.json').write_text(json.dumps({'worst': [
+        {'run': 7, 'outcome': 'pass', 'command': command}]}), encoding='utf-8')
+    result = llrr('animate', str(report), '-o', str(tmp_path / 'worst.gif'), '--fps', '1',
+                  '--speed', '4')
+    assert result.returncode == 0, result.stderr
+    seconds = float(result.stdout.split(':')[1].split()[0])  # 'worst.gif: 7.23 s of run ...'
+    assert len(gif_frames(tmp_path / 'worst.gif')) == math.floor(seconds / 4 + 1e-9) + 1
+    result = llrr('animate', str(report), '-o', str(tmp_path / 'worst.gif'), '--worst', '2')
+    assert result.returncode == 1
+    assert result.stderr.strip() == 'llrr animate: error: --worst 2: the report lists 1 worst runs'

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Final, TextIO
 
 from llrr_msgs_py import names
 from llrr_sim.argtypes import count, positive
+from llrr_sim.paramfile import ParamsFileError
 from llrr_sim.scene.leg import Leg, load_leg
 from llrr_sim.scene.run import Run, RunError, from_exercise, read_events, read_run
 from llrr_sim.simulate.errors import InputError
@@ -59,7 +60,8 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     view.add_argument('source', nargs='?', help='bag or CSV to play (default: the live twin)')
     view.add_argument('--host', default='127.0.0.1', help='address to listen on (default '
                       '%(default)s: this machine only)')
-    view.add_argument('--port', type=int, default=8765, help='port (default %(default)s)')
+    view.add_argument('--port', type=port_number, default=8765,
+                      help='port (default %(default)s; 0: a free one, printed)')
     view.add_argument('--rate', type=positive, default=60.0,
                       help='display rate in Hz: states in between are skipped (default '
                       '%(default)s)')
@@ -101,7 +103,17 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _leg(args: argparse.Namespace) -> Leg:
-    return load_leg(args.params, [parse_assignment(item) for item in args.overrides])
+    try:
+        return load_leg(args.params, [parse_assignment(item) for item in args.overrides])
+    except ParamsFileError as error:
+        raise InputError(str(error)) from None
+
+
+def port_number(text: str) -> int:
+    """Return ``text`` as a TCP port (0: any free one), or refuse it in one line."""
+    if not text.isdigit() or int(text) > 65535:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a port number (0-65535)')
+    return int(text)
 
 
 def _read(args: argparse.Namespace, path: str) -> Run:
@@ -121,6 +133,7 @@ def _read(args: argparse.Namespace, path: str) -> Run:
 def _trial_run(report: Path, worst: int) -> Run:
     """Rerun the ``worst``-th worst run of a trial report with ``llrr-exercise``'s settings."""
     from llrr_sim.control.closed_loop import run_exercise
+    from llrr_sim.control.safety import MotionRefused
     from llrr_sim.exercise.settings import load_exercise_settings
 
     try:
@@ -135,10 +148,13 @@ def _trial_run(report: Path, worst: int) -> Run:
 
     options = build_parser().parse_args(words)
     overrides = [parse_assignment(item) for item in options.overrides]
-    settings = load_exercise_settings(options.params, overrides)
-    run = run_exercise(settings.plant.params, settings.control,
-                       settings.plant.integration_step)
-    leg = load_leg(options.params, overrides)
+    try:
+        settings = load_exercise_settings(options.params, overrides)
+        run = run_exercise(settings.plant.params, settings.control,
+                           settings.plant.integration_step)
+        leg = load_leg(options.params, overrides)
+    except (ParamsFileError, MotionRefused) as error:
+        raise RunError(f'{report}: run {entry["run"]}: {error}') from None
     return from_exercise(run, leg, title=f'trial run {entry["run"]}: {entry["outcome"]}')
 
 
