@@ -21,13 +21,12 @@ from typing import TYPE_CHECKING, Final, TextIO
 from llrr_msgs_py import names
 from llrr_sim.argtypes import count, positive
 from llrr_sim.paramfile import ParamsFileError
-from llrr_sim.scene.leg import Leg, load_leg
-from llrr_sim.scene.run import Run, RunError, from_exercise, read_events, read_run
 from llrr_sim.simulate.errors import InputError
-from llrr_sim.simulate.settings import parse_assignment
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # the scene loads numba: every llrr command would wait for it
     from llrr_sim.scene.foxglove_sink import FoxgloveSink
+    from llrr_sim.scene.leg import Leg
+    from llrr_sim.scene.run import Run
 
 #: A trial report: its JSON file, or the folder holding it.
 TRIAL_REPORT: Final = 'report.json'
@@ -103,6 +102,9 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _leg(args: argparse.Namespace) -> Leg:
+    from llrr_sim.scene.leg import load_leg
+    from llrr_sim.simulate.settings import parse_assignment
+
     try:
         return load_leg(args.params, [parse_assignment(item) for item in args.overrides])
     except ParamsFileError as error:
@@ -118,6 +120,7 @@ def port_number(text: str) -> int:
 
 def _read(args: argparse.Namespace, path: str) -> Run:
     from llrr_sim.control.closed_loop import Disturbance
+    from llrr_sim.scene.run import read_events, read_run
     from llrr_sim.simulate.profile import read_profile
 
     disturbance = None
@@ -135,6 +138,9 @@ def _trial_run(report: Path, worst: int) -> Run:
     from llrr_sim.control.closed_loop import run_exercise
     from llrr_sim.control.safety import MotionRefused
     from llrr_sim.exercise.settings import load_exercise_settings
+    from llrr_sim.scene.leg import load_leg
+    from llrr_sim.scene.run import RunError, from_exercise
+    from llrr_sim.simulate.settings import parse_assignment
 
     try:
         runs = json.loads(report.read_text(encoding='utf-8'))['worst']
