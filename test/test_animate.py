@@ -137,3 +137,23 @@ def test_llrr_animate_reruns_a_trials_worst_run(tmp_path):
     result = llrr('animate', str(report), '-o', str(tmp_path / 'worst.gif'), '--worst', '2')
     assert result.returncode == 1
     assert result.stderr.strip() == 'llrr animate: error: --worst 2: the report lists 1 worst runs'
+
+
+def test_a_plant_bag_is_read_as_a_run_and_animated(tmp_path):
+    from bag_helpers import FIRST_STAMP, PERIOD, STEP_AFTER, plant_run, write_plant_bag
+
+    from llrr_sim.scene.run import read_run
+
+    bag = write_plant_bag(tmp_path / 'bag')
+    _, position, _, current, _ = plant_run()
+    run = read_run(bag, leg_from_values({}))
+    np.testing.assert_array_equal(run.position, position)
+    np.testing.assert_array_equal(run.current, current)
+    np.testing.assert_allclose(run.time, np.arange(len(position)) * PERIOD / 1e9, atol=1e-12)
+    assert FIRST_STAMP > 0 and run.start == 0.0
+    # The hip's 5 V command holds from the state it followed on.
+    assert run.voltage[STEP_AFTER + 1, 0] == 5.0 and run.voltage[STEP_AFTER - 1, 0] == 0.0
+    assert run.reference is None and run.safety(0.2) is None  # open loop: no monitor
+    result = llrr('animate', str(bag), '-o', str(tmp_path / 'bag.gif'), '--fps', '5')
+    assert result.returncode == 0, result.stderr
+    assert len(gif_frames(tmp_path / 'bag.gif')) == math.floor(run.duration * 5 + 1e-9) + 1
