@@ -44,6 +44,9 @@ from llrr_sim.scene.live import LiveView, Sink, safety_from_text
 VIEW_NODE: Final = 'llrr_view'
 #: Seconds between asks for the plant's parameters until it answers.
 PARAMETER_RETRY: Final = 1.0
+#: Seconds without an answer after which the leg is drawn from Table 2 (a driver that
+#: serves no parameters); an answer later still replaces it.
+PARAMETER_PATIENCE: Final = 10.0
 
 
 class ViewNode(Node):
@@ -68,6 +71,8 @@ class ViewNode(Node):
         self._get = self.create_client(GetParameters, f'{self._plant}/get_parameters')
         self._asked: Future | None = None
         self._asked_at = -float('inf')
+        self._started = time.monotonic()
+        self._defaults = False
         events = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(ParameterEvent, names.PARAMETER_EVENTS, self._on_parameters,
                                  events)
@@ -84,7 +89,13 @@ class ViewNode(Node):
     def _on_timer(self) -> None:
         if self._values is None:
             self._ask_parameters()
-            return
+            if time.monotonic() - self._started < PARAMETER_PATIENCE:
+                return
+            if not self._defaults:
+                self._defaults = True
+                self.get_logger().warning(
+                    f'{self._plant} has not answered ~/get_parameters: drawing the leg of '
+                    'Table 2 until it does')
         self._take('joints', self._on_joint_state)
         self._take('motors', lambda data: self._view.currents(self._effort(data)))
         self._take('telemetry', self._on_telemetry)
