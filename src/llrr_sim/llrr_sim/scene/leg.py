@@ -194,12 +194,13 @@ class Polyline:
 
 @dataclass(frozen=True)
 class Label:
-    """Text at ``position`` (3,), ``size`` m high."""
+    """Text at ``position`` (3,), ``size`` m high, starting there or ``centred`` on it."""
 
     position: FloatArray
     text: str
     size: float
     colour: RGBA
+    centred: bool = False
 
 
 Shape = Capsule | Ball | Polyline | Label
@@ -381,7 +382,8 @@ def _torque_entities(leg: Leg, torque: FloatArray) -> list[Entity]:
         head = np.array((body[-1] - head_size * (tangent - 0.5 * outward), body[-1],
                          body[-1] - head_size * (tangent + 0.5 * outward)))
         middle = body[len(body) // 2]
-        label = Label(centre + 1.5 * (middle - centre), f'{value:+.1f} N m', 0.06, TORQUE)
+        label = Label(centre + 1.6 * (middle - centre), f'{value:+.1f} N m', 0.06, TORQUE,
+                      centred=True)
         shapes = (Polyline(body, 0.012, TORQUE), Polyline(head, 0.012, TORQUE), label)
         entities.append(Entity(f'{JOINT_NAMES[i]}_torque', LINK_FRAMES[i], shapes))
     return entities

@@ -86,7 +86,8 @@ def draw_side_view(ax: Axes, scene: Scene) -> list[Artist]:
                                        color=shape.colour,
                                        fontsize=shape.size * points_per_metre,
                                        fontweight='bold', zorder=LABEL_LAYER,
-                                       ha='left', va='center'))
+                                       ha='center' if shape.centred else 'left',
+                                       va='center'))
     return artists
 
 
