@@ -157,3 +157,11 @@ def test_a_plant_bag_is_read_as_a_run_and_animated(tmp_path):
     result = llrr('animate', str(bag), '-o', str(tmp_path / 'bag.gif'), '--fps', '5')
     assert result.returncode == 0, result.stderr
     assert len(gif_frames(tmp_path / 'bag.gif')) == math.floor(run.duration * 5 + 1e-9) + 1
+
+
+def test_llrr_exercise_refuses_an_animation_it_cannot_write_before_the_run(tmp_path):
+    from llrr_sim.exercise.cli import main
+
+    assert main(['--animate', str(tmp_path / 'leg.png'), '--output',
+                 str(tmp_path / 'run.csv')]) == 2
+    assert not (tmp_path / 'run.csv').exists()
