@@ -222,6 +222,8 @@ def serve(args: argparse.Namespace, out: TextIO) -> None:
             view = LiveView(player.run.leg, sink, args.rate)
             while True:
                 time.sleep(player.tick(time.monotonic_ns(), view) / 1e9)
+    except KeyboardInterrupt:
+        pass  # Ctrl-C is how a viewing ends: status 0
     finally:
         sink.stop()
 
