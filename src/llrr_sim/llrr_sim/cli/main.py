@@ -103,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--bag', help='bag directory to create (default bags/demo-<time>)')
     demo.set_defaults(func=_demo)
     _register_bag_tools(commands)
+    from llrr_sim.cli.view import register as register_view
     from llrr_sim.identify.cli import register as register_identify
     from llrr_sim.patient.cli import register as register_patient
     from llrr_sim.trials.cli import register as register_trial
@@ -110,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     register_patient(commands)
     register_identify(commands, player=_play_excitation)
     register_trial(commands)
+    register_view(commands)
     fleet.register(commands)
     for command in _PLANT_COMMANDS:
         _add_plant_options(commands.choices[command], defaults=False)
@@ -118,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 # The commands that talk to a running plant: they take its options after their own name as
 # well (``llrr echo -n /llrr_0``, as ``ros2 topic echo`` users type), not only before it.
-_PLANT_COMMANDS = ('pub', 'echo', 'param', 'reset', 'pause', 'resume', 'step', 'excite')
+_PLANT_COMMANDS = ('pub', 'echo', 'param', 'reset', 'pause', 'resume', 'step', 'excite', 'view')
 
 
 def _add_plant_options(parser: argparse.ArgumentParser, defaults: bool) -> None:

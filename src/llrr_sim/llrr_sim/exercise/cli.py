@@ -23,6 +23,10 @@ from llrr_sim.control.closed_loop import Disturbance, ExerciseRun, run_exercise
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.exercise.output import figure, report, write_csv
 from llrr_sim.loader import LOAD_ERRORS, ExerciseSettings, load, parse_assignment
+from llrr_sim.parameters import InputError
+from llrr_sim.scene import animation
+from llrr_sim.scene.leg import load_leg
+from llrr_sim.scene.run import from_exercise
 from llrr_sim.simulate.plot import save_png
 from llrr_sim.simulate.profile import read_profile
 
@@ -72,6 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--output', metavar='CSV', help='write the log as CSV')
     parser.add_argument('--report', metavar='JSON', help='write the report as JSON')
     parser.add_argument('--plot', metavar='PNG', help='plot the run to this PNG file')
+    parser.add_argument('--animate', metavar='GIF',
+                        help='animate the leg to this .gif (or .mp4 with ffmpeg): llrr animate')
     return parser
 
 
@@ -108,9 +114,12 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
     :raises LOAD_ERRORS: for wrong input (InputError among them), before any work.
     :raises OSError: if an output cannot be written.
     """
-    settings = load(args.params, [parse_assignment(item) for item in args.overrides])
+    overrides = [parse_assignment(item) for item in args.overrides]
+    settings = load(args.params, overrides)
     disturbance = _disturbance(args.disturbance) if args.disturbance else None
-    for target in (args.output, args.report, args.plot):
+    if args.animate and Path(args.animate).suffix not in animation.SUFFIXES:
+        raise InputError(f'--animate {args.animate}: must end in .gif or .mp4')
+    for target in (args.output, args.report, args.plot, args.animate):
         if target:
             check_writable(Path(target))
     for warning in settings.warnings:
@@ -118,6 +127,9 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
     run = run_exercise(settings.plant.params, settings.control,
                        settings.plant.integration_step, disturbance, duration=args.duration)
     _write(args, run, settings)
+    if args.animate:
+        leg = load_leg(args.params, overrides)
+        animation.animate(from_exercise(run, leg, disturbance, PROG), args.animate)
     summary = report(run)
     worst = max(summary['joints'].values(), key=lambda metrics: metrics['max_error'])
     print(f'{PROG}: {"completed" if run.completed else "not completed"}, '
