@@ -13,6 +13,7 @@ from SALib.test_functions import Ishigami
 from llrr_sim.cli.main import main as llrr
 from llrr_sim.control.batch import Outcome
 from llrr_sim.trials import sampling, sensitivity
+from llrr_sim.trials.report_markdown import markdown
 from llrr_sim.trials.sampling import Distribution
 from llrr_sim.trials.spec import load_study
 from llrr_sim.trials.store import ResultStore, chunk_table
@@ -180,6 +181,21 @@ def test_rms_bar_override_moves_the_over_bar_runs_to_pass(tmp_path, capsys):
     assert data['pass_rate'] == 395 / 400
 
 
+def test_worst_runs_are_the_runs_that_fell_short_and_percentiles_carry_units(tmp_path, capsys):
+    folder = made_up_results(tmp_path, {**SECTION, 'worst': 50,
+                                        'sensitivity': ['hip.peak_current', 'knee.rms_error']})
+    assert trial_report([str(folder), '-o', str(tmp_path / 'r')]) == 0
+    data = json.loads((tmp_path / 'r/report.json').read_text())
+    # 2 safety events and 5 over the bar fell short; the 390 passes are not "worst".
+    assert [w['outcome'] for w in data['worst']] == ['tracking_error'] * 2 + ['rms over bar'] * 5
+    current, error = data['findings']
+    assert current.endswith(' A.') and error.endswith(' deg.'), data['findings']
+    assert 'The runs that started and fell short' in (tmp_path / 'r/report.md').read_text()
+    # When every run that started passed, the section says so instead of listing passes.
+    text = markdown({**data, 'worst': []})
+    assert 'Every one of the 397 runs that started passed: none to list.' in text
+
+
 @pytest.mark.parametrize(('make', 'message'), [
     (lambda tmp: tmp / 'absent', 'absent: no such folder'),
     (lambda tmp: tmp, 'not a study results folder'),
@@ -198,11 +214,16 @@ def test_missing_or_empty_results_fail_in_one_line(tmp_path, capsys, make, messa
     ({'groups': ['patient.weight']}, "report.groups: 'patient.weight' is not a varied"),
     ({'sensitivity': ['speed']}, "report.sensitivity: 'speed' is not a metric"),
 ])
-def test_a_wrong_report_section_fails_in_one_line(tmp_path, capsys, section, message):
-    folder = made_up_results(tmp_path, section)
+def test_a_report_section_edited_wrong_after_the_run_fails_in_one_line(tmp_path, capsys,
+                                                                       section, message):
+    # llrr trial checks the section first (test_trials_spec.py); the section of a results
+    # folder's study.yaml may still be edited afterwards, as the docs invite.
+    folder = made_up_results(tmp_path, SECTION)
+    study = yaml.safe_load((folder / 'study.yaml').read_text())
+    (folder / 'study.yaml').write_text(yaml.safe_dump({**study, 'report': section}))
     assert trial_report([str(folder), '-o', str(tmp_path / 'out')]) == 2
     err = capsys.readouterr().err
-    assert message in err and err.count('\n') == 1
+    assert f"study.yaml: {message}" in err and err.count('\n') == 1, err
 
 
 def test_help_describes_the_command(capsys):

@@ -33,7 +33,7 @@ def study_text(**changes):
                                  'low': 2.5, 'high': 3.8}},
         'sampling': {'method': 'lhs', 'runs': 16, 'seed': 3},
         'chunk_size': 4,
-        'report': {'rms_bar': 0.01, 'anything': [1, 2]},
+        'report': {'rms_bar': 0.01, 'groups': ['patient.sex']},
     }
     for path, value in changes.items():
         *parents, key = path.split('__')
@@ -113,7 +113,7 @@ def test_a_study_reads_back_from_its_results_folder_with_the_same_fingerprint(tm
     study = load_study(write_study(tmp_path))
     assert study.names == ('patient.sex', 'hip.mass', 'knee.mass')
     assert (study.total_runs, study.chunks) == (16, 4)
-    assert study.report == {'rms_bar': 0.01, 'anything': [1, 2]}
+    assert study.report == {'rms_bar': 0.01, 'groups': ['patient.sex']}
     ResultStore(tmp_path / 'out', study)
     again = load_study(tmp_path / 'out' / 'study.yaml')
     assert again.fingerprint() == study.fingerprint() and again.report == study.report
@@ -155,6 +155,17 @@ def test_a_study_reads_back_from_its_results_folder_with_the_same_fingerprint(tm
      ['varied']),
     ({'fixed__set__hip.mass': 3.0}, ['varied.hip.mass', 'also fixed']),
     ({'samples': 3}, ['samples', 'unknown section', 'did you mean sampling']),
+    # the report section too, before any run (issue 25: a typo used to fail after all runs)
+    ({'report__rms_bar': {'hip': '1 dge', 'knee': '1 deg', 'ankle': '2 deg'}},
+     ['report.rms_bar.hip', "'1 dge'"]),
+    ({'report__rms_bar': {'hip': '1 deg', 'knee': '1 deg'}}, ['report.rms_bar', 'ankle']),
+    ({'report__rms_barr': 1}, ['report.rms_barr', 'unknown key']),
+    ({'report__groups': ['patient.weight']}, ['report.groups', 'patient.weight']),
+    ({'report__groups': [{'name': 'hip.mass', 'bands': [3.0, 2.0]}]},
+     ['report.groups.hip.mass.bands', 'increasing']),
+    ({'report__axes': ['patient.sex']}, ['report.axes', 'numeric']),
+    ({'report__worst': -1}, ['report.worst']),
+    ({'report__sensitivity': ['speed']}, ['report.sensitivity', "'speed' is not a metric"]),
 ])
 def test_a_wrong_study_is_one_line_naming_the_key(tmp_path, capsys, changes, words):
     path = write_study(tmp_path, **changes)

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any, Final
 
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from llrr_sim.model.params import JOINT_NAMES
 from llrr_sim.simulate.plot import JOINT_STYLES, save_png
@@ -18,6 +21,8 @@ OUTCOME_COLOURS = {'pass': 'tab:green', 'rms over bar': 'tab:orange',
                    'not completed': 'tab:brown'}
 EVENT_COLOURS = ('tab:red', 'tab:purple', 'tab:pink', 'tab:olive', 'tab:cyan', 'black')
 REFUSED_COLOURS = ('0.45', '0.7', '0.25')
+#: Run markers: large and opaque enough to see one run, edged so that overlaps stay apart.
+MARKER: Final[dict[str, Any]] = {'s': 22, 'alpha': 0.8, 'edgecolors': 'white', 'linewidths': 0.4}
 
 
 def _label(name: str, units: Mapping[str, str]) -> str:
@@ -44,49 +49,63 @@ def error_figure(frame: pd.DataFrame, axes: Sequence[str], bar: Sequence[float],
                  units: Mapping[str, str]) -> Figure:
     """Return the rms tracking error of each joint against each of ``axes`` (log scale).
 
-    Runs that were refused have no error: they are drawn as grey ticks under the data.
+    Runs that were refused have no error: they are drawn as grey ticks under the data. Each
+    distinct bar is one line, named with every joint it applies to.
     """
-    figure = Figure(figsize=(5.0 * len(axes), 4.2), layout='constrained')
+    figure = Figure(figsize=(5.0 * len(axes), 4.8), layout='constrained')
     panels = figure.subplots(1, len(axes), squeeze=False, sharey=True)[0]
     refused = frame['refused'] != ''
     errors = np.degrees(np.array([frame[f'{j}.rms_error'] for j in JOINT_NAMES]))
     finite = errors[np.isfinite(errors) & (errors > 0)]
     floor = float(finite.min()) / 2 if finite.size else 1e-3
+    bars: dict[float, list[str]] = {}
+    for joint, value in zip(JOINT_NAMES, np.degrees(bar), strict=True):
+        bars.setdefault(round(float(value), 9), []).append(joint)
     for ax, name in zip(panels, axes, strict=True):
         x = frame[name].to_numpy(dtype=float)
         for index, joint in enumerate(JOINT_NAMES):
-            style = JOINT_STYLES[joint]
-            ax.scatter(x, errors[index], s=6, alpha=0.45, color=style['color'],
-                       label=f'{joint} rms error', linewidths=0)
-            ax.axhline(np.degrees(bar[index]), color=style['color'], linewidth=1.0,
-                       linestyle=style['linestyle'])
+            ax.scatter(x, errors[index], color=JOINT_STYLES[joint]['color'],
+                       label=f'{joint} rms error', **MARKER)
+        for value, joints in bars.items():
+            style = JOINT_STYLES[joints[0]] if len(joints) == 1 else {'color': '0.2'}
+            ax.axhline(value, color=style['color'], linewidth=1.2, linestyle='--',
+                       label=f'bar {", ".join(joints)}: {value:g} deg')
         if refused.any():
             ax.scatter(x[refused.to_numpy()], np.full(int(refused.sum()), floor), marker='|',
-                       color='0.4', s=30, label='refused (no error)')
-        ax.set_yscale('log')
+                       color='0.4', s=40, label='refused (no error)')
+        _degree_log_axis(ax)
         ax.set_xlabel(_label(name, units))
         ax.grid(True, alpha=0.3, which='both')
-    panels[0].set_ylabel('rms tracking error [deg] (lines: the bar)')
-    panels[0].legend(loc='upper left', fontsize='small', markerscale=2)
+    panels[0].set_ylabel('rms tracking error [deg]')
+    figure.legend(*panels[0].get_legend_handles_labels(), loc='outside lower center',
+                  ncols=3, fontsize='small')
     figure.suptitle('Tracking error against body size')
     return figure
+
+
+def _degree_log_axis(ax: Axes) -> None:
+    """Log scale with plain numbers at the decades (0.1, 1, 10 deg, not 10^-1, 10^0)."""
+    ax.set_yscale('log')
+    ax.yaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f'{value:g}'))
+    ax.yaxis.set_minor_formatter(NullFormatter())
 
 
 def outcome_figure(frame: pd.DataFrame, outcomes: pd.Series, axes: Sequence[str],
                    units: Mapping[str, str]) -> Figure:
     """Return the map of run outcomes (pass, over the bar, event kind, refusal) on ``axes``."""
-    figure = Figure(figsize=(6.5, 5.0), layout='constrained')
+    figure = Figure(figsize=(8.0, 5.0), layout='constrained')
     ax = figure.subplots()
     colours = outcome_colours(list(outcomes))
     x, y = (frame[name].to_numpy(dtype=float) for name in axes)
     for outcome, colour in colours.items():
         chosen = (outcomes == outcome).to_numpy()
-        ax.scatter(x[chosen], y[chosen], s=8, color=colour, linewidths=0,
-                   label=f'{outcome} ({int(chosen.sum())})')
+        ax.scatter(x[chosen], y[chosen], color=colour, label=f'{outcome} ({int(chosen.sum())})',
+                   **MARKER)
     ax.set_xlabel(_label(axes[0], units))
     ax.set_ylabel(_label(axes[1], units))
     ax.grid(True, alpha=0.3)
-    ax.legend(loc='best', fontsize='small', markerscale=2)
+    figure.legend(loc='outside right upper', fontsize='small', title='outcome (runs)')
     figure.suptitle('Outcome of each run: safety events and refusals')
     return figure
 
@@ -110,6 +129,7 @@ def sobol_figure(results: Sequence[Indices]) -> Figure:
         ax.set_title(f'{result.metric} ({result.method}, {result.used} runs)',
                      fontsize='medium')
         ax.set_xlim(-0.1, 1.05)
+        ax.set_xlabel('index: share of the variance')
         ax.grid(True, axis='x', alpha=0.3)
     for ax in panels[len(results):]:
         ax.set_visible(False)

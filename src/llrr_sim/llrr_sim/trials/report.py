@@ -1,23 +1,15 @@
 """``llrr trial report RESULTS -o REPORT/``: what a study's runs say about the controller.
 
 A run *passes* when its exercise completed, no safety event happened and every joint's rms
-tracking error is within the bar (``report.rms_bar`` of the study, default
-:data:`DEFAULT_BAR_DEG` degrees). The report gives the pass rate by patient group, the worst
+tracking error is within the bar (``report.rms_bar`` of the study, default 2
+deg). The report gives the pass rate by patient group, the worst
 runs with the ``llrr-exercise`` command that replays each alone, PNG plots (error against
 body size, the map of outcomes, Sobol indices) and the global sensitivity of the main
 metrics to the varied parameters (:mod:`llrr_sim.trials.sensitivity`), written as
 ``report.md`` and ``report.json`` (docs/trials.md explains every number).
 
-The study's ``report:`` section (every key optional)::
-
-    report:
-      rms_bar: 2 deg           # rad, 'X deg' / 'X rad', or {hip: .., knee: .., ankle: ..}
-      groups:                  # pass rates by each, and by the first two crossed
-        - patient.sex          # a choice: by value
-        - {name: patient.height, bands: [1.6, 1.7, 1.8]}   # a number: bands between edges
-      axes: [patient.height, patient.body_mass]   # the x (and map y) of the plots
-      worst: 10                # worst runs listed
-      sensitivity: [pass, knee.rms_error]          # metrics analysed (default: DEFAULT_METRICS)
+The study's ``report:`` section is checked with the study file
+(:mod:`llrr_sim.trials.report_section`); the defaults that need the results are resolved here.
 """
 
 from __future__ import annotations
@@ -36,23 +28,23 @@ from scipy import stats  # type: ignore[import-untyped]
 
 from llrr_sim.model.params import JOINT_NAMES
 from llrr_sim.trials import plots, store
-from llrr_sim.trials.report_cli import DEFAULT_BAR_DEG
 from llrr_sim.trials.report_markdown import markdown, show
+from llrr_sim.trials.report_section import (
+    INDICATORS,
+    METRIC_UNITS,
+    ReportSectionError,
+    check_report,
+    numeric_names,
+    parse_bar,
+)
 from llrr_sim.trials.sensitivity import Indices, SensitivityError, indices
 from llrr_sim.trials.spec import SpecError, Study
 
-DEFAULT_WORST: Final = 10
-#: Indicator metrics (1 or 0 in every run) and the per-run metrics of the results.
-INDICATORS: Final = ('pass', 'refused', 'safety_event')
-DEFAULT_METRICS: Final = (*INDICATORS, *(f'{j}.rms_error' for j in JOINT_NAMES),
-                          *(f'{j}.peak_current' for j in JOINT_NAMES), 'supply_energy')
 #: A parameter matters to a metric from this total index on; it does not when the upper
 #: end of its interval stays below NEGLIGIBLE.
 MAJOR: Final = 0.1
 NEGLIGIBLE: Final = 0.05
-REPORT_KEYS: Final = ('rms_bar', 'groups', 'axes', 'worst', 'sensitivity')
 UNITS: Final = {'patient.height': 'm', 'patient.body_mass': 'kg'}
-_ANGLE: Final = re.compile(r'^\s*([-+0-9.eE]+)\s*(deg|rad)?\s*$')
 _REFUSED_JOINT: Final = re.compile(r'^(hip|knee|ankle) ')
 
 
@@ -101,57 +93,13 @@ class ReportSettings:
     metrics: tuple[str, ...]
 
 
-def parse_angle(value: Any, key: str) -> float:
-    """Return an angle in rad from a number (rad) or a string ``'X deg'`` / ``'X rad'``.
-
-    :raises ReportError: if it is not a positive finite angle.
-    """
-    number = math.nan
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        number = float(value)
-    elif isinstance(value, str) and (match := _ANGLE.match(value)):
-        try:
-            number = float(match.group(1))
-        except ValueError:
-            number = math.nan
-        number = math.radians(number) if match.group(2) == 'deg' else number
-    if not (math.isfinite(number) and number > 0):
-        raise ReportError(f'{key}: needs a positive angle (0.035, "2 deg", "0.035 rad"), '
-                          f'got {value!r}')
-    return number
-
-
-def _bar(value: Any) -> tuple[float, float, float]:
-    if isinstance(value, dict):
-        unknown = set(value) - set(JOINT_NAMES)
-        if unknown or len(value) != len(JOINT_NAMES):
-            raise ReportError(f'report.rms_bar: give hip, knee and ankle, got {sorted(value)}')
-        hip, knee, ankle = (parse_angle(value[j], f'report.rms_bar.{j}') for j in JOINT_NAMES)
-        return hip, knee, ankle
-    angle = parse_angle(value, 'report.rms_bar')
-    return angle, angle, angle
-
-
-def _grouping(item: Any, study: Study, frame: pd.DataFrame) -> Grouping:
-    name: Any = item if isinstance(item, str) else None
-    edges: Any = None
-    if isinstance(item, dict) and set(item) <= {'name', 'bands'}:
-        name, edges = item.get('name'), item.get('bands')
-    if name not in study.names:
-        raise ReportError(f'report.groups: {item!r} is not a varied parameter '
-                          f'(varied: {", ".join(study.names)})')
+def _grouping(name: str, edges: tuple[float, ...] | None, frame: pd.DataFrame) -> Grouping:
+    """Return the grouping by ``name``; a number without bands is split at its quartiles."""
     numeric = pd.api.types.is_numeric_dtype(frame[name]) and frame[name].nunique() > 6
     if edges is None and numeric:
         quartiles = np.quantile(frame[name].to_numpy(dtype=float), [0.25, 0.5, 0.75])
-        edges = [float(f'{q:.3g}') for q in quartiles]
-    if edges is None:
-        return Grouping(name)
-    if (not isinstance(edges, list) or not edges
-            or not all(isinstance(e, (int, float)) for e in edges)
-            or any(b <= a for a, b in zip(edges, edges[1:], strict=False))):
-        raise ReportError(f'report.groups.{name}.bands: needs increasing numbers, got '
-                          f'{edges!r}')
-    return Grouping(name, tuple(float(e) for e in edges))
+        edges = tuple(float(f'{q:.3g}') for q in quartiles)
+    return Grouping(name, edges)
 
 
 def report_settings(study: Study, frame: pd.DataFrame, rms_bar: Any = None
@@ -160,31 +108,19 @@ def report_settings(study: Study, frame: pd.DataFrame, rms_bar: Any = None
 
     :raises ReportError: one line naming the wrong key.
     """
-    section = dict(study.report)
-    for key in section:
-        if key not in REPORT_KEYS:
-            raise ReportError(f'report.{key}: unknown key (keys: {", ".join(REPORT_KEYS)})')
-    bar = _bar(rms_bar if rms_bar is not None else
-               section.get('rms_bar', f'{DEFAULT_BAR_DEG} deg'))
+    try:
+        section = check_report(study.report, study.variables)
+        bar = section.rms_bar if rms_bar is None else parse_bar(rms_bar)
+    except ReportSectionError as error:
+        raise ReportError(str(error)) from None
     default_groups = [n for n in ('patient.sex', 'patient.height') if n in study.names]
-    groups = tuple(_grouping(item, study, frame)
-                   for item in section.get('groups', default_groups or study.names[:1]))
-    numeric = [n for n in study.names if pd.api.types.is_numeric_dtype(frame[n])]
+    groups = section.groups if section.groups is not None else tuple(
+        (name, None) for name in default_groups or study.names[:1])
+    numeric = numeric_names(study.variables)
     default_axes = [n for n in ('patient.height', 'patient.body_mass') if n in numeric]
-    axes = tuple(section.get('axes', default_axes or numeric[:2]))
-    if any(a not in numeric for a in axes) or len(axes) > 2:
-        raise ReportError(f'report.axes: needs one or two numeric varied parameters, got '
-                          f'{list(axes)!r}')
-    worst = section.get('worst', DEFAULT_WORST)
-    if isinstance(worst, bool) or not isinstance(worst, int) or worst < 0:
-        raise ReportError(f'report.worst: needs a whole number >= 0, got {worst!r}')
-    metrics = tuple(section.get('sensitivity', DEFAULT_METRICS))
-    known = (*INDICATORS, *[c for c in frame.columns if pd.api.types.is_float_dtype(frame[c])])
-    for metric in metrics:
-        if metric not in known or metric in study.names:
-            raise ReportError(f'report.sensitivity: {metric!r} is not a metric '
-                              f'(metrics: {", ".join(DEFAULT_METRICS)})')
-    return ReportSettings(rms_bar=bar, groups=groups, axes=axes, worst=worst, metrics=metrics)
+    axes = section.axes if section.axes is not None else tuple(default_axes or numeric[:2])
+    return ReportSettings(rms_bar=bar, groups=tuple(_grouping(n, e, frame) for n, e in groups),
+                          axes=axes, worst=section.worst, metrics=section.metrics)
 
 
 def rms_ratio(frame: pd.DataFrame, bar: Sequence[float]) -> pd.Series:
@@ -259,11 +195,15 @@ def pass_rates(frame: pd.DataFrame, outcome: pd.Series, groups: Sequence[Groupin
 
 def worst_runs(study: Study, frame: pd.DataFrame, outcome: pd.Series,
                bar: Sequence[float], count: int) -> list[dict[str, Any]]:
-    """Return the ``count`` worst runs that started: safety events first, then by rms/bar."""
+    """Return the ``count`` worst runs that started and fell short of the pass rule.
+
+    Safety events (and exercises that did not complete) first, then by rms error over its
+    bar. Empty when every run that started passed.
+    """
     ratio = rms_ratio(frame, bar)
-    started = frame['refused'] == ''
-    event = ~outcome.isin(['pass', 'rms over bar'])
-    order = pd.DataFrame({'event': event, 'ratio': ratio.fillna(math.inf)})[started]
+    short = (frame['refused'] == '') & (outcome != 'pass')
+    event = outcome != 'rms over bar'
+    order = pd.DataFrame({'event': event, 'ratio': ratio.fillna(math.inf)})[short]
     chosen = order.sort_values(['event', 'ratio'], ascending=False).index[:count]
     return [_run_entry(study, frame.loc[i], outcome[i], ratio[i]) for i in chosen]
 
@@ -394,11 +334,12 @@ def findings(study: Study, frame: pd.DataFrame, outcome: pd.Series,
 def _spread(values: np.ndarray, metric: str) -> str:
     # Indices are shares of a variance: say how large that variance is in the metric's units.
     if metric in INDICATORS:
-        return f' Mean {np.nanmean(values):.3g}.'
+        return f' Share of the runs: {np.nanmean(values):.3g}.'
     low, high = np.nanpercentile(values, [5, 95])
-    if metric.endswith('_error'):
-        return f' Its 5th-95th percentiles: {np.degrees(low):.3g} .. {np.degrees(high):.3g} deg.'
-    return f' Its 5th-95th percentiles: {low:.4g} .. {high:.4g}.'
+    unit = METRIC_UNITS[metric.rsplit('.', 1)[-1]]
+    if unit == 'rad':
+        low, high, unit = np.degrees(low), np.degrees(high), 'deg'
+    return f' Its 5th-95th percentiles: {low:.4g} .. {high:.4g} {unit}.'
 
 
 @dataclass(frozen=True)
@@ -452,6 +393,7 @@ def write_report(results: Path, target: Path, rms_bar: Any = None) -> Report:
         'groups': {
             'one_way': {g.name: pass_rates(frame, outcome, [g]) for g in settings.groups},
             'crossed': pass_rates(frame, outcome, settings.groups[:2])},
+        'started': int((frame['refused'] == '').sum()),
         'worst': worst_runs(study, frame, outcome, settings.rms_bar, settings.worst),
         'refusals': refusals(study, frame, outcome, min(settings.worst, 5)),
         'sensitivity': [asdict(r) for r in results_], 'sensitivity_skipped': skipped,

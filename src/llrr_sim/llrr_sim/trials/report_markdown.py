@@ -62,8 +62,14 @@ def markdown(data: Mapping[str, Any]) -> str:
     if len(data['groups']['one_way']) > 1:
         lines += ['The first two groups crossed:', '', *_rate_table(data['groups']['crossed']),
                   '']
-    lines += ['## Worst runs', '', 'Safety events first, then by worst rms error over its '
-              'bar; each command replays the run alone.', '']
+    lines += ['## Worst runs', '']
+    if data['worst']:
+        lines += ['The runs that started and fell short of the pass rule: safety events first, '
+                  'then by worst rms error over its bar; each command replays the run alone.',
+                  '']
+    else:
+        lines += [f'Every one of the {data["started"]} runs that started passed: none to list.',
+                  '']
     for entry in data['worst']:
         lines += [_entry_line(entry), '', f'    {entry["command"]}', '']
     refused = data['refusals']

@@ -11,7 +11,7 @@ Layout (docs/trials.md)::
       patient.sex: [female, male]                # a choice, equally likely
     sampling: {method: lhs, runs: 64, seed: 1}   # grid (levels: N) | lhs | sobol | saltelli
     chunk_size: 16                               # runs per task and per Parquet file
-    report: {...}                                # read by llrr trial report, kept as is
+    report: {rms_bar: 1 deg}                     # read by llrr trial report (report_section.py)
 
 :func:`load_study` checks everything before any run: a wrong key or value is one
 :class:`SpecError` line naming it.
@@ -42,6 +42,7 @@ from llrr_sim.patient import known_names as patient_names
 from llrr_sim.simulate.errors import InputError
 from llrr_sim.simulate.settings import INTEGRATION_STEP
 from llrr_sim.trials import sampling
+from llrr_sim.trials.report_section import ReportSectionError, check_report
 from llrr_sim.trials.sampling import Choice, Distribution, FloatArray, Variable
 
 SECTIONS: Final = ('fixed', 'varied', 'sampling', 'chunk_size', 'report')
@@ -184,6 +185,10 @@ def _parse(source: Path, raw: Any) -> Study:
     method, runs, seed, levels = _sampling(_mapping(top.get('sampling'), 'sampling'), variables)
     chunk_size = _count(top.get('chunk_size', 16), 'chunk_size')
     report = _mapping(top.get('report', {}), 'report')
+    try:
+        check_report(report, variables)
+    except ReportSectionError as error:
+        raise SpecError(str(error)) from None
     base = _base(files, overrides)
     return Study(source=source, fixed=files, overrides=overrides, variables=variables,
                  method=method, runs=runs, seed=seed, levels=levels, chunk_size=chunk_size,

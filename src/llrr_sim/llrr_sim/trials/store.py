@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from llrr_msgs_py.names import JOINT_NAMES
 from llrr_sim.control.batch import Outcome
+from llrr_sim.trials.report_section import JOINT_METRICS, METRIC_COLUMNS
 from llrr_sim.trials.sampling import Choice
 from llrr_sim.trials.spec import Study, load_study, to_yaml
 
@@ -38,9 +39,6 @@ STUDY_FILE: Final = 'study.yaml'
 MANIFEST_FILE: Final = 'manifest.json'
 LOCK_FILE: Final = '.lock'
 CHUNKS: Final = 'chunks'
-METRICS: Final = ('rms_error', 'max_error', 'peak_current')
-METRIC_COLUMNS: Final = tuple(f'{joint}.{metric}' for joint in JOINT_NAMES
-                              for metric in METRICS)
 
 
 class StoreError(ValueError):
@@ -64,7 +62,7 @@ def chunk_table(study: Study, runs: NDArray[np.int64], seeds: NDArray[np.int64],
     columns: dict[str, Any] = {'run': runs, 'seed': seeds,
                                **{name: list(inputs[name]) for name in study.names}}
     for index, joint in enumerate(JOINT_NAMES):
-        for metric in METRICS:
+        for metric in JOINT_METRICS:
             columns[f'{joint}.{metric}'] = [getattr(o, metric)[index] for o in outcomes]
     columns.update(completed=[o.completed for o in outcomes],
                    refused=[o.refused for o in outcomes],
