@@ -98,8 +98,9 @@ def outcome_figure(frame: pd.DataFrame, outcomes: pd.Series, axes: Sequence[str]
     ax = figure.subplots()
     colours = outcome_colours(list(outcomes))
     x, y = (frame[name].to_numpy(dtype=float) for name in axes)
-    for outcome, colour in colours.items():
-        chosen = (outcomes == outcome).to_numpy()
+    counts = outcomes.value_counts()
+    for outcome, colour in sorted(colours.items(), key=lambda item: -counts[item[0]]):
+        chosen = (outcomes == outcome).to_numpy()  # the rarest outcomes drawn last, on top
         ax.scatter(x[chosen], y[chosen], color=colour, label=f'{outcome} ({int(chosen.sum())})',
                    **MARKER)
     ax.set_xlabel(_label(axes[0], units))
@@ -135,7 +136,8 @@ def sobol_figure(results: Sequence[Indices]) -> Figure:
         ax.set_visible(False)
     panels[0].set_yticks(position, names)
     panels[0].invert_yaxis()
-    panels[0].legend(loc='lower right', fontsize='small')
+    figure.legend(*panels[0].get_legend_handles_labels(), loc='outside lower center', ncols=2,
+                  fontsize='small')
     figure.suptitle('Sensitivity indices (error bars: 95 % confidence intervals)')
     return figure
 
