@@ -278,13 +278,13 @@ def sensitivity(study: Study, frame: pd.DataFrame, outcome: pd.Series,
 
 def _direction(study: Study, frame: pd.DataFrame, outcome: pd.Series, metric: str,
                name: str) -> str:
-    values = metric_column(frame, outcome, metric)
+    values, unit = _in_units(metric_column(frame, outcome, metric), metric)
     column = frame[name]
     defined = np.isfinite(values)
     if not pd.api.types.is_numeric_dtype(column):
         means = {k: float(np.mean(values[defined & (column == k).to_numpy()]))
                  for k in sorted(set(column))}
-        return 'mean ' + ', '.join(f'{v:.3g} for {k}' for k, v in means.items())
+        return 'mean ' + ', '.join(f'{v:.3g}{unit} for {k}' for k, v in means.items())
     rho = float(stats.spearmanr(column.to_numpy(dtype=float)[defined], values[defined])[0])
     if not math.isfinite(rho) or abs(rho) < 0.1:
         return 'no monotone trend'
@@ -331,15 +331,21 @@ def findings(study: Study, frame: pd.DataFrame, outcome: pd.Series,
     return sentences
 
 
+def _in_units(values: np.ndarray, metric: str) -> tuple[np.ndarray, str]:
+    """Return a metric's values as the report prints them, and their unit (' deg', ' A', '')."""
+    if metric in INDICATORS:
+        return values, ''
+    unit = METRIC_UNITS[metric.rsplit('.', 1)[-1]]
+    return (np.degrees(values), ' deg') if unit == 'rad' else (values, f' {unit}')
+
+
 def _spread(values: np.ndarray, metric: str) -> str:
     # Indices are shares of a variance: say how large that variance is in the metric's units.
     if metric in INDICATORS:
         return f' Share of the runs: {np.nanmean(values):.3g}.'
-    low, high = np.nanpercentile(values, [5, 95])
-    unit = METRIC_UNITS[metric.rsplit('.', 1)[-1]]
-    if unit == 'rad':
-        low, high, unit = np.degrees(low), np.degrees(high), 'deg'
-    return f' Its 5th-95th percentiles: {low:.4g} .. {high:.4g} {unit}.'
+    shown, unit = _in_units(values, metric)
+    low, high = np.nanpercentile(shown, [5, 95])
+    return f' Its 5th-95th percentiles: {low:.4g} .. {high:.4g}{unit}.'
 
 
 @dataclass(frozen=True)
