@@ -7,9 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from llrr_sim.control.closed_loop import Disturbance, run_exercise, spasm
-from llrr_sim.exercise import cli
+from llrr_sim.exercise import cli, output
 from llrr_sim.exercise.settings import load_exercise_settings
 from llrr_sim.model.lagrange import gravity_vector
 from llrr_sim.model.packing import pack
@@ -145,6 +146,32 @@ def test_exercise_cli_writes_csv_report_and_plot(tmp_path, capsys):
         assert set(data['joints'][joint]) == {'rms_error', 'max_error', 'peak_current',
                                               'peak_voltage'}
     assert plot.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_exercise_plot_reads_in_both_angle_conventions_with_the_limits():
+    example = settings('cpm_knee', ('exercise.repetitions', 1))
+    plant, safety = example.plant.params, example.control.safety
+    result = run_exercise(plant, example.control, example.plant.integration_step, None,
+                          duration=0.5)
+    figure = output.figure(result, 'title', plant, safety)
+    knee = figure.axes[1]
+    assert knee.get_ylabel() == 'knee q [deg]'
+    (flexion,) = knee.child_axes  # the right axis: knee flexion = -q
+    assert flexion.get_ylabel() == 'knee flexion [deg]'
+    q_min, q_max = plant.knee.position_min, plant.knee.position_max
+    margin = safety.rom_margin
+    levels = sorted(round(line.get_ydata()[0], 9) for line in knee.lines[2:])
+    assert levels == pytest.approx(np.degrees(sorted([q_min, q_min + margin, q_max - margin,
+                                                      q_max])))
+    FigureCanvasAgg(figure).draw()  # the right axes take their limits from the left ones
+    pairs = [(0, 'hip flexion', 1.0, 90.0), (1, 'knee flexion', -1.0, 0.0),
+             (2, 'ankle plantarflexion', -1.0, 90.0)]  # anatomical = sign q + offset (deg)
+    for panel, name, sign, offset in pairs:
+        left = figure.axes[panel]
+        (right,) = left.child_axes
+        assert right.get_ylabel() == f'{name} [deg]'
+        np.testing.assert_allclose(sorted(right.get_ylim()),
+                                   sorted(sign * np.array(left.get_ylim()) + offset))
 
 
 def test_exercise_cli_refusal_and_bad_input_are_one_line(tmp_path, capsys):

@@ -95,16 +95,20 @@ def test_the_plot_is_a_png_with_four_panels_of_three_joints(tmp_path, capsys, mo
     assert width > 600 and height > width
     header, table = read_csv(out.read_text())
     (figure,) = saved
-    units = {'position': '[rad]', 'velocity': '[rad/s]', 'current': '[A]', 'effort': '[N m]'}
+    # The demo's panel set (llrr bag plot), voltage last: what drove the joints.
+    units = {'position': '[rad]', 'velocity': '[rad/s]', 'current': '[A]', 'voltage': '[V]'}
     panels = [ax for ax in figure.axes if ax.lines]
     assert len(figure.axes) == len(panels) == len(units)
     for ax, (quantity, unit) in zip(panels, units.items(), strict=True):
         assert ax.get_ylabel().endswith(unit)
         assert [line.get_label() for line in ax.lines] == list(JOINT_NAMES)
-        for line, joint in zip(ax.lines, JOINT_NAMES, strict=True):
+        for line, joint, volts in zip(ax.lines, JOINT_NAMES, (5.0, -4.0, 3.0), strict=True):
             np.testing.assert_array_equal(line.get_xdata(), table[:, 0])
-            np.testing.assert_array_equal(line.get_ydata(),
-                                          table[:, header.index(f'{joint}_{quantity}')])
+            expected = (np.full(len(table), volts) if quantity == 'voltage'
+                        else table[:, header.index(f'{joint}_{quantity}')])
+            np.testing.assert_array_equal(line.get_ydata(), expected)
+    low, high = panels[0].get_xlim()  # a step at either end is not drawn on the frame
+    assert low < 0.0 and high > 0.05
     moving = table[-1, [header.index(f'{j}_position') for j in JOINT_NAMES]]
     assert np.all(moving != 0.0)  # three distinct lines per panel, so a swap shows
 

@@ -21,9 +21,15 @@ from numpy.typing import NDArray
 
 from llrr_sim.analysis.twin import TwinSeries, twin_series
 from llrr_sim.bag.errors import BagError
-from llrr_sim.simulate.plot import AXIS_LABELS, JOINT_STYLES, finish_figure, save_png
+from llrr_sim.simulate.plot import (
+    AXIS_LABELS,
+    JOINT_STYLES,
+    PANELS,
+    finish_figure,
+    pad_time_axis,
+    save_png,
+)
 
-PANELS: Final = ('position', 'velocity', 'current', 'voltage')
 #: Command changes per joint a title spells out; more are summarized by their range.
 _TITLE_LEVELS: Final = 3
 
@@ -104,7 +110,7 @@ def twin_figure(series: TwinSeries, title: str) -> Figure:
                         **style)
         ax.set_ylabel(AXIS_LABELS[panel])
         ax.grid(True, alpha=0.3)
-    axes[0].set_xlim(left=0.0)
+    pad_time_axis(axes[0], 0.0, _end(series) - series.start)
     finish_figure(figure, title, (
         f'simulated time t - t0 [s], t0 = {series.start:.3f} s (first joint state)'
         if series.sim_time else 'time since the start of the bag (reception) [s]'))

@@ -148,7 +148,8 @@ def _write(args: argparse.Namespace, run: ExerciseRun, settings: ExerciseSetting
     if args.plot:
         title = (f'{PROG}: {" + ".join(Path(p).name for p in args.params) or "defaults"}, '
                  f'feedforward {settings.control.controller.feedforward}')
-        save_png(figure(run, title), args.plot)
+        save_png(figure(run, title, settings.plant.params, settings.control.safety),
+                 args.plot)
 
 
 def _fail(message: str, code: int) -> int:

@@ -7,17 +7,25 @@ import math
 from typing import Any, Final, TextIO
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from llrr_sim.control.closed_loop import ExerciseRun
-from llrr_sim.model.params import JOINT_NAMES
+from llrr_sim.control.config import SafetyConfig
+from llrr_sim.control.safety import soft_range
+from llrr_sim.model.params import JOINT_NAMES, PlantParams
+from llrr_sim.patient.elastic import ANATOMICAL, FRAME_OFFSET, FRAME_SIGN
 from llrr_sim.simulate.output import write_csv_columns
-from llrr_sim.simulate.plot import AXIS_LABELS, JOINT_STYLES, finish_figure
+from llrr_sim.simulate.plot import AXIS_LABELS, JOINT_STYLES, finish_figure, pad_time_axis
 
 # Per joint, in this order; units rad, rad, rad/s, V, A.
 QUANTITIES: Final = ('reference', 'position', 'velocity', 'voltage', 'current')
 CSV_COLUMNS: Final = ('time', *(f'{joint}_{quantity}' for joint in JOINT_NAMES
                                 for quantity in QUANTITIES))
+#: Per joint (sign, offset in deg): the anatomical angle the exercise files speak from q in
+#: deg (patient.elastic's frames, docs/model.md "Angle conventions").
+ANATOMICAL_DEG: Final = tuple((sign, math.degrees(offset))
+                              for sign, offset in zip(FRAME_SIGN, FRAME_OFFSET, strict=True))
 
 
 def write_csv(run: ExerciseRun, stream: TextIO) -> None:
@@ -47,26 +55,45 @@ def report(run: ExerciseRun, extra: dict[str, Any] | None = None) -> dict[str, A
             'duration': float(run.time[-1]), 'rejected_inputs': run.rejected, **(extra or {})}
 
 
-def figure(run: ExerciseRun, title: str) -> Figure:
-    """Return the plot: reference vs actual, error, voltage, current; events marked.
+def figure(run: ExerciseRun, title: str, plant: PlantParams, safety: SafetyConfig) -> Figure:
+    """Return the plot: per joint reference vs actual, then error, voltage, current.
 
-    The reference is the wide pale line behind each joint's angle; safety events are red
-    vertical lines, named in the top panel.
+    Each joint's angle is drawn in the paper's q (left axis) and in the anatomical
+    convention the exercise files speak (right axis: hip flexion = q + 90 deg, knee flexion
+    = -q, ankle plantarflexion = 90 deg - q), with the hard stops and the soft range
+    (``safety.rom_margin`` inside them). The reference is the wide pale line behind the
+    angle; the error, voltage and current panels carry their safety limits (named in the
+    corner when far off the data's scale); safety events are red vertical lines.
     """
-    fig = Figure(figsize=(9.0, 11.0), layout='constrained')
-    axes = fig.subplots(4, 1, sharex=True)
+    fig = Figure(figsize=(9.0, 14.0), layout='constrained')
+    axes = fig.subplots(6, 1, sharex=True, height_ratios=(1.1, 1.1, 1.1, 1, 1, 1))
+    hard = np.degrees([(j.position_min, j.position_max) for j in plant.joints])
+    soft = np.degrees(soft_range(plant, safety))
     for j, joint in enumerate(JOINT_NAMES):
         style = JOINT_STYLES[joint]
-        axes[0].plot(run.time, np.degrees(run.reference[:, j]), color=style['color'],
-                     linewidth=5.0, alpha=0.25, solid_capstyle='butt')
-        axes[0].plot(run.time, np.degrees(run.position[:, j]), label=joint, **style)
-        axes[1].plot(run.time, np.degrees(run.error[:, j]), label=joint, **style)
-        axes[2].plot(run.time, run.voltage[:, j], label=joint, **style)
-        axes[3].plot(run.time, run.current[:, j], label=joint, **style)
-    labels = ('angle q [deg]\n(pale: reference)', 'error q_ref - q [deg]',
-              AXIS_LABELS['voltage'], AXIS_LABELS['current'])
-    for ax, label in zip(axes, labels, strict=True):
+        ax = axes[j]
+        ax.plot(run.time, np.degrees(run.reference[:, j]), color=style['color'],
+                linewidth=5.0, alpha=0.25, solid_capstyle='butt', label='reference (pale)')
+        ax.plot(run.time, np.degrees(run.position[:, j]), label=joint, **style)
+        for edge, (kind, line) in enumerate(((soft, '--'), (hard, '-'))):
+            for side in (0, 1):
+                ax.axhline(kind[j, side], color='0.35', linestyle=line, linewidth=0.9,
+                           label=(None if side else ('soft range', 'hard stop')[edge]))
+        ax.set_ylabel(f'{joint} q [deg]')
+        sign, offset = ANATOMICAL_DEG[j]
+        right = ax.secondary_yaxis('right', functions=(lambda q, s=sign, o=offset: s * q + o,
+                                                       lambda a, s=sign, o=offset: s * (a - o)))
+        right.set_ylabel(f'{ANATOMICAL[j]} [deg]')
+    panels = (('error q_ref - q [deg]', np.degrees(run.error),
+               math.degrees(safety.max_tracking_error), 'deg', 'tracking error limit'),
+              (AXIS_LABELS['voltage'], run.voltage, plant.supply_voltage, 'V', 'supply'),
+              (AXIS_LABELS['current'], run.current, safety.max_current, 'A', 'current limit'))
+    for ax, (label, values, limit, unit, name) in zip(axes[3:], panels, strict=True):
+        for j, joint in enumerate(JOINT_NAMES):
+            ax.plot(run.time, values[:, j], label=joint, **JOINT_STYLES[joint])
         ax.set_ylabel(label)
+        _limit_lines(ax, limit, f'{name} +-{limit:.3g} {unit}')
+    for ax in axes:
         ax.grid(True, alpha=0.3)
         for event in run.events:
             ax.axvline(event.time, color='red', linewidth=1.0, alpha=0.7)
@@ -74,5 +101,25 @@ def figure(run: ExerciseRun, title: str) -> Figure:
         axes[0].annotate(f' {event.kind}\n {event.joint}', (event.time, 0.98 - 0.16 * (k % 5)),
                          xycoords=('data', 'axes fraction'), color='red', fontsize=8,
                          ha='left', va='top')
+    pad_time_axis(axes[0], float(run.time[0]), float(run.time[-1]))
     finish_figure(fig, title, 'time t [s]')
+    # One legend above the panels: the three joints, then the reference and the limits.
+    joints = [ax.lines[1] for ax in axes[:3]]
+    handles = [*joints, *axes[0].lines[:1], *axes[0].lines[2:5:2]]
+    axes[0].legend(handles, [h.get_label() for h in handles], loc='lower center',
+                   bbox_to_anchor=(0.5, 1.0), ncols=len(handles), frameon=False,
+                   fontsize='small')
     return fig
+
+
+def _limit_lines(ax: Axes, limit: float, label: str) -> None:
+    """Draw +-``limit``, or name it in the corner if it would squash the data below 1/4."""
+    low, high = ax.get_ylim()
+    if limit <= 4.0 * max(abs(low), abs(high)):
+        for sign in (1.0, -1.0):
+            ax.axhline(sign * limit, color='red', linestyle='--', linewidth=0.9, alpha=0.8)
+        ax.text(0.005, 0.97, label, transform=ax.transAxes, fontsize=8, color='red',
+                ha='left', va='top')
+    else:
+        ax.text(0.005, 0.97, f'{label}: off this scale', transform=ax.transAxes, fontsize=8,
+                color='red', ha='left', va='top')

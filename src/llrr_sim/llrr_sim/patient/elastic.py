@@ -36,6 +36,8 @@ DEG: Final = 180.0 / math.pi
 #: Joint-frame signs S and offsets O [rad]: phi_rad = S q + O (Riener & Edrich's angles).
 FRAME_SIGN: Final = (1.0, -1.0, -1.0)
 FRAME_OFFSET: Final = (math.pi / 2, 0.0, math.pi / 2)
+#: What ``S q + O`` measures at each joint (:func:`anatomical_angles`).
+ANATOMICAL: Final = ('hip flexion', 'knee flexion', 'ankle plantarflexion')
 
 
 @dataclass(frozen=True)

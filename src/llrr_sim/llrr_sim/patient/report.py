@@ -28,7 +28,13 @@ from llrr_sim.paramfile import ParamsFileError, load_params_files
 from llrr_sim.patient import params as patient_params
 from llrr_sim.patient.anthropometry import TABLE
 from llrr_sim.patient.demand import Exercise, exercise_demand
-from llrr_sim.patient.elastic import DEG, FRAME_SIGN, anatomical_angles, elastic_torque
+from llrr_sim.patient.elastic import (
+    ANATOMICAL,
+    DEG,
+    FRAME_SIGN,
+    anatomical_angles,
+    elastic_torque,
+)
 from llrr_sim.patient.params import PatientParams, apply, body_segments
 
 EXERCISE_NAMES: Final = ('exercise.start_posture', 'exercise.end_posture', 'exercise.max_speed')
@@ -46,7 +52,6 @@ EXAMPLE_EXERCISES: Final = (
     Exercise('hip_knee', (_R(-80), _R(-60), _R(90)), (_R(-40), _R(-20), _R(90)), _R(30)),
     Exercise('ankle', (_R(-70), _R(-45), _R(60)), (_R(-70), _R(-45), _R(100)), _R(30)),
 )
-ANATOMICAL: Final = ('hip flexion', 'knee flexion', 'ankle plantarflexion')
 
 
 def _rounded(values: Any, digits: int = 4) -> Any:

@@ -181,7 +181,10 @@ def run(args: argparse.Namespace, *, stdout: TextIO, stderr: TextIO,
 
         name = Path(args.profile).name if args.profile else None
         title = f'{PROG}: {_describe(name, voltage)}, {args.duration:g} s'
-        plot.save_png(plot.trajectory_figure(trajectory, title), args.plot)
+        limit = settings.params.supply_voltage  # the model clamps the input to the supply
+        applied = np.clip(voltage.at(trajectory.time), -limit, limit)
+        plot.save_png(plot.trajectory_figure(trajectory, title, inputs={'voltage': applied}),
+                      args.plot)
     return trajectory
 
 

@@ -6,15 +6,15 @@ every plot of the twin (``llrr-simulate --plot``, ``llrr bag plot``), so they re
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Final, Protocol
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from llrr_sim.model.params import JOINT_NAMES
-from llrr_sim.simulate.output import QUANTITIES
 
 AXIS_LABELS: Final = {
     'position': 'joint angle q [rad]',
@@ -24,6 +24,12 @@ AXIS_LABELS: Final = {
     'friction_torque': 'bearing torque:\nfriction or holding [N m]',
     'voltage': 'motor voltage u [V]',
 }
+#: The panels of a voltage-driven run, the same for ``llrr-simulate --plot`` and
+#: ``llrr bag plot`` (the demo's plot): what drove the joints, and how they moved.
+PANELS: Final = ('position', 'velocity', 'current', 'voltage')
+#: Share of the time span left free at each end, so a step at the first or the last sample
+#: is not drawn on the frame.
+TIME_MARGIN: Final = 0.02
 #: The angle convention of docs/model.md, and the sense of every other signed quantity.
 SIGN_CONVENTION: Final = (
     "Signs (docs/model.md): angles counter-clockwise about the joint axes z, seen from the "
@@ -65,17 +71,31 @@ def finish_figure(figure: Figure, title: str, xlabel: str) -> None:
     figure.supxlabel(SIGN_CONVENTION, fontsize='small', color='0.3')
 
 
-def trajectory_figure(trajectory: Samples, title: str,
-                      quantities: Sequence[str] = QUANTITIES) -> Figure:
-    """Return a figure with one panel per quantity, sharing the time axis."""
+def pad_time_axis(ax: Axes, start: float, end: float) -> None:
+    """Show ``start`` .. ``end`` with :data:`TIME_MARGIN` free at each side."""
+    margin = TIME_MARGIN * max(end - start, 1e-9)
+    ax.set_xlim(start - margin, end + margin)
+
+
+def trajectory_figure(trajectory: Samples, title: str, quantities: Sequence[str] = PANELS,
+                      inputs: Mapping[str, np.ndarray] | None = None) -> Figure:
+    """Return a figure with one panel per quantity, sharing the time axis.
+
+    :param inputs: (N, 3) values per sample of quantities the trajectory does not hold
+        (``voltage``: the applied input), drawn held from each sample to the next.
+    """
     figure = Figure(figsize=(8.0, 2.2 * len(quantities) + 1.4), layout='constrained')
     axes = figure.subplots(len(quantities), 1, sharex=True, squeeze=False)[:, 0]
+    given = inputs or {}
     for ax, quantity in zip(axes, quantities, strict=True):
-        values = getattr(trajectory, quantity)
+        values = given[quantity] if quantity in given else getattr(trajectory, quantity)
+        drawstyle = 'steps-post' if quantity in given else 'default'
         for index, joint in enumerate(JOINT_NAMES):
-            ax.plot(trajectory.time, values[:, index], label=joint, **JOINT_STYLES[joint])
+            ax.plot(trajectory.time, values[:, index], label=joint, drawstyle=drawstyle,
+                    **JOINT_STYLES[joint])
         ax.set_ylabel(AXIS_LABELS[quantity])
         ax.grid(True, alpha=0.3)
+    pad_time_axis(axes[0], float(trajectory.time[0]), float(trajectory.time[-1]))
     finish_figure(figure, title, 'time t [s]')
     return figure
 
