@@ -28,7 +28,8 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
                         '(default: the initial positions)')
     parser.add_argument('--exercise', nargs='+', default=[], metavar='FILE',
                         help='exercise params files (exercise.start_posture, end_posture, '
-                        'max_speed); default: the examples of the control issue')
+                        'max_speed, e.g. config/cpm_knee.yaml); default: four examples '
+                        '(knee, seated knee, hip + knee, ankle; docs/patient.md)')
     parser.add_argument('--json', action='store_true', help='print the figures as JSON')
     parser.add_argument('--plot', type=Path, metavar='PNG',
                         help='write the passive moment curves to this PNG')
