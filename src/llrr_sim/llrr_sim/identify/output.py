@@ -84,7 +84,11 @@ def stats_table(label: str, stats: ChannelStats, noise_position: np.ndarray,
 
 
 def write_report(path: Path | str, panels: Sequence[tuple[str, Sequence[Prediction]]]) -> None:
-    """Measured against twin and residuals (positions, currents) for each labelled set."""
+    """Measured against twin and residuals (positions, currents) for each labelled set.
+
+    A residual is measured minus twin: positive where the robot went further (or drew more
+    current) than the identified twin predicts.
+    """
     import matplotlib
 
     matplotlib.use('Agg')
@@ -119,12 +123,14 @@ def write_report(path: Path | str, panels: Sequence[tuple[str, Sequence[Predicti
         axes[0, c].set_title(f'{label}: {Path(first.name).name} (measured coloured, twin '
                              'dashed, segments from measured states)', fontsize=9)
         axes[0, c].set_ylabel('position [rad]')
-        axes[1, c].set_ylabel('residual [mrad]')
+        axes[1, c].set_ylabel('residual q - q_twin [mrad]')
         if has_current:
             axes[2, c].set_ylabel('current [A]')
-            axes[3, c].set_ylabel('residual [A]')
+            axes[3, c].set_ylabel('residual i - i_twin [A]')
         axes[-1, c].set_xlabel('time [s]')
         axes[0, c].legend(loc='upper right', fontsize=8)
+    fig.suptitle('Identified twin against the measurements; residual = measured - twin '
+                 '(positive: the robot went further or drew more current)', fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
