@@ -107,6 +107,7 @@ class Block:
     def __init__(self, workdir: Path, environ: dict[str, str]) -> None:
         self.workdir, self.environ = workdir, environ
         self.jobs: list[tuple[Line, subprocess.Popen[bytes]]] = []
+        self.logs: list[Path] = []
 
     def start(self, line: Line, command: str, log: Path) -> None:
         with log.open('ab') as out:
@@ -114,6 +115,7 @@ class Block:
                                        env=self.environ, stdout=out, stderr=subprocess.STDOUT,
                                        start_new_session=True)
         self.jobs.append((line, process))
+        self.logs.append(log)
 
     def stop(self, job: int) -> int | None:
         """Send job ``job`` (1-based) SIGINT and wait; return its status (None: killed)."""
@@ -143,7 +145,9 @@ def run_line(line: Line, block: Block, log: Path) -> str | None:
                 return f'no background job %{job} in this block'
             status = block.stop(job)
             if status not in (0, 130):
-                return f'job %{job} stopped with status {status}'
+                shutil.copyfile(block.logs[job - 1], log)  # the job's output, shown below
+                return f'job %{job} stopped with status {status} (-9: not within ' \
+                    f'{STOP_TIMEOUT:.0f} s of Ctrl-C)'
         return None
     if command != line.text:
         block.start(line, command, log)
@@ -179,6 +183,8 @@ def clone(root: Path, target: Path) -> Path:
 
 
 def tail(log: Path, lines: int = 15) -> str:
+    if not log.exists():
+        return '    | (no output)'
     text = log.read_text(encoding='utf-8', errors='replace').splitlines()
     return '\n'.join(f'    | {t}' for t in text[-lines:])
 
@@ -219,8 +225,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--keep', action='store_true', help='keep the clone and the logs')
     parser.add_argument('--venv', type=Path, default=ROOT / '.venv',
                         help='the venv with llrr installed (default: .venv)')
+    parser.add_argument('--only', nargs='+', metavar='DOC',
+                        help='run only these files (README.md, docs/bags.md, ...), in order')
     args = parser.parse_args(argv)
-    blocks = [b for path in doc_files(ROOT) for b in shell_blocks(path, ROOT) if b]
+    files = doc_files(ROOT) if not args.only else [ROOT / name for name in args.only]
+    missing = [str(path) for path in files if not path.is_file()]
+    if missing:
+        print(f'check_docs: error: no such file: {", ".join(missing)}', file=sys.stderr)
+        return 2
+    blocks = [b for path in files for b in shell_blocks(path, ROOT) if b]
     skipped = [line for b in blocks for line in b if line.skip]
     print(f'check_docs: {sum(map(len, blocks)) - len(skipped)} lines to run, '
           f'{len(skipped)} skipped:')
