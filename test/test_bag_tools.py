@@ -131,7 +131,8 @@ def test_plot_draws_the_bags_values_from_its_start_with_one_legend(plant_bag, tm
         for j, line in enumerate(ax.lines):
             np.testing.assert_allclose(line.get_xdata(), x, rtol=0, atol=1e-9)
             np.testing.assert_array_equal(line.get_ydata(), y[:, j])
-        assert ax.get_xlim()[0] == 0.0
+        low, high = ax.get_xlim()  # padded: a step at either end is not on the frame
+        assert low < 0.0 and high > seconds[-1]
     # Applied during the 10 ms before its sample: the hip's 5 V starts at sample 20, not 21.
     assert {line.get_drawstyle() for line in figure.axes[3].lines} == {'steps-pre'}
     assert len({(line.get_linestyle(), line.get_color()) for line in figure.axes[3].lines}) == 3
@@ -142,7 +143,8 @@ def test_plot_draws_the_bags_values_from_its_start_with_one_legend(plant_bag, tm
     figure.canvas.draw()
     assert legends[0].get_window_extent().y0 >= figure.axes[0].get_window_extent().y1
     title = figure.get_suptitle()
-    assert title.startswith('plant, recorded ') and 'hip 0 V, 5 V at 0.21 s; knee 0 V' in title
+    # The title tells the panel's voltages: the hip's 5 V applied from sample 20 (0.20 s) on.
+    assert title.startswith('plant, recorded ') and 'hip 0 V, 5 V at 0.20 s; knee 0 V' in title
     assert figure.get_supxlabel() == SIGN_CONVENTION
 
 

@@ -62,31 +62,37 @@ def _end(series: TwinSeries) -> float:
     return float(max(ends))
 
 
-def _level_story(joint: str, time: NDArray[np.float64], volts: NDArray[np.float64]) -> str:
+def _level_story(joint: str, time: NDArray[np.float64], volts: NDArray[np.float64],
+                 applied_before: bool) -> str:
     changed = np.flatnonzero(np.diff(volts) != 0) + 1
     if not len(changed):
         return f'{joint} {volts[0]:g} V'
     if len(changed) < _TITLE_LEVELS:
-        steps = ', '.join(f'{volts[i]:g} V at {time[i]:.2f} s' for i in changed)
+        # A voltage applied before its sample (telemetry) starts at the previous sample.
+        start = time[changed - 1] if applied_before else time[changed]
+        steps = ', '.join(f'{volts[i]:g} V at {t:.2f} s' for i, t in zip(changed, start,
+                                                                          strict=True))
         return f'{joint} {volts[0]:g} V, {steps}'
     return f'{joint} {len(changed) + 1} levels in [{volts.min():g}, {volts.max():g}] V'
 
 
 def describe_run(series: TwinSeries) -> str:
-    """Say what was run: per joint, the voltage commanded over time, and for how long.
+    """Say what was run: per joint, the voltage over time, and for how long.
 
-    The commands come from telemetry ``command`` (what the plant held, watchdog included),
-    else from the recorded commands; times are seconds since the start of the axis.
+    The same voltages as the plot's panel: telemetry ``voltage`` (what the plant applied,
+    watchdog included; a command held while paused was never applied), else the recorded
+    commands; times are seconds since the start of the axis.
     """
     from llrr_msgs_py.names import JOINT_NAMES
 
     if series.telemetry is not None:
-        time, volts = series.telemetry.time, series.telemetry.fields['command']
+        time, volts = series.telemetry.time, series.telemetry.fields['voltage']
     elif series.commands is not None:
         time, volts = series.commands.time, series.commands.voltage
     else:
         return 'no commands recorded'
-    stories = [_level_story(j, time - series.start, volts[:, i])
+    applied_before = series.telemetry is not None
+    stories = [_level_story(j, time - series.start, volts[:, i], applied_before)
                for i, j in enumerate(JOINT_NAMES)]
     kind = 'simulated' if series.sim_time else 'recorded'
     return f'{"; ".join(stories)}; {_end(series) - series.start:.2f} s {kind}'
