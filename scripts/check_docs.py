@@ -146,8 +146,8 @@ def run_line(line: Line, block: Block, log: Path) -> str | None:
             status = block.stop(job)
             if status not in (0, 130):
                 shutil.copyfile(block.logs[job - 1], log)  # the job's output, shown below
-                return f'job %{job} stopped with status {status} (-9: not within ' \
-                    f'{STOP_TIMEOUT:.0f} s of Ctrl-C)'
+                return (f'job %{job} did not stop within {STOP_TIMEOUT:.0f} s of Ctrl-C'
+                        if status is None else f'job %{job} stopped with status {status}')
         return None
     if command != line.text:
         block.start(line, command, log)
@@ -210,8 +210,11 @@ def check(lines_by_block: Sequence[list[Line]], workdir: Path, environ: dict[str
         finally:
             for job, status in block.stop_all():
                 if status not in (0, 130):
-                    failures.append((job, f'background job stopped with status {status}'))
-                    print(f'FAIL (background) {job}: status {status}', flush=True)
+                    why = ('background job did not stop within '
+                           f'{STOP_TIMEOUT:.0f} s of Ctrl-C' if status is None
+                           else f'background job stopped with status {status}')
+                    failures.append((job, why))
+                    print(f'FAIL (background) {job}: {why}', flush=True)
     return failures
 
 
