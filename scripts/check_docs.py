@@ -131,7 +131,9 @@ class Block:
             return None
 
     def stop_all(self) -> list[tuple[Line, int | None]]:
-        return [(line, self.stop(k)) for k, (line, _) in enumerate(self.jobs, 1)]
+        """Stop the jobs still running (a ``kill -INT %N`` line reported its own)."""
+        running = [k for k, (_, p) in enumerate(self.jobs, 1) if p.poll() is None]
+        return [(self.jobs[k - 1][0], self.stop(k)) for k in running]
 
 
 def run_line(line: Line, block: Block, log: Path) -> str | None:
