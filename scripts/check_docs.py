@@ -108,6 +108,7 @@ class Block:
         self.workdir, self.environ = workdir, environ
         self.jobs: list[tuple[Line, subprocess.Popen[bytes]]] = []
         self.logs: list[Path] = []
+        self.stopped: set[int] = set()
 
     def start(self, line: Line, command: str, log: Path) -> None:
         with log.open('ab') as out:
@@ -120,6 +121,7 @@ class Block:
     def stop(self, job: int) -> int | None:
         """Send job ``job`` (1-based) SIGINT and wait; return its status (None: killed)."""
         _, process = self.jobs[job - 1]
+        self.stopped.add(job)
         if process.poll() is not None:
             return process.returncode
         os.killpg(process.pid, signal.SIGINT)
@@ -131,9 +133,9 @@ class Block:
             return None
 
     def stop_all(self) -> list[tuple[Line, int | None]]:
-        """Stop the jobs still running (a ``kill -INT %N`` line reported its own)."""
-        running = [k for k, (_, p) in enumerate(self.jobs, 1) if p.poll() is None]
-        return [(self.jobs[k - 1][0], self.stop(k)) for k in running]
+        """Stop every job no ``kill -INT %N`` line stopped (those reported their own)."""
+        left = [k for k in range(1, len(self.jobs) + 1) if k not in self.stopped]
+        return [(self.jobs[k - 1][0], self.stop(k)) for k in left]
 
 
 def run_line(line: Line, block: Block, log: Path) -> str | None:
