@@ -21,9 +21,15 @@ from numpy.typing import NDArray
 
 from llrr_sim.analysis.twin import TwinSeries, twin_series
 from llrr_sim.bag.errors import BagError
-from llrr_sim.simulate.plot import AXIS_LABELS, JOINT_STYLES, finish_figure, save_png
+from llrr_sim.simulate.plot import (
+    AXIS_LABELS,
+    JOINT_STYLES,
+    PANELS,
+    finish_figure,
+    pad_time_axis,
+    save_png,
+)
 
-PANELS: Final = ('position', 'velocity', 'current', 'voltage')
 #: Command changes per joint a title spells out; more are summarized by their range.
 _TITLE_LEVELS: Final = 3
 
@@ -56,31 +62,37 @@ def _end(series: TwinSeries) -> float:
     return float(max(ends))
 
 
-def _level_story(joint: str, time: NDArray[np.float64], volts: NDArray[np.float64]) -> str:
+def _level_story(joint: str, time: NDArray[np.float64], volts: NDArray[np.float64],
+                 applied_before: bool) -> str:
     changed = np.flatnonzero(np.diff(volts) != 0) + 1
     if not len(changed):
         return f'{joint} {volts[0]:g} V'
     if len(changed) < _TITLE_LEVELS:
-        steps = ', '.join(f'{volts[i]:g} V at {time[i]:.2f} s' for i in changed)
+        # A voltage applied before its sample (telemetry) starts at the previous sample.
+        start = time[changed - 1] if applied_before else time[changed]
+        steps = ', '.join(f'{volts[i]:g} V at {t:.2f} s' for i, t in zip(changed, start,
+                                                                          strict=True))
         return f'{joint} {volts[0]:g} V, {steps}'
     return f'{joint} {len(changed) + 1} levels in [{volts.min():g}, {volts.max():g}] V'
 
 
 def describe_run(series: TwinSeries) -> str:
-    """Say what was run: per joint, the voltage commanded over time, and for how long.
+    """Say what was run: per joint, the voltage over time, and for how long.
 
-    The commands come from telemetry ``command`` (what the plant held, watchdog included),
-    else from the recorded commands; times are seconds since the start of the axis.
+    The same voltages as the plot's panel: telemetry ``voltage`` (what the plant applied,
+    watchdog included; a command held while paused was never applied), else the recorded
+    commands; times are seconds since the start of the axis.
     """
     from llrr_msgs_py.names import JOINT_NAMES
 
     if series.telemetry is not None:
-        time, volts = series.telemetry.time, series.telemetry.fields['command']
+        time, volts = series.telemetry.time, series.telemetry.fields['voltage']
     elif series.commands is not None:
         time, volts = series.commands.time, series.commands.voltage
     else:
         return 'no commands recorded'
-    stories = [_level_story(j, time - series.start, volts[:, i])
+    applied_before = series.telemetry is not None
+    stories = [_level_story(j, time - series.start, volts[:, i], applied_before)
                for i, j in enumerate(JOINT_NAMES)]
     kind = 'simulated' if series.sim_time else 'recorded'
     return f'{"; ".join(stories)}; {_end(series) - series.start:.2f} s {kind}'
@@ -104,7 +116,7 @@ def twin_figure(series: TwinSeries, title: str) -> Figure:
                         **style)
         ax.set_ylabel(AXIS_LABELS[panel])
         ax.grid(True, alpha=0.3)
-    axes[0].set_xlim(left=0.0)
+    pad_time_axis(axes[0], 0.0, _end(series) - series.start)
     finish_figure(figure, title, (
         f'simulated time t - t0 [s], t0 = {series.start:.3f} s (first joint state)'
         if series.sim_time else 'time since the start of the bag (reception) [s]'))
