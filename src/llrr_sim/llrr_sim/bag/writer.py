@@ -19,9 +19,10 @@ from __future__ import annotations
 import bisect
 import os
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TypeVar
 
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from mcap.writer import CompressionType, Writer
@@ -30,6 +31,8 @@ from llrr_sim.bag import metadata, msgdefs
 from llrr_sim.bag.errors import BagError
 from llrr_sim.bag.metadata import BagInfo, FileInfo, TopicInfo
 from llrr_sim.bag.qos import QosDict, dump_profiles
+
+_T = TypeVar('_T')
 
 COMPRESSIONS = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
                 'lz4': CompressionType.LZ4}
@@ -290,7 +293,7 @@ class BagWriter:
             return written + file.open_chunk_bytes >= self._max_file_size
         return False
 
-    def _guard(self, action: Any) -> Any:
+    def _guard(self, action: Callable[[], _T]) -> _T:
         try:
             return action()
         except OSError as exc:

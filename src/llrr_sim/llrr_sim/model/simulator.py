@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
-from typing import Final, Protocol, runtime_checkable
+from typing import Any, Final, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -433,9 +433,10 @@ def _trajectory(states: FloatArray, modes: NDArray[np.int64], sample_steps: NDAr
     held = np.clip(sample_steps - 1, 0, len(torques) - 1)
     rows = np.empty((len(sampling.ROWS), *states.shape[:1], hybrid.N_JOINTS))
     sampling.series_rows(states, modes, torques, held, joints, plant, rows)
-    return Trajectory(np.asarray(sample_steps * step, dtype=np.float64),
-                      *(rows[k, :, :n] != 0.0 if k in sampling.BOOLEAN_ROWS else rows[k, :, :n]
-                        for k in _TRAJECTORY_ORDER))
+    # Typed as any array: the fields are float or (the BOOLEAN_ROWS) bool arrays.
+    series: list[NDArray[Any]] = [rows[k, :, :n] != 0.0 if k in sampling.BOOLEAN_ROWS
+                                  else rows[k, :, :n] for k in _TRAJECTORY_ORDER]
+    return Trajectory(np.asarray(sample_steps * step, dtype=np.float64), *series)
 
 
 def simulate(params: PlantParams, voltage: VoltageSource, duration: float, rate: float,
