@@ -10,10 +10,12 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import psutil
 import pytest
 import yaml
 from distributed import Client
@@ -207,38 +209,79 @@ def test_a_stopped_study_resumes_without_running_a_finished_chunk_again(long_fil
     assert_rows(read_results(folder), expected, runs=256)
 
 
+@dataclass
+class HandStartedCluster:
+    client: Client
+    pids: list[int]  # the scheduler's and the worker's command (its nanny and worker below)
+
+
 @pytest.fixture()
 def command_line_cluster(tmp_path):
-    """A scheduler and one worker started the way docs/trials.md says, on 127.0.0.1."""
+    """A scheduler and one worker started the way docs/trials.md says, on 127.0.0.1.
+
+    ``--host`` covers the scheduler's and the nanny's TCP servers only: each process also
+    runs an HTTP server (dashboard, health, metrics; on 0.0.0.0 unless told, the
+    scheduler's on port 8787), which ``--dashboard-address`` binds (port 0: a free one).
+    """
     dask = [sys.executable, '-m', 'dask']
     address_file = tmp_path / 'scheduler.json'
     common = {'stdout': subprocess.DEVNULL, 'stderr': subprocess.DEVNULL,
               'start_new_session': True}
+    loopback = ['--host', '127.0.0.1', '--no-dashboard', '--dashboard-address', '127.0.0.1:0']
     processes = [subprocess.Popen(
-        [*dask, 'scheduler', '--host', '127.0.0.1', '--port', '0', '--no-dashboard',
-         '--scheduler-file', str(address_file)], **common)]
+        [*dask, 'scheduler', *loopback, '--port', '0', '--scheduler-file', str(address_file)],
+        **common)]
     try:
         deadline = time.monotonic() + 60
         while not address_file.exists() and time.monotonic() < deadline:
             time.sleep(0.05)
         processes.append(subprocess.Popen(
-            [*dask, 'worker', '--scheduler-file', str(address_file), '--host', '127.0.0.1',
-             '--nthreads', '1', '--nworkers', '1', '--no-dashboard'], **common))
+            [*dask, 'worker', '--scheduler-file', str(address_file), *loopback,
+             '--nthreads', '1', '--nworkers', '1'], **common))
         with Client(scheduler_file=str(address_file), timeout=60) as client:
             client.wait_for_workers(1, timeout=60)
-            yield client
+            yield HandStartedCluster(client, [process.pid for process in processes])
     finally:
         for process in reversed(processes):
             os.killpg(process.pid, signal.SIGTERM)
             process.wait(timeout=30)
 
 
+def listening_sockets(pids):
+    """``(pid, address, port)`` of every TCP socket listening in ``pids`` and their children."""
+    processes = [psutil.Process(pid) for pid in pids]
+    processes += [child for process in list(processes) for child in process.children(True)]
+    return sorted({(process.pid, *connection.laddr) for process in processes
+                   for connection in process.net_connections('tcp')
+                   if connection.status == psutil.CONN_LISTEN})
+
+
+def assert_on_loopback_only(pids, servers):
+    """At least ``servers`` sockets listen in ``pids``, each on 127.0.0.1."""
+    sockets = listening_sockets(pids)
+    assert len(sockets) >= servers, sockets
+    assert [s for s in sockets if s[1] != '127.0.0.1'] == [], sockets
+
+
+def test_no_process_of_a_hand_started_cluster_listens_off_loopback(command_line_cluster):
+    # The scheduler's TCP and HTTP servers, the nanny's TCP, the worker's TCP and HTTP.
+    assert_on_loopback_only(command_line_cluster.pids, servers=5)
+
+
+def test_no_process_of_the_local_cluster_listens_off_loopback(cluster):
+    # This process holds the scheduler (TCP, HTTP) and the 2 nannies (TCP), the 2 worker
+    # processes their TCP and HTTP servers: what `llrr trial` starts (trials/engine.py).
+    assert len(cluster.workers) == 2
+    assert_on_loopback_only([os.getpid()], servers=4 + 2 * 2)
+
+
 def test_the_command_runs_unchanged_on_a_cluster_started_by_hand(study_file, tmp_path,
                                                                  expected, command_line_cluster):
-    address = command_line_cluster.scheduler.address
+    client = command_line_cluster.client
+    address = client.scheduler.address
     assert address.startswith('tcp://127.0.0.1:')
     assert all(worker.startswith('tcp://127.0.0.1:')
-               for worker in command_line_cluster.scheduler_info()['workers'])
+               for worker in client.scheduler_info()['workers'])
     done = subprocess.run(
         [sys.executable, '-m', 'llrr_sim.cli.main', 'trial', str(study_file), '-o',
          str(tmp_path / 'out'), '--scheduler', address], capture_output=True, text=True,
@@ -246,5 +289,5 @@ def test_the_command_runs_unchanged_on_a_cluster_started_by_hand(study_file, tmp
     assert done.returncode == 0, done.stderr
     assert_rows(read_results(tmp_path / 'out'), expected)
     # The chunks ran on that worker, not on a local cluster of the command's own.
-    executed = command_line_cluster.run(lambda dask_worker: dask_worker.state.executed_count)
+    executed = client.run(lambda dask_worker: dask_worker.state.executed_count)
     assert list(executed.values()) == [16]

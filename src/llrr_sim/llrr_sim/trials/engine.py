@@ -75,7 +75,8 @@ def local_cluster(workers: int | None = None) -> LocalCluster:
     One thread per worker (and :func:`run_batch` runs its kernel in that thread), so the
     cores are shared by processes only; each loads the kernels from numba's cache beside the
     sources. The scheduler's HTTP server (health, dashboard if bokeh is installed) takes a
-    free port on 127.0.0.1, so studies side by side do not collide on 8787.
+    free port on 127.0.0.1, so studies side by side do not collide on 8787; the workers'
+    HTTP servers bind their host, 127.0.0.1 (``test_trials_engine.py`` lists the sockets).
     """
     return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                         processes=True, host='127.0.0.1', dashboard_address='127.0.0.1:0',
