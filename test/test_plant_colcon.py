@@ -21,6 +21,17 @@ pytestmark = pytest.mark.ros
 COLCON = Path(sys.executable).with_name('colcon')
 
 
+def kernel_caches(**env: str) -> list[Path]:
+    """Ask numba where it keeps the model's and the control layer's kernels (``__pycache__``
+    beside them, or under ``NUMBA_CACHE_DIR``) for the package found with ``env``."""
+    where = ('from llrr_sim.model import sampling; from llrr_sim.control import law; '
+             'print(sampling.series_rows.stats.cache_path); '
+             'print(law.control_step.stats.cache_path)')
+    found = subprocess.run([sys.executable, '-c', where], env=dict(os.environ, **env),
+                           capture_output=True, text=True, timeout=120, check=True)
+    return [Path(line) for line in found.stdout.splitlines()]
+
+
 @pytest.mark.skipif(not COLCON.exists(), reason='colcon is not installed')
 def test_colcon_build_installs_both_packages_for_ros2_run(tmp_path):
     # Copies, so that colcon leaves nothing in the repository. They keep their mtimes and the
@@ -29,6 +40,12 @@ def test_colcon_build_installs_both_packages_for_ros2_run(tmp_path):
     for package in ('llrr_msgs_py', 'llrr_sim'):
         shutil.copytree(ROOT / 'src' / package, tmp_path / 'src' / package,
                         ignore=shutil.ignore_patterns('*.egg-info', '*.pyc'))
+    # Under NUMBA_CACHE_DIR the cache is per source path: give the copies the repository's.
+    copied = os.pathsep.join(str(tmp_path / 'src' / p) for p in ('llrr_sim', 'llrr_msgs_py'))
+    for ours, theirs in zip(kernel_caches(), kernel_caches(PYTHONPATH=copied), strict=True):
+        shutil.copytree(ours, theirs, dirs_exist_ok=True,
+                        ignore=lambda _, names: [n for n in names
+                                                 if not n.endswith(('.nbi', '.nbc'))])
     result = subprocess.run(
         [str(COLCON), '--log-base', 'log', 'build', '--base-paths', 'src'],
         cwd=tmp_path, capture_output=True, text=True, timeout=300)
@@ -48,10 +65,13 @@ def test_colcon_build_installs_both_packages_for_ros2_run(tmp_path):
                                                                         'llrr_msgs_py')]
     domain = fresh_domain()
     env = ros_env(domain, PYTHONPATH=os.pathsep.join(paths))
+    # numba says where it keeps the installed kernels' cache: beside them in __pycache__,
+    # or under NUMBA_CACHE_DIR when that is set.
     found = subprocess.run([sys.executable, '-c', 'import llrr_sim; print(llrr_sim.__file__)'],
                            env=env, capture_output=True, text=True, timeout=60, check=True)
     assert found.stdout.startswith(str(install))
-    assert list((Path(paths[0]) / 'llrr_sim' / 'model' / '__pycache__').glob('*.nbi'))
+    model_cache, _ = kernel_caches(**env)
+    assert list(model_cache.glob('sampling.*.nbi')), model_cache
     log = tmp_path / 'plant.log'
     plant = install / 'llrr_sim' / 'lib' / 'llrr_sim' / 'llrr-plant'
     with node_process([str(plant), '--ros-args', '--params-file', str(CONFIG / 'llrr.yaml')],

@@ -12,8 +12,26 @@ from setuptools.command.install import install
 
 package_name = 'llrr_sim'
 HERE = Path(__file__).resolve().parent
-# The folders whose modules hold numba kernels, each with numba's cache beside them.
-KERNEL_CACHES = [Path(package_name, layer, '__pycache__') for layer in ('model', 'control')]
+# The folders whose modules hold numba kernels.
+KERNEL_LAYERS = [Path(package_name, layer) for layer in ('model', 'control')]
+
+
+def kernel_cache(layer):
+    """Return the folder of numba's cache for the kernels of ``layer`` (a package folder).
+
+    numba's own locators decide (``__pycache__`` beside the sources when writable, else
+    ``NUMBA_CACHE_DIR`` or the user's cache); without numba, the ``__pycache__`` beside them.
+    """
+    try:
+        from numba.core.caching import CacheImpl
+    except ImportError:
+        return layer / '__pycache__'
+    source = str(layer / '__init__.py')
+    for locator_class in CacheImpl._locator_classes:
+        locator = locator_class.from_function(kernel_cache, source)
+        if locator is not None:
+            return Path(locator.get_cache_path())
+    return layer / '__pycache__'
 
 
 def warm_kernels(site):
@@ -42,10 +60,11 @@ class InstallWarm(install):
         super().run()
         if self.root:  # staging for a wheel (pip): the files move, their cache would not
             return
-        for cache in KERNEL_CACHES:
-            source, target = HERE / cache, Path(self.install_lib) / cache
-            if source.is_dir() and not target.exists():
-                shutil.copytree(source, target, ignore=lambda _, names: [
+        for layer in KERNEL_LAYERS:
+            source = kernel_cache(HERE / layer)
+            target = kernel_cache(Path(self.install_lib) / layer)
+            if source.is_dir() and not any(target.glob('*.nbi')):
+                shutil.copytree(source, target, dirs_exist_ok=True, ignore=lambda _, names: [
                     n for n in names if not n.endswith(('.nbi', '.nbc'))])
         warm_kernels(self.install_lib)
 
