@@ -208,3 +208,47 @@ def test_a_driver_with_only_the_per_joint_topics_gets_its_voltages_there(tmp_pat
         assert all(len(v) > n + 50 for v, n in zip(got.values(), counts, strict=True))
         assert not combined
         monitor.destroy_node()
+
+
+def test_the_current_check_reads_the_current_row_of_motor_states(tmp_path):
+    """A driver's ``motor_states`` carries motor angles in ``position`` and currents in
+    ``effort``: the limit (10 A) lies between the two, so only the current row's 15 A on the
+    knee may trip it, never the 2 A before or the motor angles (about 20 and 30 rad)."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, String
+
+    from llrr_msgs_py.conversions import joint_state
+    from llrr_msgs_py.qos import COMMAND_QOS, DESCRIPTION_QOS, STATE_QOS
+
+    domain = fresh_domain()
+    # No stale-state fault however late this driver's timer runs on a busy machine.
+    controller = [script('llrr-controller'), *_ros_args(
+        *OVERRIDES, ('safety.max_current', 10.0), ('safety.sensor_timeout', 30.0))]
+    with node_process(controller, domain, log=tmp_path / 'controller.log'), \
+            Harness(domain, name='driver') as harness:
+        driver = harness.node
+        commands, safety = [], []
+        driver.create_subscription(Float64, '/hip/voltage', commands.append, COMMAND_QOS)
+        driver.create_subscription(String, '/llrr_controller/safety',
+                                   lambda m: safety.append(m.data), DESCRIPTION_QOS)
+        states = driver.create_publisher(JointState, '/joint_states', STATE_QOS)
+        motors = driver.create_publisher(JointState, '/motor_states', STATE_QOS)
+        posture = np.array([-math.pi / 3, -math.pi / 3, math.pi / 2])
+        gear = 19.0
+        stamp, switched = [0.0], []
+
+        def publish():
+            # 2 A until the controller has answered 50 states with its commands, then 15 A.
+            if not switched and len(commands) >= 50:
+                switched.append(stamp[0])
+            stamp[0] += 0.01
+            current = np.array([2.0, 15.0 if switched else 2.0, 2.0])
+            motors.publish(joint_state(stamp[0], gear * posture, np.zeros(3), current))
+            states.publish(joint_state(stamp[0], posture, np.zeros(3), np.zeros(3)))
+
+        driver.create_timer(0.01, publish)
+        harness.spin_until(lambda: any(text.startswith('fault') for text in safety),
+                           timeout=120.0)
+        fault = next(text for text in safety if text.startswith('fault'))
+        assert fault.startswith('fault: current on knee: 15 at t = '), fault
+        assert float(fault.split('t = ')[1].split()[0]) > switched[0]

@@ -5,11 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from llrr_sim.control.config import ControlConfig, ExerciseConfig, from_flat
+from llrr_sim.control.config import ControlConfig, ExerciseConfig, SafetyConfig, from_flat
 from llrr_sim.control.controller import Controller, steps_per_period
 from llrr_sim.control.safety import MotionRefused
+from llrr_sim.control.trajectory import cpm_motion
 from llrr_sim.model.errors import ParameterError
-from llrr_sim.model.params import PlantParams
+from llrr_sim.model.params import JOINT_NAMES, PlantParams
 
 PLANT = PlantParams()
 SEATED = np.radians([-60.0, -60.0, 90.0])
@@ -50,6 +51,48 @@ def test_exercise_faster_than_the_safety_speed_is_refused():
     ctl = controller(max_speed=3.5)
     with pytest.raises(MotionRefused, match='exceeds safety.max_speed'):
         ctl.start_exercise(0.0)
+
+
+def fast_plan(joint, speed):
+    """A CPM plan from SEATED in which only ``joint`` moves (0.3 rad), peaking at ``speed``."""
+    end = SEATED.copy()
+    end[joint] -= 0.3
+    return cpm_motion(SEATED, ExerciseConfig(start_posture=tuple(SEATED), end_posture=tuple(end),
+                                             repetitions=1, max_speed=speed))
+
+
+@pytest.mark.parametrize('joint', range(3))
+def test_a_plan_too_fast_is_refused_whichever_joint_is_the_fastest(joint):
+    ctl = controller()
+    limit = ctl.config.safety.max_speed
+    # Sampled at CHECK_RATE: the peak found is a little below 3.6 rad/s.
+    refusal = rf'^{JOINT_NAMES[joint]} would move at 3\.5\d\d rad/s, above safety\.max_speed 3 '
+    with pytest.raises(MotionRefused, match=refusal):
+        ctl.follow(0.0, fast_plan(joint, 1.2 * limit))
+    assert ctl.mode == 'holding'
+
+
+def test_an_exercise_at_exactly_the_speed_limit_is_accepted():
+    # The CPM moves peak at exercise.max_speed: here the safety limit itself.
+    speed = ExerciseConfig().max_speed
+    ctl = Controller(PLANT, ControlConfig(safety=SafetyConfig(max_speed=speed)))
+    ctl.step(0.0, SEATED, ZERO)
+    ctl.start_exercise(0.0)
+    assert ctl.mode == 'tracking'
+
+
+@pytest.mark.parametrize('joint', range(3))
+def test_the_running_speed_check_watches_each_joint_and_allows_exactly_the_limit(joint):
+    ctl = controller()
+    limit = ctl.config.safety.max_speed
+    velocity = ZERO.copy()
+    velocity[joint] = -limit
+    ctl.step(0.001, SEATED, velocity)
+    assert ctl.mode == 'holding' and ctl.events == []
+    velocity[joint] = -1.01 * limit
+    ctl.step(0.002, SEATED, velocity)
+    fault = ctl.fault
+    assert (fault.kind, fault.joint, fault.value) == ('speed', JOINT_NAMES[joint], -1.01 * limit)
 
 
 def test_stale_joint_states_latch_a_fault_within_timeout_plus_one_period():

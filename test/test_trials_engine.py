@@ -23,6 +23,7 @@ from distributed import Client
 from llrr_sim.control.batch import ExerciseCase, run_batch
 from llrr_sim.exercise.settings import load_exercise_settings
 from llrr_sim.trials.engine import local_cluster, run_study
+from llrr_sim.trials.sampling import run_seeds
 from llrr_sim.trials.spec import load_study
 from llrr_sim.trials.store import METRIC_COLUMNS, read_results
 
@@ -129,6 +130,31 @@ def test_one_worker_and_two_workers_give_the_same_rows_bit_for_bit(study_file, t
     assert seeds.is_unique and seeds.dtype == np.int64
     assert list(rows_two.columns[:7]) == ['run', 'seed', *study.names]
     assert all(name in rows_two for name in METRIC_COLUMNS)
+
+
+def test_rows_seeds_derive_from_the_study_seed_and_a_finished_study_runs_nothing_again(
+        tmp_path, cluster):
+    def run(seed, name):
+        spec = {**STUDY, 'sampling': {'method': 'lhs', 'runs': 6, 'seed': seed}, 'chunk_size': 2}
+        folder = tmp_path / name
+        folder.mkdir()
+        summary = run_study(load_study(write(folder, spec)), folder / 'out',
+                            scheduler=cluster.scheduler_address)
+        assert (summary.ran, summary.skipped) == (3, 0)
+        return folder / 'out'
+
+    first, same, other = run(7, 'first'), run(7, 'same'), run(8, 'other')
+    seeds = list(read_results(first)['seed'])
+    assert seeds == list(read_results(same)['seed'])  # the same study seed: the same seeds
+    assert not set(seeds) & set(read_results(other)['seed'])  # another: none of them
+    assert seeds == list(run_seeds(7, np.arange(6)))  # each from the study's seed and its run
+    # Run again, the study is finished: nothing runs, no file is written again.
+    files, rows = _files(first), read_results(first)
+    again = run_study(load_study(tmp_path / 'first' / 'study.yaml'), first,
+                      scheduler=cluster.scheduler_address)
+    assert (again.ran, again.skipped) == (0, 3)
+    assert _files(first) == files
+    pd.testing.assert_frame_equal(read_results(first), rows, check_exact=True)
 
 
 def test_a_worker_killed_mid_study_loses_no_row_and_doubles_none(long_file, tmp_path,
