@@ -202,10 +202,11 @@ def test_a_driver_with_only_the_per_joint_topics_gets_its_voltages_there(tmp_pat
 
         driver.create_timer(0.01, publish_state)
         harness.spin_until(lambda: all(len(v) > 20 for v in got.values()), timeout=60.0)
-        # The path is chosen again on matched events and while the graph is unsure: stay on.
+        # The path is chosen again on matched events and while the graph is unsure: stay on
+        # it for 50 more commands per joint, however long they take on a busy machine.
         counts = [len(v) for v in got.values()]
-        harness.spin_for(2.5)
-        assert all(len(v) > n + 50 for v, n in zip(got.values(), counts, strict=True))
+        harness.spin_until(lambda: all(len(v) > n + 50 for v, n in zip(
+            got.values(), counts, strict=True)), timeout=120.0)
         assert not combined
         monitor.destroy_node()
 

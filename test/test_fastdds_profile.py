@@ -53,14 +53,15 @@ def test_plant_with_the_profile_keeps_the_contract_and_its_event_thread_quiet(tm
         harness.node.create_subscription(JointState, 'joint_states', samples.append, STATE_QOS)
         harness.spin_until(lambda: len(samples) > 100, timeout=30.0)
         before, first = _event_thread_switches(proc.pid), len(samples)
-        harness.spin_for(2.0)
+        # A count of samples, not a time: the wake-ups per sample do not depend on the load.
+        harness.spin_until(lambda: len(samples) >= first + 1000, timeout=120.0)
         wakeups = _event_thread_switches(proc.pid) - before
         received = len(samples) - first
         offered = {topic: harness.node.get_publishers_info_by_topic(topic)[0].qos_profile
                    for topic in ('joint_states', 'robot_description')}
         (command,) = harness.node.get_subscriptions_info_by_topic('hip/voltage')
     assert 'XMLPARSER' not in log.read_text(errors='replace')
-    assert received > 500
+    assert received >= 1000
     # Without the profile each reliable write restarts the reader's 0 ms NACK-suppression
     # timer and wakes the event thread: 1.8 wake-ups per sample here. With 10 ms, 0.2.
     assert wakeups < 0.5 * received, (wakeups, received)
