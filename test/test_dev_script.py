@@ -13,7 +13,8 @@ import pytest
 from packaging.requirements import Requirement
 from rosharness import ROOT
 
-FAKE = '#!/bin/sh\necho "$(basename "$0") $*" >> "$(dirname "$0")/../calls"\n'
+FAKE = ('#!/bin/sh\necho "$(basename "$0") $*" >> "$(dirname "$0")/../calls"\n'
+        'exit "${FAKE_EXIT:-0}"\n')
 LOCKS = ROOT / 'requirements'
 
 
@@ -29,12 +30,14 @@ def fake_venv(tmp_path, python='3.11.7'):
     return venv
 
 
-def dev(venv, *argv):
-    """Run ./dev with ``venv``; return the calls it made of the venv's tools and its stderr."""
+def dev(venv, *argv, status=0):
+    """Run ./dev with ``venv`` (its tools exiting ``status``); return the calls it made of
+    them and its stderr."""
     calls = venv / 'calls'
     calls.unlink(missing_ok=True)
-    done = subprocess.run([str(ROOT / 'dev'), *argv], env=dict(os.environ, LLRR_VENV=str(venv)),
-                          check=True, capture_output=True, text=True, timeout=60)
+    done = subprocess.run([str(ROOT / 'dev'), *argv], capture_output=True, text=True, timeout=60,
+                          env=dict(os.environ, LLRR_VENV=str(venv), FAKE_EXIT=str(status)))
+    assert done.returncode == status, done.stderr
     return (calls.read_text().splitlines() if calls.exists() else []), done.stderr
 
 
@@ -75,6 +78,19 @@ def test_a_python_without_a_lock_gets_setup_py_ranges_and_is_told(tmp_path):
     calls, stderr = dev(venv, 'setup')
     assert installs(calls) == ['src/llrr_msgs_py src/llrr_sim[ros,test,trials]']
     assert 'no lock for Python 3.99' in stderr and 'not the tested ones' in stderr
+
+
+@pytest.mark.parametrize('status', [0, 3])
+def test_under_load_runs_pytest_beside_a_hog_per_core_and_stops_them_whatever_it_exits(
+        tmp_path, status):
+    venv = fake_venv(tmp_path)
+    dev(venv, 'setup')
+    calls, stderr = dev(venv, 'test', '--under-load', '-k', 'x', status=status)
+    assert calls == ['python -m pytest -k x']
+    hogs = [int(pid) for pid in re.search(r'CPU hogs at nice 19 \(pids ([\d ]+)\)',
+                                          stderr)[1].split()]
+    assert len(hogs) == os.cpu_count()
+    assert not [pid for pid in hogs if os.path.exists(f'/proc/{pid}')]
 
 
 def pins(lock):
