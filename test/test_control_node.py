@@ -86,14 +86,26 @@ def _call(harness, service):
     return future.result()
 
 
+def _reset_fault(harness, done):
+    """Ask ``~/reset_fault`` until ``done(answer)``: while the states are not fresh yet (how
+    long depends on the load), it answers that the stale state is still present."""
+    answers = []
+
+    def asked():
+        answers.append(_call(harness, '/llrr_controller/reset_fault'))
+        return done(answers[-1]) or harness.spin_for(0.1)
+
+    harness.spin_until(asked, timeout=60.0)
+    return answers[-1]
+
+
 def _resume_and_hold(harness, log):
     # The paused plant repeats one sample: stale for the controller, which holds the leg
     # against gravity. Once the plant runs, the fault can be reset.
     harness.spin_until(lambda: any('stale_state' in text for text in log['safety']),
                        timeout=60.0)
     assert _call(harness, '/llrr_plant/resume').success
-    harness.spin_for(0.3)
-    answer = _call(harness, '/llrr_controller/reset_fault')
+    answer = _reset_fault(harness, lambda answer: answer.success)
     assert answer.success, answer.message
 
 
@@ -141,8 +153,8 @@ def test_one_trajectory_message_reaches_its_posture(twin_and_controller):
     publisher.publish(msg)
     harness.spin_until(lambda: len(log['safety']) > since + 1, timeout=30.0)
     assert log['safety'][since:] == ['tracking', 'holding']
-    harness.spin_for(0.2)
-    assert np.allclose(log['state'][-1][1][:2], goal, atol=math.radians(0.2))
+    harness.spin_until(lambda: np.allclose(log['state'][-1][1][:2], goal,
+                                           atol=math.radians(0.2)), timeout=30.0)
     # Pausing the plant makes its joint states stale: a fault, and the leg is held.
     assert _call(harness, '/llrr_plant/pause').success
     harness.spin_until(lambda: 'stale_state' in log['safety'][-1], timeout=2.0)
@@ -162,8 +174,9 @@ def test_motor_currents_reach_the_current_check(tmp_path):
         harness.spin_until(lambda: any('stale_state' in text for text in log['safety']),
                            timeout=60.0)
         assert _call(harness, '/llrr_plant/resume').success
-        harness.spin_for(0.3)  # holding the leg against gravity takes current
-        answer = _call(harness, '/llrr_controller/reset_fault')
+        # Holding the leg against gravity takes current: once the states are fresh, the
+        # current is the violation still present.
+        answer = _reset_fault(harness, lambda answer: 'stale_state' not in answer.message)
         assert not answer.success and 'current' in answer.message, answer.message
 
 
