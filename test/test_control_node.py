@@ -81,14 +81,26 @@ def _call(harness, service):
     return future.result()
 
 
+def _reset_fault(harness, done):
+    """Ask ``~/reset_fault`` until ``done(answer)``: while the states are not fresh yet (how
+    long depends on the load), it answers that the stale state is still present."""
+    answers = []
+
+    def asked():
+        answers.append(_call(harness, '/llrr_controller/reset_fault'))
+        return done(answers[-1]) or harness.spin_for(0.1)
+
+    harness.spin_until(asked, timeout=60.0)
+    return answers[-1]
+
+
 def _resume_and_hold(harness, log):
     # The paused plant repeats one sample: stale for the controller, which holds the leg
     # against gravity. Once the plant runs, the fault can be reset.
     harness.spin_until(lambda: any('stale_state' in text for text in log['safety']),
                        timeout=60.0)
     assert _call(harness, '/llrr_plant/resume').success
-    harness.spin_for(0.3)
-    answer = _call(harness, '/llrr_controller/reset_fault')
+    answer = _reset_fault(harness, lambda answer: answer.success)
     assert answer.success, answer.message
 
 
@@ -136,8 +148,8 @@ def test_one_trajectory_message_reaches_its_posture(twin_and_controller):
     publisher.publish(msg)
     harness.spin_until(lambda: len(log['safety']) > since + 1, timeout=30.0)
     assert log['safety'][since:] == ['tracking', 'holding']
-    harness.spin_for(0.2)
-    assert np.allclose(log['state'][-1][1][:2], goal, atol=math.radians(0.2))
+    harness.spin_until(lambda: np.allclose(log['state'][-1][1][:2], goal,
+                                           atol=math.radians(0.2)), timeout=30.0)
     # Pausing the plant makes its joint states stale: a fault, and the leg is held.
     assert _call(harness, '/llrr_plant/pause').success
     harness.spin_until(lambda: 'stale_state' in log['safety'][-1], timeout=2.0)
@@ -157,8 +169,9 @@ def test_motor_currents_reach_the_current_check(tmp_path):
         harness.spin_until(lambda: any('stale_state' in text for text in log['safety']),
                            timeout=60.0)
         assert _call(harness, '/llrr_plant/resume').success
-        harness.spin_for(0.3)  # holding the leg against gravity takes current
-        answer = _call(harness, '/llrr_controller/reset_fault')
+        # Holding the leg against gravity takes current: once the states are fresh, the
+        # current is the violation still present.
+        answer = _reset_fault(harness, lambda answer: 'stale_state' not in answer.message)
         assert not answer.success and 'current' in answer.message, answer.message
 
 
@@ -197,9 +210,54 @@ def test_a_driver_with_only_the_per_joint_topics_gets_its_voltages_there(tmp_pat
 
         driver.create_timer(0.01, publish_state)
         harness.spin_until(lambda: all(len(v) > 20 for v in got.values()), timeout=60.0)
-        # The path is chosen again on matched events and while the graph is unsure: stay on.
+        # The path is chosen again on matched events and while the graph is unsure: stay on
+        # it for 50 more commands per joint, however long they take on a busy machine.
         counts = [len(v) for v in got.values()]
-        harness.spin_for(2.5)
-        assert all(len(v) > n + 50 for v, n in zip(got.values(), counts, strict=True))
+        harness.spin_until(lambda: all(len(v) > n + 50 for v, n in zip(
+            got.values(), counts, strict=True)), timeout=120.0)
         assert not combined
         monitor.destroy_node()
+
+
+def test_the_current_check_reads_the_current_row_of_motor_states(tmp_path):
+    """A driver's ``motor_states`` carries motor angles in ``position`` and currents in
+    ``effort``: the limit (10 A) lies between the two, so only the current row's 15 A on the
+    knee may trip it, never the 2 A before or the motor angles (about 20 and 30 rad)."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, String
+
+    from llrr_msgs_py.conversions import joint_state
+    from llrr_msgs_py.qos import COMMAND_QOS, DESCRIPTION_QOS, STATE_QOS
+
+    domain = fresh_domain()
+    # No stale-state fault however late this driver's timer runs on a busy machine.
+    controller = [script('llrr-controller'), *_ros_args(
+        *OVERRIDES, ('safety.max_current', 10.0), ('safety.sensor_timeout', 30.0))]
+    with node_process(controller, domain, log=tmp_path / 'controller.log'), \
+            Harness(domain, name='driver') as harness:
+        driver = harness.node
+        commands, safety = [], []
+        driver.create_subscription(Float64, '/hip/voltage', commands.append, COMMAND_QOS)
+        driver.create_subscription(String, '/llrr_controller/safety',
+                                   lambda m: safety.append(m.data), DESCRIPTION_QOS)
+        states = driver.create_publisher(JointState, '/joint_states', STATE_QOS)
+        motors = driver.create_publisher(JointState, '/motor_states', STATE_QOS)
+        posture = np.array([-math.pi / 3, -math.pi / 3, math.pi / 2])
+        gear = 19.0
+        stamp, switched = [0.0], []
+
+        def publish():
+            # 2 A until the controller has answered 50 states with its commands, then 15 A.
+            if not switched and len(commands) >= 50:
+                switched.append(stamp[0])
+            stamp[0] += 0.01
+            current = np.array([2.0, 15.0 if switched else 2.0, 2.0])
+            motors.publish(joint_state(stamp[0], gear * posture, np.zeros(3), current))
+            states.publish(joint_state(stamp[0], posture, np.zeros(3), np.zeros(3)))
+
+        driver.create_timer(0.01, publish)
+        harness.spin_until(lambda: any(text.startswith('fault') for text in safety),
+                           timeout=120.0)
+        fault = next(text for text in safety if text.startswith('fault'))
+        assert fault.startswith('fault: current on knee: 15 at t = '), fault
+        assert float(fault.split('t = ')[1].split()[0]) > switched[0]
