@@ -1,31 +1,56 @@
-"""The readiness rule before a first command (client/matching.py): matched, not in the graph.
+"""The discovery rule before a first message (client/matching.py), on a fake graph and clock.
 
-A subscription the ROS graph shows is not yet matched with our publisher (discovery is
-asymmetric): a message sent then is not for it. The rule counts the subscriptions matched
-with each publisher (``get_subscription_count``, kept by the middleware's matched events)
-and asks that they reach both the graph's count and a minimum, for a settling time.
+A publisher that must not lose its first messages waits until discovery has settled (a
+minimum window since its start, and no new node or subscription for a settle time), then
+until every subscription the graph shows on its topics has matched it
+(``get_subscription_count``, kept by the middleware's matched events; a subscription the
+graph shows is not yet matched, discovery is asymmetric), at least a minimum each.
 """
 
 from __future__ import annotations
 
+import itertools
+from dataclasses import dataclass
+
 import pytest
 from rosharness import Harness, fresh_domain
 
-from llrr_sim.client.matching import MatchingWait
+from llrr_sim.client.matching import MatchingWait, wait_for_matching
+
+SETTLE, WINDOW = 0.5, 1.0
+_gids = itertools.count()
+
+
+@dataclass
+class Endpoint:
+    node_name: str
+    node_namespace: str
+    endpoint_gid: list[int]
 
 
 class FakeGraph:
-    """A node's view of the graph (``count_subscribers``) and of its publishers' matches."""
+    """A node's view of the graph and of its publishers' matches."""
 
     def __init__(self) -> None:
-        self.known: dict[str, int] = {}
+        self.nodes: list[tuple[str, str]] = [('us', '/')]
+        self.subscriptions: dict[str, list[Endpoint]] = {}
         self.matched: dict[str, int] = {}
 
-    def count_subscribers(self, topic: str) -> int:
-        return self.known[topic]
+    def get_node_names_and_namespaces(self) -> list[tuple[str, str]]:
+        return list(self.nodes)
+
+    def get_subscriptions_info_by_topic(self, topic: str) -> list[Endpoint]:
+        return list(self.subscriptions[topic])
+
+    def subscribe(self, topic: str, node: str, matched: bool = False) -> None:
+        """``node`` (discovered with it, if new) subscribes ``topic``."""
+        if (node, '/') not in self.nodes:
+            self.nodes.append((node, '/'))
+        self.subscriptions[topic].append(Endpoint(node, '/', [next(_gids)]))
+        self.matched[topic] += matched
 
     def publisher(self, topic: str) -> FakePublisher:
-        self.known[topic] = self.matched[topic] = 0
+        self.subscriptions[topic], self.matched[topic] = [], 0
         return FakePublisher(self, topic)
 
 
@@ -45,11 +70,14 @@ class FakeClock:
         return self.now
 
 
+TOPICS = ('/hip/voltage', '/knee/voltage')
+
+
 def _wait(minimum: int = 1) -> tuple[FakeGraph, FakeClock, MatchingWait]:
     graph, clock = FakeGraph(), FakeClock()
-    publishers = [graph.publisher('/hip/voltage'), graph.publisher('/knee/voltage')]
-    return graph, clock, MatchingWait(graph, publishers, minimum=minimum,
-                                      settle=0.15, clock=clock)
+    publishers = [graph.publisher(t) for t in TOPICS]
+    return graph, clock, MatchingWait(graph, publishers, minimum=minimum, settle=SETTLE,
+                                      window=WINDOW, clock=clock)
 
 
 def _done_after(clock: FakeClock, wait: MatchingWait, seconds: float) -> bool:
@@ -61,38 +89,96 @@ def _done_after(clock: FakeClock, wait: MatchingWait, seconds: float) -> bool:
     return done
 
 
-def test_subscriptions_in_the_graph_but_not_matched_are_waited_for():
-    graph, clock, wait = _wait()
-    graph.known.update({'/hip/voltage': 2, '/knee/voltage': 2})  # plant and recorder in graph
-    graph.matched.update({'/hip/voltage': 1, '/knee/voltage': 2})  # hip: the recorder not yet
-    assert not _done_after(clock, wait, 5.0)
-    assert wait.status().describe() == '/hip/voltage 1 of 2, /knee/voltage 2 of 2'
-    graph.matched['/hip/voltage'] = 2
-    assert not wait.done()  # the settling time starts now
-    assert not _done_after(clock, wait, 0.1)
-    assert _done_after(clock, wait, 0.06)
+def _plant(graph: FakeGraph, matched: bool = True) -> None:
+    for topic in TOPICS:
+        graph.subscribe(topic, 'llrr_plant', matched)
 
 
-def test_a_match_lost_while_settling_starts_the_settling_time_again():
+def test_all_matched_at_once_still_waits_out_the_discovery_window():
+    """The bug of 0 of 0: nothing discovered yet is not "all matched"; nor is the first
+    subscription found when another process may still be announcing itself."""
+    graph, clock, wait = _wait(minimum=0)
+    assert wait.status().describe() == '/hip/voltage 0 of 0, /knee/voltage 0 of 0'
+    assert not wait.done()
+    assert not _done_after(clock, wait, WINDOW - 0.02)
+    assert _done_after(clock, wait, 0.03)  # an empty graph that stayed empty: settled
+
+
+def test_a_subscription_discovered_late_in_the_window_is_waited_for_and_restarts_settling():
     graph, clock, wait = _wait()
-    graph.known.update({'/hip/voltage': 1, '/knee/voltage': 1})
-    graph.matched.update({'/hip/voltage': 1, '/knee/voltage': 1})
-    assert not _done_after(clock, wait, 0.1)
-    graph.known['/knee/voltage'] = 2  # a second subscription discovered meanwhile
-    assert not _done_after(clock, wait, 0.1)
-    graph.matched['/knee/voltage'] = 2
-    assert not _done_after(clock, wait, 0.1)
-    assert _done_after(clock, wait, 0.06)
+    _plant(graph)
+    assert not _done_after(clock, wait, 0.8)
+    graph.subscribe('/hip/voltage', 'llrr_recorder')  # discovered, not matched yet
+    graph.subscribe('/knee/voltage', 'llrr_recorder')
+    assert not _done_after(clock, wait, 2.0)
+    assert 'llrr_recorder' in wait.status().missing()
+    graph.matched.update({'/hip/voltage': 2, '/knee/voltage': 2})
+    assert wait.done()  # matched after the graph settled: nothing more to wait for
+
+
+def test_settling_restarts_at_each_new_node_or_endpoint():
+    graph, clock, wait = _wait()
+    _plant(graph)
+    assert not _done_after(clock, wait, 0.8)
+    graph.nodes.append(('llrr_recorder', '/'))  # a participant, its endpoints not yet known
+    assert not _done_after(clock, wait, SETTLE - 0.05)
+    graph.subscribe('/hip/voltage', 'llrr_recorder', matched=True)
+    assert not _done_after(clock, wait, SETTLE - 0.05)
+    assert not wait.status().settled
+    assert _done_after(clock, wait, 0.1)
+
+
+def test_a_node_that_leaves_is_no_news():
+    graph, clock, wait = _wait()
+    _plant(graph)
+    assert not _done_after(clock, wait, 0.8)
+    graph.nodes.append(('llrr_echo', '/'))  # new at 0.8 s: settled at 1.3 s at the earliest
+    assert not _done_after(clock, wait, 0.2)
+    graph.nodes.remove(('llrr_echo', '/'))
+    assert not _done_after(clock, wait, 0.2)
+    assert _done_after(clock, wait, 0.15)
 
 
 def test_the_minimum_counts_subscriptions_not_discovered_yet():
     graph, clock, wait = _wait(minimum=2)
-    graph.known.update({'/hip/voltage': 1, '/knee/voltage': 1})  # the recorder not discovered
-    graph.matched.update({'/hip/voltage': 1, '/knee/voltage': 1})
+    _plant(graph)
     assert not _done_after(clock, wait, 5.0)
-    graph.known.update({'/hip/voltage': 2, '/knee/voltage': 2})
-    graph.matched.update({'/hip/voltage': 2, '/knee/voltage': 2})
-    assert _done_after(clock, wait, 0.2)
+    assert wait.status().missing(2) == ('/hip/voltage 1 of 2 matched (subscribers: /llrr_plant); '
+                                        '/knee/voltage 1 of 2 matched (subscribers: /llrr_plant)')
+    for topic in TOPICS:
+        graph.subscribe(topic, 'llrr_recorder', matched=True)
+    assert not _done_after(clock, wait, SETTLE - 0.05)
+    assert _done_after(clock, wait, 0.1)
+
+
+def _wait_for(wait: MatchingWait, clock: FakeClock, timeout: float, **options: bool):
+    def pause() -> None:
+        clock.now += 0.01
+    return wait_for_matching(wait, timeout, pause, **options)
+
+
+def test_the_timeout_bounds_everything_but_a_demanded_minimum():
+    graph, clock, wait = _wait()
+    _plant(graph)
+    graph.subscribe('/hip/voltage', 'llrr_recorder')  # never matches
+    status = _wait_for(wait, clock, timeout=3.0)
+    assert 3.0 <= clock.now < 3.02 and not status.complete() and status.has_minimum(1)
+    assert status.missing() == ('/hip/voltage 1 of 2 matched '
+                                '(subscribers: /llrr_plant, /llrr_recorder)')
+
+    graph, clock, wait = _wait(minimum=2)
+    _plant(graph)
+    stop_at = 10.0
+    status = _wait_for(wait, clock, timeout=3.0, minimum_forever=True,
+                       stop=lambda: clock.now >= stop_at)  # type: ignore[arg-type]
+    assert clock.now >= stop_at and not status.has_minimum(2)
+
+
+def test_a_complete_status_ends_the_wait_before_the_timeout():
+    graph, clock, wait = _wait()
+    _plant(graph)
+    status = _wait_for(wait, clock, timeout=30.0)
+    assert status.complete() and clock.now == pytest.approx(WINDOW, abs=0.02)
 
 
 @pytest.mark.ros
@@ -117,5 +203,18 @@ def test_a_subscription_that_cannot_match_keeps_the_wait_from_ending():
         status = client.wait_for_command_subscribers(joints=['hip'])
         assert status.describe() == '/hip/voltage 1 of 2' and not status.complete()
         with pytest.raises(ClientError, match=r'^timed out waiting for every subscription of '
-                           r'the voltage topics to match \(/hip/voltage 1 of 2\)$'):
+                           r'the voltage topics to match: /hip/voltage 1 of 2 matched '
+                           r'\(subscribers: /\w+, /\w+\)$'):
             client.wait_for_command_subscribers(joints=['hip'], required=True)
+
+
+def test_a_demanded_count_that_is_all_ends_the_window_once_matched():
+    graph, clock = FakeGraph(), FakeClock()
+    publishers = [graph.publisher(t) for t in TOPICS]
+    wait = MatchingWait(graph, publishers, minimum=2, minimum_is_all=True, settle=SETTLE,
+                        window=WINDOW, clock=clock)
+    _plant(graph)
+    for topic in TOPICS:
+        graph.subscribe(topic, 'llrr_recorder', matched=True)
+    assert not _done_after(clock, wait, SETTLE - 0.05)
+    assert _done_after(clock, wait, 0.1) and clock.now < WINDOW

@@ -13,7 +13,15 @@ import pytest
 
 from llrr_sim.identify.excite import ExcitationSpec, design, run_excitation
 from llrr_sim.identify.recording import Recording
-from llrr_sim.identify.shadow import Level, ShadowTwin, replay, thresholds
+from llrr_sim.identify.shadow import (
+    SYNC_RESYNCS,
+    Level,
+    LiveShadow,
+    ResidualMonitor,
+    ShadowTwin,
+    replay,
+    thresholds,
+)
 from llrr_sim.identify.synthetic import Sensors, measured
 from llrr_sim.model.params import PlantParams, from_flat
 
@@ -77,3 +85,124 @@ def test_resync_puts_the_twin_on_the_measured_state():
     synced = [k for k, s in enumerate(steps) if s.resynced]
     assert synced == [49, 99]
     assert residual[48] > residual[10] > 0.0 and residual[55] < residual[48]
+
+
+# -- the shadow on a live stream: a join, lost states, lost commands -------------------------
+
+def _feed(shadow, recording, keep, commands_from=0):
+    """Feed ``recording``'s samples where ``keep`` is true, and after each sample ``k`` (from
+    ``commands_from`` on, kept or not: commands are a stream of their own) its voltages, as
+    a controller answers a state; return the times and levels of the kept samples."""
+    times, levels = [], []
+    for k in range(len(recording.time)):
+        if keep[k]:
+            shadow.sample(float(recording.time[k]), recording.position[k],
+                          recording.velocity[k], recording.current[k])
+            times.append(recording.time[k])
+            levels.append(shadow.levels.copy())
+        if k >= commands_from and (keep[k] or times):
+            for j in range(3):  # the robot applies it from sample k on
+                shadow.command(j, float(recording.voltage[k, j]), at=float(recording.time[k]))
+    return np.array(times), np.array(levels)
+
+
+@pytest.fixture(scope='module')
+def nominal():
+    return _recording(30.0, 5, 1000.0)
+
+
+def _live(limits, **options):
+    return LiveShadow(NOMINAL, STEP, resync_period=RESYNC, window=WINDOW, thresholds=limits,
+                      command_timeout=0.5, **options)
+
+
+def test_joined_mid_stream_it_waits_for_the_commands_and_a_full_window(limits, nominal):
+    """Started 10 s into a run, its command subscription matched 50 ms after its state one:
+    a shadow that compared at once (0 V assumed) flags the nominal robot; this one does not,
+    and it raises nothing before a full window of valid predictions."""
+    join, late = 10_000, 50
+    keep = np.arange(len(nominal.time)) >= join
+    naive_twin, naive = ShadowTwin(NOMINAL, STEP, RESYNC), ResidualMonitor(500, limits)
+    flagged = 0
+    for k in np.flatnonzero(keep):
+        naive.add(naive_twin.update(float(nominal.time[k]), nominal.position[k],
+                                    nominal.velocity[k], nominal.current[k]))
+        flagged = max(flagged, int(naive.levels().max()))
+        if k >= join + late:
+            for j in range(3):
+                naive_twin.command(j, float(nominal.voltage[k, j]))
+    assert flagged >= Level.WARN  # the scenario does raise a false alarm without the rule
+
+    shadow = _live(limits)
+    phases = []
+    for k in np.flatnonzero(keep):
+        shadow.sample(float(nominal.time[k]), nominal.position[k], nominal.velocity[k],
+                      nominal.current[k])
+        if k >= join + late:
+            for j in range(3):
+                shadow.command(j, float(nominal.voltage[k, j]))
+        phases.append(shadow.report().phase)
+        assert shadow.levels.max() == Level.OK, nominal.time[k]
+    assert phases[0] == 'waiting for commands' and phases[late] == 'syncing'
+    # synced again on the sample after the commands came, run to its first periodic resync,
+    # then a window of valid predictions
+    synced = SYNC_RESYNCS * RESYNC
+    assert phases.index('filling the window') == late + 1 + round(synced * 1000)
+    assert phases.index('monitoring') == late + 1 + round((synced + WINDOW) * 1000)
+    assert shadow.report().unknown_commands == 3 and shadow.report().gaps == 0
+
+
+def test_five_percent_of_the_states_lost_raise_nothing_and_are_bridged(limits, nominal):
+    keep = np.random.default_rng(3).random(len(nominal.time)) >= 0.05
+    shadow = _live(limits)
+    _, levels = _feed(shadow, nominal, keep)
+    report = shadow.report()
+    assert levels.max() == Level.OK and report.phase == 'monitoring'
+    assert report.gaps == 0  # a lost sample or two: the twin advances over them
+
+
+def test_a_gap_with_lost_commands_resyncs_and_restarts_the_window(limits, nominal):
+    """0.3 s lost on both topics (a stalled subscriber): the voltages changed meanwhile and
+    the first command after the gap comes 20 ms after the first state."""
+    gap = (12_000 <= np.arange(len(nominal.time))) & (np.arange(len(nominal.time)) < 12_300)
+    keep = ~gap
+    shadow = _live(limits)
+    levels, phases = [], []
+    for k in np.flatnonzero(keep):
+        shadow.sample(float(nominal.time[k]), nominal.position[k], nominal.velocity[k],
+                      nominal.current[k])
+        if not 12_300 <= k < 12_320:
+            for j in range(3):
+                shadow.command(j, float(nominal.voltage[k, j]))
+        levels.append(int(shadow.levels.max()))
+        phases.append((nominal.time[k], shadow.report().phase))
+    assert max(levels) == Level.OK
+    report = shadow.report()
+    assert report.gaps == 1 and report.unknown_commands == 6  # at the start, after the gap
+    after = [p for t, p in phases if 12.3 <= t < 12.3 + SYNC_RESYNCS * RESYNC + WINDOW]
+    assert 'monitoring' not in after and after[0] == 'waiting for commands'
+
+
+def test_no_commander_at_all_means_0_V_after_the_robots_command_timeout(limits, nominal):
+    rest = nominal
+    shadow = _live(limits)
+    for k in range(400):
+        shadow.sample(float(rest.time[k]), rest.position[k], rest.velocity[k], rest.current[k])
+    assert shadow.report().phase == 'waiting for commands'
+    for k in range(400, 600):
+        shadow.sample(float(rest.time[k]), rest.position[k], rest.velocity[k], rest.current[k])
+    assert shadow.report().phase == 'syncing'
+
+
+def test_the_friction_fault_after_a_join_is_flagged_within_two_seconds(limits):
+    change = 15.0
+    worn = from_flat({'knee.static_friction': 2 * NOMINAL.knee.static_friction,
+                      'knee.coulomb_friction': 2 * NOMINAL.knee.coulomb_friction}, NOMINAL)
+    recording = _recording(30.0, 7, 1000.0, [(change, worn)])
+    keep = (np.arange(len(recording.time)) >= 5000) & (
+        np.random.default_rng(4).random(len(recording.time)) >= 0.05)
+    shadow = _live(limits)
+    time, levels = _feed(shadow, recording, keep, commands_from=5020)
+    assert levels[time < change].max() == Level.OK
+    flagged = time[(time >= change) & (levels[:, 1] >= Level.WARN)][0]
+    assert flagged - change <= 2.0

@@ -177,8 +177,27 @@ def test_watchdog_zeroes_each_joint_on_its_own_within_the_timeout_plus_one_tick(
     assert max(knee_on) < min(knee_off)
     report = runtime.report()
     np.testing.assert_array_equal(report.timed_out, [False, True, True])
-    np.testing.assert_array_equal(report.newly_timed_out, [False, True, True])
-    np.testing.assert_array_equal(runtime.report().newly_timed_out, [False, False, False])
+    # The knee's -3 V was cut (a fault: warned once); the ankle never had a voltage to cut.
+    np.testing.assert_array_equal(report.cut, [False, True, False])
+    np.testing.assert_array_equal(report.newly_cut, [False, True, False])
+    np.testing.assert_array_equal(runtime.report().newly_cut, [False, False, False])
+
+
+def test_a_held_zero_volts_past_the_timeout_is_not_a_fault():
+    """``llrr pub`` ends with 0 V: when that times out, nothing was cut (no warning)."""
+    clock = FakeClock()
+    runtime = twin(clock)
+    runtime.tick()
+    runtime.receive(0, 10.0)  # the pulse ...
+    runtime.receive(1, 4.0)
+    clock.now += 100 * MS
+    runtime.receive(0, 0.0)  # ... ended with 0 V on the hip; the knee left at 4 V
+    clock.now += 400 * MS  # past the 300 ms timeout of both
+    runtime.tick()
+    report = runtime.report()
+    np.testing.assert_array_equal(report.timed_out, [True, True, True])
+    np.testing.assert_array_equal(report.cut, [False, True, False])
+    np.testing.assert_array_equal(report.newly_cut, [False, True, False])
 
 
 def test_non_finite_command_is_rejected_counted_and_the_last_one_held():

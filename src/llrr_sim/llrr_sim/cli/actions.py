@@ -64,9 +64,10 @@ def send_times(rate: float, duration: float | None, changes: Sequence[float]) ->
 def publish(args: argparse.Namespace, out: TextIO) -> None:
     """``llrr pub``: hold a voltage step on one joint, or play a CSV profile on all three.
 
-    Waits until every subscription the graph knows on the voltage topics has matched (the
-    plant's, a recorder's), at least ``--wait-matching`` each, so nobody misses the first
-    command. Commands are re-sent at ``--rate`` so the plant's watchdog keeps them alive, and
+    Waits until discovery has settled and every subscription on the voltage topics has
+    matched (the plant's, a recorder's), at least ``--wait-matching`` each, so nobody misses
+    the first command (:mod:`llrr_sim.client.matching`). Commands are re-sent at ``--rate``
+    so the plant's watchdog keeps them alive, and
     at each row of a profile. At the end of ``--duration`` and on Ctrl-C 0 V is sent
     (``--end watchdog``: nothing; the plant's ``command_timeout`` then ends the pulse).
     """
@@ -75,8 +76,8 @@ def publish(args: argparse.Namespace, out: TextIO) -> None:
         client = _client(session, args)
         status = client.wait_for_command_subscribers(args.wait_matching, source.joints)
         if not status.complete(args.wait_matching):
-            print(f'llrr pub: warning: not all matched: {status.describe()} (waited for '
-                  f'{args.wait_matching} each); publishing anyway', file=sys.stderr)
+            print(f'llrr pub: warning: after {args.timeout:g} s: {status.missing()}; '
+                  'publishing anyway', file=sys.stderr)
         _warn_if_clamped(client, source)
         topics = client.voltage_topics()
         print(f'publishing on {", ".join(topics[j] for j in source.joints)} at {args.rate:g} Hz'

@@ -5,7 +5,8 @@ cache is cold, so that the plant does not compile them silently), starts ``llrr-
 (paused at its initial state) and ``llrr-recorder`` as subprocesses, holds 10 V on the hip
 and 0 V on knee and ankle, resumes the plant, lets it run paced to the wall clock for
 ``--duration`` simulated seconds, pauses it, stops both processes, plots the bag and prints
-where bag and plot are. Every wait says what it waits for.
+where bag and plot are. Every wait says what it waits for. It refuses to start when a
+plant, a recorder or a commander is already on its names (``_refuse_if_occupied``).
 
 Before the first command the recorder's bag holds the plant's first sample on each of
 :data:`RECORDED_FIRST` (its log says so: :class:`~llrr_sim.cli.children.RecorderLog`), and
@@ -89,6 +90,7 @@ def run_demo(args: argparse.Namespace, out: TextIO) -> DemoResult:
     print(f'llrr demo: ROS_DOMAIN_ID={domain}, '
           f'ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]}',
           file=out)
+    _refuse_if_occupied(domain, args.timeout)
     from llrr_sim.model.warmup import ensure_compiled
 
     warm = ensure_compiled(lambda note: print(f'llrr demo: {note} ...', file=out, flush=True))
@@ -118,6 +120,22 @@ def run_demo(args: argparse.Namespace, out: TextIO) -> DemoResult:
 
     plot = plot_bag(bag, bag / 'plot.png')
     return DemoResult(bag, plot, final_time)
+
+
+def _refuse_if_occupied(domain: int, timeout: float) -> None:
+    """Refuse to start beside a plant (or its commander) already on the demo's names.
+
+    Two plants on one domain and namespace interleave their states in the bag. The demo
+    refuses rather than moving to a namespace of its own: its bag is the reference
+    experiment, replayed and compared later under the contract's topic names.
+
+    :raises DemoError: naming the nodes found.
+    """
+    with Session('llrr_demo') as session:
+        found = PlantClient(session.node, session.executor, timeout=timeout).occupants()
+    if found:
+        raise DemoError(f'{", ".join(found)} already on ROS_DOMAIN_ID={domain} (another '
+                        'plant?): stop it, or run the demo on another ROS_DOMAIN_ID')
 
 
 def _experiment(args: argparse.Namespace, out: TextIO, children: Children,

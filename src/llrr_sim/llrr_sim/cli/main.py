@@ -52,11 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
     pub.add_argument('--duration', type=positive,
                      help='seconds to publish (default: until Ctrl-C; profile: its length)')
     pub.add_argument('--wait-matching', '-w', type=count, default=1, metavar='N',
-                     help='before the first command, wait (up to --timeout) until N '
-                     'subscriptions of each voltage topic have matched, and every one this '
-                     'process has discovered; give 2 with the plant and a recorder running '
-                     '(a recorder discovered late would miss the first commands) '
-                     '(default %(default)s)')
+                     help='before the first command, wait until discovery has settled and '
+                     'every subscription of the voltage topics seen then has matched; N: '
+                     'demand at least N each (an error after --timeout) '
+                     '(default %(default)s: the plant; docs/bags.md)')
     pub.add_argument('--end', choices=('zero', 'watchdog'), default='zero',
                      help="at the end and on Ctrl-C: 'zero' sends 0 V (the pulse lasts "
                      "--duration), 'watchdog' sends nothing (the plant zeroes the joint "

@@ -3,8 +3,9 @@
 Used by the ``llrr`` command, the benchmarks and the integration tests; no ros2cli needed.
 """
 
-from llrr_sim.client.matching import MatchingStatus, matching_status
+from llrr_sim.client.matching import MatchingStatus, MatchingWait, wait_for_matching
 from llrr_sim.client.plant import ClientError, PlantClient
 from llrr_sim.client.session import Session
 
-__all__ = ['ClientError', 'MatchingStatus', 'PlantClient', 'Session', 'matching_status']
+__all__ = ['ClientError', 'MatchingStatus', 'MatchingWait', 'PlantClient', 'Session',
+           'wait_for_matching']

@@ -23,7 +23,7 @@ from std_srvs.srv import Trigger
 
 from llrr_msgs_py import names
 from llrr_msgs_py.qos import COMMAND_QOS
-from llrr_sim.client.matching import MatchingStatus, MatchingWait
+from llrr_sim.client.matching import MatchingStatus, MatchingWait, wait_for_matching
 from llrr_sim.parameters import Kind, ParameterSpec, did_you_mean
 
 T = TypeVar('T')
@@ -189,34 +189,32 @@ class PlantClient:
     def wait_for_command_subscribers(self, minimum: int = 1,
                                      joints: Sequence[str] = names.JOINT_NAMES, *,
                                      required: bool = False) -> MatchingStatus:
-        """Wait until every subscription the graph knows on ``<joint>/voltage`` has matched.
+        """Wait until discovery has settled and every subscription on ``<joint>/voltage`` matched.
 
-        On the topics of ``joints``, at least ``minimum`` each (1: the plant's). Matched
-        means matched with our publisher (:mod:`llrr_sim.client.matching`), not merely
-        shown by the graph. A subscription this process has not discovered yet cannot be
-        waited for; discovery of a second process can lag the first by seconds on a loaded
-        machine, so a caller who knows how many to expect says so.
+        The rule of :mod:`llrr_sim.client.matching`, on the topics of ``joints``, at least
+        ``minimum`` each (1: the plant's), within the session's timeout. A ``minimum`` above
+        1 says how many there are: the discovery window then ends once they have matched.
 
-        :param required: a timeout with the plant matched but not everything else is an
+        :param required: a timeout with the minimum reached but not everything else is an
             error too (else the status says so: ``status.complete(minimum)`` is False).
         :return: the status at the end (``describe()``: ``'/hip/voltage 2 of 2, ...'``).
-        :raises ClientError: if the plant has not subscribed within the timeout.
+        :raises ClientError: if fewer than ``minimum`` subscriptions (the plant's) matched
+            within the timeout.
         """
-        wait = MatchingWait(self.node, [self._voltage[j] for j in joints], minimum=minimum)
-        try:
-            self.spin_until(wait.done)
-        except ClientError:
-            status = wait.status()
-            if not all(status.matched.values()):
-                raise ClientError(f'timed out waiting for {self.plant} to subscribe '
-                                  f'{status.describe()} ({self._is_it_running()})') from None
-            if required:
-                raise ClientError('timed out waiting for every subscription of the voltage '
-                                  f'topics to match ({status.describe()}' + (
-                                      f', at least {minimum} each' if minimum > 1 else '')
-                                  + ')') from None
-            return status
-        return wait.status()
+        wait = MatchingWait(self.node, [self._voltage[j] for j in joints], minimum=minimum,
+                            minimum_is_all=minimum > 1)
+        status = wait_for_matching(wait, self.timeout,
+                                   lambda: self.executor.spin_once(timeout_sec=0.02))
+        if not all(status.matched.values()):
+            raise ClientError(f'timed out waiting for {self.plant} to subscribe '
+                              f'{status.describe()} ({self._is_it_running()})')
+        if not status.has_minimum(minimum):
+            raise ClientError(f'timed out waiting for {minimum} subscriptions of each voltage '
+                              f'topic: {status.missing(minimum)}')
+        if required and not status.complete(minimum):
+            raise ClientError('timed out waiting for every subscription of the voltage topics '
+                              f'to match: {status.missing(minimum)}')
+        return status
 
     def _is_it_running(self) -> str:
         hint = self.plants_hint()
@@ -240,6 +238,27 @@ class PlantClient:
             return ''
         plants = ', '.join(f'{ns.rstrip("/")}/{n}' for ns, n in others)
         return f'plants seen: {plants}, use -n {others[0][0]}'
+
+    def occupants(self, node_names: Sequence[str] = (names.PLANT_NODE, names.RECORDER_NODE)
+                  ) -> list[str]:
+        """Return the nodes already using our names: a plant's, its topics (``/ns/node``).
+
+        Waits for discovery to settle first (:class:`~llrr_sim.client.matching.MatchingWait`
+        without publishers). Counted: nodes named ``node_names`` in our namespace, and any
+        other node publishing the plant's sample topics or its voltage commands there.
+        """
+        wait_for_matching(MatchingWait(self.node, [], minimum=0), self.timeout,
+                          lambda: self.executor.spin_once(timeout_sec=0.02))
+        ours = self.namespace.rstrip('/') or '/'
+        me = (self.node.get_namespace(), self.node.get_name())
+        found = {(ns, n) for n, ns in self.node.get_node_names_and_namespaces()
+                 if ns == ours and n in node_names}
+        topics = [names.JOINT_STATES, names.MOTOR_STATES, names.TELEMETRY, names.VOLTAGES,
+                  *map(names.voltage_topic, names.JOINT_NAMES)]
+        for topic in topics:
+            found.update((p.node_namespace, p.node_name)
+                         for p in self.node.get_publishers_info_by_topic(self.topic(topic)))
+        return sorted(f'{ns.rstrip("/")}/{n}' for ns, n in found - {me})
 
     def wait_for_delivery(self, timeout: float = 2.0) -> None:
         """Wait until every subscription acknowledged what we published (reliable QoS)."""

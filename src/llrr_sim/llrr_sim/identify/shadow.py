@@ -13,6 +13,16 @@ joint and compares it with thresholds derived from the fit (:func:`thresholds`):
 largest windowed rms the same shadow showed on the fit's own recordings, times
 :data:`WARN_FACTOR` (WARN) or :data:`ERROR_FACTOR` (ERROR). ``llrr identify`` writes them
 into the ``llrr_shadow`` section of its output; nothing is hand-set.
+
+:class:`LiveShadow` runs both on a stream that may start in the middle (a shadow started
+beside a running robot) or lose messages (a loaded machine). It raises nothing until it
+knows the voltage of every joint, has synced on a measured state (and run through its first
+periodic resyncs), and has filled one full window of valid predictions. A stamp gap beyond
+``max_gap`` (states lost, and possibly the commands sent meanwhile), a stamp going back (a
+reset) or a joint whose command was unknown until now resyncs it and starts the window
+again, counted in :class:`ShadowReport`; a shorter gap is bridged, with each command
+applied from the lost sample it came after.
+What was lost is never a residual, so a WARN or ERROR is about the robot, not the transport.
 """
 
 from __future__ import annotations
@@ -90,10 +100,7 @@ class ShadowTwin:
                        current)
             return ShadowStep(time, self._stepper.state, np.zeros(3),
                               None if current is None else np.zeros(3), True)
-        steps = round((time - self._time) / self._step)
-        if steps:
-            self._stepper.advance(self._voltage, steps)
-            self._time += steps * self._step
+        self.advance_to(time)
         predicted = self._stepper.state
         residual = position - predicted[0:3]
         current_residual = None if current is None else current - predicted[6:9]
@@ -101,6 +108,21 @@ class ShadowTwin:
         if resync:
             self._sync(time, position, predicted[3:6], current)
         return ShadowStep(time, predicted, residual, current_residual, resync)
+
+    def advance_to(self, time: float) -> None:
+        """Advance the model to ``time`` (s, on its step grid) with the voltages held."""
+        if self._time is None:
+            return
+        steps = round((time - self._time) / self._step)
+        if steps > 0:
+            self._stepper.advance(self._voltage, steps)
+            self._time += steps * self._step
+
+    def resync(self, time: float, position: FloatArray, velocity: FloatArray | None,
+               current: FloatArray | None) -> ShadowStep:
+        """Put the twin on the measured sample at ``time`` (its prediction is not compared)."""
+        self._time = None
+        return self.update(time, position, velocity, current)
 
     def _sync(self, time: float, position: FloatArray, velocity: FloatArray,
               current: FloatArray | None) -> None:
@@ -124,7 +146,7 @@ class ResidualMonitor:
     """Windowed rms of the residuals per joint, and the level they reach."""
 
     def __init__(self, window_samples: int, thresholds: Thresholds | None) -> None:
-        self._window = max(1, window_samples)
+        self.window = max(1, window_samples)
         self._thresholds = thresholds
         self._position: deque[FloatArray] = deque()
         self._current: deque[FloatArray] = deque()
@@ -140,7 +162,7 @@ class ResidualMonitor:
     def _push(self, queue: deque[FloatArray], value: FloatArray, total: FloatArray) -> None:
         queue.append(value)
         total += value
-        if len(queue) > self._window:
+        if len(queue) > self.window:
             total -= queue.popleft()
 
     def rms(self) -> tuple[FloatArray, FloatArray | None]:
@@ -169,29 +191,26 @@ class ResidualMonitor:
 def replay(recording: Recording, params: PlantParams, integration_step: float,
            resync_period: float, window: float, thresholds: Thresholds | None
            ) -> tuple[FloatArray, FloatArray, FloatArray | None, NDArray[np.int64]]:
-    """Run the shadow over a recording.
+    """Run the shadow over a recording (every sample and its voltages known).
 
     :return: times, windowed rms (N, 3) of positions and of currents (or ``None``), levels
         (N, 3).
     """
-    twin = ShadowTwin(params, integration_step, resync_period)
-    monitor = ResidualMonitor(round(window / recording.period), thresholds)
+    shadow = LiveShadow(params, integration_step, resync_period=resync_period, window=window,
+                        thresholds=thresholds)
     n = len(recording.time)
     rms_position = np.zeros((n, 3))
     rms_current = None if recording.current is None else np.zeros((n, 3))
     levels = np.zeros((n, 3), dtype=np.int64)
     for k in range(n):
-        if k:
-            for j in range(3):
-                twin.command(j, float(recording.voltage[k - 1, j]))
-        step = twin.update(float(recording.time[k]), recording.position[k],
-                           recording.velocity[k],
-                           None if recording.current is None else recording.current[k])
-        monitor.add(step)
-        rms_position[k], current = monitor.rms()
+        for j in range(3):  # held from sample k - 1 on (and known before the first one)
+            shadow.command(j, float(recording.voltage[max(k - 1, 0), j]))
+        shadow.sample(float(recording.time[k]), recording.position[k], recording.velocity[k],
+                      None if recording.current is None else recording.current[k])
+        rms_position[k], current = shadow.rms()
         if rms_current is not None and current is not None:
             rms_current[k] = current
-        levels[k] = monitor.levels()
+        levels[k] = shadow.levels
     return recording.time, rms_position, rms_current, levels
 
 
@@ -213,3 +232,211 @@ def thresholds(recordings: Sequence[Recording], params: PlantParams, integration
     return Thresholds(WARN_FACTOR * peak, ERROR_FACTOR * peak,
                       None if peak_current is None else WARN_FACTOR * peak_current,
                       None if peak_current is None else ERROR_FACTOR * peak_current)
+
+
+#: Periodic resyncs after a (re)sync before the shadow's predictions count (LiveShadow).
+SYNC_RESYNCS: Final = 3
+#: Default largest stamp gap (s) the shadow bridges without a resync (at least 3 periods).
+DEFAULT_MAX_GAP: Final = 0.05
+#: A bridged gap is at least this many sample periods.
+GAP_PERIODS: Final = 3.0
+
+
+@dataclass(frozen=True)
+class ShadowReport:
+    """What :class:`LiveShadow` knows now, for diagnostics."""
+
+    phase: str
+    levels: NDArray[np.int64]
+    rms_position: FloatArray
+    rms_current: FloatArray | None
+    #: Stamp (s) of the sample since which a level >= WARN has held (``None`` while OK).
+    alarm_since: float | None
+    #: The latest sample's stamp (s), ``None`` before the first.
+    time: float | None
+    #: Stamp gaps beyond the bound, stamps that went back, and joints whose command was not
+    #: known when their predictions started (each one a resync and a new window).
+    gaps: int
+    resets: int
+    unknown_commands: int
+
+
+class LiveShadow:
+    """The shadow twin and its monitor on a live stream: a join, gaps, lost commands.
+
+    Synced means put on a measured state and then run through :data:`SYNC_RESYNCS`
+    periodic resyncs: put on a state in motion, the twin starts from the measured velocity (a
+    differenced encoder) and its own friction modes, and its prediction needs that long to
+    become as good as on the fit's recordings (measured: 25 joins into a nominal run at
+    random instants, windowed rms over the WARN threshold up to 64x in the first period,
+    7.6x in the second, 1.1x in the third, 0.66x from the fourth on). Commands are held from the
+    latest sample on (the twin alignment rule). A joint's voltage
+    is unknown until its first command, or until ``command_timeout`` of samples without one
+    (the robot's watchdog holds 0 V then); after a gap beyond the bound it is unknown again
+    (a command sent meanwhile may be lost). Predictions made while a voltage was unknown are
+    no residuals: once all are known the twin resyncs and the window starts again.
+    ``command_timeout`` (the robot's, s; 0: none) also zeroes a command that many seconds
+    after it came, as the robot's watchdog does.
+    """
+
+    def __init__(self, params: PlantParams, integration_step: float, *,
+                 resync_period: float = DEFAULT_RESYNC_PERIOD, window: float = DEFAULT_WINDOW,
+                 thresholds: Thresholds | None = None, command_timeout: float = 0.0,
+                 max_gap: float = DEFAULT_MAX_GAP) -> None:
+        if not window > 0.0:
+            raise ValueError(f'window must be > 0, got {window}')
+        self._twin = ShadowTwin(params, integration_step, resync_period)
+        self._window = window
+        self._thresholds = thresholds
+        self._command_timeout = command_timeout
+        self._max_gap = max_gap
+        self._known = np.zeros(3, dtype=bool)
+        self._commanded_at = np.full(3, math.nan)  # stamp of the sample a command came after
+        self._time: float | None = None
+        self._joined = math.nan  # the first sample since the start or a gap
+        self._blind = True  # the twin ran with an unknown voltage since it synced
+        self._resyncs = 0  # periodic resyncs since the twin was put on a measured state
+        self._period = math.inf
+        self._monitor: ResidualMonitor | None = None
+        self._pending: list[tuple[float, int, float]] = []  # (at, joint, volts)
+        self._filling: list[ShadowStep] = []
+        self._intervals: list[float] = []
+        self._levels = np.zeros(3, dtype=np.int64)
+        self._alarm_since: float | None = None
+        self._gaps = self._resets = self._unknown_commands = 0
+
+    @property
+    def levels(self) -> NDArray[np.int64]:
+        """Per joint :class:`Level` now (all OK until a full window of valid predictions)."""
+        return self._levels
+
+    def command(self, joint: int, volts: float, at: float | None = None) -> None:
+        """Hold ``volts`` on joint index ``joint`` from the latest sample on.
+
+        :param at: the robot's time (s) when it came, if known (the latest sample's stamp
+            plus the time since it was received). Used only when the next sample shows
+            that samples were lost in between: the command then applies from the lost
+            sample nearest to ``at``, as the robot applied it, not from the latest one.
+        """
+        if not math.isfinite(volts):
+            return
+        if at is not None and self._time is not None and at > self._time:
+            self._pending.append((at, joint, volts))
+        else:
+            self._twin.command(joint, volts)
+        self._commanded_at[joint] = math.nan if self._time is None else self._time
+        if not self._known[joint] and self._time is not None:
+            self._unknown_commands += 1
+        self._known[joint] = True
+
+    def _apply_pending(self, last: float, time: float) -> None:
+        """Apply the commands that came since the sample at ``last``, before ``time``'s."""
+        periods = (time - last) / self._period if math.isfinite(self._period) else 1.0
+        for at, joint, volts in sorted(self._pending):
+            if periods > 1.5:  # samples lost: from the one nearest to when it came
+                lost = min(round((at - last) / self._period), round(periods) - 1)
+                self._twin.advance_to(last + lost * self._period)
+            self._twin.command(joint, volts)
+        self._pending.clear()
+
+    def sample(self, time: float, position: FloatArray, velocity: FloatArray | None,
+               current: FloatArray | None) -> ShadowStep:
+        """Advance to the measured sample at ``time`` (s), compare, and update the levels."""
+        last = self._time
+        self._time = time
+        if last is None or time < last or self._is_gap(time - last):
+            if last is not None and time < last:
+                self._resets += 1
+            elif last is not None:
+                self._gaps += 1
+                self._known[:] = False
+            self._joined = time
+            self._apply_pending(time, time)
+            return self._resync(time, position, velocity, current)
+        self._apply_pending(last, time)
+        self._watchdog(time)
+        if not self._known.all():
+            self._blind = True
+            return self._twin.update(time, position, velocity, current)
+        if self._blind:
+            return self._resync(time, position, velocity, current)
+        step = self._twin.update(time, position, velocity, current)
+        if self._resyncs < SYNC_RESYNCS:
+            self._resyncs += step.resynced
+            return step
+        if self._monitor is None:
+            self._fill(step, time - last)
+            return step
+        self._monitor.add(step)
+        self._levels = self._monitor.levels()
+        if self._levels.max() == Level.OK:
+            self._alarm_since = None
+        elif self._alarm_since is None:
+            self._alarm_since = time
+        return step
+
+    def _fill(self, step: ShadowStep, interval: float) -> None:
+        """Collect a valid prediction; start monitoring once they span a whole window.
+
+        The period is the median interval of the window (robust to stamp jitter and to a
+        lost sample); the monitor's window is that many periods, and its first window is
+        what was collected.
+        """
+        self._filling.append(step)
+        self._intervals.append(interval)
+        period = float(np.median(self._intervals))
+        spanned = round((step.time - self._filling[0].time) / period) + 1
+        samples = max(1, round(self._window / period))
+        if spanned >= samples:
+            self._period = period
+            self._monitor = ResidualMonitor(samples, self._thresholds)
+            for collected in self._filling:
+                self._monitor.add(collected)
+            self._filling, self._intervals = [], []
+            self._levels = self._monitor.levels()
+            self._alarm_since = None if self._levels.max() == Level.OK else step.time
+
+    def _is_gap(self, gap: float) -> bool:
+        return gap > max(self._max_gap, GAP_PERIODS * self._period)
+
+    def _resync(self, time: float, position: FloatArray, velocity: FloatArray | None,
+                current: FloatArray | None) -> ShadowStep:
+        self._watchdog(time)
+        self._blind = not self._known.all()
+        self._resyncs = 0
+        self._monitor = None
+        self._filling, self._intervals = [], []
+        self._levels = np.zeros(3, dtype=np.int64)
+        self._alarm_since = None
+        return self._twin.resync(time, position, velocity, current)
+
+    def _watchdog(self, time: float) -> None:
+        if not self._command_timeout > 0.0:
+            return
+        for joint in range(3):
+            if self._known[joint] and time - self._commanded_at[joint] > self._command_timeout:
+                self._twin.command(joint, 0.0)  # the robot's watchdog has zeroed it
+                self._commanded_at[joint] = math.nan
+            elif not self._known[joint] and time - self._joined > self._command_timeout:
+                self._twin.command(joint, 0.0)  # nothing came for that long: 0 V held
+                self._known[joint] = True
+
+    def rms(self) -> tuple[FloatArray, FloatArray | None]:
+        """Windowed rms of the valid residuals since the window started (zeros before)."""
+        return (np.zeros(3), None) if self._monitor is None else self._monitor.rms()
+
+    def report(self) -> ShadowReport:
+        """Return the state of the shadow for diagnostics."""
+        if self._time is None:
+            phase = 'waiting for joint_states'
+        elif not self._known.all():
+            phase = 'waiting for commands'
+        elif self._resyncs < SYNC_RESYNCS:
+            phase = 'syncing'
+        elif self._monitor is None:
+            phase = 'filling the window'
+        else:
+            phase = 'monitoring'
+        position, current = self.rms()
+        return ShadowReport(phase, self._levels.copy(), position, current, self._alarm_since,
+                            self._time, self._gaps, self._resets, self._unknown_commands)

@@ -115,10 +115,12 @@ REPLAY_SPECS: Final = (
                   'publish /clock in bag time at this rate', read_only=True, minimum=0.0),
     ParameterSpec('wait_for_subscribers', 0, Kind.INTEGER, '1', _NONNEGATIVE,
                   'before playing, wait (without a timeout) until every played topic has at '
-                  'least this many subscriptions matched', read_only=True, minimum=0),
+                  'least this many subscriptions matched (then discovery need not run its '
+                  'full window)', read_only=True, minimum=0),
     ParameterSpec('match_timeout', 5.0, Kind.DOUBLE, 's', _POSITIVE,
-                  'before playing, wait up to this long for every subscription the ROS graph '
-                  'knows on the played topics to match, then play anyway with a warning',
+                  'before playing, wait up to this long for discovery to settle and every '
+                  'subscription then known on the played topics to match (docs/bags.md), '
+                  'then play anyway with a warning',
                   read_only=True),
     ParameterSpec('start_delay', 0.0, Kind.DOUBLE, 's', _NONNEGATIVE,
                   'seconds more between matching and the first message', read_only=True,

@@ -246,11 +246,11 @@ class PlantNode(Node):
     # -- diagnostics --------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         report = self._twin.report()
-        if report.newly_timed_out.any() and report.command_timeout_ns > 0:
+        if report.newly_cut.any() and report.command_timeout_ns > 0:
             self.get_logger().warning(
                 f'watchdog: no command within command_timeout = '
                 f'{report.command_timeout_ns * 1e-9:g} s on '
-                f'{_joints(report.newly_timed_out)}; 0 V')
+                f'{_joints(report.newly_cut)}; 0 V')
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [_watchdog_status(report),
@@ -265,13 +265,15 @@ def _joints(flags: np.ndarray) -> str:
 
 
 def _watchdog_status(report: Report) -> DiagnosticStatus:
-    values = [KeyValue(key=j, value='timed out: 0 V' if out else 'commanded')
-              for j, out in zip(names.JOINT_NAMES, report.timed_out, strict=True)]
+    values = [KeyValue(key=j, value='timed out: 0 V' if cut else 'idle: 0 V' if out
+                       else 'commanded')
+              for j, out, cut in zip(names.JOINT_NAMES, report.timed_out, report.cut,
+                                     strict=True)]
     values.append(KeyValue(key='rejected non-finite', value=str(report.rejected)))
-    if not report.timed_out.any():
-        return _status('watchdog', DiagnosticStatus.OK, 'all joints commanded', values)
+    if not report.cut.any():  # a held 0 V that timed out is no fault
+        return _status('watchdog', DiagnosticStatus.OK, 'no voltage cut', values)
     return _status('watchdog', DiagnosticStatus.WARN,
-                   f'no command within command_timeout: {_joints(report.timed_out)}', values)
+                   f'no command within command_timeout: {_joints(report.cut)}', values)
 
 
 def _rate_status(report: Report) -> DiagnosticStatus:

@@ -3,10 +3,10 @@
 It only translates: ROS parameters -> one typed config, ``<joint>/voltage`` and
 ``voltages`` (the three at once, :func:`~llrr_sim.analysis.twin.joint_voltages`) -> held
 commands, ``joint_states`` (+ ``motor_states`` of the same stamp) -> one
-:meth:`~llrr_sim.identify.shadow.ShadowTwin.update`, its prediction -> ``shadow/joint_states``
-and ``shadow/residuals``, and the :class:`~llrr_sim.identify.shadow.ResidualMonitor`'s levels
--> ``/diagnostics``. The same node runs against the live plant and a replayed bag: it only
-listens.
+:meth:`~llrr_sim.identify.shadow.LiveShadow.sample`, its prediction -> ``shadow/joint_states``
+and ``shadow/residuals``, and its report (levels once a full window of valid predictions is
+in; the gaps, resets and unknown commands it resynced after) -> ``/diagnostics``. The same
+node runs against the live plant and a replayed bag, joined at any moment: it only listens.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from time import monotonic
 from typing import Any, Final
 
 import numpy as np
@@ -27,10 +28,12 @@ from llrr_msgs_py.conversions import MessageError, fill_joint_state, joint_array
 from llrr_msgs_py.qos import COMMAND_QOS, DIAGNOSTICS_QOS, STATE_QOS
 from llrr_sim.analysis.twin import joint_voltages
 from llrr_sim.identify.shadow import (
+    DEFAULT_MAX_GAP,
     DEFAULT_RESYNC_PERIOD,
     DEFAULT_WINDOW,
+    GAP_PERIODS,
     Level,
-    ResidualMonitor,
+    LiveShadow,
     ShadowStep,
     ShadowTwin,
     Thresholds,
@@ -41,6 +44,7 @@ from llrr_sim.model.params import PlantParams
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line
 from llrr_sim.nodes.shutdown import events_executor, start_node
 from llrr_sim.parameters import Kind, ParameterSpec
+from llrr_sim.twin.config import TwinSettings
 
 _DIAGNOSTICS_PERIOD: Final = 0.2
 _PENDING: Final = 200
@@ -54,7 +58,14 @@ SPECS: Final = (
     ParameterSpec('resync_period', DEFAULT_RESYNC_PERIOD, Kind.DOUBLE, 's', '> 0',
                   'put the twin back on the measured state this often', minimum=0.0),
     ParameterSpec('window', DEFAULT_WINDOW, Kind.DOUBLE, 's', '> 0',
-                  'residual rms window of the monitor', minimum=0.0),
+                  'residual rms window of the monitor; one full window of valid predictions '
+                  'after every (re)sync before any level is raised', minimum=0.0),
+    ParameterSpec('max_gap', DEFAULT_MAX_GAP, Kind.DOUBLE, 's', '> 0',
+                  f'a joint_states stamp gap beyond this (and {GAP_PERIODS:g} sample periods) '
+                  'is lost data: resync and start the window again', minimum=0.0),
+    ParameterSpec('command_timeout', TwinSettings.command_timeout, Kind.DOUBLE, 's', '>= 0',
+                  'the robot\'s watchdog: a command older than this is 0 V, and a joint with '
+                  'no command for this long holds 0 V (0 = no watchdog)', minimum=0.0),
     *(ParameterSpec(name, [], Kind.DOUBLE_ARRAY, unit, '3 values or empty',
                     f'{level} threshold of the windowed {what} residual rms per joint '
                     '(from llrr identify; empty: no monitoring)')
@@ -86,6 +97,8 @@ class ShadowConfig:
     integration_step: float
     resync_period: float
     window: float
+    max_gap: float
+    command_timeout: float
     thresholds: Thresholds | None
 
 
@@ -111,9 +124,11 @@ def build_config(values: Mapping[str, Any]) -> ShadowConfig:
         params = load_settings(values['params_files']).params
     except (ParamsFileError, InputError) as error:
         raise ParameterError('params_files', values['params_files'], str(error)) from None
-    for name in ('resync_period', 'window'):
+    for name in ('resync_period', 'window', 'max_gap'):
         if not values[name] > 0.0:
             raise ParameterError(name, values[name], 'must be > 0')
+    if not values['command_timeout'] >= 0.0:
+        raise ParameterError('command_timeout', values['command_timeout'], 'must be >= 0')
     position = (_triple(values, 'warn_position'), _triple(values, 'error_position'))
     current = (_triple(values, 'warn_current'), _triple(values, 'error_current'))
     thresholds = None
@@ -121,7 +136,8 @@ def build_config(values: Mapping[str, Any]) -> ShadowConfig:
         thresholds = Thresholds(position[0], position[1], current[0], current[1])
     ShadowTwin(params, values['integration_step'])  # checks the step against the motors
     return ShadowConfig(params, values['integration_step'], values['resync_period'],
-                        values['window'], thresholds)
+                        values['window'], values['max_gap'], values['command_timeout'],
+                        thresholds)
 
 
 class ShadowNode(Node):
@@ -142,8 +158,7 @@ class ShadowNode(Node):
         self._pending_states: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
         self._pending_currents: dict[int, np.ndarray] = {}
         self._currents_seen = False
-        self._period = 0.0
-        self._last_time: float | None = None
+        self._received: tuple[float, float] | None = None  # (stamp, monotonic) of the latest
         self._prediction = JointState()
         self._residuals = JointState()
         self._pub_prediction = self.create_publisher(JointState, names.SHADOW_JOINT_STATES,
@@ -159,7 +174,9 @@ class ShadowNode(Node):
         for index, joint in enumerate(names.JOINT_NAMES):
             self.create_subscription(
                 Float64, names.voltage_topic(joint),
-                lambda msg, index=index: self._twin.command(index, msg.data), COMMAND_QOS)
+                lambda msg, index=index: self._shadow.command(index, msg.data,
+                                                              self._robot_time()),
+                COMMAND_QOS)
         self.create_subscription(Float64MultiArray, names.VOLTAGES,
                                  lambda msg: self._on_voltages(msg.data), COMMAND_QOS)
         self.create_timer(_DIAGNOSTICS_PERIOD, self._publish_diagnostics)
@@ -170,13 +187,13 @@ class ShadowNode(Node):
                'no thresholds (monitoring off: give llrr identify\'s output)'))
 
     def _build(self, config: ShadowConfig) -> None:
+        """Start a shadow of ``config`` (a parameter change starts from a new join)."""
         self._config = config
-        held = getattr(self, '_twin', None)
-        self._twin = ShadowTwin(config.params, config.integration_step, config.resync_period)
-        if held is not None:
-            for j, volts in enumerate(held.voltage):
-                self._twin.command(j, float(volts))
-        self._monitor: ResidualMonitor | None = None
+        self._shadow = LiveShadow(config.params, config.integration_step,
+                                  resync_period=config.resync_period, window=config.window,
+                                  thresholds=config.thresholds,
+                                  command_timeout=config.command_timeout,
+                                  max_gap=config.max_gap)
 
     def _apply(self, _old: ShadowConfig, new: ShadowConfig, _changed: tuple[str, ...]) -> None:
         self._build(new)
@@ -189,8 +206,9 @@ class ShadowNode(Node):
                 f'{names.VOLTAGES}: ignored {list(values)!r}: needs {len(names.JOINT_NAMES)} '
                 'finite values', throttle_duration_sec=1.0)
             return
+        at = self._robot_time()
         for index, volts in enumerate(row.tolist()):
-            self._twin.command(index, volts)
+            self._shadow.command(index, volts, at)
 
     def _on_joint_states(self, msg: JointState) -> None:
         try:
@@ -232,15 +250,15 @@ class ShadowNode(Node):
 
     def _update(self, time: float, position: np.ndarray, velocity: np.ndarray | None,
                 current: np.ndarray | None) -> None:
-        if self._last_time is not None and time > self._last_time and self._monitor is None:
-            self._period = time - self._last_time
-            window = round(self._config.window / self._period)
-            self._monitor = ResidualMonitor(window, self._config.thresholds)
-        self._last_time = time
-        step = self._twin.update(time, position, velocity, current)
-        if self._monitor is not None:
-            self._monitor.add(step)
-        self._publish(step)
+        self._received = (time, monotonic())
+        self._publish(self._shadow.sample(time, position, velocity, current))
+
+    def _robot_time(self) -> float | None:
+        """Return the robot's time now: the latest sample's stamp plus the time since."""
+        if self._received is None:
+            return None
+        stamp, received = self._received
+        return stamp + (monotonic() - received)
 
     def _publish(self, step: ShadowStep) -> None:
         predicted = step.predicted
@@ -259,25 +277,29 @@ class ShadowNode(Node):
 
     def _status(self) -> DiagnosticStatus:
         name = f'{names.SHADOW_NODE}: residual'
-        if self._monitor is None:
-            return DiagnosticStatus(level=DiagnosticStatus.OK, name=name,
-                                    message='waiting for joint_states', hardware_id='llrr')
-        position, current = self._monitor.rms()
-        levels = self._monitor.levels()
-        values = []
+        report = self._shadow.report()
+        values = [KeyValue(key='phase', value=report.phase),
+                  KeyValue(key='time', value='' if report.time is None else f'{report.time:.6f}'),
+                  KeyValue(key='gaps', value=str(report.gaps)),
+                  KeyValue(key='resets', value=str(report.resets)),
+                  KeyValue(key='unknown commands', value=str(report.unknown_commands))]
+        levels = report.levels
         for j, joint in enumerate(names.JOINT_NAMES):
-            text = f'{position[j]:.3g} rad' + ('' if current is None else
-                                               f', {current[j]:.3g} A')
+            text = f'{report.rms_position[j]:.3g} rad' + (
+                '' if report.rms_current is None else f', {report.rms_current[j]:.3g} A')
             values.append(KeyValue(key=joint, value=f'{Level(int(levels[j])).name}: {text}'))
         worst = int(levels.max())
         if self._config.thresholds is None:
             message = 'no thresholds: monitoring off'
+        elif report.phase != 'monitoring':
+            message = f'{report.phase} (nothing to compare yet)'
         elif worst == Level.OK:
             message = 'twin and robot agree'
         else:
             flagged = [j for j, lv in zip(names.JOINT_NAMES, levels, strict=True) if lv == worst]
             message = (f'{", ".join(flagged)}: residual beyond the fit\'s '
                        f'{Level(worst).name} threshold (friction, motor or obstruction?)')
+            values.append(KeyValue(key='alarm since', value=f'{report.alarm_since:.6f}'))
         return DiagnosticStatus(level=bytes([worst]), name=name, message=message,
                                 hardware_id='llrr', values=values)
 

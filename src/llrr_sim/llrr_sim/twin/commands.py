@@ -90,6 +90,15 @@ class CommandHold:
         late: NDArray[np.bool_] = now_ns - self._received > self._timeout_ns
         return never | late
 
+    def cut(self, now_ns: int) -> NDArray[np.bool_]:
+        """Return, per joint, whether the watchdog zeroed a nonzero voltage (a fault).
+
+        A joint whose last command was 0 V (``llrr pub`` ends with one), or that was never
+        commanded, holds 0 V either way: not a fault.
+        """
+        cut: NDArray[np.bool_] = self.timed_out(now_ns) & (self._volts != 0.0)
+        return cut
+
     def held(self, now_ns: int) -> NDArray[np.float64]:
         """Return the voltages to apply from ``now_ns`` on: held values, 0 where timed out.
 

@@ -101,7 +101,9 @@ class Report:
     lag_ns: int
     command_timeout_ns: int
     timed_out: BoolArray
-    newly_timed_out: BoolArray
+    #: Timed out with a nonzero voltage held: the watchdog cut it (a command stream stopped).
+    cut: BoolArray
+    newly_cut: BoolArray
     rejected: int
     saturated: BoolArray
     at_limit: BoolArray
@@ -150,7 +152,7 @@ class TwinRuntime:
         self._last_output_ns = _NEVER
         self._window = _Window(now, 0)
         self._rejected = 0
-        self._reported_timed_out = np.zeros(len(JOINT_NAMES), dtype=bool)
+        self._reported_cut = np.zeros(len(JOINT_NAMES), dtype=bool)
 
     # -- what it is ---------------------------------------------------------------------
     @property
@@ -353,9 +355,9 @@ class TwinRuntime:
         """Return what happened since the previous report, and start a new window."""
         now = self._clock()
         window = self._window
-        timed_out = self._hold.timed_out(now)
-        newly = timed_out & ~self._reported_timed_out
-        self._reported_timed_out = timed_out
+        cut = self._hold.cut(now)
+        newly = cut & ~self._reported_cut
+        self._reported_cut = cut
         elapsed = now - window.start_ns
         achieved = 0.0 if elapsed <= 0 else (
             (self._sim.steps - window.start_steps) * self._config.settings.step_ns / elapsed)
@@ -365,8 +367,8 @@ class TwinRuntime:
             state=self._state, fault=self._fault, simulated_time=self.time,
             real_time_factor=self._pacer.real_time_factor, achieved_factor=achieved,
             lag_ns=self._pacer.lag_ns(now, self._sim.steps) if running else 0,
-            command_timeout_ns=self._hold.timeout_ns, timed_out=timed_out,
-            newly_timed_out=newly, rejected=self._rejected, saturated=saturated,
+            command_timeout_ns=self._hold.timeout_ns, timed_out=self._hold.timed_out(now),
+            cut=cut, newly_cut=newly, rejected=self._rejected, saturated=saturated,
             at_limit=at_limit)
         self._window = _Window(now, self._sim.steps)
         return report
