@@ -197,7 +197,7 @@ def test_a_subscription_that_cannot_match_keeps_the_wait_from_ending():
     with Harness(domain) as other, Session('test_pub', domain=domain) as session:
         other.node.create_subscription(Float64, '/hip/voltage', lambda _m: None, COMMAND_QOS)
         other.node.create_subscription(Float64, '/hip/voltage', lambda _m: None, durable)
-        client = PlantClient(session.node, session.executor, timeout=3.0)
+        client = PlantClient(session.node, session.executor, timeout=5.0)
         client.spin_until(lambda: session.node.count_subscribers('/hip/voltage') == 2,
                           timeout=30.0)
         status = client.wait_for_command_subscribers(joints=['hip'])

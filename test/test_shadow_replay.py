@@ -45,7 +45,7 @@ def test_the_shadow_is_quiet_on_the_nominal_part_and_warns_within_2_s_of_the_fau
     worn = from_flat({'knee.static_friction': 2 * NOMINAL.knee.static_friction,
                       'knee.coulomb_friction': 2 * NOMINAL.knee.coulomb_friction}, NOMINAL)
     bag = write_robot_bag(tmp_path / 'robot', _run(7, [(FAULT, worn)]), SENSORS)
-    triple = lambda values: '[' + ', '.join(f'{v!r}' for v in values) + ']'  # noqa: E731
+    triple = lambda values: '[' + ', '.join(repr(float(v)) for v in values) + ']'  # noqa: E731
     shadow = [script('llrr-shadow'), '--ros-args', '-p', f'integration_step:={STEP}',
               '-p', f'resync_period:={RESYNC}', '-p', f'window:={WINDOW}',
               '-p', f'warn_position:={triple(limits.warn_position)}',

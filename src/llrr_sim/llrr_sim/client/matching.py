@@ -82,7 +82,7 @@ class MatchingStatus:
 
     def missing(self, minimum: int = 1) -> str:
         """Return what keeps the rule from holding, in a few words (``''``: nothing)."""
-        parts = [] if self.settled else ['discovery still changing']
+        parts = [] if self.settled else ['discovery not settled']
         for topic, matched in self.matched.items():
             wanted = max(self.known[topic], minimum)
             if matched < wanted:
