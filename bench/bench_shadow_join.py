@@ -70,7 +70,8 @@ def main() -> None:
                 writer.write(topics[message.topic], message.data, message.log_time)
         print(f'dropped {len(lost)} joint_states of {round(args.duration * args.rate)}')
         triple = lambda v: '[' + ', '.join(repr(float(x)) for x in v) + ']'  # noqa: E731
-        shadow_argv = [BIN / 'llrr-shadow', '--ros-args',
+        # The synthetic robot has no watchdog, and its bag has a command only when it changes.
+        shadow_argv = [BIN / 'llrr-shadow', '--ros-args', '-p', 'command_timeout:=0.0',
                        '-p', f'warn_position:={triple(limits.warn_position)}',
                        '-p', f'error_position:={triple(limits.error_position)}',
                        '-p', f'warn_current:={triple(limits.warn_current)}',

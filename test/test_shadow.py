@@ -207,23 +207,3 @@ def test_the_friction_fault_after_a_join_is_flagged_within_two_seconds(limits):
     flagged = time[(time >= change) & (levels[:, 1] >= Level.WARN)][0]
     assert flagged - change <= 2.0
 
-
-def test_commands_that_overtake_their_state_apply_from_that_state(limits, nominal):
-    """Commands and states come on topics of their own: a command sent after sample k may be
-    taken before sample k's message. Applied from the latest sample (k - 1) it is a period
-    off, a residual the robot did not make; by when it came (``at``) it applies from k."""
-    shadow = _live(limits)
-    overtakes = np.random.default_rng(5).random(len(nominal.time)) < 0.5
-    levels = []
-    for k in range(len(nominal.time)):
-        def send(k=k):
-            for j in range(3):  # 10 us after sample k, as the node estimates it
-                shadow.command(j, float(nominal.voltage[k, j]), at=float(nominal.time[k]) + 1e-5)
-        if overtakes[k]:
-            send()
-        shadow.sample(float(nominal.time[k]), nominal.position[k], nominal.velocity[k],
-                      nominal.current[k])
-        if not overtakes[k]:
-            send()
-        levels.append(int(shadow.levels.max()))
-    assert max(levels) == Level.OK and shadow.report().phase == 'monitoring'

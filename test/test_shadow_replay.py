@@ -46,7 +46,9 @@ def test_the_shadow_is_quiet_on_the_nominal_part_and_warns_within_2_s_of_the_fau
                       'knee.coulomb_friction': 2 * NOMINAL.knee.coulomb_friction}, NOMINAL)
     bag = write_robot_bag(tmp_path / 'robot', _run(7, [(FAULT, worn)]), SENSORS)
     triple = lambda values: '[' + ', '.join(repr(float(v)) for v in values) + ']'  # noqa: E731
+    # The synthetic robot has no watchdog, and its bag has a command only when it changes.
     shadow = [script('llrr-shadow'), '--ros-args', '-p', f'integration_step:={STEP}',
+              '-p', 'command_timeout:=0.0',
               '-p', f'resync_period:={RESYNC}', '-p', f'window:={WINDOW}',
               '-p', f'warn_position:={triple(limits.warn_position)}',
               '-p', f'error_position:={triple(limits.error_position)}',

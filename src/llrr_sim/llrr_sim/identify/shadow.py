@@ -314,10 +314,9 @@ class LiveShadow:
         """Hold ``volts`` on joint index ``joint`` from the latest sample on.
 
         :param at: the robot's time (s) when it came, if known (the latest sample's stamp
-            plus the time since it was received). The command then applies from the sample
-            nearest to ``at``: the latest one, one lost in between, or the next one when it
-            overtook that sample's message (commands and states travel on topics of their
-            own, in no fixed order).
+            plus the time since it was received). Used only when the next sample shows
+            that samples were lost in between: the command then applies from the lost
+            sample nearest to ``at``, as the robot applied it, not from the latest one.
         """
         if not math.isfinite(volts):
             return
@@ -333,22 +332,17 @@ class LiveShadow:
     def _apply_pending(self, last: float, time: float) -> None:
         """Apply the commands that came since the sample at ``last``, before ``time``'s.
 
-        Each applies from the sample nearest to when it came: the latest one, a lost one in
-        between, or (came just before this sample was processed, a callback order the
-        transport does not fix) this one, when it is kept for after this sample.
+        Without a lost sample between, from ``last`` (the twin alignment rule). When samples
+        were lost, each from the lost sample nearest to when it came (``at``).
         """
         period = self._period if math.isfinite(self._period) else max(time - last, 1e-9)
         intervals = round((time - last) / period)
-        kept = []
         for at, joint, volts in sorted(self._pending):
-            sample = round((at - last) / period)
-            if sample >= max(intervals, 1):
-                kept.append((at, joint, volts))
-                continue
+            sample = min(max(round((at - last) / period), 0), intervals - 1)
             if sample > 0:
                 self._twin.advance_to(last + sample * period)
             self._twin.command(joint, volts)
-        self._pending = kept
+        self._pending.clear()
 
     def sample(self, time: float, position: FloatArray, velocity: FloatArray | None,
                current: FloatArray | None) -> ShadowStep:

@@ -156,6 +156,7 @@ class ShadowNode(Node):
             before_build=lambda: warmup.ensure_compiled(self.get_logger().info))
         self._build(self._declared.config)
         self._pending_states: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
+        self._after_pending: list[tuple[int, float]] = []  # commands behind a pending state
         self._pending_currents: dict[int, np.ndarray] = {}
         self._currents_seen = False
         self._received: tuple[float, float] | None = None  # (stamp, monotonic) of the latest
@@ -174,8 +175,7 @@ class ShadowNode(Node):
         for index, joint in enumerate(names.JOINT_NAMES):
             self.create_subscription(
                 Float64, names.voltage_topic(joint),
-                lambda msg, index=index: self._shadow.command(index, msg.data,
-                                                              self._robot_time()),
+                lambda msg, index=index: self._command(index, msg.data),
                 COMMAND_QOS)
         self.create_subscription(Float64MultiArray, names.VOLTAGES,
                                  lambda msg: self._on_voltages(msg.data), COMMAND_QOS)
@@ -206,9 +206,8 @@ class ShadowNode(Node):
                 f'{names.VOLTAGES}: ignored {list(values)!r}: needs {len(names.JOINT_NAMES)} '
                 'finite values', throttle_duration_sec=1.0)
             return
-        at = self._robot_time()
         for index, volts in enumerate(row.tolist()):
-            self._shadow.command(index, volts, at)
+            self._command(index, volts)
 
     def _on_joint_states(self, msg: JointState) -> None:
         try:
@@ -238,6 +237,8 @@ class ShadowNode(Node):
         key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if key in self._pending_states:
             position, velocity = self._pending_states.pop(key)
+            for older in [k for k in self._pending_states if k < key]:  # their motor state
+                del self._pending_states[older]  # was lost: they never complete
             self._update(arrays.time, position, velocity, arrays.effort)
         else:
             self._remember(self._pending_currents, key, arrays.effort)
@@ -252,6 +253,20 @@ class ShadowNode(Node):
                 current: np.ndarray | None) -> None:
         self._received = (time, monotonic())
         self._publish(self._shadow.sample(time, position, velocity, current))
+        for joint, volts in self._after_pending:
+            self._shadow.command(joint, volts, time)
+        self._after_pending.clear()
+
+    def _command(self, joint: int, volts: float) -> None:
+        """Hold a command, or keep it until the sample whose state came before it is in.
+
+        The robot sends a sample's joint state, then its motor state; a command that came
+        between the two belongs after that sample, so it waits until the sample is in.
+        """
+        if self._pending_states:
+            self._after_pending.append((joint, volts))
+        else:
+            self._shadow.command(joint, volts, self._robot_time())
 
     def _robot_time(self) -> float | None:
         """Return the robot's time now: the latest sample's stamp plus the time since."""
