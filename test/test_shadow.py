@@ -207,3 +207,14 @@ def test_the_friction_fault_after_a_join_is_flagged_within_two_seconds(limits):
     flagged = time[(time >= change) & (levels[:, 1] >= Level.WARN)][0]
     assert flagged - change <= 2.0
 
+
+
+def test_five_percent_lost_at_100_hz_where_a_lost_sample_holds_a_command_change():
+    """At 100 Hz a command changes at nearly every sample, so each lost sample hides one;
+    it must apply from the lost sample also before the first window has set the period."""
+    limits_100 = thresholds([_recording(30.0, 1, 100.0)], NOMINAL, STEP, RESYNC, WINDOW)
+    robot = _recording(30.0, 5, 100.0)
+    keep = np.random.default_rng(3).random(len(robot.time)) >= 0.05
+    shadow = _live(limits_100)
+    _, levels = _feed(shadow, robot, keep)
+    assert levels.max() == Level.OK and shadow.report().phase == 'monitoring'

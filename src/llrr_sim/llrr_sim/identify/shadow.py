@@ -299,6 +299,7 @@ class LiveShadow:
         self._period = math.inf
         self._monitor: ResidualMonitor | None = None
         self._pending: list[tuple[float, int, float]] = []  # (at, joint, volts)
+        self._recent: deque[float] = deque(maxlen=50)  # intervals, for the period till a fill
         self._filling: list[ShadowStep] = []
         self._intervals: list[float] = []
         self._levels = np.zeros(3, dtype=np.int64)
@@ -335,8 +336,9 @@ class LiveShadow:
         Without a lost sample between, from ``last`` (the twin alignment rule). When samples
         were lost, each from the lost sample nearest to when it came (``at``).
         """
-        period = self._period if math.isfinite(self._period) else max(time - last, 1e-9)
-        intervals = round((time - last) / period)
+        period = self._period if math.isfinite(self._period) else (
+            float(np.median(self._recent)) if self._recent else max(time - last, 1e-9))
+        intervals = max(round((time - last) / period), 1)
         for at, joint, volts in sorted(self._pending):
             sample = min(max(round((at - last) / period), 0), intervals - 1)
             if sample > 0:
@@ -358,6 +360,7 @@ class LiveShadow:
             self._joined = time
             self._apply_pending(time, time)
             return self._resync(time, position, velocity, current)
+        self._recent.append(time - last)
         self._apply_pending(last, time)
         self._watchdog(time)
         if not self._known.all():
