@@ -24,10 +24,10 @@ from matplotlib.figure import Figure
 
 from llrr_sim.model.kinematics import foot_tip, joint_frames
 from llrr_sim.model.params import JOINT_NAMES
+from llrr_sim.parameters import InputError
 from llrr_sim.scene.leg import FAULT, SAFETY_TEXT_POSITION, build_scene
 from llrr_sim.scene.run import Run
 from llrr_sim.scene.side_view import draw_side_view
-from llrr_sim.parameters import InputError
 from llrr_sim.simulate.plot import JOINT_STYLES
 
 #: Output suffixes and what writes them.

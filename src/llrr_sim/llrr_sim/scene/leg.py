@@ -30,9 +30,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from llrr_sim.control.config import SafetyConfig
+from llrr_sim.loader import is_control_name, known_values, load
 from llrr_sim.model.kinematics import joint_frames
 from llrr_sim.model.params import JOINT_NAMES, PlantParams
-from llrr_sim.loader import is_control_name, known_values, load
 from llrr_sim.patient.anthropometry import Segment
 from llrr_sim.patient.params import body_segments, effective_plant
 from llrr_sim.patient.params import from_flat as patient_from_flat

@@ -21,8 +21,8 @@ from numpy.typing import NDArray
 from llrr_sim.control.closed_loop import Disturbance, ExerciseRun
 from llrr_sim.control.safety import SafetyEvent
 from llrr_sim.model.params import JOINT_NAMES
-from llrr_sim.scene.leg import Leg, Posture, SafetyState
 from llrr_sim.parameters import InputError
+from llrr_sim.scene.leg import Leg, Posture, SafetyState
 
 FloatArray = NDArray[np.float64]
 
