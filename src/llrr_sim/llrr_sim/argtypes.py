@@ -1,8 +1,45 @@
-"""argparse value types shared by every console script (one wording for each rule)."""
+"""argparse pieces shared by every console script: value types and the one-line usage error.
+
+Exit statuses, the same in every console script (docs/interface.md, "Exit statuses"):
+:data:`EXIT_USAGE` when the invocation is wrong (arguments, options, a params file or input
+file that is missing or invalid, an unknown parameter or a value breaking its rule), before
+anything runs; :data:`EXIT_FAILED` when a right invocation fails while running (no node
+answers, a node refuses, an output cannot be written); :data:`EXIT_INTERRUPTED` at Ctrl-C.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from typing import Final, NoReturn
+
+EXIT_FAILED: Final = 1
+EXIT_USAGE: Final = 2
+EXIT_INTERRUPTED: Final = 130
+
+
+class UsageError(ValueError):
+    """The invocation is wrong (exit :data:`EXIT_USAGE`); the message says how, in one line."""
+
+
+def one_line(message: str) -> str:
+    """Return ``message`` on one line (YAML and rcl errors span several)."""
+    return ' '.join(line.strip() for line in message.splitlines() if line.strip())
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one line and exit :data:`EXIT_USAGE`.
+
+    ``<prog>: error: <message> (see <prog> --help)`` instead of the usage block argparse
+    prints first; sub-command parsers made by ``add_subparsers`` are of the same class, so
+    ``llrr pub`` says ``llrr pub: error: ...``.
+    """
+
+    def error(self, message: str) -> NoReturn:
+        """Print the one-line error and exit with :data:`EXIT_USAGE`."""
+        print(f'{self.prog}: error: {one_line(message)} (see {self.prog} --help)',
+              file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
 
 
 def positive(text: str) -> float:

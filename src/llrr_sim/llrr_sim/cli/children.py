@@ -33,6 +33,10 @@ LINE_BUFFERED_LOG: Final = {'RCUTILS_LOGGING_BUFFERED_STREAM': '1',
 Process = subprocess.Popen[bytes]
 
 
+class ChildError(RuntimeError):
+    """A node process we started failed (exited early or uncleanly); the message says which."""
+
+
 def script(name: str, error: type[Exception]) -> str:
     """Return the path of the console script ``name`` installed beside this interpreter.
 

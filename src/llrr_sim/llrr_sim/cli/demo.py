@@ -27,6 +27,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final, TextIO
 
+from llrr_sim.argtypes import UsageError
 from llrr_sim.cli.children import LINE_BUFFERED_LOG, Children, RecorderLog, script, stop
 from llrr_sim.client import ClientError, PlantClient, Session
 
@@ -73,17 +74,18 @@ def network_defaults(environ: MutableMapping[str, str]) -> int:
 def run_demo(args: argparse.Namespace, out: TextIO) -> DemoResult:
     """Run the experiment; return where the bag and the plot are.
 
-    :raises DemoError: if a file is missing, a process dies or the plant does not answer.
+    :raises UsageError: if a params file is missing or the bag exists.
+    :raises DemoError: if a process dies or the plant does not answer.
     """
     params = [Path(p) for p in args.params]
     missing = [str(p) for p in params if not p.is_file()]
     if missing:
-        raise DemoError(f'params file(s) not found: {", ".join(missing)} (run from the '
+        raise UsageError(f'params file(s) not found: {", ".join(missing)} (run from the '
                         'repository root or pass --params)')
     stamp = datetime.now(UTC).strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'demo-{stamp}'
     if bag.exists():
-        raise DemoError(f'{bag} exists already; choose another --bag')
+        raise UsageError(f'{bag} exists already; choose another --bag')
     bag.parent.mkdir(parents=True, exist_ok=True)
     domain = network_defaults(os.environ)
     print(f'llrr demo: ROS_DOMAIN_ID={domain}, '

@@ -20,7 +20,15 @@ from typing import Final, TextIO
 
 from llrr_msgs_py import names
 from llrr_sim.cli.actions import publish
-from llrr_sim.cli.children import LINE_BUFFERED_LOG, Children, Process, RecorderLog, script, stop
+from llrr_sim.cli.children import (
+    LINE_BUFFERED_LOG,
+    ChildError,
+    Children,
+    Process,
+    RecorderLog,
+    script,
+    stop,
+)
 from llrr_sim.client import ClientError, PlantClient, Session
 from llrr_sim.identify.errors import IdentifyError
 
@@ -58,7 +66,7 @@ def play(profile_csv: Path, bag: Path, args: argparse.Namespace, out: TextIO) ->
         finally:  # also on Ctrl-C: publish sent 0 V in its own finally
             status = stop(recorder)
     if status != 0:
-        raise IdentifyError(f'the recorder failed (exit status {status}; log: {log_path})')
+        raise ChildError(f'the recorder failed (exit status {status}; log: {log_path})')
     print(f'llrr excite: bag {bag} (llrr identify {bag} --params ...)', file=out)
 
 
@@ -87,7 +95,7 @@ def _wait_for_recorder(recorder: Process, log_path: Path, args: argparse.Namespa
 
         while recorded.missing() or not all(map(subscribed, voltage_topics)):
             if recorder.poll() is not None:
-                raise IdentifyError(f'llrr-recorder exited early (status {recorder.returncode};'
+                raise ChildError(f'llrr-recorder exited early (status {recorder.returncode};'
                                     f' log: {log_path})')
             if time.monotonic() > deadline:
                 raise ClientError('timed out waiting for llrr-recorder to ' + (

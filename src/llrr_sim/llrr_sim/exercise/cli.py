@@ -18,21 +18,20 @@ from typing import Final
 
 import numpy as np
 
+from llrr_sim.argtypes import EXIT_FAILED, EXIT_USAGE, OneLineParser
 from llrr_sim.control.closed_loop import Disturbance, ExerciseRun, run_exercise
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.exercise.output import figure, report, write_csv
 from llrr_sim.exercise.settings import ExerciseSettings, load_exercise_settings
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.paramfile import ParamsFileError
-from llrr_sim.simulate.cli import _check_writable, _Parser, _UsageError
+from llrr_sim.simulate.cli import _check_writable
 from llrr_sim.simulate.errors import InputError
 from llrr_sim.simulate.plot import save_png
 from llrr_sim.simulate.profile import read_profile
 from llrr_sim.simulate.settings import parse_assignment
 
 PROG: Final = 'llrr-exercise'
-EXIT_FAILED: Final = 1
-EXIT_USAGE: Final = 2
 EXIT_REFUSED: Final = 3
 EXIT_FAULT: Final = 4
 USER_ERRORS: Final = (InputError, ParameterError, ParamsFileError)
@@ -62,7 +61,7 @@ example:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``llrr-exercise``."""
-    parser = _Parser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
+    parser = OneLineParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--params', nargs='+', default=[], metavar='FILE',
                         help='ROS 2 params files (plant and controller), later ones override')
@@ -82,9 +81,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``llrr-exercise`` with ``argv`` (default: the command line); return the exit code."""
     try:
         args = build_parser().parse_args(argv)
-    except _UsageError as error:
-        return _fail(f'{error} (see {PROG} --help)', EXIT_USAGE)
-    except SystemExit as done:  # --help
+    except SystemExit as done:  # --help, or a usage error already printed in one line
         return done.code if isinstance(done.code, int) else 0
     try:
         run = execute(args)

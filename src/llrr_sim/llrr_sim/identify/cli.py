@@ -133,10 +133,7 @@ def run_excite(args: argparse.Namespace, out: TextIO) -> None:
                          closed_loop=False)
     for problem in check_motion(run, excitation):
         print(f'llrr excite: warning: on the nominal model {problem}', file=sys.stderr)
-    try:
-        write_profile(output, rows)
-    except OSError as error:
-        raise IdentifyError(f'cannot write {output}: {error.strerror}') from None
+    write_profile(output, rows)  # an OSError is a failure (status 1), its file named
     print(f'{output}: {len(rows)} rows over {rows[-1, 0]:.1f} s, |U| <= '
           f'{np.abs(rows[:, 1:]).max():.1f} V; open loop'
           + ('' if bag else f' (llrr pub --profile {output})'), file=out, flush=True)
@@ -207,13 +204,10 @@ def run_identify(args: argparse.Namespace, out: TextIO) -> None:
               file=out)
     limits = thresholds(training, result.params, options.integration_step,
                         args.resync_period, args.window)
-    try:
-        args.output.write_text(params_document(
-            result, limits, base_files=args.params, bags=[str(b) for b in args.bags],
-            integration_step=options.integration_step, resync_period=args.resync_period,
-            window=args.window), encoding='utf-8')
-    except OSError as error:
-        raise IdentifyError(f'cannot write {args.output}: {error.strerror}') from None
+    args.output.write_text(params_document(
+        result, limits, base_files=args.params, bags=[str(b) for b in args.bags],
+        integration_step=options.integration_step, resync_period=args.resync_period,
+        window=args.window), encoding='utf-8')  # an OSError is a failure (status 1)
     if args.report is not None:
         write_report(args.report, panels)
     print(f'wrote {args.output}' + (f' and {args.report}' if args.report else '') +

@@ -28,10 +28,12 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
+from llrr_sim.argtypes import EXIT_USAGE, OneLineParser
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.parameters import (
     Kind,
@@ -45,7 +47,7 @@ from llrr_sim.paramfile import ParamsFileError, parameter_sections, read_params_
 ConfigT = TypeVar('ConfigT')
 
 #: Exit status of a bad invocation: arguments, params files, unknown or invalid parameters.
-USAGE_ERROR = 2
+USAGE_ERROR = EXIT_USAGE
 _TAKES_VALUE = frozenset({'-r', '--remap', '-e', '--enclave', '--log-level',
                           '--log-config-file'})
 
@@ -136,7 +138,12 @@ class DeclaredParameters(Generic[ConfigT]):
         self._apply = apply
         self._check_unknown(argv)
         for spec in specs:
-            node.declare_parameter(spec.name, spec.default, descriptor(spec))
+            try:
+                node.declare_parameter(spec.name, spec.default, descriptor(spec))
+            except InvalidParameterValueException:  # below the descriptor's range
+                value = node._parameter_overrides[spec.name].value
+                raise ParameterError(spec.name, value,
+                                     f'must be {spec.rule.split(";")[0]}') from None
         self._values = {spec.name: spec.check(node.get_parameter(spec.name).value)
                         for spec in specs}
         if before_build is not None:
@@ -239,7 +246,7 @@ def command_line(about: NodeHelp, argv: Sequence[str] | None = None,
     :return: the script's own options, and the whole argv to give ``rclpy.init``.
     """
     args = list(sys.argv if argv is None else argv)
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog=about.prog, description=textwrap.fill(about.summary, width=92),
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=format_help(about.specs, examples=about.examples, docs=about.docs))

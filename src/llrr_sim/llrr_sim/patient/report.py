@@ -20,6 +20,7 @@ from typing import Any, Final, TextIO
 import numpy as np
 from matplotlib.figure import Figure
 
+from llrr_sim.argtypes import EXIT_USAGE
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import JOINT_NAMES, PlantParams
 from llrr_sim.model.params import from_flat as plant_from_flat
@@ -202,7 +203,7 @@ def _exercise_from_file(path: str) -> Exercise:
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Run ``llrr patient`` with parsed ``args``, printing to ``out``; return the exit status.
 
-    A wrong file, argument or parameter value is one line on stderr and status 1.
+    A wrong file, argument or parameter value is one line on stderr and status 2.
     """
     try:
         values = load_params_files(args.params)
@@ -215,7 +216,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         report = build_report(plant, strapped, posture, exercises)
     except (ParamsFileError, ParameterError, ReportError) as error:
         print(f'llrr patient: error: {error}', file=sys.stderr)
-        return 1
+        return EXIT_USAGE
     report['patient']['enabled_in_config'] = patient.enabled
     if args.plot:
         passive_figure().savefig(args.plot, dpi=110)

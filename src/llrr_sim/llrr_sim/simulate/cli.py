@@ -14,10 +14,11 @@ import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Final, NoReturn, TextIO
+from typing import Final, TextIO
 
 import numpy as np
 
+from llrr_sim.argtypes import EXIT_FAILED, EXIT_USAGE, OneLineParser
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import JOINT_NAMES, to_flat
 from llrr_sim.model.simulator import Trajectory, simulate
@@ -30,8 +31,6 @@ from llrr_sim.simulate.progress import ProgressLine
 from llrr_sim.simulate.settings import Settings, load_settings, parse_assignment
 
 PROG: Final = 'llrr-simulate'
-EXIT_FAILED: Final = 1
-EXIT_USAGE: Final = 2
 # The samples are held in memory (about 300 bytes each) before they are written; beyond
 # this a run is a mistake (a rate meant in kHz) rather than a plan.
 MAX_SAMPLES: Final = 2_000_000
@@ -60,15 +59,6 @@ exit status: 0 ok, 2 wrong input, 1 the run or writing its output failed.
 """
 
 
-class _UsageError(Exception):
-    """Raised instead of argparse's print-usage-and-exit, so main() reports one line."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise _UsageError(message)
-
-
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -81,7 +71,7 @@ def _positive(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``llrr-simulate``."""
-    parser = _Parser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
+    parser = OneLineParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--params', nargs='+', default=[], metavar='FILE',
                         help='ROS 2 params files of the plant node, later ones override '
@@ -109,9 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``llrr-simulate`` with ``argv`` (default: the command line); return the exit code."""
     try:
         args = build_parser().parse_args(argv)
-    except _UsageError as error:
-        return _fail(f'{error} (see {PROG} --help)', EXIT_USAGE)
-    except SystemExit as done:  # --help
+    except SystemExit as done:  # --help, or a usage error already printed in one line
         return done.code if isinstance(done.code, int) else 0
     try:
         run(args, stdout=sys.stdout, stderr=sys.stderr,
