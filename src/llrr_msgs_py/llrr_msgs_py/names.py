@@ -53,6 +53,12 @@ LIST_PARAMETERS_SERVICE: Final = '~/list_parameters'
 #: Trajectories for the controller (``trajectory_msgs/JointTrajectory``, the topic interface of
 #: ros2_control's joint_trajectory_controller).
 JOINT_TRAJECTORY: Final = 'joint_trajectory'
+#: The controller's services (``std_srvs/Trigger``) and its latched safety state
+#: (``std_msgs/String``, transient local).
+START_SERVICE: Final = '~/start'
+STOP_SERVICE: Final = '~/stop'
+RESET_FAULT_SERVICE: Final = '~/reset_fault'
+SAFETY_TOPIC: Final = '~/safety'
 
 #: Integer parameter of the plant node: integration steps one call of ``~/step`` advances.
 STEP_COUNT_PARAMETER: Final = 'step_count'

@@ -112,6 +112,32 @@ def _is_sequence(value: Any) -> bool:
         and hasattr(value, '__len__')
 
 
+def parse_value(raw: str) -> Any:
+    """Type a value given as text as YAML does (``[0, 0, 0]``, ``false``, ``2``).
+
+    Scalars YAML leaves as strings but that read as numbers (``1e-3``, ``nan``) become
+    floats, so exponent notation works and a non-finite value meets the parameter's rule
+    instead of a confusing type error. Here, not in the loader, so that ``llrr param set``
+    parses as ``--set`` does without importing the model (numba: 2-3 s).
+
+    :raises yaml.YAMLError: if ``raw`` is not YAML.
+    """
+    import yaml
+
+    return _numbers_from_strings(yaml.safe_load(raw))
+
+
+def _numbers_from_strings(value: Any) -> Any:
+    if isinstance(value, list):
+        return [_numbers_from_strings(item) for item in value]
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
 def did_you_mean(name: str, candidates: Iterable[str]) -> str:
     """Return ``' (did you mean a, b?)'`` for the candidates close to ``name``, else ``''``."""
     close = difflib.get_close_matches(name, sorted(candidates), n=3, cutoff=0.6)

@@ -1,4 +1,4 @@
-"""The everyday ``llrr`` actions on a running plant: publish, echo, parameters, services."""
+"""The everyday ``llrr`` actions on a running plant: publish, parameters, services, step."""
 
 from __future__ import annotations
 
@@ -9,17 +9,68 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any, Final, TextIO
+from pathlib import Path
+from typing import Final, TextIO
 
 import numpy as np
 
+from llrr_msgs_py import names
 from llrr_msgs_py.names import JOINT_NAMES
+from llrr_sim.argtypes import UsageError, count, positive
 from llrr_sim.client import ClientError, PlantClient, Session
 
 #: The plant parameter commands are clamped to (+-), in volts.
 SUPPLY_VOLTAGE: Final = 'supply_voltage'
 #: Send times closer than this (s) are one time.
 SAME_TIME: Final = 1e-9
+
+
+def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add ``pub``, ``param``, ``reset``, ``pause``, ``resume`` and ``step`` to ``llrr``."""
+    pub = commands.add_parser('pub', help='hold a voltage on one joint, or play a CSV profile')
+    pub.add_argument('joint', nargs='?', choices=JOINT_NAMES)
+    pub.add_argument('volts', nargs='?', type=float)
+    pub.add_argument('--profile', type=Path, help='CSV time,hip,knee,ankle (as llrr-simulate)')
+    pub.add_argument('--rate', type=positive, default=20.0,
+                     help='re-send rate in Hz, keeps the watchdog fed (default %(default)s)')
+    pub.add_argument('--duration', type=positive,
+                     help='seconds to publish (default: until Ctrl-C; profile: its length)')
+    pub.add_argument('--wait-matching', '-w', type=count, default=1, metavar='N',
+                     help='before the first command, wait (up to --timeout) until N '
+                     'subscriptions of each voltage topic have matched, and every one this '
+                     'process has discovered; give 2 with the plant and a recorder running '
+                     '(a recorder discovered late would miss the first commands) '
+                     '(default %(default)s)')
+    pub.add_argument('--end', choices=('zero', 'watchdog'), default='zero',
+                     help="at the end and on Ctrl-C: 'zero' sends 0 V (the pulse lasts "
+                     "--duration), 'watchdog' sends nothing (the plant zeroes the joint "
+                     "after its command_timeout) (default %(default)s)")
+    pub.set_defaults(func=publish)
+
+    param = commands.add_parser('param', help='set, get or list parameters of the plant (or '
+                                'of the node --node names: llrr --node llrr_replay param ...)')
+    param_commands = param.add_subparsers(dest='param_command', required=True,
+                                          metavar='ACTION')
+    param_set_parser = param_commands.add_parser(
+        'set', help='NAME VALUE (YAML: 5, true, [0, 0, 0])')
+    param_set_parser.add_argument('name')
+    param_set_parser.add_argument('value')
+    param_set_parser.set_defaults(func=param_set)
+    param_get_parser = param_commands.add_parser('get', help='NAME...')
+    param_get_parser.add_argument('names', nargs='+')
+    param_get_parser.set_defaults(func=param_get)
+    param_commands.add_parser('list', help='the names of every parameter').set_defaults(
+        func=param_list)
+
+    for command, service, text in (
+            ('reset', names.RESET_SERVICE, 'back to the initial state, t = 0'),
+            ('pause', names.PAUSE_SERVICE, 'stop simulated time'),
+            ('resume', names.RESUME_SERVICE, 'run paced again')):
+        commands.add_parser(command, help=text).set_defaults(func=trigger(service))
+    step_parser = commands.add_parser('step', help='advance the paused plant by N integration '
+                                      'steps')
+    step_parser.add_argument('count', type=count)
+    step_parser.set_defaults(func=step)
 
 
 def _client(session: Session, args: argparse.Namespace) -> PlantClient:
@@ -61,6 +112,19 @@ def send_times(rate: float, duration: float | None, changes: Sequence[float]) ->
         yield tick
 
 
+def send_rate(rate: float, duration: float | None, changes: Sequence[float]) -> float:
+    """Return the rate :func:`send_times` sends at: ``rate``, or a profile's faster rows.
+
+    A profile's rows go out besides the re-sends (``llrr excite --play``: rows at 100 Hz
+    with ``--rate 20`` send 100 a second), so ``llrr pub`` says the rate it actually sends
+    at (the typical interval, the median), not the re-send rate.
+    """
+    if duration is None or not changes:
+        return rate
+    intervals = np.diff(list(send_times(rate, duration, changes)))
+    return rate if not len(intervals) else float(1.0 / np.median(intervals))
+
+
 def publish(args: argparse.Namespace, out: TextIO) -> None:
     """``llrr pub``: hold a voltage step on one joint, or play a CSV profile on all three.
 
@@ -71,15 +135,20 @@ def publish(args: argparse.Namespace, out: TextIO) -> None:
     (``--end watchdog``: nothing; the plant's ``command_timeout`` then ends the pulse).
     """
     source = _voltage_source(args)
+    from rcl_interfaces.srv import GetParameters
+
     with Session('llrr_pub') as session:
         client = _client(session, args)
+        # Its discovery overlaps the wait for the subscribers (the supply check below).
+        client.prepare(GetParameters, client.service(names.GET_PARAMETERS_SERVICE))
         status = client.wait_for_command_subscribers(args.wait_matching, source.joints)
         if not status.complete(args.wait_matching):
             print(f'llrr pub: warning: not all matched: {status.describe()} (waited for '
                   f'{args.wait_matching} each); publishing anyway', file=sys.stderr)
         _warn_if_clamped(client, source)
         topics = client.voltage_topics()
-        print(f'publishing on {", ".join(topics[j] for j in source.joints)} at {args.rate:g} Hz'
+        print(f'publishing on {", ".join(topics[j] for j in source.joints)} at '
+              f'{send_rate(args.rate, args.duration, source.changes):.4g} Hz'
               + (f' for {args.duration:g} s' if args.duration else ' until Ctrl-C')
               + (', then 0 V' if args.end == 'zero' else '') + f' (matched: {status.describe()})',
               file=out, flush=True)
@@ -110,7 +179,7 @@ def _warn_if_clamped(client: PlantClient, source: VoltageSource) -> None:
 def _voltage_source(args: argparse.Namespace) -> VoltageSource:
     if args.profile is not None:
         if args.joint is not None:
-            raise ClientError('give either JOINT VOLTS or --profile FILE, not both')
+            raise UsageError('give either JOINT VOLTS or --profile FILE, not both')
         from llrr_sim.simulate.profile import read_profile
 
         profile = read_profile(args.profile)
@@ -120,69 +189,34 @@ def _voltage_source(args: argparse.Namespace) -> VoltageSource:
             JOINT_NAMES, lambda t: dict(zip(JOINT_NAMES, map(float, profile(t)), strict=True)),
             tuple(map(float, profile.times)), float(np.abs(profile.volts).max()))
     if args.joint is None or args.volts is None:
-        raise ClientError('give JOINT VOLTS (llrr pub hip 10) or --profile FILE')
+        raise UsageError('give JOINT VOLTS (llrr pub hip 10) or --profile FILE')
     if not math.isfinite(args.volts):
-        raise ClientError(f'voltage must be finite, got {args.volts}')
+        raise UsageError(f'voltage must be finite, got {args.volts}')
     step = {args.joint: args.volts}
     return VoltageSource((args.joint,), lambda _t: step, (), abs(args.volts))
-
-
-def echo(args: argparse.Namespace, out: TextIO) -> None:
-    """``llrr echo``: print joint states (or motor states, telemetry) one line each."""
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-
-    from llrr_msgs_py import names
-    from llrr_msgs_py.conversions import joint_arrays, telemetry_rows
-    from llrr_msgs_py.qos import STATE_QOS
-
-    printed = 0
-
-    def show(line: str) -> None:
-        nonlocal printed
-        print(line, file=out, flush=True)
-        printed += 1
-
-    def on_joint_state(msg: JointState) -> None:
-        arrays = joint_arrays(msg)
-        show(f't={arrays.time:.6f}  ' + '  '.join(
-            f'{label}={_vector(values)}' for label, values in
-            (('position', arrays.position), ('velocity', arrays.velocity),
-             ('effort', arrays.effort)) if values is not None))
-
-    def on_telemetry(msg: Float64MultiArray) -> None:
-        show('  '.join(f'{k}={_vector(v)}' for k, v in telemetry_rows(msg).items()))
-
-    with Session('llrr_echo') as session:
-        client = _client(session, args)
-        topic = client.topic(args.topic)
-        if args.topic == names.TELEMETRY:
-            session.node.create_subscription(Float64MultiArray, topic, on_telemetry, STATE_QOS)
-        else:
-            session.node.create_subscription(JointState, topic, on_joint_state, STATE_QOS)
-        client.spin_until(lambda: printed > 0, what=lambda: f'a message on {topic} (' + (
-            client.plants_hint() or 'no plant seen; one in a namespace needs -n NAMESPACE')
-            + ')')
-        while args.count is None or printed < args.count:
-            session.executor.spin_once(timeout_sec=0.1)
-
-
-def _vector(values: Any) -> str:
-    return '[' + ' '.join(f'{v:+.6f}' for v in np.asarray(values)) + ']'
 
 
 def param_set(args: argparse.Namespace, out: TextIO) -> None:
     """``llrr param set NAME VALUE``: typed like the declared parameter (5 -> 5.0).
 
     The value is checked against the declared type before it is sent, so a mistyped one gets
-    the words ``llrr-simulate`` uses (``must be a number``).
+    the words ``llrr-simulate`` uses (``must be a number``). The set service's client is made
+    first, so that its discovery overlaps the describe call.
     """
-    from llrr_sim.client.plant import typed_value
-    from llrr_sim.simulate.settings import parse_assignment
+    import yaml
+    from rcl_interfaces.srv import SetParameters
 
-    name, value = parse_assignment(f'{args.name}={args.value}')
+    from llrr_sim.client.plant import typed_value
+    from llrr_sim.parameters import parse_value
+
+    name = args.name
+    try:
+        value = parse_value(args.value)
+    except yaml.YAMLError:
+        raise UsageError(f'{name}: value {args.value!r} is not valid YAML') from None
     with Session('llrr_param') as session:
         client = _client(session, args)
+        client.prepare(SetParameters, client.service(names.SET_PARAMETERS_SERVICE))
         value = typed_value(name, value, client.describe([name])[name].type)
         client.set_parameters({name: value})
         print(f'{name} = {value!r}', file=out)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, TextIO
 
-from llrr_sim.argtypes import count, positive
+from llrr_sim.argtypes import UsageError, count, positive
 from llrr_sim.cli.children import Children
 
 #: How often the fleet looks for a twin that exited on its own, s.
@@ -32,7 +32,11 @@ _PROFILE_VARIABLE: Final = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 
 
 class FleetError(RuntimeError):
-    """The fleet could not start or a twin failed; the message says which."""
+    """A twin failed or did not stop cleanly; the message says which."""
+
+
+#: Parameters rclpy declares on every node: a ``--set`` may give them.
+ROS_OWN_PARAMETERS: Final = frozenset({'use_sim_time'})
 
 
 @dataclass(frozen=True)
@@ -49,32 +53,63 @@ def plan(count: int | None, prefix: str, params: Sequence[Path], twin_params: Se
     """Return the twins to start, checking every params file before anything starts.
 
     :param count: number of twins; None takes one per ``twin_params`` file.
-    :raises FleetError: for a missing params file, a bad count or a bad override.
+    :raises UsageError: for a missing params file, a bad count or a bad override.
     """
     pattern = len(twin_params) == 1 and '{i}' in twin_params[0]
     if count is None:
         if not twin_params or pattern:
-            raise FleetError('give the number of twins, or one --twin-params file per twin')
+            raise UsageError('give the number of twins, or one --twin-params file per twin')
         count = len(twin_params)
     if twin_params and not pattern and len(twin_params) != count:
-        raise FleetError(f'{count} twins but {len(twin_params)} --twin-params files (give one '
+        raise UsageError(f'{count} twins but {len(twin_params)} --twin-params files (give one '
                          "per twin, or one pattern with {i})")
-    bad = [o for o in overrides if ':=' not in o or o.startswith(':=')]
-    if bad:
-        raise FleetError(f'--set {bad[0]!r}: expected NAME:=VALUE')
+    check_overrides(overrides)
     twins = []
     for index in range(count):
         own = [twin_params[0].format(i=index)] if pattern else list(twin_params[index:index + 1])
         files = (*params, *map(Path, own))
         missing = [str(p) for p in files if not p.is_file()]
         if missing:
-            raise FleetError(f'params file not found: {missing[0]}')
+            raise UsageError(f'params file not found: {", ".join(missing)}')
         namespace = f'/{prefix}{index}'
         argv = ('--ros-args', '-r', f'__ns:={namespace}',
                 *(a for p in files for a in ('--params-file', str(p))),
                 *(a for o in overrides for a in ('-p', o)))
         twins.append(Twin(namespace, files, argv))
     return twins
+
+
+def check_overrides(overrides: Sequence[str]) -> None:
+    """Check every ``--set NAME:=VALUE`` against the plant's parameters, before any twin starts.
+
+    :raises UsageError: naming every override that is malformed, unknown (with a
+        did-you-mean) or of the wrong type, in one line.
+    """
+    from llrr_sim.model.errors import ParameterError
+    from llrr_sim.parameters import did_you_mean
+    from llrr_sim.simulate.errors import InputError
+    from llrr_sim.simulate.settings import parse_assignment
+    from llrr_sim.twin.config import PARAMETER_SPECS
+
+    specs = {spec.name: spec for spec in PARAMETER_SPECS}
+    problems = []
+    for override in overrides:
+        name, sep, raw = override.partition(':=')
+        if not sep or not name:
+            problems.append(f'{override!r}: expected NAME:=VALUE')
+            continue
+        if name in ROS_OWN_PARAMETERS:
+            continue
+        if name not in specs:
+            problems.append(f'unknown parameter {name}'
+                            + (did_you_mean(name, specs) or ' (llrr-plant --help lists them)'))
+            continue
+        try:
+            specs[name].check(parse_assignment(f'{name}={raw}')[1])
+        except (InputError, ParameterError) as error:
+            problems.append(str(error))
+    if problems:
+        raise UsageError(f'--set: {"; ".join(problems)}')
 
 
 def dds_environment(profile: Path | None, environ: Mapping[str, str] = os.environ
@@ -84,12 +119,12 @@ def dds_environment(profile: Path | None, environ: Mapping[str, str] = os.enviro
     The profile is Fast DDS's: under another RMW (``RMW_IMPLEMENTATION``; unset is Jazzy's
     default, Fast DDS) it is left out and the note says so.
 
-    :raises FleetError: if the profile file does not exist.
+    :raises UsageError: if the profile file does not exist.
     """
     if profile is None:
         return {}, None
     if not profile.is_file():
-        raise FleetError(f'--dds-profile: file not found: {profile}')
+        raise UsageError(f'--dds-profile: file not found: {profile}')
     rmw = environ.get('RMW_IMPLEMENTATION') or 'rmw_fastrtps_cpp'
     if not rmw.startswith('rmw_fastrtps'):
         return {}, f'--dds-profile left out: it is a Fast DDS profile and the RMW is {rmw}'
@@ -99,7 +134,8 @@ def dds_environment(profile: Path | None, environ: Mapping[str, str] = os.enviro
 def run_fleet(args: argparse.Namespace, out: TextIO) -> int:
     """Start the twins, wait for Ctrl-C (or ``--duration``), stop them all; return the status.
 
-    :raises FleetError: if the plan is invalid or a twin exits on its own.
+    :raises UsageError: if the plan is invalid.
+    :raises FleetError: if a twin exits on its own or does not stop cleanly.
     """
     twins = plan(args.count, args.prefix, args.params, args.twin_params, args.set)
     env, note = dds_environment(args.dds_profile)

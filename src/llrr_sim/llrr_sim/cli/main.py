@@ -1,7 +1,9 @@
 """``llrr``: drive the twin from a shell on a pip install (no ros2cli needed).
 
-Every sub-command is a function ``(args, out) -> None`` raising one of the errors in
-:data:`_USER_ERRORS` with a one-line message; :func:`main` prints it and exits with status 1.
+Every sub-command is a function ``(args, out) -> None`` (or an exit status) raising an error
+with a one-line message; :func:`main` prints it as ``llrr COMMAND: error: ...`` and exits
+with status 2 for a wrong invocation (:func:`_usage_errors`), 1 for a failure while running
+(:func:`_failures`); the rule is :mod:`llrr_sim.argtypes`'s, the same in every console script.
 """
 
 from __future__ import annotations
@@ -11,12 +13,20 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Final, TextIO
 
-from llrr_msgs_py import names
-from llrr_msgs_py.names import JOINT_NAMES, JOINT_STATES, MOTOR_STATES, PLANT_NODE, TELEMETRY
-from llrr_sim.argtypes import count, positive
-from llrr_sim.cli import actions, fleet
+from llrr_msgs_py.names import PLANT_NODE
+from llrr_sim.argtypes import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_USAGE,
+    OneLineParser,
+    UsageError,
+    one_line,
+    positive,
+)
+from llrr_sim.cli import actions, controller, fleet, watch
+from llrr_sim.client import ClientError, ParameterRefused
 from llrr_sim.trials.cli import expand_shorthand
 
 
@@ -36,62 +46,18 @@ def _demo(args: argparse.Namespace, out: TextIO) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Return the parser of the ``llrr`` command."""
-    parser = argparse.ArgumentParser(
+    """Return the parser of the ``llrr`` command (usage errors: one line, status 2)."""
+    parser = OneLineParser(
         prog='llrr', description='Drive the LLRR digital twin over ROS 2 topics and services '
-        '(uses ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE).')
+        '(uses ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE).',
+        epilog='exit status: 0 done (also Ctrl-C on pub, echo, diagnostics), 2 wrong '
+        'invocation (arguments, files, parameter names or values), 1 failed while running, '
+        '130 interrupted.')
     _add_plant_options(parser, defaults=True)
     commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
-
-    pub = commands.add_parser('pub', help='hold a voltage on one joint, or play a CSV profile')
-    pub.add_argument('joint', nargs='?', choices=JOINT_NAMES)
-    pub.add_argument('volts', nargs='?', type=float)
-    pub.add_argument('--profile', type=Path, help='CSV time,hip,knee,ankle (as llrr-simulate)')
-    pub.add_argument('--rate', type=positive, default=20.0,
-                     help='re-send rate in Hz, keeps the watchdog fed (default %(default)s)')
-    pub.add_argument('--duration', type=positive,
-                     help='seconds to publish (default: until Ctrl-C; profile: its length)')
-    pub.add_argument('--wait-matching', '-w', type=count, default=1, metavar='N',
-                     help='before the first command, wait (up to --timeout) until N '
-                     'subscriptions of each voltage topic have matched, and every one this '
-                     'process has discovered; give 2 with the plant and a recorder running '
-                     '(a recorder discovered late would miss the first commands) '
-                     '(default %(default)s)')
-    pub.add_argument('--end', choices=('zero', 'watchdog'), default='zero',
-                     help="at the end and on Ctrl-C: 'zero' sends 0 V (the pulse lasts "
-                     "--duration), 'watchdog' sends nothing (the plant zeroes the joint "
-                     "after its command_timeout) (default %(default)s)")
-    pub.set_defaults(func=actions.publish)
-
-    echo = commands.add_parser('echo', help='print joint states (one line per message)')
-    echo.add_argument('--count', type=count, help='stop after N messages')
-    echo.add_argument('--topic', default=JOINT_STATES,
-                      choices=(JOINT_STATES, MOTOR_STATES, TELEMETRY))
-    echo.set_defaults(func=actions.echo)
-
-    param = commands.add_parser('param', help='set, get or list parameters of the plant (or '
-                                'of the node --node names: llrr --node llrr_replay param ...)')
-    param_commands = param.add_subparsers(dest='param_command', required=True,
-                                          metavar='ACTION')
-    param_set = param_commands.add_parser('set', help='NAME VALUE (YAML: 5, true, [0, 0, 0])')
-    param_set.add_argument('name')
-    param_set.add_argument('value')
-    param_set.set_defaults(func=actions.param_set)
-    param_get = param_commands.add_parser('get', help='NAME...')
-    param_get.add_argument('names', nargs='+')
-    param_get.set_defaults(func=actions.param_get)
-    param_list = param_commands.add_parser('list', help='the names of every parameter')
-    param_list.set_defaults(func=actions.param_list)
-
-    for command, service, text in (
-            ('reset', names.RESET_SERVICE, 'back to the initial state, t = 0'),
-            ('pause', names.PAUSE_SERVICE, 'stop simulated time'),
-            ('resume', names.RESUME_SERVICE, 'run paced again')):
-        commands.add_parser(command, help=text).set_defaults(func=actions.trigger(service))
-    step = commands.add_parser('step', help='advance the paused plant by N integration steps')
-    step.add_argument('count', type=count)
-    step.set_defaults(func=actions.step)
-
+    actions.register(commands)
+    watch.register(commands)
+    controller.register(commands)
     demo = commands.add_parser('demo', help="run the paper's voltage-step experiment into a "
                                'bag under bags/ and plot it')
     demo.add_argument('--duration', type=positive, default=3.0,
@@ -118,7 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 # The commands that talk to a running plant: they take its options after their own name as
 # well (``llrr echo -n /llrr_0``, as ``ros2 topic echo`` users type), not only before it.
-_PLANT_COMMANDS = ('pub', 'echo', 'param', 'reset', 'pause', 'resume', 'step', 'excite')
+_PLANT_COMMANDS = ('pub', 'echo', 'param', 'reset', 'pause', 'resume', 'step', 'excite',
+                   'controller', 'call')
 
 
 def _add_plant_options(parser: argparse.ArgumentParser, defaults: bool) -> None:
@@ -152,36 +119,61 @@ def _register_bag_tools(commands: argparse._SubParsersAction) -> None:  # type: 
     register(commands)
 
 
-def _user_errors() -> tuple[type[BaseException], ...]:
-    from llrr_sim.bag.errors import BagError
-    from llrr_sim.cli.demo import DemoError
-    from llrr_sim.client import ClientError
+def _usage_errors() -> tuple[type[BaseException], ...]:
+    """Return the errors that mean a wrong invocation (status 2), found before anything runs."""
     from llrr_sim.identify.errors import IdentifyError
     from llrr_sim.model.errors import ParameterError
+    from llrr_sim.paramfile import ParamsFileError
     from llrr_sim.simulate.errors import InputError
 
-    return (ClientError, DemoError, fleet.FleetError, BagError, ParameterError, InputError,
-            OSError, IdentifyError)
+    return (UsageError, ParameterRefused, ParamsFileError, ParameterError, InputError,
+            IdentifyError)
+
+
+def _failures() -> tuple[type[BaseException], ...]:
+    """Return the errors of a right invocation that failed while running (status 1)."""
+    from llrr_sim.bag.errors import BagError
+    from llrr_sim.cli.children import ChildError
+    from llrr_sim.cli.demo import DemoError
+
+    return (ClientError, ChildError, DemoError, fleet.FleetError, BagError, OSError)
+
+
+#: The commands that run until Ctrl-C: it is their normal end (status 0).
+_UNTIL_INTERRUPTED: Final = ('pub', 'echo', 'diagnostics')
 
 
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
-    """Run ``llrr``; return the exit status (0 ok, 1 failed, 130 interrupted; usage: 2)."""
+    """Run ``llrr``; return the exit status (0 ok, 2 wrong invocation, 1 failed, 130 Ctrl-C)."""
     args = build_parser().parse_args(expand_shorthand(sys.argv[1:] if argv is None else argv))
     stream = out or sys.stdout
+    prog = f'llrr {args.command}'
     try:
         status: Any = args.func(args, stream) if args.command != 'bag' else args.func(args)
     except KeyboardInterrupt:
-        return 0 if args.command in ('pub', 'echo') else 130
-    except _user_errors() as error:
-        print(f'llrr {args.command}: error: {error}', file=sys.stderr)
-        return 1
+        if args.command in _UNTIL_INTERRUPTED:
+            return 0
+        print(f'{prog}: interrupted', file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except _usage_errors() as error:
+        print(f'{prog}: error: {one_line(str(error))}', file=sys.stderr)
+        return EXIT_USAGE
+    except _failures() as error:
+        print(f'{prog}: error: {one_line(_describe(error))}', file=sys.stderr)
+        return EXIT_FAILED
     except Exception as error:  # a bug: still one line, the traceback on request
         if os.environ.get('LLRR_DEBUG'):
             raise
-        print(f'llrr {args.command}: internal error: {type(error).__name__}: {error} '
+        print(f'{prog}: internal error: {type(error).__name__}: {error} '
               '(LLRR_DEBUG=1 shows the traceback)', file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     return int(status or 0)
+
+
+def _describe(error: BaseException) -> str:
+    if isinstance(error, OSError) and error.strerror:
+        return f'{error.filename}: {error.strerror}' if error.filename else error.strerror
+    return str(error)
 
 
 if __name__ == '__main__':

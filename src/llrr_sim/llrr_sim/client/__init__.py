@@ -4,7 +4,8 @@ Used by the ``llrr`` command, the benchmarks and the integration tests; no ros2c
 """
 
 from llrr_sim.client.matching import MatchingStatus, matching_status
-from llrr_sim.client.plant import ClientError, PlantClient
+from llrr_sim.client.plant import ClientError, ParameterRefused, PlantClient
 from llrr_sim.client.session import Session
 
-__all__ = ['ClientError', 'MatchingStatus', 'PlantClient', 'Session', 'matching_status']
+__all__ = ['ClientError', 'MatchingStatus', 'ParameterRefused', 'PlantClient', 'Session',
+           'matching_status']

@@ -14,9 +14,11 @@ from typing import Any, TypeVar
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
+from rclpy.client import Client
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.publisher import Publisher
 from rclpy.task import Future
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -27,10 +29,16 @@ from llrr_sim.client.matching import MatchingStatus, MatchingWait
 from llrr_sim.parameters import Kind, ParameterSpec, did_you_mean
 
 T = TypeVar('T')
+#: Seconds a node may show other services but not the one called before the call fails.
+ABSENCE_SETTLE = 1.0
 
 
 class ClientError(RuntimeError):
     """The plant did not answer, or refused what was asked; the message says which."""
+
+
+class ParameterRefused(ClientError):
+    """The node has no such parameter, or refused the value: the caller's mistake."""
 
 
 class PlantClient:
@@ -45,9 +53,18 @@ class PlantClient:
         self.plant = plant
         self.namespace = namespace
         self.timeout = timeout
-        self._voltage = {j: node.create_publisher(Float64, self.topic(names.voltage_topic(j)),
-                                                  COMMAND_QOS)
-                         for j in names.JOINT_NAMES}
+        self._publishers: dict[str, Publisher] | None = None
+        self._clients: dict[str, Client] = {}
+
+    @property
+    def _voltage(self) -> dict[str, Publisher]:
+        # Made on first use: a parameter or service call has no voltage publishers for the
+        # plant and every other process to discover.
+        if self._publishers is None:
+            self._publishers = {
+                j: self.node.create_publisher(Float64, self.topic(names.voltage_topic(j)),
+                                              COMMAND_QOS) for j in names.JOINT_NAMES}
+        return self._publishers
 
     def topic(self, relative: str) -> str:
         """Return ``relative`` resolved in the plant's namespace."""
@@ -74,29 +91,53 @@ class PlantClient:
                 raise ClientError(f'timed out waiting for {what() if callable(what) else what}')
             self.executor.spin_once(timeout_sec=0.02)
 
+    def prepare(self, service_type: Any, name: str) -> Client:
+        """Return our client of service ``name``, made once.
+
+        Made early, it is discovered while other calls run (``llrr param set`` describes,
+        then sets).
+        """
+        client = self._clients.get(name)
+        if client is None:
+            client = self._clients[name] = self.node.create_client(service_type, name)
+        return client
+
     def _call(self, service_type: Any, name: str, request: Any) -> Any:
-        client = self.node.create_client(service_type, name)
-        try:
-            self.spin_until(client.service_is_ready,
-                            what=lambda: f'service {name} ({self._is_it_running()})')
-            future: Future = client.call_async(request)
-            self.spin_until(future.done, what=f'an answer from {name}')
-            if future.exception() is not None:
-                raise ClientError(f'{name} failed: {future.exception()}')
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+        client = self.prepare(service_type, name)
+        missing = _Absence(self.node, name, _type_name(service_type), self._plants_seen)
+        self.spin_until(lambda: client.service_is_ready() or missing.settled(),
+                        what=missing.describe)
+        if not client.service_is_ready():
+            raise ClientError(missing.describe())
+        future: Future = client.call_async(request)
+        self.spin_until(future.done, what=f'an answer from {name}')
+        if future.exception() is not None:
+            raise ClientError(f'{name} failed: {future.exception()}')
+        return future.result()
+
+    def _plants_seen(self, node_name: str) -> str:
+        """Return :meth:`plants_hint` for our plant's name, else ``''``."""
+        return self.plants_hint() if node_name == self.plant else ''
+
+    def call_trigger(self, name: str, refusal: str = '') -> str:
+        """Call the ``std_srvs/Trigger`` service ``name`` (absolute); return its message.
+
+        :param refusal: how a refusal's message starts (default ``'<name> refused'``).
+        :raises ClientError: if it does not exist (with near names), is of another type,
+            or refuses (its message says why).
+        """
+        response = self._call(Trigger, name, Trigger.Request())
+        if not response.success:
+            raise ClientError(f'{refusal or name + " refused"}: {response.message}')
+        return str(response.message)
 
     def trigger(self, private: str) -> str:
         """Call the plant's ``std_srvs/Trigger`` service ``private``; return its message.
 
         :raises ClientError: if the plant refuses (its message says why).
         """
-        response = self._call(Trigger, self.service(private), Trigger.Request())
-        if not response.success:
-            raise ClientError(f'{self.plant} refused {private.removeprefix("~/")}: '
-                              f'{response.message}')
-        return str(response.message)
+        return self.call_trigger(self.service(private),
+                                 f'{self.plant} refused {private.removeprefix("~/")}')
 
     def step(self, count: int) -> str:
         """Set ``step_count``, call ``~/step`` and wait for the state after the last step.
@@ -153,7 +194,7 @@ class PlantClient:
             if name not in known:
                 hint = did_you_mean(name, known) or (
                     f' (it has {len(known)}; llrr param list shows them)')
-                raise ClientError(f'{self.plant} has no parameter {name!r}{hint}')
+                raise ParameterRefused(f'{self.plant} has no parameter {name!r}{hint}')
 
     def describe(self, parameter_names: Sequence[str]) -> dict[str, ParameterDescriptor]:
         """Return the descriptor of each of ``parameter_names``.
@@ -180,7 +221,7 @@ class PlantClient:
         result: SetParametersResult
         for name, result in zip(values, response.results, strict=True):
             if not result.successful:
-                raise ClientError(f'{self.plant} refused {name}: {result.reason}')
+                raise ParameterRefused(f'{self.plant} refused {name}: {result.reason}')
 
     def voltage_topics(self) -> dict[str, str]:
         """Return each joint's resolved command topic (``{'hip': '/hip/voltage', ...}``)."""
@@ -252,6 +293,65 @@ class PlantClient:
         """Publish one voltage command per joint named in ``volts``."""
         for joint, value in volts.items():
             self._voltage[joint].publish(Float64(data=float(value)))
+
+
+class _Absence:
+    """Whether a service's node is in the graph without it; what to say while it is missing.
+
+    The node's services are announced together when its process is discovered, so a node
+    that shows others but not this one for :data:`ABSENCE_SETTLE` seconds lacks it: the
+    call fails then, not at the timeout.
+    """
+
+    def __init__(self, node: Node, name: str, type_name: str,
+                 hint: Callable[[str], str], clock: Callable[[], float] = time.monotonic
+                 ) -> None:
+        """Watch service ``name`` of type ``type_name``; ``hint(node)`` adds to a missing node."""
+        self._node = node
+        self._hint = hint
+        self.name = name
+        self._type_name = type_name
+        self._clock = clock
+        self.node_path, _, self.service = name.rpartition('/')
+        namespace, _, self.node_name = self.node_path.rpartition('/')
+        self._namespace = namespace or '/'
+        self._since: float | None = None
+
+    def _services(self) -> dict[str, list[str]] | None:
+        """Return the node's services and their types, or None while it is not in the graph."""
+        if (self.node_name, self._namespace) not in self._node.get_node_names_and_namespaces():
+            return None
+        return dict(self._node.get_service_names_and_types_by_node(self.node_name,
+                                                                   self._namespace))
+
+    def settled(self) -> bool:
+        """Tell whether the node has shown other services, not this one, for a while."""
+        services = self._services()
+        if not services or (self.name in services and self._type_name in services[self.name]):
+            self._since = None
+            return False
+        now = self._clock()
+        self._since = now if self._since is None else self._since
+        return now - self._since >= ABSENCE_SETTLE
+
+    def describe(self) -> str:
+        """Say what is missing: the node, its service (with near names), or the type."""
+        services = self._services()
+        if services is None:
+            hint = self._hint(self.node_name)
+            return (f'service {self.name} (is {self.node_name} running on this ROS_DOMAIN_ID?'
+                    + (f' {hint}' if hint else '') + ')')
+        if self.name in services and self._type_name not in services[self.name]:
+            return (f'service {self.name}: it is a {", ".join(services[self.name])}, not a '
+                    f'{self._type_name}')
+        return f'service {self.name}: {self.node_path} has no such service' + (
+            did_you_mean(self.name, services)
+            or f' (it has {", ".join(sorted(services)) or "none yet"})')
+
+
+def _type_name(service_type: Any) -> str:
+    """Return ``'std_srvs/srv/Trigger'`` for the class ``std_srvs.srv.Trigger``."""
+    return f'{service_type.__module__.split(".")[0]}/srv/{service_type.__name__}'
 
 
 _KINDS: dict[int, Kind] = {

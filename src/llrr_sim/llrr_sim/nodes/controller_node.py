@@ -73,10 +73,6 @@ from llrr_sim.paramfile import load_params_files
 
 REFERENCE_TOPIC: Final = '~/reference'
 ERROR_TOPIC: Final = '~/error'
-SAFETY_TOPIC: Final = '~/safety'
-START_SERVICE: Final = '~/start'
-STOP_SERVICE: Final = '~/stop'
-RESET_FAULT_SERVICE: Final = '~/reset_fault'
 _DIAGNOSTICS_PERIOD: Final = 1.0
 #: ~/reference and ~/error go out every this many control periods (100 Hz at 1 kHz).
 _MONITOR_DIVIDER: Final = 10
@@ -191,7 +187,7 @@ class ControllerNode(Node):
         self._path_check = math.inf  # steady time to choose the command path again
         self._pub_reference = self.create_publisher(JointState, REFERENCE_TOPIC, STATE_QOS)
         self._pub_error = self.create_publisher(JointState, ERROR_TOPIC, STATE_QOS)
-        self._pub_safety = self.create_publisher(String, SAFETY_TOPIC, DESCRIPTION_QOS)
+        self._pub_safety = self.create_publisher(String, names.SAFETY_TOPIC, DESCRIPTION_QOS)
         self._pub_diagnostics = self.create_publisher(
             DiagnosticArray, names.DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_states,
@@ -199,8 +195,9 @@ class ControllerNode(Node):
         self._motor_states = PolledSubscription(self, JointState, names.MOTOR_STATES, STATE_QOS)
         self.create_subscription(JointTrajectory, names.JOINT_TRAJECTORY, self._on_trajectory,
                                  COMMAND_QOS)
-        for service, action in ((START_SERVICE, self._start), (STOP_SERVICE, self._stop),
-                                (RESET_FAULT_SERVICE, self._reset_fault)):
+        for service, action in ((names.START_SERVICE, self._start),
+                                (names.STOP_SERVICE, self._stop),
+                                (names.RESET_FAULT_SERVICE, self._reset_fault)):
             self.create_service(Trigger, service, self._service(action))
         self.create_timer(_DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self._choose_command_path()

@@ -153,6 +153,10 @@ class RecorderNode(Node):
             self._skipped.clear()
         self.get_logger().info(', '.join(f'{n} = {getattr(new, n)}' for n in changed))
 
+    def stop_at(self, stop_ns: int) -> None:
+        """Keep no message received at or after ``stop_ns`` (ns since the epoch)."""
+        self._stop_ns = min(self._stop_ns, stop_ns)
+
     def _set_stop_time(self) -> None:
         limit = self.config.max_duration
         if limit and self._first_ns is not None:
@@ -249,7 +253,13 @@ class RecorderNode(Node):
 
 
 def _take_remaining(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
-    """Spin until the middleware has handed over everything it holds (quiet for a while)."""
+    """Take what the middleware still holds from before the stop, until quiet for a while.
+
+    Messages received after the stop are not kept, so they do not count as activity: a
+    plant publishing on ends the wait :data:`_FINAL_DRAIN_QUIET` after the last message of
+    before the stop (it waited the full :data:`_FINAL_DRAIN_MAX`, 5 s, before).
+    """
+    node.stop_at(time.time_ns())
     deadline = time.monotonic() + _FINAL_DRAIN_MAX
     quiet_since, count = time.monotonic(), node.message_count
     while time.monotonic() < deadline and time.monotonic() - quiet_since < _FINAL_DRAIN_QUIET:

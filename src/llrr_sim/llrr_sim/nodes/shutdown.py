@@ -9,7 +9,7 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import FrameType
-from typing import TYPE_CHECKING, Generic, TypeVar
+from typing import TYPE_CHECKING, Final, Generic, TypeVar
 
 import rclpy
 from rclpy.context import Context
@@ -35,6 +35,10 @@ if TYPE_CHECKING:
     from rclpy.node import Node
 
 
+#: The signals that stop a node process.
+STOP_SIGNALS: Final = (signal.SIGINT, signal.SIGTERM)
+
+
 class StopRequest:
     """Set by SIGINT/SIGTERM; a node's spin loop ends at its next turn, so shutdown is orderly.
 
@@ -42,15 +46,23 @@ class StopRequest:
     this instead: rclpy's own handler shuts the context down while the executor may be
     building a wait set, which raised RCLError instead of ExternalShutdownException, and a
     recorder must still drain and finish its bag after the signal.
+
+    Once set, the process ignores both signals: a stop is under way. A terminal's Ctrl-C
+    reaches a node and the ``llrr`` command that started it (``llrr fleet``), which then
+    sends its own SIGINT; Python puts a signal its code handles back to the default when it
+    finalizes, so that second SIGINT, arriving while the stopped node exited, killed it
+    (status -2: ``did not stop cleanly``). An ignored one stays ignored to the end.
     """
 
     def __init__(self) -> None:
         self.requested = False
-        for number in (signal.SIGINT, signal.SIGTERM):
+        for number in STOP_SIGNALS:
             signal.signal(number, self._set)
 
     def _set(self, _number: int, _frame: FrameType | None) -> None:
         self.requested = True
+        for number in STOP_SIGNALS:
+            signal.signal(number, signal.SIG_IGN)
 
     def __call__(self) -> bool:
         """Return whether a stop was requested."""

@@ -17,7 +17,7 @@ import yaml
 
 from llrr_sim.model.params import PlantParams, known_names
 from llrr_sim.model.simulator import DEFAULT_INTEGRATION_STEP, validate_integration_step
-from llrr_sim.parameters import did_you_mean
+from llrr_sim.parameters import did_you_mean, parse_value
 from llrr_sim.paramfile import load_params_files
 from llrr_sim.patient import effective_plant
 from llrr_sim.patient import known_names as patient_names
@@ -40,11 +40,7 @@ class Settings:
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
-    """Split ``NAME=VALUE`` and type the value as YAML does (``[0, 0, 0]``, ``false``, ``2``).
-
-    Scalars YAML leaves as strings but that read as numbers (``1e-3``, ``nan``) become
-    floats, so exponent notation works and a non-finite value meets the parameter's rule
-    instead of a confusing type error.
+    """Split ``NAME=VALUE`` and type the value as YAML does (:func:`parse_value`).
 
     :raises InputError: if ``text`` is not ``NAME=VALUE`` or the value is not YAML.
     """
@@ -53,21 +49,9 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     if not sep or not name:
         raise InputError(f'--set expects NAME=VALUE, got {text!r}')
     try:
-        value = yaml.safe_load(raw)
+        return name, parse_value(raw)
     except yaml.YAMLError:
         raise InputError(f'--set {name}: value {raw!r} is not valid YAML') from None
-    return name, _numbers_from_strings(value)
-
-
-def _numbers_from_strings(value: Any) -> Any:
-    if isinstance(value, list):
-        return [_numbers_from_strings(item) for item in value]
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return value
-    return value
 
 
 def load_settings(params_files: Iterable[str | Path],
