@@ -25,8 +25,6 @@ from llrr_sim.argtypes import (
     one_line,
     positive,
 )
-from llrr_sim.cli import actions, controller, fleet, watch
-from llrr_sim.client import ClientError, ParameterRefused
 from llrr_sim.trials.cli import expand_shorthand
 
 
@@ -53,6 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog='exit status: 0 done (also Ctrl-C on pub, echo, diagnostics), 2 wrong '
         'invocation (arguments, files, parameter names or values), 1 failed while running, '
         '130 interrupted.')
+    from llrr_sim.cli import actions, controller, fleet, watch  # rclpy: 0.6 s
+
     _add_plant_options(parser, defaults=True)
     commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
     actions.register(commands)
@@ -121,6 +121,7 @@ def _register_bag_tools(commands: argparse._SubParsersAction) -> None:  # type: 
 
 def _usage_errors() -> tuple[type[BaseException], ...]:
     """Return the errors that mean a wrong invocation (status 2), found before anything runs."""
+    from llrr_sim.client import ParameterRefused
     from llrr_sim.identify.errors import IdentifyError
     from llrr_sim.model.errors import ParameterError
     from llrr_sim.paramfile import ParamsFileError
@@ -135,8 +136,10 @@ def _failures() -> tuple[type[BaseException], ...]:
     from llrr_sim.bag.errors import BagError
     from llrr_sim.cli.children import ChildError
     from llrr_sim.cli.demo import DemoError
+    from llrr_sim.cli.fleet import FleetError
+    from llrr_sim.client import ClientError
 
-    return (ClientError, ChildError, DemoError, fleet.FleetError, BagError, OSError)
+    return (ClientError, ChildError, DemoError, FleetError, BagError, OSError)
 
 
 #: The commands that run until Ctrl-C: it is their normal end (status 0).
@@ -145,7 +148,12 @@ _UNTIL_INTERRUPTED: Final = ('pub', 'echo', 'diagnostics')
 
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
     """Run ``llrr``; return the exit status (0 ok, 2 wrong invocation, 1 failed, 130 Ctrl-C)."""
-    args = build_parser().parse_args(expand_shorthand(sys.argv[1:] if argv is None else argv))
+    words = expand_shorthand(sys.argv[1:] if argv is None else argv)
+    try:
+        args = build_parser().parse_args(words)
+    except KeyboardInterrupt:  # while rclpy loads
+        print('llrr: interrupted', file=sys.stderr)
+        return EXIT_INTERRUPTED
     stream = out or sys.stdout
     prog = f'llrr {args.command}'
     try:

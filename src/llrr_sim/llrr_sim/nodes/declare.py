@@ -31,6 +31,7 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.utilities import remove_ros_args
 
 from llrr_sim.argtypes import EXIT_USAGE, OneLineParser
@@ -45,6 +46,7 @@ from llrr_sim.parameters import (
 from llrr_sim.paramfile import ParamsFileError, parameter_sections, read_params_file
 
 ConfigT = TypeVar('ConfigT')
+UnknownROSArgsError = rclpy_implementation.UnknownROSArgsError
 
 #: Exit status of a bad invocation: arguments, params files, unknown or invalid parameters.
 USAGE_ERROR = EXIT_USAGE
@@ -260,7 +262,11 @@ def command_line(about: NodeHelp, argv: Sequence[str] | None = None,
             read_params_file(path)
     except ParamsFileError as error:
         usage_error(about.prog, error)
-    return parser.parse_args(remove_ros_args(args)[1:]), args
+    try:
+        own = remove_ros_args(args)[1:]
+    except UnknownROSArgsError as error:
+        usage_error(about.prog, f'unknown ROS arguments {error}')
+    return parser.parse_args(own), args
 
 
 def usage_error(prog: str, error: Exception | str) -> NoReturn:

@@ -139,17 +139,21 @@ def start_node(factory: Callable[[Context], NodeT], prog: str,
     """Init a context with our signal handling and build a node with ``factory``.
 
     Arguments rcl refuses, unknown parameters and invalid parameter values are a bad
-    invocation: one line ``<prog>: error: ...`` and exit status 2 (``SystemExit``). Any
-    other construction error in ``errors`` (an unusable bag) is printed the same way and
-    gives None: the caller exits with status 1. ``executor`` builds the executor
+    invocation: one line ``<prog>: error: ...`` and exit status 2 (``SystemExit``). An rcl
+    that cannot start (its environment: ``ROS_DOMAIN_ID=abc``) and any construction error in
+    ``errors`` (an unusable bag) are printed the same way and give None: the caller exits
+    with status 1. ``executor`` builds the executor
     (default: a ``SingleThreadedExecutor``).
     """
     context = Context()
     try:
         rclpy.init(args=None if args is None else list(args), context=context,
                    signal_handler_options=SignalHandlerOptions.NO)
-    except (RCLError, UnknownROSArgsError) as error:
+    except UnknownROSArgsError as error:
         usage_error(prog, _first_line(error))
+    except RCLError as error:  # the environment (ROS_DOMAIN_ID=abc): a runtime failure
+        print(f'{prog}: error: {_first_line(error)}', file=sys.stderr)
+        return None
     stop = StopRequest()
     try:
         node = factory(context)

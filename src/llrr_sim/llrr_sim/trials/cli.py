@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Final, TextIO
 
-from llrr_sim.argtypes import count
+from llrr_sim.argtypes import EXIT_INTERRUPTED, EXIT_USAGE, count
 from llrr_sim.trials.report_cli import register as register_report
 
 ACTIONS: Final = ('run', 'report')
@@ -31,7 +31,7 @@ written as DIR/chunks/chunk-NNNNNN.parquet. Run the same command again after a s
 chunks already written are skipped. DIR refuses another study. Same study, same rows, bit
 for bit, whatever the number of workers. A --scheduler cluster's workers need llrr_sim
 with the trials extra installed; the params files are read here and sent to them.
-Exit status: 0 done, 1 error, 130 interrupted.
+Exit status: 0 done, 2 wrong invocation (the study file), 1 failed, 130 interrupted.
 examples:
   llrr trial run config/trials/example.yaml -o results/example --workers 2
   dask scheduler --host 10.0.0.5 &  # and on each machine: dask worker tcp://10.0.0.5:8786
@@ -75,7 +75,8 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
 
 def _run(args: argparse.Namespace, out: TextIO) -> int:
     if args.scheduler and args.workers:
-        return _fail('--workers is for the local cluster; a --scheduler cluster has its own')
+        return _fail('--workers is for the local cluster; a --scheduler cluster has its own',
+                     status=EXIT_USAGE)
     try:
         from distributed.scheduler import KilledWorker
 
@@ -87,7 +88,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     try:
         study = load_study(args.study)
     except SpecError as error:
-        return _fail(str(error))
+        return _fail(str(error), status=EXIT_USAGE)
     try:
         summary = run_study(study, args.output, scheduler=args.scheduler,
                             workers=args.workers, progress=sys.stderr)
@@ -102,7 +103,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     except KeyboardInterrupt:
         done = len(finished_chunks(args.output, study))
         return _fail(f'interrupted with {done} of {study.chunks} chunks written; run the '
-                     'same command to resume', status=130)
+                     'same command to resume', status=EXIT_INTERRUPTED)
     print(f'llrr trial: {summary.runs} runs in {summary.chunks} chunks '
           f'({summary.skipped} were done before) in {summary.wall_time:.1f} s; results in '
           f'{args.output} (llrr trial report {args.output} -o {args.output}/report)', file=out)

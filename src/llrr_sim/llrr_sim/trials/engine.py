@@ -15,6 +15,8 @@ import itertools
 import logging
 import math
 import os
+import signal
+import threading
 import time
 import uuid
 from collections.abc import Iterator, Mapping
@@ -77,9 +79,53 @@ def local_cluster(workers: int | None = None) -> LocalCluster:
     sources. The scheduler's HTTP server (health, dashboard if bokeh is installed) takes a
     free port on 127.0.0.1, so studies side by side do not collide on 8787.
     """
-    return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                        processes=True, host='127.0.0.1', dashboard_address='127.0.0.1:0',
-                        silence_logs=logging.ERROR)
+    with sigint_ignored_by_children():
+        return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                            processes=True, host='127.0.0.1', dashboard_address='127.0.0.1:0',
+                            silence_logs=logging.ERROR)
+
+
+@contextlib.contextmanager
+def interrupted_once() -> Iterator[None]:
+    """Take one Ctrl-C (KeyboardInterrupt), then ignore SIGINT until the block is left.
+
+    The cluster closes in order while the KeyboardInterrupt unwinds the block; a second
+    Ctrl-C then broke the close into pages of tracebacks of its own.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(_number: int, _frame: object) -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
+def sigint_ignored_by_children() -> Iterator[None]:
+    """Ignore SIGINT while the cluster's processes start, so that they ignore it for good.
+
+    A terminal's Ctrl-C goes to every process of its group: the workers printed a
+    KeyboardInterrupt traceback each (127 lines around our own line). An ignored SIGINT
+    stays ignored across exec, Python leaves it so, and the nannies pass it on to the
+    workers they start later: only this process sees a Ctrl-C, and it stops the cluster
+    in order. The price: a Ctrl-C while the workers start (seconds) is not seen; the next
+    one is. (A blocked SIGINT is not inherited: multiprocessing's spawn clears the mask.)
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @contextlib.contextmanager
@@ -106,7 +152,7 @@ def run_study(study: Study, folder: str | Path, *, scheduler: str | None = None,
     """
     started = time.monotonic()
     store = ResultStore(folder, study)
-    with store.writing():
+    with interrupted_once(), store.writing():
         finished = store.finished()
         todo = [chunk for chunk in range(study.chunks) if chunk not in finished]
         if todo:
