@@ -55,20 +55,20 @@ def test_param_set_get_and_refusal(plant_domain):
     assert done.returncode == 0, done.stderr
     assert llrr(plant_domain, 'param', 'get', 'hip.mass').stdout.strip() == 'hip.mass = 5.0'
     refused = llrr(plant_domain, 'param', 'set', 'knee.length', '-0.1')
-    assert refused.returncode == 1
+    assert refused.returncode == 2  # the caller's mistake, as for llrr-simulate
     assert refused.stderr.strip() == ("llrr param: error: llrr_plant refused knee.length: "
                                       "parameter 'knee.length' = -0.1: must be > 0")
     unknown = llrr(plant_domain, 'param', 'set', 'hip.mas', '5')
-    assert unknown.returncode == 1 and unknown.stderr.strip() == (
+    assert unknown.returncode == 2 and unknown.stderr.strip() == (
         "llrr param: error: llrr_plant has no parameter 'hip.mas' (did you mean hip.mass?)")
     missing = llrr(plant_domain, 'param', 'get', 'nonexistent')
-    assert missing.returncode == 1 and missing.stderr.strip() == (
+    assert missing.returncode == 2 and missing.stderr.strip() == (
         "llrr param: error: llrr_plant has no parameter 'nonexistent' "
         # the declared specs plus rclpy's use_sim_time and start_type_description_service
         f'(it has {len(PARAMETER_SPECS) + 2}; llrr param list shows them)')
     assert 'hip.mass' in llrr(plant_domain, 'param', 'list').stdout.split()
     heavy = llrr(plant_domain, 'param', 'set', 'hip.mass', 'heavy')  # llrr-simulate's words
-    assert heavy.returncode == 1 and heavy.stderr.strip() == (
+    assert heavy.returncode == 2 and heavy.stderr.strip() == (
         "llrr param: error: parameter 'hip.mass' = 'heavy': must be a number")
     llrr(plant_domain, 'param', 'set', 'hip.mass', '3.2')
 
@@ -205,7 +205,7 @@ def test_pub_profile_reads_the_simulators_csv(tmp_path, telemetry):
     bad = tmp_path / 'bad.csv'
     bad.write_text('time,hip,knee\n0,1,2\n')
     refused = llrr(telemetry.domain, 'pub', '--profile', str(bad))
-    assert refused.returncode == 1 and refused.stderr.startswith('llrr pub: error: ')
+    assert refused.returncode == 2 and refused.stderr.startswith('llrr pub: error: ')
 
 
 def test_every_command_of_ten_short_publishers_is_in_the_bag(tmp_path, telemetry):
@@ -286,7 +286,7 @@ def test_demo_refuses_an_existing_bag(tmp_path):
     result = subprocess.run([script('llrr'), 'demo', '--bag', str(tmp_path)],
                             capture_output=True, text=True, timeout=30,
                             env=ros_env(fresh_domain()), cwd=ROOT)
-    assert result.returncode == 1
+    assert result.returncode == 2
     assert result.stderr.strip() == f'llrr demo: error: {tmp_path} exists already; ' \
         'choose another --bag'
 

@@ -43,7 +43,7 @@ def test_play_records_the_designed_profile_and_identify_loads_it(tmp_path):
     rows = np.loadtxt(designed, delimiter=',', skiprows=1)[:count]
 
     neither = excite(domain, '--params', params)
-    assert neither.returncode == 1 and '-o' in neither.stderr and '--play' in neither.stderr
+    assert neither.returncode == 2 and '-o' in neither.stderr and '--play' in neither.stderr
 
     nobody = excite(domain, '--play', '--profile', str(played), '--bag',
                     str(tmp_path / 'nobody'), timeout='2')

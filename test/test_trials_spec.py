@@ -160,7 +160,7 @@ def test_a_wrong_study_is_one_line_naming_the_key(tmp_path, capsys, changes, wor
     path = write_study(tmp_path, **changes)
     with pytest.raises(SpecError):
         load_study(path)
-    assert llrr(['trial', str(path), '-o', str(tmp_path / 'out')]) == 1
+    assert llrr(['trial', str(path), '-o', str(tmp_path / 'out')]) == 2  # a wrong invocation
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and err.startswith(f'llrr trial: error: {path}: '), err
     for word in words:
