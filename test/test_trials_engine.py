@@ -248,3 +248,32 @@ def test_the_command_runs_unchanged_on_a_cluster_started_by_hand(study_file, tmp
     # The chunks ran on that worker, not on a local cluster of the command's own.
     executed = command_line_cluster.run(lambda dask_worker: dask_worker.state.executed_count)
     assert list(executed.values()) == [16]
+
+
+@pytest.mark.parametrize('point', ['folder', 'chunk'])
+def test_ctrl_c_at_the_terminal_prints_one_line_and_the_study_resumes(long_file, tmp_path,
+                                                                      expected, point):
+    """SIGINT to the whole process group (the workers too), as a terminal sends it, again
+    and again until the command exits: while the cluster starts (the folder exists, no
+    chunk yet) or while it runs. One line, status 130, then the same command finishes."""
+    folder = tmp_path / 'out'
+    process = _trial(long_file, folder)
+    try:
+        if point == 'chunk':
+            _wait_for_chunks(folder, 1, lambda: process.poll() is None)
+        else:
+            while not folder.exists() and process.poll() is None:
+                time.sleep(0.01)
+        while process.poll() is None:
+            os.killpg(process.pid, signal.SIGINT)
+            time.sleep(0.2)
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 130, err
+    assert err.count('\n') == 1 and 'Traceback' not in err, err
+    assert err.startswith('llrr trial: ') and 'interrupted' in err, err
+    summary = run_study(load_study(long_file), folder, workers=1)
+    assert summary.ran + summary.skipped == LONG_CHUNKS
+    assert_rows(read_results(folder), expected, runs=256)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -152,17 +153,13 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
     try:
         args = build_parser().parse_args(words)
     except KeyboardInterrupt:  # while rclpy loads
-        print('llrr: interrupted', file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted('llrr')
     stream = out or sys.stdout
     prog = f'llrr {args.command}'
     try:
         status: Any = args.func(args, stream) if args.command != 'bag' else args.func(args)
     except KeyboardInterrupt:
-        if args.command in _UNTIL_INTERRUPTED:
-            return 0
-        print(f'{prog}: interrupted', file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return 0 if args.command in _UNTIL_INTERRUPTED else _interrupted(prog)
     except _usage_errors() as error:
         print(f'{prog}: error: {one_line(str(error))}', file=sys.stderr)
         return EXIT_USAGE
@@ -176,6 +173,13 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
               '(LLRR_DEBUG=1 shows the traceback)', file=sys.stderr)
         return EXIT_FAILED
     return int(status or 0)
+
+
+def _interrupted(prog: str) -> int:
+    """Say so in one line; a second Ctrl-C while we exit would print a traceback instead."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    print(f'{prog}: interrupted', file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 def _describe(error: BaseException) -> str:

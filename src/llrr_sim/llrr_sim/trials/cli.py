@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -101,6 +102,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
         return _fail(f'{error.filename or args.scheduler or "cluster"}: '
                      f'{error.strerror or error}')
     except KeyboardInterrupt:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # stopping: another would kill us (-2)
         done = len(finished_chunks(args.output, study))
         return _fail(f'interrupted with {done} of {study.chunks} chunks written; run the '
                      'same command to resume', status=EXIT_INTERRUPTED)

@@ -35,6 +35,8 @@ from llrr_sim.trials.sampling import run_seeds
 from llrr_sim.trials.spec import Study
 from llrr_sim.trials.store import ResultStore, chunk_table
 
+#: The loggers that report what a Ctrl-C cut short while the cluster stops.
+_NOISY_LOGGERS = ('distributed', 'tornado', 'asyncio')
 # Tasks in flight per worker thread: one running, one queued so no worker waits for the next.
 _IN_FLIGHT_PER_THREAD = 2
 
@@ -87,10 +89,13 @@ def local_cluster(workers: int | None = None) -> LocalCluster:
 
 @contextlib.contextmanager
 def interrupted_once() -> Iterator[None]:
-    """Take one Ctrl-C (KeyboardInterrupt), then ignore SIGINT until the block is left.
+    """Take one Ctrl-C (KeyboardInterrupt); from then on the process is stopping.
 
-    The cluster closes in order while the KeyboardInterrupt unwinds the block; a second
-    Ctrl-C then broke the close into pages of tracebacks of its own.
+    The cluster closes in order while the KeyboardInterrupt unwinds the block. A second
+    Ctrl-C then broke the close into pages of tracebacks, and one while the interpreter
+    exited killed it (status -2 instead of 130): after the first, SIGINT stays ignored, and
+    Dask's and Tornado's loggers, which complain about the calls the interrupt cut short,
+    are silenced. Without an interrupt the previous handler is back after the block.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -98,12 +103,13 @@ def interrupted_once() -> Iterator[None]:
 
     def interrupt(_number: int, _frame: object) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        for name in _NOISY_LOGGERS:
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGINT, interrupt)
-    try:
-        yield
-    finally:
+    yield
+    if signal.getsignal(signal.SIGINT) is interrupt:
         signal.signal(signal.SIGINT, previous)
 
 
