@@ -247,6 +247,16 @@ def test_send_times_are_the_rate_grid_and_the_profile_rows_before_the_end():
     assert list(itertools.islice(send_times(20, None, (0.07,)), 4)) == [0.0, 0.05, 0.07, 0.1]
 
 
+def test_the_rate_pub_says_is_the_rate_it_sends_at():
+    from llrr_sim.cli.actions import send_rate, send_times
+
+    rows = [k / 100 for k in range(300)]  # llrr excite's profile: a row every 10 ms
+    assert send_rate(20, 3.05, rows) == pytest.approx(100.0)  # not the 20 Hz re-send rate
+    assert len(list(send_times(20, 3.05, rows))) == 300 + 1  # the rows, and a re-send at 3 s
+    assert send_rate(20, 2.0, ()) == 20.0  # a step: the re-sends only
+    assert send_rate(50, 0.52, (0.0, 0.3, 0.5)) == pytest.approx(50.0)  # rows on the grid
+
+
 def test_no_plant_is_a_one_line_error():
     result = subprocess.run([script('llrr'), '--timeout', '1', 'reset'], capture_output=True,
                             text=True, timeout=30, env=ros_env(fresh_domain()))

@@ -59,6 +59,8 @@ def test_play_records_the_designed_profile_and_identify_loads_it(tmp_path):
         harness.spin_until(lambda: states, timeout=120)  # room for a cold kernel compile
         done = excite(domain, '--play', '--profile', str(played), '--bag', str(bag))
     assert done.returncode == 0, done.stderr
+    # The profile's rows come every 10 ms: that is the rate it sends at, not --rate's 20 Hz.
+    assert re.search(r'^publishing on .* at 100 Hz', done.stdout, re.MULTILINE), done.stdout
 
     _, messages = read_with_rosbags(bag)
     sent = {j: [(t, deserialize(raw, FLOAT64).data)

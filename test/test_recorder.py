@@ -158,6 +158,12 @@ def test_records_the_running_plant_without_gaps(tmp_path):
     assert {c.topic: c.msgtype for c in connections} == {
         '/joint_states': JOINT_STATE, '/motor_states': JOINT_STATE,
         '/telemetry': 'std_msgs/msg/Float64MultiArray'}
+    # The bag ends at the stop: what the running plant sent after it is not waited for (the
+    # recorder took 5 s to stop, waiting for a quiet 0.3 s that a plant never gives).
+    stopped = re.search(r'\[(\d+)\.(\d{9})\] \[llrr_recorder\]: finishing bag',
+                        (tmp_path / 'rec.log').read_text())
+    assert stopped, (tmp_path / 'rec.log').read_text()
+    assert max(t for _, t, _ in messages) < int(stopped[1]) * 10**9 + int(stopped[2])
     stamped = {}
     for topic in ('/joint_states', '/motor_states'):
         states = [deserialize(d, JOINT_STATE) for t, _, d in messages if t == topic]
@@ -189,6 +195,8 @@ def test_records_the_running_plant_without_gaps(tmp_path):
     ('bag_path:={tmp}/file/bag', 'cannot create bag directory', 1),
     ('compression:=gzip', "parameter 'compression' = 'gzip': must be one of none, zstd, lz4", 2),
     ('flush_interval:=0.0', "parameter 'flush_interval' = 0.0: must be > 0", 2),
+    # Below the declared range: rclpy's own words were "Invalid parameter value (-1.0) ...".
+    ('flush_interval:=-1.0', "parameter 'flush_interval' = -1.0: must be > 0", 2),
     ('chunk_size:=big', "parameter 'chunk_size' = 'big': must be an integer", 2),
     ('flush_intervall:=2.0', "unknown parameter 'flush_intervall' from -p "
      'flush_intervall:=2.0 (did you mean flush_interval?)', 2),

@@ -120,7 +120,9 @@ HELP: Final = NodeHelp(
     examples=(
         'llrr-controller --ros-args --params-file config/llrr.yaml '
         '--params-file config/cpm_knee.yaml',
-        'ros2 service call /llrr_controller/start std_srvs/srv/Trigger',
+        'llrr controller start   (or: ros2 service call /llrr_controller/start '
+        'std_srvs/srv/Trigger)',
+        'llrr controller move knee=-60 --time 2; llrr controller status',
     ),
     docs='docs/control.md')
 

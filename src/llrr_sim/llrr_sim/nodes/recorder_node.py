@@ -255,11 +255,10 @@ class RecorderNode(Node):
 def _take_remaining(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
     """Take what the middleware still holds from before the stop, until quiet for a while.
 
-    Messages received after the stop are not kept, so they do not count as activity: a
+    Messages received after the stop (:meth:`RecorderNode.stop_at`) are not kept, so they do not count as activity: a
     plant publishing on ends the wait :data:`_FINAL_DRAIN_QUIET` after the last message of
     before the stop (it waited the full :data:`_FINAL_DRAIN_MAX`, 5 s, before).
     """
-    node.stop_at(time.time_ns())
     deadline = time.monotonic() + _FINAL_DRAIN_MAX
     quiet_since, count = time.monotonic(), node.message_count
     while time.monotonic() < deadline and time.monotonic() - quiet_since < _FINAL_DRAIN_QUIET:
@@ -284,6 +283,8 @@ def main(args: Sequence[str] | None = None) -> int:
     try:
         while not stop() and not node.finished:
             executor.spin_once(timeout_sec=0.1)
+        if not node.finished:
+            node.stop_at(time.time_ns())  # before this line's stamp: tests compare the two
         node.get_logger().info(f'finishing bag {node.bag_path} ...')
         if not node.finished:
             _take_remaining(executor, node)
