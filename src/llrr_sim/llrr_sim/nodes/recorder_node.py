@@ -255,9 +255,10 @@ class RecorderNode(Node):
 def _take_remaining(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
     """Take what the middleware still holds from before the stop, until quiet for a while.
 
-    Messages received after the stop (:meth:`RecorderNode.stop_at`) are not kept, so they do not count as activity: a
-    plant publishing on ends the wait :data:`_FINAL_DRAIN_QUIET` after the last message of
-    before the stop (it waited the full :data:`_FINAL_DRAIN_MAX`, 5 s, before).
+    Messages received after the stop (:meth:`RecorderNode.stop_at`) are not kept, so they
+    do not count as activity: a plant publishing on ends the wait :data:`_FINAL_DRAIN_QUIET`
+    after the last message of before the stop (it waited the full :data:`_FINAL_DRAIN_MAX`,
+    5 s, before).
     """
     deadline = time.monotonic() + _FINAL_DRAIN_MAX
     quiet_since, count = time.monotonic(), node.message_count
