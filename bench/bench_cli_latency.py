@@ -26,7 +26,8 @@ PULSE = 2.0
 
 
 def environment(tree: Path | None) -> dict[str, str]:
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               RCUTILS_LOGGING_BUFFERED_STREAM='1')  # the recorder's log line by line
     if tree is not None:
         env['PYTHONPATH'] = f'{tree}/src/llrr_sim:{tree}/src/llrr_msgs_py'
     return env
@@ -46,7 +47,10 @@ def recorder_stop(env: dict[str, str], folder: Path, index: int) -> float:
             [sys.executable, '-m', 'llrr_sim.nodes.recorder_node', '--ros-args', '-p',
              f'bag_path:={folder / f"bag{index}"}', '-p', "topics:=['joint_states']"],
             env=env, stdout=out, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 60
         while 'first message on' not in log.read_text():
+            if time.monotonic() > deadline:
+                raise SystemExit(f'the recorder recorded nothing: {log.read_text()}')
             time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
         started = time.monotonic()
