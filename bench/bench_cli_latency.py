@@ -83,7 +83,7 @@ def main() -> None:
                             ('pub 2 s', [*cli, 'pub', 'hip', '0', '--duration', str(PULSE)])):
                         times.setdefault((name, what), []).append(timed(argv, env))
                     times.setdefault((name, 'recorder stop'), []).append(
-                        recorder_stop(env, Path(folder), len(times) * 100 + repeat))
+                        recorder_stop(env, Path(folder), sum(map(len, times.values()))))
         finally:
             plant.send_signal(signal.SIGINT)
     load = os.getloadavg()[0]
