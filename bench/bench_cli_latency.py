@@ -74,7 +74,7 @@ def main() -> None:
         try:
             timed([*cli, '--timeout', '120', 'param', 'get', 'hip.mass'], plant_env)  # up
             times: dict[tuple[str, str], list[float]] = {}
-            for repeat in range(args.repeats):
+            for _ in range(args.repeats):
                 for tree in trees:
                     env, name = environment(tree), str(tree or 'this tree')
                     for what, argv in (
