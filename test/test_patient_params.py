@@ -172,6 +172,6 @@ def test_llrr_patient_reads_exercise_files(tmp_path, capsys) -> None:
 def test_llrr_patient_bad_input_is_one_line(tmp_path, capsys, text, message) -> None:
     params = tmp_path / 'bad.yaml'
     params.write_text(text)
-    assert llrr(['patient', '--params', str(params)]) == 1
+    assert llrr(['patient', '--params', str(params)]) == 2  # a wrong invocation
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and message in err
