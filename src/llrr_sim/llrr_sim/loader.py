@@ -36,6 +36,7 @@ from llrr_sim.parameters import (
     InputError,
     UnknownParameterError,
     did_you_mean,
+    parse_value,
     split_assignment,
 )
 from llrr_sim.paramfile import ParamsFileError, load_node_sections
@@ -99,21 +100,9 @@ def parse_assignment(text: str) -> Assignment:
     """
     name, raw = split_assignment(text)
     try:
-        value = yaml.safe_load(raw)
+        return name, parse_value(raw)
     except yaml.YAMLError:
         raise InputError(f'--set {name}: value {raw!r} is not valid YAML') from None
-    return name, _numbers_from_strings(value)
-
-
-def _numbers_from_strings(value: Any) -> Any:
-    if isinstance(value, list):
-        return [_numbers_from_strings(item) for item in value]
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return value
-    return value
 
 
 def load_plant(params_files: Iterable[str | Path],

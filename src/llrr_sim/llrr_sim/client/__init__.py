@@ -4,8 +4,8 @@ Used by the ``llrr`` command, the benchmarks and the integration tests; no ros2c
 """
 
 from llrr_sim.client.matching import MatchingStatus, MatchingWait, wait_for_matching
-from llrr_sim.client.plant import ClientError, PlantClient
+from llrr_sim.client.plant import ClientError, ParameterRefused, PlantClient
 from llrr_sim.client.session import Session
 
-__all__ = ['ClientError', 'MatchingStatus', 'MatchingWait', 'PlantClient', 'Session',
-           'wait_for_matching']
+__all__ = ['ClientError', 'MatchingStatus', 'MatchingWait', 'ParameterRefused', 'PlantClient',
+           'Session', 'wait_for_matching']

@@ -18,7 +18,7 @@ from typing import Final, TextIO
 
 import numpy as np
 
-from llrr_sim.argtypes import Parser, UsageError, check_writable, positive
+from llrr_sim.argtypes import EXIT_FAILED, EXIT_USAGE, OneLineParser, check_writable, positive
 from llrr_sim.loader import LOAD_ERRORS, PlantSettings, load_plant, parse_assignment
 from llrr_sim.model.params import JOINT_NAMES, to_flat
 from llrr_sim.model.simulator import Trajectory, simulate
@@ -29,8 +29,6 @@ from llrr_sim.simulate.profile import VoltageProfile, parse_voltage_steps, read_
 from llrr_sim.simulate.progress import ProgressLine
 
 PROG: Final = 'llrr-simulate'
-EXIT_FAILED: Final = 1
-EXIT_USAGE: Final = 2
 # The samples are held in memory (about 300 bytes each) before they are written; beyond
 # this a run is a mistake (a rate meant in kHz) rather than a plan.
 MAX_SAMPLES: Final = 2_000_000
@@ -61,7 +59,7 @@ exit status: 0 ok, 2 wrong input, 1 the run or writing its output failed.
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``llrr-simulate``."""
-    parser = Parser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
+    parser = OneLineParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--params', nargs='+', default=[], metavar='FILE',
                         help='ROS 2 params files of the plant node, later ones override '
@@ -90,9 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``llrr-simulate`` with ``argv`` (default: the command line); return the exit code."""
     try:
         args = build_parser().parse_args(argv)
-    except UsageError as error:
-        return _fail(f'{error} (see {PROG} --help)', EXIT_USAGE)
-    except SystemExit as done:  # --help
+    except SystemExit as done:  # --help, or a usage error already printed in one line
         return done.code if isinstance(done.code, int) else 0
     try:
         run(args, stdout=sys.stdout, stderr=sys.stderr,
