@@ -10,7 +10,6 @@ import signal
 from types import FrameType
 from typing import Final
 
-
 #: The signals that stop a node process.
 STOP_SIGNALS: Final = (signal.SIGINT, signal.SIGTERM)
 
