@@ -1,6 +1,11 @@
 """Benchmark of ``llrr identify`` on 60 s of a 1 kHz bag, beside one plain ``simulate`` call.
 
     python bench/bench_identify.py [--duration 60] [--keep DIR]
+    python bench/bench_identify.py --bag bags/excite [--truth robot.yaml]   # a live bag
+
+``--bag``: read and fit a recorded bag instead (the README's flow: ``llrr excite --play``
+from a running plant at 1 kHz), ``--truth`` the params file the plant ran with (overlaid
+on Table 2) for the errors; the plain ``simulate`` lasts as long as the bag.
 
 A robot with Table 2's parameters moved by up to +-30 % (friction, motor circuit, masses,
 centres of mass; the torque constant is the datasheet's) runs the closed-loop excitation for
@@ -28,6 +33,7 @@ from llrr_sim.identify.recording import load_recording
 from llrr_sim.identify.synthetic import Sensors, write_robot_bag
 from llrr_sim.model.params import PlantParams, from_flat, to_flat
 from llrr_sim.model.simulator import simulate
+from llrr_sim.paramfile import load_params_files
 
 MOVED = ('coulomb_friction', 'viscous_friction', 'back_emf_constant', 'resistance', 'mass',
          'com_distance')
@@ -50,16 +56,24 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=60.0)
     parser.add_argument('--keep', type=Path, help='write the bag here (default: a temp dir)')
+    parser.add_argument('--bag', type=Path, help='fit this recorded bag instead')
+    parser.add_argument('--truth', type=Path, help='with --bag: params file of the plant')
     args = parser.parse_args()
-    nominal, truth = PlantParams(), robot(1)
+    nominal = PlantParams()
     options = FitOptions()
-    excitation = design(nominal, ExcitationSpec(duration=args.duration))
-    run = run_excitation(truth, nominal, excitation, rate=1000.0, step=5e-4)
     with tempfile.TemporaryDirectory() as scratch:
-        bag = write_robot_bag(args.keep or Path(scratch) / 'robot', run, Sensors())
+        if args.bag is None:
+            truth = robot(1)
+            excitation = design(nominal, ExcitationSpec(duration=args.duration))
+            run = run_excitation(truth, nominal, excitation, rate=1000.0, step=5e-4)
+            bag = write_robot_bag(args.keep or Path(scratch) / 'robot', run, Sensors())
+        else:
+            bag = args.bag
+            truth = from_flat(load_params_files([str(args.truth)]) if args.truth else {})
         started, cpu_started = time.perf_counter(), time.process_time()
         recording = load_recording(bag)
         loaded = time.perf_counter()
+        args.duration = recording.duration
         result, _ = identify([recording], nominal, options=options)
         fitted, cpu = time.perf_counter(), time.process_time() - cpu_started
     voltage = np.full(3, 3.0)
@@ -71,7 +85,8 @@ def main() -> None:
     sigmas = [abs(e.value - truth_flat[e.name]) / e.sigma for e in result.estimates
               if e.identified]
     fit_wall = fitted - loaded
-    print(f'bag: {args.duration:g} s at 1 kHz ({len(recording.time)} joint states)')
+    print(f'bag: {args.duration:g} s at {1 / recording.period:.0f} Hz '
+          f'({len(recording.time)} joint states, voltages {recording.voltage_source})')
     print(f'wall: read {loaded - started:.1f} s + fit {fit_wall:.1f} s = '
           f'{fitted - started:.1f} s (target <= 60 s for 60 s of bag); CPU {cpu:.1f} s '
           f'(load average {os.getloadavg()[0]:.1f})')

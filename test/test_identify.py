@@ -239,3 +239,45 @@ def test_a_joint_that_never_moves_is_reported_unidentified_not_guessed(robot_bag
     assert result.params.ankle == NOMINAL.ankle
     with pytest.raises(IdentifyError, match='ankle never moves'):
         identify([short], NOMINAL, ['ankle.mass'])
+
+
+def test_the_covariance_is_the_residual_variance_times_the_inverse_information():
+    """Linear least squares with white noise of sigma 0.1: cov = sigma^2 (J^T J)^-1.
+
+    The fit's residuals are weighted to unit variance by the noise floor, so a covariance
+    that forgot the residual variance would still look right there; here the residuals are
+    ten times smaller than one.
+    """
+    from types import SimpleNamespace
+
+    from llrr_sim.identify.fit import covariance
+
+    rng = np.random.default_rng(5)
+    segments, blocks, parameters, sigma = 40, 50, 4, 0.1
+    jac = rng.normal(size=(segments * blocks * 3, parameters))
+    noise = rng.normal(0.0, sigma, len(jac))
+    estimate, *_ = np.linalg.lstsq(jac, noise, rcond=None)
+    residuals = noise - jac @ estimate
+    problem = SimpleNamespace(segments=SimpleNamespace(count=segments, block_count=blocks))
+    expected = sigma ** 2 * np.diag(np.linalg.inv(jac.T @ jac))
+    found = np.diag(covariance(problem, jac, residuals))  # type: ignore[arg-type]
+    np.testing.assert_allclose(found, expected, rtol=0.2)
+
+
+def test_a_fit_whose_only_free_parameter_runs_to_its_bound_keeps_the_base_value(robot_bags):
+    from llrr_sim.identify.fit import FitResult
+
+    truth, (train, _) = robot_bags
+    recording = load_recording(train)
+    short = recording.window(0, len(recording.time) // 8)
+    # The base knee mass a tenth of the robot's: the fit runs into its bound (5x the base).
+    base = from_flat({'knee.mass': 0.1 * truth.knee.mass}, NOMINAL)
+    lines: list[str] = []
+    result, _ = identify([short], base, ['knee.mass'], FitOptions(),
+                         log=lines.append)
+    assert isinstance(result, FitResult)
+    (knee_mass,) = result.estimates
+    assert not knee_mass.identified and knee_mass.value == knee_mass.base
+    assert 'ran to its bound' in knee_mass.note
+    assert result.params.knee.mass == base.knee.mass
+    assert 'every free parameter ran to its bound' in lines[-1]

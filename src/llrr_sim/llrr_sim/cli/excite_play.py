@@ -26,6 +26,7 @@ from llrr_sim.identify.errors import IdentifyError
 
 #: Seconds (beyond ``--timeout``) the recorder may take to start and record a joint state.
 RECORDER_ALLOWANCE: Final = 30.0
+RATE: Final = 'publish_rate'
 
 
 def play(profile_csv: Path, bag: Path, args: argparse.Namespace, out: TextIO) -> None:
@@ -41,6 +42,7 @@ def play(profile_csv: Path, bag: Path, args: argparse.Namespace, out: TextIO) ->
         client = PlantClient(session.node, session.executor, plant=args.node,
                              namespace=args.namespace, timeout=args.timeout)
         client.wait_for_command_subscribers()
+        restore = _raise_rate(client, args.minimum_rate, out)
     bag.parent.mkdir(parents=True, exist_ok=True)
     log_path = bag.with_name(bag.name + '.log')
     argv = [recorder_script, '--ros-args', '-p', f'bag_path:={bag}']
@@ -57,9 +59,38 @@ def play(profile_csv: Path, bag: Path, args: argparse.Namespace, out: TextIO) ->
                 timeout=args.timeout), out)
         finally:  # also on Ctrl-C: publish sent 0 V in its own finally
             status = stop(recorder)
+            if restore is not None:
+                with Session('llrr_excite') as session:
+                    PlantClient(session.node, session.executor, plant=args.node,
+                                namespace=args.namespace,
+                                timeout=args.timeout).set_parameters({RATE: restore})
     if status != 0:
         raise IdentifyError(f'the recorder failed (exit status {status}; log: {log_path})')
     print(f'llrr excite: bag {bag} (llrr identify {bag} --params ...)', file=out)
+
+
+def _raise_rate(client: PlantClient, minimum: float, out: TextIO) -> float | None:
+    """Raise the plant's ``publish_rate`` to ``minimum`` or more; return the old rate if raised.
+
+    A driver without the twin's ``publish_rate`` and ``integration_step`` keeps its own rate.
+
+    :raises IdentifyError: when the plant cannot sample that fast (one line).
+    """
+    try:
+        values = client.get_parameters([RATE, 'integration_step'])
+    except ClientError:
+        return None
+    rate, step = float(values[RATE]), float(values['integration_step'])
+    if rate >= minimum:
+        return None
+    if 1.0 / step < minimum:
+        raise IdentifyError(f'the plant samples at most every integration step '
+                            f'({1.0 / step:g} Hz): the excitation needs {minimum:.0f} Hz')
+    client.set_parameters({RATE: 1.0 / step})
+    print(f'llrr excite: {RATE} raised from {rate:g} to {1.0 / step:g} Hz for the recording '
+          f'(the currents settle within L/R: at least {minimum:.0f} Hz to see them), put back '
+          'after', file=out, flush=True)
+    return rate
 
 
 def _wait_for_recorder(recorder: Process, log_path: Path, args: argparse.Namespace) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -47,6 +48,9 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
                           help='multiple-shooting segment length, s (default %(default)s)')
     identify.add_argument('--integration-step', type=positive, default=fit.integration_step,
                           help='integration step of the fit, s (default %(default)s)')
+    identify.add_argument('--evaluations', type=int, default=fit.final_evaluations,
+                          help='evaluations of the fit on all segments after the coarse fit '
+                          '(default %(default)s; the output says whether it converged)')
     identify.add_argument('--resync-period', type=positive, default=DEFAULT_RESYNC_PERIOD,
                           help='the shadow\'s resync period the thresholds are derived for, s '
                           '(default %(default)s)')
@@ -112,6 +116,7 @@ def run_excite(args: argparse.Namespace, out: TextIO) -> None:
     from llrr_sim.identify.excite import (
         check_motion,
         design,
+        minimum_sample_rate,
         profile,
         run_excitation,
         write_profile,
@@ -119,14 +124,15 @@ def run_excite(args: argparse.Namespace, out: TextIO) -> None:
     from llrr_sim.model.params import PlantParams
 
     output, bag = _excite_paths(args)
-    if bag is not None and args.profile is not None:
-        args.player(args.profile, bag, args, out)
-        return
     nominal, step = _base(args.params)
     assert isinstance(nominal, PlantParams)
     spec = ExcitationSpec(duration=args.duration, band=tuple(args.band),
                           max_speed=args.max_speed, max_voltage=args.max_voltage,
                           rom_margin=args.rom_margin, seed=args.seed)
+    args.minimum_rate = minimum_sample_rate(nominal, spec.command_rate)
+    if bag is not None and args.profile is not None:
+        args.player(args.profile, bag, args, out)
+        return
     excitation = design(nominal, spec)
     rows = profile(nominal, excitation, step)
     run = run_excitation(nominal, nominal, excitation, rate=spec.command_rate, step=step,
@@ -180,12 +186,20 @@ def run_identify(args: argparse.Namespace, out: TextIO) -> None:
     base, _ = _base(args.params)
     assert isinstance(base, PlantParams)
     free = None if args.free is None else [n.strip() for n in args.free.split(',') if n.strip()]
-    options = FitOptions(segment=args.segment, integration_step=args.integration_step)
+    if args.evaluations < 1:
+        raise IdentifyError(f'--evaluations {args.evaluations}: at least 1')
+    options = FitOptions(segment=args.segment, integration_step=args.integration_step,
+                         final_evaluations=args.evaluations)
     training = [load_recording(bag) for bag in args.bags]
     validation = load_recording(args.validate) if args.validate else None
+    for recording in [*training, *([validation] if validation else [])]:
+        print(f'{recording.name}: {recording.duration:.1f} s at {1 / recording.period:.0f} Hz, '
+              f'voltages: {recording.voltage_source}', file=out)
     result, problem = identify(training, base, free, options,
                                log=lambda line: print(line, file=out))
     print('\n'.join(estimate_table(result)), file=out)
+    if result.command_delay is not None:  # the validation takes the commands as the fit did
+        options = dataclasses.replace(options, command_delay=result.command_delay[0])
     for warning in result.warnings:
         print(f'llrr identify: warning: {warning}', file=sys.stderr)
     def predicted(segments: Segments, noise_position: np.ndarray,

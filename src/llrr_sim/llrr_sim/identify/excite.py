@@ -22,6 +22,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,6 +35,21 @@ from llrr_sim.identify.synthetic import Run
 from llrr_sim.model.params import JOINT_NAMES, PlantParams
 
 FloatArray = NDArray[np.float64]
+
+#: Samples per electrical time constant ``L / R`` a recording must have, at least.
+SAMPLES_PER_TIME_CONSTANT: Final = 2.0
+
+
+def minimum_sample_rate(params: PlantParams, command_rate: float) -> float:
+    """Return the lowest sample rate, Hz, at which a bag carries the excited dynamics.
+
+    Every command step moves the currents with the motor's electrical time constant
+    ``L / R`` (2.2 ms in Table 2): the samples must resolve it
+    (:data:`SAMPLES_PER_TIME_CONSTANT` per constant), and see every command (``command_rate``).
+    """
+    fastest = min(j.inductance / j.resistance for j in params.joints)
+    return max(command_rate, SAMPLES_PER_TIME_CONSTANT / fastest)
+
 
 @dataclass(frozen=True)
 class Excitation:

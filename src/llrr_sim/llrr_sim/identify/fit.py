@@ -39,11 +39,12 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares  # type: ignore[import-untyped]
+from scipy.signal import savgol_coeffs  # type: ignore[import-untyped]
 
 from llrr_sim.identify.errors import IdentifyError
 from llrr_sim.identify.options import FitOptions
-from llrr_sim.identify.recording import Recording
-from llrr_sim.identify.regressor import linear_start, smooth
+from llrr_sim.identify.recording import COMMANDED, Recording
+from llrr_sim.identify.regressor import SMOOTHING_ORDER, linear_start, smooth, smoothing_window
 from llrr_sim.identify.stepping import run_from
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import JOINT_FIELDS, JOINT_NAMES, PlantParams, from_flat, to_flat
@@ -82,10 +83,12 @@ _RELATIVE_STEP: Final = 5.0e-4
 #: shorter than ``FitOptions.segment``, then finishes on all in a few evaluations.
 COARSE_SECONDS: Final = 12.0
 COARSE_SHORTENING: Final = 4
-FINAL_EVALUATIONS: Final = 3
 #: Start-state nudges for the projection: rad, rad/s.
 _START_NUDGE: Final = (1.0e-5, 1.0e-4)
 _BOUNDS: Final = (0.2, 5.0)
+#: A variable this close to its bound (relative values) ran into it: the bound decided it.
+AT_BOUND: Final = 1.0e-3
+BOUND_NOTE: Final = 'the fit ran to its bound: the data do not fix it; base kept'
 
 
 @dataclass(frozen=True)
@@ -133,6 +136,9 @@ class FitResult:
     noise_current: FloatArray | None
     evaluations: int
     simulated_seconds: float
+    #: Bags without applied voltages: the estimated command-to-application delay and its
+    #: standard uncertainty, s (``None`` when every bag has its applied voltages).
+    command_delay: tuple[float, float] | None = None
 
 
 def noise_floor(values: FloatArray) -> FloatArray:
@@ -159,6 +165,38 @@ def noise_floor(values: FloatArray) -> FloatArray:
     return np.maximum(result, 1e-9)
 
 
+def start_velocity(recording: Recording) -> FloatArray:
+    """Per sample the velocity to start a segment from: measured, or from the positions.
+
+    A driver that differences its encoder reports velocities far noisier than a
+    Savitzky-Golay derivative of the positions; one that reports its estimator's (or the
+    twin's exact) velocity beats any filter, which lags and rounds at every command step
+    (a sawtooth of residuals at segment boundaries that the start-state projection removes
+    to first order only). Per joint, the one of lower noise: the measured velocity's noise
+    floor against the filter's noise gain times the positions' noise floor.
+    """
+    filtered = smooth(recording).velocity
+    gain = float(np.linalg.norm(savgol_coeffs(smoothing_window(recording), SMOOTHING_ORDER,
+                                              deriv=1, delta=recording.period)))
+    measured_better = noise_floor(recording.velocity) < gain * noise_floor(recording.position)
+    velocity: FloatArray = np.where(measured_better, recording.velocity, filtered)
+    return np.where(np.abs(velocity) < STICK_SPEED, 0.0, velocity)
+
+
+def delayed(held: FloatArray, steps: float) -> FloatArray:
+    """Return the voltages of each integration step with the commands ``steps`` steps later.
+
+    A fraction of a step is the mean over the step: part the old voltage, part the new one
+    (so the cost is smooth in the delay). Before the first row, the first row's voltage.
+    """
+    whole = math.floor(steps)
+    fraction = steps - whole
+    index = np.arange(len(held)) - whole
+    later: FloatArray = (1.0 - fraction) * held[np.clip(index, 0, len(held) - 1)] \
+        + fraction * held[np.clip(index - 1, 0, len(held) - 1)]
+    return later
+
+
 class Segments:
     """The multiple-shooting problem: segments of recordings simulated from measured states."""
 
@@ -183,12 +221,14 @@ class Segments:
         self.sample_steps = np.arange(length + 1) * per_sample
         starts, tables, positions, currents, owners, times = [], [], [], [], [], []
         for index, rec in enumerate(recordings):
-            data = smooth(rec)
-            velocity = np.where(np.abs(data.velocity) < STICK_SPEED, 0.0, data.velocity)
+            velocity = start_velocity(rec)
+            held = np.repeat(rec.voltage, per_sample, axis=0)
+            if rec.voltage_source == COMMANDED:
+                held = delayed(held, options.command_delay / self.step)
             for s in range(round(shift * length), len(rec.time) - length, length):
                 current0 = rec.current[s] if rec.current is not None else np.zeros(3)
                 starts.append(np.concatenate((rec.position[s], velocity[s], current0)))
-                tables.append(np.repeat(rec.voltage[s:s + length], per_sample, axis=0))
+                tables.append(held[s * per_sample:(s + length) * per_sample])
                 positions.append(rec.position[s:s + length + 1])
                 if rec.current is not None:
                     currents.append(rec.current[s:s + length + 1])
@@ -615,6 +655,8 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
         options, segment=options.segment / COARSE_SHORTENING), use_current)
     every = max(1, round(short.simulated_seconds / COARSE_SECONDS))
     problem = Problem(base, chosen, short.thinned(every), noise_position, noise_current)
+    commanded = any(rec.voltage_source == COMMANDED for rec in recordings)
+    delay: tuple[float, float] | None = None
     smoothed = [smooth(rec) for rec in recordings]
     start = problem.variables(problem.values(
         linear_start(base, chosen, smoothed, problem.params_at)))
@@ -636,46 +678,70 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
             start = carried.variables(problem.values(start)[kept])
         problem = carried
     names = problem.names
+    end = 'nothing to fit: every parameter is fixed'
     if names:
         # On a third of the segments first, then on all of them from there.
         coarse = _solve(problem, start, options.max_evaluations)
         relative = coarse.x
         log(f'coarse fit on {problem.segments.count} segments of '
             f'{options.segment / COARSE_SHORTENING:g} s done')
-        lower, upper = _bounds(problem)
-        pinned = (relative <= lower + 1e-6) | (relative >= upper - 1e-6)
+        pinned = _at_bound(problem, relative)
         if pinned.any():  # a bound, not the data, decided it: keep its base value
             for k in np.flatnonzero(pinned).tolist():
-                dropped_notes[names[k]] = 'the fit ran to its bound: the data do not fix it'
+                dropped_notes[names[k]] = BOUND_NOTE
             values = problem.values(relative)[~pinned]
             names = [n for n, p in zip(names, pinned, strict=True) if not p]
             problem = _carry(problem, names, problem.segments)
             relative = problem.variables(values)
+        if commanded and names:  # the delay, then the coarse fit again at that delay
+            options = dataclasses.replace(options, command_delay=command_delay(
+                problem, relative, recordings, options, use_current, every))
+            log(f'command-to-application delay (no applied voltages in the bags): '
+                f'{1e3 * options.command_delay:.2f} ms')
+            segments = Segments(recordings, options, use_current)
+            problem = _carry(problem, names, _short(recordings, options, use_current, every))
+            relative = _solve(problem, relative, options.max_evaluations).x
         problem = _carry(problem, names, segments)
-        solution = _solve(problem, relative, FINAL_EVALUATIONS)
+        end = 'nothing left to fit: every free parameter ran to its bound'
+    if names:
+        solution = _solve(problem, relative, options.final_evaluations)
         relative = solution.x
         residuals = problem.residuals(relative)
         jac = solution.jac if np.array_equal(solution.x, relative) else \
             problem.jacobian(relative)
-        cov = covariance(problem, jac, residuals)
+        if commanded:
+            cov, delay_sigma = _with_delay(problem, relative, jac, residuals, recordings,
+                                           options, use_current)
+            delay = (options.command_delay, delay_sigma)
+            log(f'command-to-application delay: {1e3 * delay[0]:.2f} +- '
+                f'{1e3 * delay[1]:.2f} ms (its uncertainty is in every sigma)')
+        else:
+            cov = covariance(problem, jac, residuals)
         bias = discretization_bias(problem, relative, jac, residuals, options, recordings,
                                    use_current)
         spread = segmentation_spread(problem, relative, options, recordings, use_current)
         cov = cov + np.diag(bias ** 2 + spread ** 2)
-        log(f'fit: {solution.nfev} evaluations on all segments: {solution.message}')
+        remaining, *_ = np.linalg.lstsq(jac, -residuals, rcond=None)
+        end, unfinished = fit_end(solution.status, solution.nfev, names,
+                                  remaining / np.sqrt(np.abs(np.diag(cov))))
+        if unfinished:  # the values are still on their way: as far off as the next step
+            cov = cov + np.diag(remaining ** 2)
     else:
         relative = np.zeros(0)
         cov = np.zeros((0, 0))
+    log(end)
     gradient = problem.value_gradient()
     cov = gradient @ cov @ gradient.T
     sigma = np.sqrt(np.abs(np.diag(cov)))
     fitted = problem.values(relative)
     estimates: list[Estimate] = []
     accepted = fitted.copy()
+    bounded = _at_bound(problem, relative) if names else np.zeros(0, dtype=np.bool_)
     for k, name in enumerate(names):
         value = float(fitted[k])
-        good = bool(0.0 < sigma[k] <= MAX_SIGMA * abs(value))
-        note = '' if good else f'relative uncertainty {sigma[k] / abs(value):.0%}: base kept'
+        good = bool(0.0 < sigma[k] <= MAX_SIGMA * abs(value)) and not bounded[k]
+        note = '' if good else BOUND_NOTE if bounded[k] else \
+            f'relative uncertainty {sigma[k] / abs(value):.0%}: base kept'
         if not good:
             accepted[k] = problem.base_values[k]
         estimates.append(Estimate(name, value, float(sigma[k]),
@@ -691,8 +757,89 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
                  if name not in still]
     params = problem.params_with(accepted) if names else base
     result = FitResult(params, tuple(estimates), tuple(warnings), noise_position,
-                       noise_current, problem.evaluations, problem.simulated_seconds)
+                       noise_current, problem.evaluations, problem.simulated_seconds, delay)
     return result, problem
+
+
+#: Delays tried for the commands of a bag without applied voltages, in sample periods.
+DELAY_GRID: Final = (-1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0)
+
+
+def _short(recordings: Sequence[Recording], options: FitOptions, use_current: bool,
+           every: int) -> Segments:
+    """Return the coarse fit's segments: :data:`COARSE_SHORTENING` times shorter, thinned."""
+    return Segments(recordings, dataclasses.replace(
+        options, segment=options.segment / COARSE_SHORTENING), use_current).thinned(every)
+
+
+def command_delay(problem: Problem, relative: FloatArray, recordings: Sequence[Recording],
+                  options: FitOptions, use_current: bool, every: int) -> float:
+    """Return the command-to-application delay, s, that fits the coarse segments best.
+
+    A bag without the driver's applied voltages holds the commands where the recorder heard
+    them; the driver applied them later (a tick, a busy executor). The cost at the coarse
+    fit's values over :data:`DELAY_GRID`, refined by a parabola through the best three.
+    """
+    period = problem.segments.period
+    delays = period * np.array(DELAY_GRID)
+    costs = []
+    for delay in delays:
+        trial = _carry(problem, problem.names, _short(
+            recordings, dataclasses.replace(options, command_delay=float(delay)), use_current,
+            every))
+        residuals = trial.residuals(relative)
+        costs.append(float(residuals @ residuals))
+        problem.evaluations, problem.simulated_seconds = (trial.evaluations,
+                                                          trial.simulated_seconds)
+    best = int(np.argmin(costs))
+    if 0 < best < len(delays) - 1:
+        c0, c1, c2 = costs[best - 1:best + 2]
+        curvature = c0 - 2.0 * c1 + c2
+        if curvature > 0.0:
+            half = (delays[best + 1] - delays[best]) * 0.5
+            return float(delays[best] + half * (c0 - c2) / curvature)
+    return float(delays[best])
+
+
+def _with_delay(problem: Problem, relative: FloatArray, jac: FloatArray,
+                residuals: FloatArray, recordings: Sequence[Recording], options: FitOptions,
+                use_current: bool) -> tuple[FloatArray, float]:
+    """Covariance of the free parameters with the delay as one more unknown; delay sigma, s.
+
+    The delay's Jacobian column (in sample periods) by a forward difference of a tenth of a
+    period; the parameters' block of the joint covariance carries the delay's uncertainty.
+    """
+    period = problem.segments.period
+    step = 0.1 * period
+    later = _carry(problem, problem.names, Segments(recordings, dataclasses.replace(
+        options, command_delay=options.command_delay + step), use_current))
+    column = (later.residuals(relative) - residuals) / (step / period)
+    problem.evaluations, problem.simulated_seconds = later.evaluations, later.simulated_seconds
+    joint = covariance(problem, np.column_stack((jac, column)), residuals)
+    return joint[:-1, :-1], float(math.sqrt(abs(joint[-1, -1]))) * period
+
+
+#: The fit counts as converged when one more Gauss-Newton step would move every value by
+#: less than this many of its standard uncertainties.
+CONVERGED_STEP: Final = 0.1
+
+
+def fit_end(status: int, evaluations: int, names: Sequence[str],
+            remaining: FloatArray) -> tuple[str, bool]:
+    """Say how the fit on all segments ended; return ``(sentence, unfinished)``.
+
+    :param status: scipy's ``least_squares`` status (0: the evaluation limit).
+    :param remaining: the next Gauss-Newton step, in standard uncertainties per parameter.
+    """
+    largest = int(np.argmax(np.abs(remaining)))
+    moving = float(abs(remaining[largest]))
+    if status > 0 or moving < CONVERGED_STEP:
+        return (f'fit converged after {evaluations} evaluations on all segments (one more step '
+                f'would move every value by less than {max(moving, 0.01):.2g} sigma)', False)
+    return (f'fit stopped at its evaluation limit ({evaluations} on all segments) before '
+            f'converging: one more step would move {names[largest]} by {moving:.2g} sigma, so '
+            'each value\'s uncertainty includes its next step; give --evaluations more (each '
+            'costs one run of every segment) for values that are final', True)
 
 
 def segmentation_spread(problem: Problem, relative: FloatArray, options: FitOptions,
@@ -749,6 +896,13 @@ def _carry(problem: Problem, names: list[str], segments: Segments) -> Problem:
                   problem.noise_current)
     new.evaluations, new.simulated_seconds = problem.evaluations, problem.simulated_seconds
     return new
+
+
+def _at_bound(problem: Problem, relative: FloatArray) -> NDArray[np.bool_]:
+    """Per variable, whether it ended on its bound (trf stays inside: within :data:`AT_BOUND`)."""
+    lower, upper = _bounds(problem)
+    pinned: NDArray[np.bool_] = (relative <= lower + AT_BOUND) | (relative >= upper - AT_BOUND)
+    return pinned
 
 
 def _bounds(problem: Problem) -> tuple[FloatArray, FloatArray]:

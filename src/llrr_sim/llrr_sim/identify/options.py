@@ -59,6 +59,11 @@ class FitOptions:
     integration_step: float = 1.0e-3
     max_evaluations: int = 25
     residual_period: float = 0.01
+    #: Evaluations of the fit on all segments, after the coarse fit on short ones.
+    final_evaluations: int = 3
+    #: Seconds from a command's place in a bag (the joint state heard before it) to when
+    #: the driver applied it; bags with applied voltages ignore it.
+    command_delay: float = 0.0
 
 
 #: The shadow twin's defaults, s: resync period and residual window.

@@ -4,11 +4,13 @@
 :func:`~llrr_sim.analysis.twin.twin_topics` finds them, and returns a :class:`Recording`:
 per sample the joint positions and velocities (``joint_states``), the motor currents
 (``motor_states`` effort, when recorded and sampled with the joint states) and the voltage
-held over the interval that follows the sample: the ``<joint>/voltage`` commands and the
-``voltages`` ones (three at once), by the twin alignment rule of
-:mod:`llrr_sim.analysis.twin`. (A robot has no telemetry; with the plant the commands are
-what it applied, unless its watchdog ran out.) What cannot be used is one
-:class:`~llrr_sim.identify.errors.IdentifyError` line.
+held over the interval that follows the sample. That voltage is what the driver applied
+when the bag has it: the ``voltage`` row of ``telemetry`` (the twin publishes one per joint
+state, the voltage applied in the steps ending at that sample; a real driver publishes the
+same row, docs/interface.md). Without it, the ``<joint>/voltage`` and ``voltages`` commands
+are taken by the twin alignment rule of :mod:`llrr_sim.analysis.twin` at the times the
+recorder heard them (:attr:`Recording.voltage_source` says which). What cannot be used is
+one :class:`~llrr_sim.identify.errors.IdentifyError` line.
 """
 
 from __future__ import annotations
@@ -28,8 +30,9 @@ from llrr_msgs_py.cdr import (
     is_little_endian,
     joint_state_layout,
 )
-from llrr_msgs_py.names import JOINT_NAMES, VOLTAGES, voltage_topic
-from llrr_sim.analysis.twin import command_events, twin_topics
+from llrr_msgs_py.conversions import TELEMETRY_FIELDS
+from llrr_msgs_py.names import JOINT_NAMES, TELEMETRY, VOLTAGES, voltage_topic
+from llrr_sim.analysis.twin import command_events, index_offset, twin_topics
 from llrr_sim.bag.errors import BagError
 from llrr_sim.bag.reader import BagReader
 from llrr_sim.identify.errors import IdentifyError
@@ -39,6 +42,9 @@ FloatArray = NDArray[np.float64]
 #: A joint whose angle spans less than this over a recording did not move (rad, about 70
 #: counts of a 4096-count encoder behind a 19:1 gearbox).
 MIN_MOTION: Final = 0.005
+#: :attr:`Recording.voltage_source` values.
+APPLIED: Final = 'applied (telemetry voltage)'
+COMMANDED: Final = 'commanded (command log times)'
 
 
 @dataclass(frozen=True)
@@ -46,7 +52,8 @@ class Recording:
     """One bag's samples; ``time`` (N,) s, the others (N, 3) in hip, knee, ankle order.
 
     ``voltage[k]`` is held from ``time[k]`` to ``time[k + 1]`` (the last row is unused).
-    ``current`` is ``None`` when the bag has no ``motor_states``.
+    ``current`` is ``None`` when the bag has no ``motor_states``. ``voltage_source`` is
+    :data:`APPLIED` (the driver's own report) or :data:`COMMANDED` (the commands as heard).
     """
 
     name: str
@@ -55,6 +62,7 @@ class Recording:
     velocity: FloatArray
     current: FloatArray | None
     voltage: FloatArray
+    voltage_source: str = COMMANDED
 
     @property
     def period(self) -> float:
@@ -75,7 +83,8 @@ class Recording:
         """Return samples ``start:stop`` as a recording of their own."""
         current = None if self.current is None else self.current[start:stop]
         return Recording(self.name, self.time[start:stop], self.position[start:stop],
-                         self.velocity[start:stop], current, self.voltage[start:stop])
+                         self.velocity[start:stop], current, self.voltage[start:stop],
+                         self.voltage_source)
 
 
 def regular_times(stamps: FloatArray) -> FloatArray:
@@ -127,13 +136,19 @@ def load_recording(bag: Path | str) -> Recording:
     if len(stamps) < 10:
         raise IdentifyError(f'{name}: only {len(stamps)} joint states')
     log_times = np.array([m[0] for m in states], dtype=np.int64)
-    voltage = _voltages(raw, log_times, name)
     current = None
     if raw.get(MOTOR_STATES_ROLE):
         motor_stamps, _, _, effort = _joint_states(raw[MOTOR_STATES_ROLE], name,
                                                    'motor_states')
         current = _matched(motor_stamps, effort, stamps)
-    recording = Recording(name, regular_times(time), position, velocity, current, voltage)
+    applied = _applied(raw.get(TELEMETRY, []), log_times, name)
+    if applied is None:
+        recording = Recording(name, regular_times(time), position, velocity, current,
+                              _voltages(raw, log_times, name), COMMANDED)
+    else:
+        voltage, first, stop = applied
+        recording = Recording(name, regular_times(time), position, velocity, current,
+                              voltage, APPLIED).window(first, stop)
     if not recording.moving().any():
         raise IdentifyError(f'{name}: no motion (every joint spans less than '
                             f'{MIN_MOTION} rad)')
@@ -304,6 +319,63 @@ def _voltages(raw: _Raw, state_log: NDArray[np.int64], name: str) -> FloatArray:
         last = index
     held[last:] = current
     return held
+
+
+def _applied(telemetry: list[tuple[int, bytes]], state_log: NDArray[np.int64], name: str
+             ) -> tuple[FloatArray, int, int] | None:
+    """Return the voltage held after each sample, from telemetry: ``(voltage, first, stop)``.
+
+    Telemetry has no stamp: one message per joint state, matched by index at the offset
+    that best agrees with the log times (:func:`~llrr_sim.analysis.twin.index_offset`). Its
+    ``voltage`` row at sample ``k + 1`` was applied over ``(t_k, t_k+1]``, so it is the
+    voltage held after sample ``k``. Samples ``first:stop`` have it (both ends of a
+    recording may lack telemetry); ``None`` without a usable telemetry topic.
+    """
+    if len(telemetry) < 10:
+        return None
+    table = _telemetry_table([data for _, data in telemetry], f'{name}: telemetry')
+    offset = index_offset(np.array([t for t, _ in telemetry], dtype=np.int64), state_log)
+    row = TELEMETRY_FIELDS.index('voltage')
+    applied = np.full((len(state_log), len(JOINT_NAMES)), np.nan)
+    samples = np.arange(len(table)) + offset
+    inside = (samples >= 0) & (samples < len(state_log))
+    applied[samples[inside]] = table[inside, row]
+    have = np.flatnonzero(np.all(np.isfinite(applied), axis=1))
+    if len(have) < 10 or np.any(np.diff(have) != 1):
+        return None  # telemetry lost on the way: fall back on the commands
+    first, last = max(int(have[0]) - 1, 0), int(have[-1])
+    held = np.vstack((applied[1:], applied[-1:]))
+    held[last] = held[last - 1]  # the last sample's row is unused
+    return held, first, last + 1
+
+
+def _telemetry_table(datas: list[bytes], where: str) -> FloatArray:
+    """Decode ``telemetry`` messages: (N, fields, joints).
+
+    The first goes through rclpy (the layout checked by the contract's ``telemetry_rows``);
+    when every message has its size, the values are the last ``8 * fields * joints`` bytes
+    of each (``data`` ends a ``Float64MultiArray``): one byte table, read at once.
+
+    :raises IdentifyError: for a layout that is not ``TELEMETRY_FIELDS`` x joints.
+    """
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from llrr_msgs_py.conversions import MessageError, telemetry_rows
+
+    shape = (len(TELEMETRY_FIELDS), len(JOINT_NAMES))
+    count = shape[0] * shape[1]
+    try:
+        telemetry_rows(deserialize_message(datas[0], Float64MultiArray))
+    except MessageError as error:
+        raise IdentifyError(f'{where}: {error}') from None
+    size = len(datas[0])
+    if is_little_endian(datas[0]) and all(len(data) == size for data in datas):
+        table = np.frombuffer(b''.join(datas), np.uint8).reshape(len(datas), size)
+        values = np.ascontiguousarray(table[:, size - 8 * count:]).view('<f8')
+        return values.astype(np.float64).reshape(len(datas), *shape)
+    return np.array([np.asarray(deserialize_message(d, Float64MultiArray).data,
+                                dtype=np.float64).reshape(shape) for d in datas])
 
 
 def _matched(motor_stamps: NDArray[np.int64], effort: FloatArray | None,

@@ -50,6 +50,8 @@ def run_from(params: list[PlantParams], starts: FloatArray, voltages: FloatArray
     :return: (B, samples, 9) states.
     """
     step = validate_integration_step(step)
+    if not params:  # numba cannot type the arrays of an empty batch
+        return np.zeros((0, len(sample_steps), hybrid.N_STATE))
     tables = [pack(p) for p in params]
     joints = np.array([t[0] for t in tables])
     plant = np.array([t[1] for t in tables])

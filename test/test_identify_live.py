@@ -1,0 +1,133 @@
+"""Calibration on bags recorded live: `llrr excite --play` from a running twin, `llrr identify`.
+
+The twin's parameters are moved 20-30 % from Table 2 (friction, motor circuit, masses,
+centres of mass); the plant runs at its default ``publish_rate`` (100 Hz), which ``excite
+--play`` raises for the recording (the README's flow). The bags are recorded once per module:
+60 s of training excitation and 20 s of another for validation, played in real time (the
+commands go out on the wall clock, so the plant is not paused). Nothing here is asserted
+about timing: the fit reads what the plant applied from its telemetry.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from rosharness import CONFIG, ROOT, Harness, fresh_domain, node_process, ros_env, script
+from test_plant_node import params_args, plant_argv
+
+pytestmark = pytest.mark.ros
+
+TRAINING = 60.0  # s of excitation, bag time
+VALIDATION = 20.0
+MOVED = ('coulomb_friction', 'viscous_friction', 'resistance', 'back_emf_constant', 'mass',
+         'com_distance')
+
+
+def _truth() -> dict[str, float]:
+    """Table 2 moved by 20-30 % up or down per parameter (static friction above Coulomb's)."""
+    from llrr_sim.model.params import PlantParams, to_flat
+
+    rng = np.random.default_rng(24)
+    flat = to_flat(PlantParams())
+    moved = {}
+    for joint in ('hip', 'knee', 'ankle'):
+        for field in MOVED:
+            factor = 1.0 + rng.choice((-1.0, 1.0)) * rng.uniform(0.2, 0.3)
+            moved[f'{joint}.{field}'] = float(flat[f'{joint}.{field}']) * factor
+        moved[f'{joint}.static_friction'] = 1.15 * moved[f'{joint}.coulomb_friction']
+    return moved
+
+
+def _params_file(path: Path, values: dict[str, float]) -> Path:
+    lines = ['/**/llrr_plant:', '  ros__parameters:']
+    for joint in ('hip', 'knee', 'ankle'):
+        lines.append(f'    {joint}:')
+        lines += [f'      {name.split(".")[1]}: {value!r}' for name, value in values.items()
+                  if name.startswith(joint + '.')]
+    path.write_text('\n'.join(lines) + '\n')
+    return path
+
+
+def _llrr(domain: int, *args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    result = subprocess.run([script('llrr'), '--timeout', '30', *args], capture_output=True,
+                            text=True, timeout=timeout, env=ros_env(domain), cwd=ROOT)
+    assert 'Traceback' not in result.stderr, result.stderr
+    assert result.returncode == 0, result.stdout + result.stderr
+    return result
+
+
+@pytest.fixture(scope='module')
+def live_bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    from sensor_msgs.msg import JointState
+
+    folder = tmp_path_factory.mktemp('live')
+    truth = _truth()
+    moved = _params_file(folder / 'robot.yaml', truth)
+    domain = fresh_domain()
+    base = str(CONFIG / 'llrr.yaml')
+    played = {}
+    with node_process(plant_argv(*params_args(CONFIG / 'llrr.yaml', moved)), domain,
+                      log=folder / 'plant.log'), Harness(domain) as harness:
+        states: list[object] = []
+        harness.node.create_subscription(JointState, '/joint_states', states.append, 10)
+        harness.spin_until(lambda: states, timeout=120)  # room for a cold kernel compile
+        for name, seconds, seed in (('train', TRAINING, 0), ('check', VALIDATION, 2)):
+            _llrr(domain, 'reset')  # the profile starts at rest in the initial pose
+            played[name] = _llrr(domain, 'excite', '--params', base, '--duration',
+                                 str(seconds), '--seed', str(seed), '--play', '--bag',
+                                 str(folder / name)).stdout
+    return {'truth': truth, 'folder': folder, 'played': played, 'domain': domain}
+
+
+@pytest.fixture(scope='module')
+def identified(live_bags: dict[str, Any]) -> dict[str, Any]:
+    folder = live_bags['folder']
+    out = _llrr(live_bags['domain'], 'identify', str(folder / 'train'), '--params',
+                str(CONFIG / 'llrr.yaml'), '--validate', str(folder / 'check'), '-o',
+                str(folder / 'identified.yaml')).stdout
+    estimates = {m[1]: (float(m[2]), float(m[3])) for m in re.finditer(
+        r'^((?:hip|knee|ankle)\.\w+) +(\S+) +(\S+) +\S+$', out, re.MULTILINE)}
+    return {'out': out, 'estimates': estimates}
+
+
+def test_excite_raises_the_publish_rate_for_the_recording_and_identify_uses_telemetry(
+        live_bags, identified):
+    from llrr_sim.identify.recording import APPLIED, load_recording
+
+    for played in live_bags['played'].values():
+        assert 'publish_rate raised from 100 to 1000 Hz' in played
+    recording = load_recording(live_bags['folder'] / 'train')
+    assert recording.period == pytest.approx(1e-3, rel=1e-6)
+    assert recording.duration > TRAINING - 1.0
+    assert recording.voltage_source == APPLIED
+    assert f'voltages: {APPLIED}' in identified['out']
+
+
+def test_live_calibration_is_within_5_percent_and_3_sigma_with_honest_sigmas(
+        live_bags, identified):
+    truth = live_bags['truth']
+    estimates = identified['estimates']
+    assert len(estimates) >= 15, identified['out']
+    ratios = []
+    for name, (value, sigma) in estimates.items():
+        if name not in truth:
+            continue  # identified at its base value (Table 2 is the truth there)
+        error = value - truth[name]
+        assert abs(error) <= 0.05 * abs(truth[name]), (name, value, truth[name])
+        assert abs(error) <= 3.0 * sigma, (name, value, sigma, truth[name])
+        ratios.append(error / sigma)
+    assert 0.1 <= float(np.mean(np.square(ratios))) <= 4.0, ratios
+
+
+def test_live_validation_is_within_1_5_times_the_noise_floor(identified):
+    out = identified['out']
+    table = out[out.index('validation:'):].splitlines()[1:4]
+    for line in table:
+        fields = line.split()
+        position_ratio, current_ratio = float(fields[3]), float(fields[6])
+        assert position_ratio <= 1.5 and current_ratio <= 1.5, out
