@@ -39,12 +39,11 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares  # type: ignore[import-untyped]
-from scipy.signal import savgol_coeffs  # type: ignore[import-untyped]
 
 from llrr_sim.identify.errors import IdentifyError
 from llrr_sim.identify.options import FitOptions
 from llrr_sim.identify.recording import COMMANDED, Recording
-from llrr_sim.identify.regressor import SMOOTHING_ORDER, linear_start, smooth, smoothing_window
+from llrr_sim.identify.regressor import linear_start, smooth
 from llrr_sim.identify.stepping import run_from
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import JOINT_FIELDS, JOINT_NAMES, PlantParams, from_flat, to_flat
@@ -172,15 +171,25 @@ def start_velocity(recording: Recording) -> FloatArray:
     Savitzky-Golay derivative of the positions; one that reports its estimator's (or the
     twin's exact) velocity beats any filter, which lags and rounds at every command step
     (a sawtooth of residuals at segment boundaries that the start-state projection removes
-    to first order only). Per joint, the one of lower noise: the measured velocity's noise
-    floor against the filter's noise gain times the positions' noise floor.
+    to first order only). Per joint, the one that agrees better with the positions: the
+    rms of ``q[k+1] - q[k] - dt (v[k] + v[k+1]) / 2``; the measured one only when it is at
+    most half the filtered one's.
     """
     filtered = smooth(recording).velocity
-    gain = float(np.linalg.norm(savgol_coeffs(smoothing_window(recording), SMOOTHING_ORDER,
-                                              deriv=1, delta=recording.period)))
-    measured_better = noise_floor(recording.velocity) < gain * noise_floor(recording.position)
+    period = recording.period
+
+    def mismatch(velocity: FloatArray) -> FloatArray:
+        step = np.diff(recording.position, axis=0) - period * 0.5 * (velocity[1:]
+                                                                     + velocity[:-1])
+        result: FloatArray = np.sqrt(np.mean(step ** 2, axis=0))
+        return result
+
+    measured_better = mismatch(recording.velocity) <= 0.5 * mismatch(filtered)
+    # A filtered speed near 0 may be a stuck joint (exactly 0 lets it stick); a measured
+    # one is what the joint did.
+    filtered = np.where(np.abs(filtered) < STICK_SPEED, 0.0, filtered)
     velocity: FloatArray = np.where(measured_better, recording.velocity, filtered)
-    return np.where(np.abs(velocity) < STICK_SPEED, 0.0, velocity)
+    return velocity
 
 
 def delayed(held: FloatArray, steps: float) -> FloatArray:
@@ -885,9 +894,13 @@ def discretization_bias(problem: Problem, relative: FloatArray, jac: FloatArray,
 
 
 def _solve(problem: Problem, start: FloatArray, evaluations: int) -> Any:
+    lower, upper = _bounds(problem)
+    margin = 0.01 * (upper - lower)
+    if np.any((start < lower) | (start > upper)):  # a linear start outside: from inside
+        start = np.clip(start, lower + margin, upper - margin)
     problem.freeze(start)
     return least_squares(problem.residuals, start, jac=problem.jacobian,
-                         bounds=_bounds(problem), method='trf', x_scale=1.0,
+                         bounds=(lower, upper), method='trf', x_scale=1.0,
                          max_nfev=evaluations, xtol=1e-6, ftol=1e-6, gtol=1e-8)
 
 
@@ -899,8 +912,13 @@ def _carry(problem: Problem, names: list[str], segments: Segments) -> Problem:
 
 
 def _at_bound(problem: Problem, relative: FloatArray) -> NDArray[np.bool_]:
-    """Per variable, whether it ended on its bound (trf stays inside: within :data:`AT_BOUND`)."""
+    """Per variable, whether it ended on its bound (trf stays inside: within :data:`AT_BOUND`).
+
+    A static friction's excess over Coulomb friction at 0 is a value (``Fs = Fc``), and the
+    coarse fit passes there on its way: not a bound.
+    """
     lower, upper = _bounds(problem)
+    lower[list(problem.excess)] = -np.inf
     pinned: NDArray[np.bool_] = (relative <= lower + AT_BOUND) | (relative >= upper - AT_BOUND)
     return pinned
 
@@ -914,7 +932,13 @@ def _bounds(problem: Problem) -> tuple[FloatArray, FloatArray]:
         if k in problem.excess:
             lower[k], upper[k] = 0.0, 20.0
         if field == 'com_distance':
-            upper[k] = min(upper[k], float(flat[f'{joint}.length']) / problem.base_values[k])
+            length = float(flat[f'{joint}.length'])
+            upper[k] = min(upper[k], length / problem.base_values[k])
+            if float(flat[f'{joint}.inertia']) == 0.0 and f'{joint}.inertia' not in problem.names:
+                # A rod (inertia m l^2 / 12 about its centre) moves as m c and
+                # m (c^2 + l^2 / 12) say: c and l^2 / (12 c), with m c the same, give the
+                # same motion and currents. The centre beyond l / sqrt(12) is the rod's.
+                lower[k] = max(lower[k], length / math.sqrt(12.0) / problem.base_values[k])
     return lower, upper
 
 

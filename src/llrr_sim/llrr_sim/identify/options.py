@@ -60,7 +60,7 @@ class FitOptions:
     max_evaluations: int = 25
     residual_period: float = 0.01
     #: Evaluations of the fit on all segments, after the coarse fit on short ones.
-    final_evaluations: int = 3
+    final_evaluations: int = 8
     #: Seconds from a command's place in a bag (the joint state heard before it) to when
     #: the driver applied it; bags with applied voltages ignore it.
     command_delay: float = 0.0

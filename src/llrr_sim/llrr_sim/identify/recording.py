@@ -32,7 +32,7 @@ from llrr_msgs_py.cdr import (
 )
 from llrr_msgs_py.conversions import TELEMETRY_FIELDS
 from llrr_msgs_py.names import JOINT_NAMES, TELEMETRY, VOLTAGES, voltage_topic
-from llrr_sim.analysis.twin import command_events, index_offset, twin_topics
+from llrr_sim.analysis.twin import command_events, twin_topics
 from llrr_sim.bag.errors import BagError
 from llrr_sim.bag.reader import BagReader
 from llrr_sim.identify.errors import IdentifyError
@@ -117,7 +117,7 @@ def load_recording(bag: Path | str) -> Recording:
     """
     name = str(bag)
     try:
-        raw = _read(bag)
+        raw, published = _read(bag)
     except BagError as error:
         raise IdentifyError(f'{name}: {error}') from None
     states = raw.get(JOINT_STATES_ROLE)
@@ -141,7 +141,8 @@ def load_recording(bag: Path | str) -> Recording:
         motor_stamps, _, _, effort = _joint_states(raw[MOTOR_STATES_ROLE], name,
                                                    'motor_states')
         current = _matched(motor_stamps, effort, stamps)
-    applied = _applied(raw.get(TELEMETRY, []), log_times, name)
+    applied = _applied(raw.get(TELEMETRY, []), published.get(TELEMETRY),
+                       published[JOINT_STATES_ROLE], name)
     if applied is None:
         recording = Recording(name, regular_times(time), position, velocity, current,
                               _voltages(raw, log_times, name), COMMANDED)
@@ -160,21 +161,28 @@ MOTOR_STATES_ROLE: Final = 'motor_states'
 _Raw = dict[str, list[tuple[int, bytes]]]
 
 
-def _read(bag: Path | str) -> _Raw:
+def _read(bag: Path | str) -> tuple[_Raw, dict[str, NDArray[np.int64]]]:
     """Return the raw messages of the twin's roles (as ``twin_topics`` finds them).
 
-    Key ``''`` lists every topic of the bag (for error messages).
+    Key ``''`` lists every topic of the bag (for error messages). Second, per role, the
+    messages' publish times (the sender's clock: the recorder stores the DDS source
+    timestamp), in the same order.
     """
     with BagReader(bag) as reader:
         roles = twin_topics(list(reader.topics))
         by_topic = {topic: role for role, topic in roles.items()}
-        found: _Raw = {role: [] for role in roles}
+        found: dict[str, list[tuple[int, int, bytes]]] = {role: [] for role in roles}
         for message in reader.messages(list(by_topic), ordered=False):
-            found[by_topic[message.topic]].append((message.log_time, message.data))
-        found[''] = [(0, topic.encode()) for topic in reader.topics]
-    for messages in found.values():
+            found[by_topic[message.topic]].append((message.log_time, message.publish_time,
+                                                   message.data))
+        topics = [(0, 0, topic.encode()) for topic in reader.topics]
+    raw: _Raw = {'': [(0, data) for _, _, data in topics]}
+    published = {}
+    for role, messages in found.items():
         messages.sort(key=lambda m: m[0])  # log-time order (stable: ties keep file order)
-    return found
+        raw[role] = [(log, data) for log, _, data in messages]
+        published[role] = np.array([sent for _, sent, _ in messages], dtype=np.int64)
+    return raw, published
 
 
 def _topic_list(raw: _Raw) -> str:
@@ -321,29 +329,30 @@ def _voltages(raw: _Raw, state_log: NDArray[np.int64], name: str) -> FloatArray:
     return held
 
 
-def _applied(telemetry: list[tuple[int, bytes]], state_log: NDArray[np.int64], name: str
+def _applied(telemetry: list[tuple[int, bytes]], telemetry_sent: NDArray[np.int64] | None,
+             states_sent: NDArray[np.int64], name: str
              ) -> tuple[FloatArray, int, int] | None:
     """Return the voltage held after each sample, from telemetry: ``(voltage, first, stop)``.
 
-    Telemetry has no stamp: one message per joint state, matched by index at the offset
-    that best agrees with the log times (:func:`~llrr_sim.analysis.twin.index_offset`). Its
-    ``voltage`` row at sample ``k + 1`` was applied over ``(t_k, t_k+1]``, so it is the
-    voltage held after sample ``k``. Samples ``first:stop`` have it (both ends of a
-    recording may lack telemetry); ``None`` without a usable telemetry topic.
+    Telemetry has no stamp: the driver publishes one right after each joint state, so a
+    telemetry message belongs to the last joint state published before it (publish times,
+    the sender's clock; reception order across two topics is not reliable: the recorder
+    took them a sample apart either way). Its ``voltage`` row at sample ``k + 1`` was
+    applied over ``(t_k, t_k+1]``: the voltage held after sample ``k``. Samples
+    ``first:stop`` have it (both ends of a recording may lack telemetry); ``None`` without
+    a usable telemetry topic, or when publish times do not pair the two one to one.
     """
-    if len(telemetry) < 10:
+    if len(telemetry) < 10 or telemetry_sent is None:
         return None
     table = _telemetry_table([data for _, data in telemetry], f'{name}: telemetry')
-    offset = index_offset(np.array([t for t, _ in telemetry], dtype=np.int64), state_log)
+    order = np.argsort(telemetry_sent, kind='stable')
+    owner = np.searchsorted(states_sent, telemetry_sent[order], side='right') - 1
+    if np.any(np.diff(owner) != 1) or owner[0] < 0:
+        return None  # not one telemetry per state (lost on the way, or no publish times)
     row = TELEMETRY_FIELDS.index('voltage')
-    applied = np.full((len(state_log), len(JOINT_NAMES)), np.nan)
-    samples = np.arange(len(table)) + offset
-    inside = (samples >= 0) & (samples < len(state_log))
-    applied[samples[inside]] = table[inside, row]
-    have = np.flatnonzero(np.all(np.isfinite(applied), axis=1))
-    if len(have) < 10 or np.any(np.diff(have) != 1):
-        return None  # telemetry lost on the way: fall back on the commands
-    first, last = max(int(have[0]) - 1, 0), int(have[-1])
+    applied = np.full((len(states_sent), len(JOINT_NAMES)), np.nan)
+    applied[owner] = table[order, row]
+    first, last = max(int(owner[0]) - 1, 0), int(owner[-1])
     held = np.vstack((applied[1:], applied[-1:]))
     held[last] = held[last - 1]  # the last sample's row is unused
     return held, first, last + 1

@@ -61,17 +61,12 @@ class Smoothed:
     voltage: FloatArray
 
 
-def smoothing_window(recording: Recording) -> int:
-    """Return the Savitzky-Golay window in samples (odd, at least 7, within the recording)."""
-    window = max(7, int(round(SMOOTHING_WINDOW / recording.period)) | 1)
-    return min(window, (len(recording.time) - 1) | 1 if len(recording.time) % 2 == 0
-               else len(recording.time))
-
-
 def smooth(recording: Recording) -> Smoothed:
     """Return the Savitzky-Golay position, velocity, acceleration and current rate."""
     period = recording.period
-    window = smoothing_window(recording)
+    window = max(7, int(round(SMOOTHING_WINDOW / period)) | 1)
+    window = min(window, (len(recording.time) - 1) | 1 if len(recording.time) % 2 == 0
+                 else len(recording.time))
 
     def sg(values: FloatArray, deriv: int) -> FloatArray:
         result: FloatArray = savgol_filter(values, window, SMOOTHING_ORDER, deriv=deriv,
