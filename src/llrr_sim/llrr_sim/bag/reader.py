@@ -33,6 +33,8 @@ class BagMessage:
     data: bytes
     log_time: int
     publish_time: int
+    #: The publisher's sequence number (the recorder stores DDS's), 0 when not recorded.
+    sequence: int = 0
 
 
 def open_mcap(path: Path) -> tuple[IO[bytes], SeekingReader]:
@@ -176,7 +178,8 @@ class BagReader:
                 for schema, channel, message in reader.iter_messages(
                         topics=wanted, start_time=start_time, log_time_order=ordered):
                     yield BagMessage(channel.topic, schema.name if schema else '',
-                                     message.data, message.log_time, message.publish_time)
+                                     message.data, message.log_time, message.publish_time,
+                                     message.sequence)
             except (McapError, ValueError, KeyError, EOFError) as exc:
                 raise BagFormatError(f'{path}: corrupt MCAP data ({exc})') from None
 

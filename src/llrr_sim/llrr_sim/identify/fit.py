@@ -235,6 +235,8 @@ class Segments:
             if rec.voltage_source == COMMANDED:
                 held = delayed(held, options.command_delay / self.step)
             for s in range(round(shift * length), len(rec.time) - length, length):
+                if rec.intact is not None and not rec.intact[s:s + length].all():
+                    continue  # the recorder lost a message in it
                 current0 = rec.current[s] if rec.current is not None else np.zeros(3)
                 starts.append(np.concatenate((rec.position[s], velocity[s], current0)))
                 tables.append(held[s * per_sample:(s + length) * per_sample])

@@ -15,6 +15,7 @@ one :class:`~llrr_sim.identify.errors.IdentifyError` line.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -32,7 +33,7 @@ from llrr_msgs_py.cdr import (
 )
 from llrr_msgs_py.conversions import TELEMETRY_FIELDS
 from llrr_msgs_py.names import JOINT_NAMES, TELEMETRY, VOLTAGES, voltage_topic
-from llrr_sim.analysis.twin import command_events, twin_topics
+from llrr_sim.analysis.twin import command_events, index_offset, twin_topics
 from llrr_sim.bag.errors import BagError
 from llrr_sim.bag.reader import BagReader
 from llrr_sim.identify.errors import IdentifyError
@@ -63,6 +64,10 @@ class Recording:
     current: FloatArray | None
     voltage: FloatArray
     voltage_source: str = COMMANDED
+    #: Per sample, whether the interval after it is as recorded (``None``: all are). Not
+    #: where the recorder lost a joint state, motor state or telemetry message (their
+    #: values are filled in from neighbours, for filters; the fit's segments skip them).
+    intact: NDArray[np.bool_] | None = None
 
     @property
     def period(self) -> float:
@@ -84,7 +89,8 @@ class Recording:
         current = None if self.current is None else self.current[start:stop]
         return Recording(self.name, self.time[start:stop], self.position[start:stop],
                          self.velocity[start:stop], current, self.voltage[start:stop],
-                         self.voltage_source)
+                         self.voltage_source,
+                         None if self.intact is None else self.intact[start:stop])
 
 
 def regular_times(stamps: FloatArray) -> FloatArray:
@@ -117,7 +123,7 @@ def load_recording(bag: Path | str) -> Recording:
     """
     name = str(bag)
     try:
-        raw, published = _read(bag)
+        raw, sequences = _read(bag)
     except BagError as error:
         raise IdentifyError(f'{name}: {error}') from None
     states = raw.get(JOINT_STATES_ROLE)
@@ -136,20 +142,20 @@ def load_recording(bag: Path | str) -> Recording:
     if len(stamps) < 10:
         raise IdentifyError(f'{name}: only {len(stamps)} joint states')
     log_times = np.array([m[0] for m in states], dtype=np.int64)
-    current = None
+    current, matched = None, np.ones(len(stamps), dtype=np.bool_)
     if raw.get(MOTOR_STATES_ROLE):
         motor_stamps, _, _, effort = _joint_states(raw[MOTOR_STATES_ROLE], name,
                                                    'motor_states')
-        current = _matched(motor_stamps, effort, stamps)
-    applied = _applied(raw.get(TELEMETRY, []), published.get(TELEMETRY),
-                       published[JOINT_STATES_ROLE], name)
+        current, matched = _matched(motor_stamps, effort, stamps)
+    applied = _applied(raw.get(TELEMETRY, []), sequences.get(TELEMETRY), log_times,
+                       sequences[JOINT_STATES_ROLE])
     if applied is None:
         recording = Recording(name, regular_times(time), position, velocity, current,
                               _voltages(raw, log_times, name), COMMANDED)
     else:
-        voltage, first, stop = applied
         recording = Recording(name, regular_times(time), position, velocity, current,
-                              voltage, APPLIED).window(first, stop)
+                              _filled(applied), APPLIED, np.isfinite(applied).all(axis=1))
+    recording = _with_losses(recording, matched)
     if not recording.moving().any():
         raise IdentifyError(f'{name}: no motion (every joint spans less than '
                             f'{MIN_MOTION} rad)')
@@ -165,24 +171,25 @@ def _read(bag: Path | str) -> tuple[_Raw, dict[str, NDArray[np.int64]]]:
     """Return the raw messages of the twin's roles (as ``twin_topics`` finds them).
 
     Key ``''`` lists every topic of the bag (for error messages). Second, per role, the
-    messages' publish times (the sender's clock: the recorder stores the DDS source
-    timestamp), in the same order.
+    publisher's sequence numbers and publish times of its messages, (N, 2), in the same
+    order (0 where not recorded).
     """
     with BagReader(bag) as reader:
         roles = twin_topics(list(reader.topics))
         by_topic = {topic: role for role, topic in roles.items()}
-        found: dict[str, list[tuple[int, int, bytes]]] = {role: [] for role in roles}
+        found: dict[str, list[tuple[int, int, int, bytes]]] = {role: [] for role in roles}
         for message in reader.messages(list(by_topic), ordered=False):
-            found[by_topic[message.topic]].append((message.log_time, message.publish_time,
-                                                   message.data))
-        topics = [(0, 0, topic.encode()) for topic in reader.topics]
-    raw: _Raw = {'': [(0, data) for _, _, data in topics]}
-    published = {}
+            found[by_topic[message.topic]].append((message.log_time, message.sequence,
+                                                   message.publish_time, message.data))
+        topics = list(reader.topics)
+    raw: _Raw = {'': [(0, topic.encode()) for topic in topics]}
+    numbers = {}
     for role, messages in found.items():
         messages.sort(key=lambda m: m[0])  # log-time order (stable: ties keep file order)
-        raw[role] = [(log, data) for log, _, data in messages]
-        published[role] = np.array([sent for _, sent, _ in messages], dtype=np.int64)
-    return raw, published
+        raw[role] = [(log, data) for log, _, _, data in messages]
+        numbers[role] = np.array([(number, sent) for _, number, sent, _ in messages],
+                                 dtype=np.int64).reshape(-1, 2)
+    return raw, numbers
 
 
 def _topic_list(raw: _Raw) -> str:
@@ -329,33 +336,42 @@ def _voltages(raw: _Raw, state_log: NDArray[np.int64], name: str) -> FloatArray:
     return held
 
 
-def _applied(telemetry: list[tuple[int, bytes]], telemetry_sent: NDArray[np.int64] | None,
-             states_sent: NDArray[np.int64], name: str
-             ) -> tuple[FloatArray, int, int] | None:
-    """Return the voltage held after each sample, from telemetry: ``(voltage, first, stop)``.
+def _applied(telemetry: list[tuple[int, bytes]], telemetry_numbers: NDArray[np.int64] | None,
+             state_log: NDArray[np.int64], state_numbers: NDArray[np.int64]
+             ) -> FloatArray | None:
+    """Return the voltage held after each sample, from telemetry (NaN where none was kept).
 
-    Telemetry has no stamp: the driver publishes one right after each joint state, so a
-    telemetry message belongs to the last joint state published before it (publish times,
-    the sender's clock; reception order across two topics is not reliable: the recorder
-    took them a sample apart either way). Its ``voltage`` row at sample ``k + 1`` was
-    applied over ``(t_k, t_k+1]``: the voltage held after sample ``k``. Samples
-    ``first:stop`` have it (both ends of a recording may lack telemetry); ``None`` without
-    a usable telemetry topic, or when publish times do not pair the two one to one.
+    Telemetry has no stamp: the driver publishes one right after each joint state. The
+    publishers' sequence numbers (``*_numbers[:, 0]``) find the messages the recorder lost
+    (a busy machine: its queue overflowed) and pair the two topics at one offset: the most
+    common one between a telemetry message and the last joint state published before it
+    (``*_numbers[:, 1]``; one message alone may be a sample off either way on a busy
+    machine, and so may the log times). Without sequence numbers, by index at the offset
+    the log times give. The ``voltage`` row at sample ``k + 1`` was applied over
+    ``(t_k, t_k+1]``: the voltage held after sample ``k``.
     """
-    if len(telemetry) < 10 or telemetry_sent is None:
+    if len(telemetry) < 10 or telemetry_numbers is None:
         return None
-    table = _telemetry_table([data for _, data in telemetry], f'{name}: telemetry')
-    order = np.argsort(telemetry_sent, kind='stable')
-    owner = np.searchsorted(states_sent, telemetry_sent[order], side='right') - 1
-    if np.any(np.diff(owner) != 1) or owner[0] < 0:
-        return None  # not one telemetry per state (lost on the way, or no publish times)
-    row = TELEMETRY_FIELDS.index('voltage')
-    applied = np.full((len(states_sent), len(JOINT_NAMES)), np.nan)
-    applied[owner] = table[order, row]
-    first, last = max(int(owner[0]) - 1, 0), int(owner[-1])
-    held = np.vstack((applied[1:], applied[-1:]))
-    held[last] = held[last - 1]  # the last sample's row is unused
-    return held, first, last + 1
+    table = _telemetry_table([data for _, data in telemetry], 'telemetry')
+    voltage = table[:, TELEMETRY_FIELDS.index('voltage')]
+    tele_index, state_index = telemetry_numbers[:, 0], state_numbers[:, 0]
+    if np.all(np.diff(tele_index) > 0) and np.all(np.diff(state_index) > 0):
+        owner = np.searchsorted(state_numbers[:, 1], telemetry_numbers[:, 1], side='right') - 1
+        known = owner >= 0
+        gaps = state_index[owner[known]] - tele_index[known]
+        values, counts = np.unique(gaps, return_counts=True)
+        offset = int(values[np.argmax(counts)]) if len(values) else 0
+    else:
+        tele_index = np.arange(len(voltage))
+        state_index = np.arange(len(state_log))
+        offset = index_offset(np.array([t for t, _ in telemetry], dtype=np.int64), state_log)
+    applied = np.full((len(state_log), len(JOINT_NAMES)), np.nan)
+    at = np.searchsorted(state_index, tele_index + offset)
+    found = at < len(state_index)
+    found[found] = state_index[at[found]] == tele_index[found] + offset
+    applied[at[found]] = voltage[found]
+    held: FloatArray = np.vstack((applied[1:], np.full((1, len(JOINT_NAMES)), np.nan)))
+    return held if np.isfinite(held).all(axis=1).sum() >= 10 else None
 
 
 def _telemetry_table(datas: list[bytes], where: str) -> FloatArray:
@@ -388,12 +404,37 @@ def _telemetry_table(datas: list[bytes], where: str) -> FloatArray:
 
 
 def _matched(motor_stamps: NDArray[np.int64], effort: FloatArray | None,
-             stamps: NDArray[np.int64]) -> FloatArray | None:
-    """Motor currents at the joint states' stamps, if both are sampled together."""
-    if effort is None:
-        return None
+             stamps: NDArray[np.int64]) -> tuple[FloatArray | None, NDArray[np.bool_]]:
+    """Motor currents at the joint states' stamps, if both are sampled together.
+
+    Second, per joint state, whether its motor state was recorded (a lost one is filled
+    with its neighbour's current).
+    """
     index = np.clip(np.searchsorted(motor_stamps, stamps), 0, len(motor_stamps) - 1)
-    if np.mean(motor_stamps[index] == stamps) < 0.99:
-        return None  # not sampled with the joint states
+    matched: NDArray[np.bool_] = motor_stamps[index] == stamps
+    if effort is None or np.mean(matched) < 0.99:
+        return None, np.ones(len(stamps), dtype=np.bool_)  # not sampled with the states
     current: FloatArray = effort[index]
-    return current
+    return current, matched
+
+
+def _filled(held: FloatArray) -> FloatArray:
+    """Return ``held`` with each NaN row replaced by the last finite one (the first: next)."""
+    rows = np.isfinite(held).all(axis=1)
+    last = np.maximum.accumulate(np.where(rows, np.arange(len(held)), -1))
+    first = int(np.argmax(rows))
+    filled: FloatArray = held[np.where(last < 0, first, last)]
+    return filled
+
+
+def _with_losses(recording: Recording, matched: NDArray[np.bool_]) -> Recording:
+    """Mark the intervals the recorder lost messages in (:attr:`Recording.intact`)."""
+    intact = np.ones(len(recording.time), dtype=np.bool_) if recording.intact is None \
+        else recording.intact.copy()
+    intact[:-1] &= np.diff(recording.time) < 1.5 * recording.period  # a lost joint state
+    intact &= matched
+    intact[:-1] &= matched[1:]  # a lost motor state: its sample ends no interval either
+    intact[-1] = True  # the last sample starts no interval
+    if intact.all():
+        return dataclasses.replace(recording, intact=None)
+    return dataclasses.replace(recording, intact=intact)
