@@ -177,11 +177,12 @@ def start_velocity(recording: Recording) -> FloatArray:
     """
     filtered = smooth(recording).velocity
     period = recording.period
+    intact = slice(None) if recording.intact is None else recording.intact[:-1]
 
-    def mismatch(velocity: FloatArray) -> FloatArray:
+    def mismatch(velocity: FloatArray) -> FloatArray:  # on intervals without a lost sample
         step = np.diff(recording.position, axis=0) - period * 0.5 * (velocity[1:]
                                                                      + velocity[:-1])
-        result: FloatArray = np.sqrt(np.mean(step ** 2, axis=0))
+        result: FloatArray = np.sqrt(np.mean(step[intact] ** 2, axis=0))
         return result
 
     measured_better = mismatch(recording.velocity) <= 0.5 * mismatch(filtered)
