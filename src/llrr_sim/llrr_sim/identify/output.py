@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -15,6 +16,14 @@ from llrr_sim.model.params import JOINT_NAMES
 
 #: Node name of the shadow twin; its section of the output holds the monitor's thresholds.
 SHADOW_NODE = 'llrr_shadow'
+
+
+def shown(value: float, sigma: float) -> str:
+    """Return ``value`` to the digits its uncertainty resolves (at least 6, two of sigma)."""
+    digits = 6
+    if math.isfinite(sigma) and sigma > 0.0 and value != 0.0:
+        digits = max(digits, math.ceil(math.log10(abs(value) / sigma)) + 2)
+    return f'{value:.{min(digits, 17)}g}'
 
 
 def _list(values: np.ndarray) -> str:
@@ -41,7 +50,7 @@ def params_document(result: FitResult, thresholds: Thresholds, *, base_files: Se
         lines.append(f'    {joint}:')
         for e in found:
             field = e.name.split('.', 1)[1]
-            lines.append(f'      {field}: {e.value:.6g}   # +- {e.sigma:.2g} '
+            lines.append(f'      {field}: {shown(e.value, e.sigma)}   # +- {e.sigma:.2g} '
                          f'({100 * e.sigma / abs(e.value):.2g} %), base {e.base:.6g}')
     lines += [f'/**/{SHADOW_NODE}:', '  ros__parameters:',
               f'    integration_step: {integration_step:g}',
@@ -59,7 +68,8 @@ def estimate_table(result: FitResult) -> list[str]:
     lines = [f'{"parameter":28s} {"value":>11s} {"sigma":>10s} {"base":>10s}']
     for e in result.estimates:
         if e.identified:
-            lines.append(f'{e.name:28s} {e.value:11.6g} {e.sigma:10.2g} {e.base:10.6g}')
+            lines.append(f'{e.name:28s} {shown(e.value, e.sigma):>11s} {e.sigma:10.2g} '
+                         f'{e.base:10.6g}')
         else:
             lines.append(f'{e.name:28s} {"unidentified":>11s} {"":10s} {e.base:10.6g}  '
                          f'{e.note}')
