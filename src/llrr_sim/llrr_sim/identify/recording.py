@@ -153,8 +153,9 @@ def load_recording(bag: Path | str) -> Recording:
         recording = Recording(name, regular_times(time), position, velocity, current,
                               _voltages(raw, log_times, name), COMMANDED)
     else:
+        kept = np.asarray(np.isfinite(applied).all(axis=1), dtype=np.bool_)
         recording = Recording(name, regular_times(time), position, velocity, current,
-                              _filled(applied), APPLIED, np.isfinite(applied).all(axis=1))
+                              _filled(applied), APPLIED, kept)
     recording = _with_losses(recording, matched)
     if not recording.moving().any():
         raise IdentifyError(f'{name}: no motion (every joint spans less than '
