@@ -57,7 +57,7 @@ class FitOptions:
 
     segment: float = 1.0
     integration_step: float = 1.0e-3
-    max_evaluations: int = 60
+    max_evaluations: int = 25
     residual_period: float = 0.01
     #: Evaluations of the fit on all segments, after the coarse fit on short ones.
     final_evaluations: int = 8
