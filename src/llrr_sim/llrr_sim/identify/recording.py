@@ -4,15 +4,18 @@
 :func:`~llrr_sim.analysis.twin.twin_topics` finds them, and returns a :class:`Recording`:
 per sample the joint positions and velocities (``joint_states``), the motor currents
 (``motor_states`` effort, when recorded and sampled with the joint states) and the voltage
-held over the interval that follows the sample: the ``<joint>/voltage`` commands and the
-``voltages`` ones (three at once), by the twin alignment rule of
-:mod:`llrr_sim.analysis.twin`. (A robot has no telemetry; with the plant the commands are
-what it applied, unless its watchdog ran out.) What cannot be used is one
-:class:`~llrr_sim.identify.errors.IdentifyError` line.
+held over the interval that follows the sample. That voltage is what the driver applied
+when the bag has it: the ``voltage`` row of ``telemetry`` (the twin publishes one per joint
+state, the voltage applied in the steps ending at that sample; a real driver publishes the
+same row, docs/interface.md). Without it, the ``<joint>/voltage`` and ``voltages`` commands
+are taken by the twin alignment rule of :mod:`llrr_sim.analysis.twin` at the times the
+recorder heard them (:attr:`Recording.voltage_source` says which). What cannot be used is
+one :class:`~llrr_sim.identify.errors.IdentifyError` line.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -28,8 +31,9 @@ from llrr_msgs_py.cdr import (
     is_little_endian,
     joint_state_layout,
 )
-from llrr_msgs_py.names import JOINT_NAMES, VOLTAGES, voltage_topic
-from llrr_sim.analysis.twin import command_events, twin_topics
+from llrr_msgs_py.conversions import TELEMETRY_FIELDS
+from llrr_msgs_py.names import JOINT_NAMES, TELEMETRY, VOLTAGES, voltage_topic
+from llrr_sim.analysis.twin import command_events, index_offset, twin_topics
 from llrr_sim.bag.errors import BagError
 from llrr_sim.bag.reader import BagReader
 from llrr_sim.identify.errors import IdentifyError
@@ -39,6 +43,9 @@ FloatArray = NDArray[np.float64]
 #: A joint whose angle spans less than this over a recording did not move (rad, about 70
 #: counts of a 4096-count encoder behind a 19:1 gearbox).
 MIN_MOTION: Final = 0.005
+#: :attr:`Recording.voltage_source` values.
+APPLIED: Final = 'applied (telemetry voltage)'
+COMMANDED: Final = 'commanded (command log times)'
 
 
 @dataclass(frozen=True)
@@ -46,7 +53,8 @@ class Recording:
     """One bag's samples; ``time`` (N,) s, the others (N, 3) in hip, knee, ankle order.
 
     ``voltage[k]`` is held from ``time[k]`` to ``time[k + 1]`` (the last row is unused).
-    ``current`` is ``None`` when the bag has no ``motor_states``.
+    ``current`` is ``None`` when the bag has no ``motor_states``. ``voltage_source`` is
+    :data:`APPLIED` (the driver's own report) or :data:`COMMANDED` (the commands as heard).
     """
 
     name: str
@@ -55,6 +63,11 @@ class Recording:
     velocity: FloatArray
     current: FloatArray | None
     voltage: FloatArray
+    voltage_source: str = COMMANDED
+    #: Per sample, whether the interval after it is as recorded (``None``: all are). Not
+    #: where the recorder lost a joint state, motor state or telemetry message (their
+    #: values are filled in from neighbours, for filters; the fit's segments skip them).
+    intact: NDArray[np.bool_] | None = None
 
     @property
     def period(self) -> float:
@@ -75,7 +88,9 @@ class Recording:
         """Return samples ``start:stop`` as a recording of their own."""
         current = None if self.current is None else self.current[start:stop]
         return Recording(self.name, self.time[start:stop], self.position[start:stop],
-                         self.velocity[start:stop], current, self.voltage[start:stop])
+                         self.velocity[start:stop], current, self.voltage[start:stop],
+                         self.voltage_source,
+                         None if self.intact is None else self.intact[start:stop])
 
 
 def regular_times(stamps: FloatArray) -> FloatArray:
@@ -108,7 +123,7 @@ def load_recording(bag: Path | str) -> Recording:
     """
     name = str(bag)
     try:
-        raw = _read(bag)
+        raw, sequences = _read(bag)
     except BagError as error:
         raise IdentifyError(f'{name}: {error}') from None
     states = raw.get(JOINT_STATES_ROLE)
@@ -127,13 +142,21 @@ def load_recording(bag: Path | str) -> Recording:
     if len(stamps) < 10:
         raise IdentifyError(f'{name}: only {len(stamps)} joint states')
     log_times = np.array([m[0] for m in states], dtype=np.int64)
-    voltage = _voltages(raw, log_times, name)
-    current = None
+    current, matched = None, np.ones(len(stamps), dtype=np.bool_)
     if raw.get(MOTOR_STATES_ROLE):
         motor_stamps, _, _, effort = _joint_states(raw[MOTOR_STATES_ROLE], name,
                                                    'motor_states')
-        current = _matched(motor_stamps, effort, stamps)
-    recording = Recording(name, regular_times(time), position, velocity, current, voltage)
+        current, matched = _matched(motor_stamps, effort, stamps)
+    applied = _applied(raw.get(TELEMETRY, []), sequences.get(TELEMETRY), log_times,
+                       sequences[JOINT_STATES_ROLE])
+    if applied is None:
+        recording = Recording(name, regular_times(time), position, velocity, current,
+                              _voltages(raw, log_times, name), COMMANDED)
+    else:
+        kept = np.asarray(np.isfinite(applied).all(axis=1), dtype=np.bool_)
+        recording = Recording(name, regular_times(time), position, velocity, current,
+                              _filled(applied), APPLIED, kept)
+    recording = _with_losses(recording, matched)
     if not recording.moving().any():
         raise IdentifyError(f'{name}: no motion (every joint spans less than '
                             f'{MIN_MOTION} rad)')
@@ -145,21 +168,29 @@ MOTOR_STATES_ROLE: Final = 'motor_states'
 _Raw = dict[str, list[tuple[int, bytes]]]
 
 
-def _read(bag: Path | str) -> _Raw:
+def _read(bag: Path | str) -> tuple[_Raw, dict[str, NDArray[np.int64]]]:
     """Return the raw messages of the twin's roles (as ``twin_topics`` finds them).
 
-    Key ``''`` lists every topic of the bag (for error messages).
+    Key ``''`` lists every topic of the bag (for error messages). Second, per role, the
+    publisher's sequence numbers and publish times of its messages, (N, 2), in the same
+    order (0 where not recorded).
     """
     with BagReader(bag) as reader:
         roles = twin_topics(list(reader.topics))
         by_topic = {topic: role for role, topic in roles.items()}
-        found: _Raw = {role: [] for role in roles}
+        found: dict[str, list[tuple[int, int, int, bytes]]] = {role: [] for role in roles}
         for message in reader.messages(list(by_topic), ordered=False):
-            found[by_topic[message.topic]].append((message.log_time, message.data))
-        found[''] = [(0, topic.encode()) for topic in reader.topics]
-    for messages in found.values():
+            found[by_topic[message.topic]].append((message.log_time, message.sequence,
+                                                   message.publish_time, message.data))
+        topics = list(reader.topics)
+    raw: _Raw = {'': [(0, topic.encode()) for topic in topics]}
+    numbers = {}
+    for role, messages in found.items():
         messages.sort(key=lambda m: m[0])  # log-time order (stable: ties keep file order)
-    return found
+        raw[role] = [(log, data) for log, _, _, data in messages]
+        numbers[role] = np.array([(number, sent) for _, number, sent, _ in messages],
+                                 dtype=np.int64).reshape(-1, 2)
+    return raw, numbers
 
 
 def _topic_list(raw: _Raw) -> str:
@@ -306,13 +337,105 @@ def _voltages(raw: _Raw, state_log: NDArray[np.int64], name: str) -> FloatArray:
     return held
 
 
-def _matched(motor_stamps: NDArray[np.int64], effort: FloatArray | None,
-             stamps: NDArray[np.int64]) -> FloatArray | None:
-    """Motor currents at the joint states' stamps, if both are sampled together."""
-    if effort is None:
+def _applied(telemetry: list[tuple[int, bytes]], telemetry_numbers: NDArray[np.int64] | None,
+             state_log: NDArray[np.int64], state_numbers: NDArray[np.int64]
+             ) -> FloatArray | None:
+    """Return the voltage held after each sample, from telemetry (NaN where none was kept).
+
+    Telemetry has no stamp: the driver publishes one right after each joint state. The
+    publishers' sequence numbers (``*_numbers[:, 0]``) find the messages the recorder lost
+    (a busy machine: its queue overflowed) and pair the two topics at one offset: the most
+    common one between a telemetry message and the last joint state published before it
+    (``*_numbers[:, 1]``; one message alone may be a sample off either way on a busy
+    machine, and so may the log times). Without sequence numbers, by index at the offset
+    the log times give. The ``voltage`` row at sample ``k + 1`` was applied over
+    ``(t_k, t_k+1]``: the voltage held after sample ``k``.
+    """
+    if len(telemetry) < 10 or telemetry_numbers is None:
         return None
+    table = _telemetry_table([data for _, data in telemetry], 'telemetry')
+    voltage = table[:, TELEMETRY_FIELDS.index('voltage')]
+    tele_index, state_index = telemetry_numbers[:, 0], state_numbers[:, 0]
+    if np.all(np.diff(tele_index) > 0) and np.all(np.diff(state_index) > 0):
+        owner = np.searchsorted(state_numbers[:, 1], telemetry_numbers[:, 1], side='right') - 1
+        known = owner >= 0
+        gaps = state_index[owner[known]] - tele_index[known]
+        values, counts = np.unique(gaps, return_counts=True)
+        offset = int(values[np.argmax(counts)]) if len(values) else 0
+    else:
+        tele_index = np.arange(len(voltage))
+        state_index = np.arange(len(state_log))
+        offset = index_offset(np.array([t for t, _ in telemetry], dtype=np.int64), state_log)
+    applied = np.full((len(state_log), len(JOINT_NAMES)), np.nan)
+    at = np.searchsorted(state_index, tele_index + offset)
+    found = at < len(state_index)
+    found[found] = state_index[at[found]] == tele_index[found] + offset
+    applied[at[found]] = voltage[found]
+    held: FloatArray = np.vstack((applied[1:], np.full((1, len(JOINT_NAMES)), np.nan)))
+    return held if np.isfinite(held).all(axis=1).sum() >= 10 else None
+
+
+def _telemetry_table(datas: list[bytes], where: str) -> FloatArray:
+    """Decode ``telemetry`` messages: (N, fields, joints).
+
+    The first goes through rclpy (the layout checked by the contract's ``telemetry_rows``);
+    when every message has its size, the values are the last ``8 * fields * joints`` bytes
+    of each (``data`` ends a ``Float64MultiArray``): one byte table, read at once.
+
+    :raises IdentifyError: for a layout that is not ``TELEMETRY_FIELDS`` x joints.
+    """
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from llrr_msgs_py.conversions import MessageError, telemetry_rows
+
+    shape = (len(TELEMETRY_FIELDS), len(JOINT_NAMES))
+    count = shape[0] * shape[1]
+    try:
+        telemetry_rows(deserialize_message(datas[0], Float64MultiArray))
+    except MessageError as error:
+        raise IdentifyError(f'{where}: {error}') from None
+    size = len(datas[0])
+    if is_little_endian(datas[0]) and all(len(data) == size for data in datas):
+        table = np.frombuffer(b''.join(datas), np.uint8).reshape(len(datas), size)
+        values = np.ascontiguousarray(table[:, size - 8 * count:]).view('<f8')
+        return values.astype(np.float64).reshape(len(datas), *shape)
+    return np.array([np.asarray(deserialize_message(d, Float64MultiArray).data,
+                                dtype=np.float64).reshape(shape) for d in datas])
+
+
+def _matched(motor_stamps: NDArray[np.int64], effort: FloatArray | None,
+             stamps: NDArray[np.int64]) -> tuple[FloatArray | None, NDArray[np.bool_]]:
+    """Motor currents at the joint states' stamps, if both are sampled together.
+
+    Second, per joint state, whether its motor state was recorded (a lost one is filled
+    with its neighbour's current).
+    """
     index = np.clip(np.searchsorted(motor_stamps, stamps), 0, len(motor_stamps) - 1)
-    if np.mean(motor_stamps[index] == stamps) < 0.99:
-        return None  # not sampled with the joint states
+    matched: NDArray[np.bool_] = motor_stamps[index] == stamps
+    if effort is None or np.mean(matched) < 0.99:
+        return None, np.ones(len(stamps), dtype=np.bool_)  # not sampled with the states
     current: FloatArray = effort[index]
-    return current
+    return current, matched
+
+
+def _filled(held: FloatArray) -> FloatArray:
+    """Return ``held`` with each NaN row replaced by the last finite one (the first: next)."""
+    rows = np.isfinite(held).all(axis=1)
+    last = np.maximum.accumulate(np.where(rows, np.arange(len(held)), -1))
+    first = int(np.argmax(rows))
+    filled: FloatArray = held[np.where(last < 0, first, last)]
+    return filled
+
+
+def _with_losses(recording: Recording, matched: NDArray[np.bool_]) -> Recording:
+    """Mark the intervals the recorder lost messages in (:attr:`Recording.intact`)."""
+    intact = np.ones(len(recording.time), dtype=np.bool_) if recording.intact is None \
+        else recording.intact.copy()
+    intact[:-1] &= np.diff(recording.time) < 1.5 * recording.period  # a lost joint state
+    intact &= matched
+    intact[:-1] &= matched[1:]  # a lost motor state: its sample ends no interval either
+    intact[-1] = True  # the last sample starts no interval
+    if intact.all():
+        return dataclasses.replace(recording, intact=None)
+    return dataclasses.replace(recording, intact=intact)
