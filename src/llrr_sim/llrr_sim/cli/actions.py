@@ -18,6 +18,7 @@ from llrr_msgs_py import names
 from llrr_msgs_py.names import JOINT_NAMES
 from llrr_sim.argtypes import UsageError, count, positive
 from llrr_sim.client import ClientError, PlantClient, Session
+from llrr_sim.client.matching import DISCOVERY_WINDOW
 
 #: The plant parameter commands are clamped to (+-), in volts.
 SUPPLY_VOLTAGE: Final = 'supply_voltage'
@@ -141,6 +142,9 @@ def publish(args: argparse.Namespace, out: TextIO) -> None:
         client = _client(session, args)
         # Its discovery overlaps the wait for the subscribers (the supply check below).
         client.prepare(GetParameters, client.service(names.GET_PARAMETERS_SERVICE))
+        if sys.stderr.isatty():  # the wait is seconds long: say why, where a person reads
+            print(f'llrr pub: waiting until DDS discovery has settled (at least '
+                  f'{DISCOVERY_WINDOW:g} s; docs/bags.md) ...', file=sys.stderr, flush=True)
         status = client.wait_for_command_subscribers(args.wait_matching, source.joints)
         if not status.complete(args.wait_matching):
             print(f'llrr pub: warning: after {args.timeout:g} s: {status.missing()}; '
