@@ -104,18 +104,18 @@ def test_llrr_animate_writes_a_gif_of_an_exercise_csv(tmp_path):
 def test_llrr_animate_refuses_in_one_line(tmp_path):
     run = exercise_csv(tmp_path / 'run.csv')
     result = llrr('animate', str(run), '-o', str(tmp_path / 'leg.png'))
-    assert result.returncode == 1
+    assert result.returncode == 2  # a wrong invocation (docs/interface.md, "Exit statuses")
     assert result.stderr.strip().splitlines() == [
         f'llrr animate: error: -o {tmp_path / "leg.png"}: the output must end in .gif or .mp4']
     # MP4 only with ffmpeg: none on this PATH.
     result = llrr('animate', str(run), '-o', str(tmp_path / 'leg.mp4'),
                   PATH=os.path.dirname(sys.executable))
-    assert result.returncode == 1
+    assert result.returncode == 2  # refused before any work, as a missing input is
     assert len(result.stderr.strip().splitlines()) == 1
     assert 'MP4 needs ffmpeg on the PATH' in result.stderr
     assert not (tmp_path / 'leg.mp4').exists()
     result = llrr('animate', str(tmp_path / 'missing.csv'), '-o', str(tmp_path / 'leg.gif'))
-    assert result.returncode == 1 and len(result.stderr.strip().splitlines()) == 1
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
 
 
 def test_llrr_animate_reruns_a_trials_worst_run(tmp_path):
@@ -135,7 +135,7 @@ def test_llrr_animate_reruns_a_trials_worst_run(tmp_path):
     seconds = float(result.stdout.split(':')[1].split()[0])  # 'worst.gif: 7.23 s of run ...'
     assert len(gif_frames(tmp_path / 'worst.gif')) == math.floor(seconds / 4 + 1e-9) + 1
     result = llrr('animate', str(report), '-o', str(tmp_path / 'worst.gif'), '--worst', '2')
-    assert result.returncode == 1
+    assert result.returncode == 2
     assert result.stderr.strip() == 'llrr animate: error: --worst 2: the report lists 1 worst runs'
 
 

@@ -210,13 +210,13 @@ def test_pub_profile_reads_the_simulators_csv(tmp_path, telemetry):
     assert refused.returncode == 2 and refused.stderr.startswith('llrr pub: error: ')
 
 
-def test_every_command_of_ten_short_publishers_is_in_the_bag(tmp_path, telemetry):
+def test_every_command_of_short_publishers_is_in_the_bag(tmp_path, telemetry):
     """The recorder is in the graph before each ``llrr pub`` starts, and each waits for it.
 
     ``-w 2``: a new process may discover the plant a second before the recorder (measured
     here under load), and it cannot wait for a subscription it has not discovered.
     """
-    bag, domain = tmp_path / 'ten', telemetry.domain
+    bag, domain = tmp_path / 'short', telemetry.domain
     harness = telemetry.harness
     recorder = [script('llrr-recorder'), '--ros-args', '-p', f'bag_path:={bag}',
                 '-p', "topics:=['hip/voltage', 'telemetry']"]
@@ -224,7 +224,7 @@ def test_every_command_of_ten_short_publishers_is_in_the_bag(tmp_path, telemetry
     with node_process(recorder, domain, log=tmp_path / 'rec.log') as proc:
         harness.spin_until(lambda: harness.node.count_subscribers('/hip/voltage') >= 2,
                            timeout=30)
-        for volts in range(1, 11):
+        for volts in range(1, 4):  # test_pub_recording: twelve with the default options
             done = llrr(domain, 'pub', '-w', '2', 'hip', str(volts), '--duration', '0.2')
             assert done.returncode == 0, done.stderr
             assert '(matched: /hip/voltage 2 of 2)' in done.stdout

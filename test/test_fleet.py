@@ -103,7 +103,7 @@ def test_a_bad_override_starts_no_twin(tmp_path):
 def test_a_stop_request_ignores_the_signals_that_follow_it():
     """A terminal's Ctrl-C reaches the twins and the fleet, which sends its own SIGINT: the
     second one must not find Python's default handler, put back when the twin finalizes."""
-    from llrr_sim.nodes.shutdown import STOP_SIGNALS, StopRequest
+    from llrr_sim.processes import STOP_SIGNALS, StopRequest
 
     previous = {number: signal.getsignal(number) for number in STOP_SIGNALS}
     try:

@@ -26,6 +26,7 @@ from rosharness import Harness, fresh_domain, node_process, ros_env, script
 from llrr_sim.bag import msgdefs
 from llrr_sim.bag.metadata import read_metadata
 from llrr_sim.bag.reader import BagReader
+from llrr_sim.processes import first_message_line
 
 pytestmark = pytest.mark.ros
 
@@ -154,8 +155,13 @@ def test_records_the_running_plant_without_gaps(tmp_path):
         received = []
         harness.node.create_subscription(JointState, '/motor_states', received.append, 10)
         harness.spin_until(lambda: received, timeout=60)
-        harness.spin_until(lambda: harness.node.count_subscribers('/motor_states') > 1,
-                           timeout=30)
+        # The recorder subscribes to each topic once it sees the topic's type: wait until
+        # its bag holds a first message of every topic (its log says so), not only one.
+        log = tmp_path / 'rec.log'
+        firsts = [first_message_line(f'/{t}') for t in ('joint_states', 'motor_states',
+                                                        'telemetry')]
+        harness.spin_until(lambda: all(line in log.read_text() for line in firsts),
+                           timeout=60)
         # 400 more samples, however long the plant takes for them on a busy machine.
         seen = len(received)
         harness.spin_until(lambda: len(received) >= seen + 400, timeout=120)
