@@ -3,7 +3,7 @@
 The twin's parameters are moved 20-30 % from Table 2 (friction, motor circuit, masses,
 centres of mass); the plant runs at its default ``publish_rate`` (100 Hz), which ``excite
 --play`` raises for the recording (the README's flow). The bags are recorded once per module:
-30 s of training excitation and 10 s of another for validation, played in real time (the
+30 s of training excitation and 20 s of another for validation, played in real time (the
 commands go out on the wall clock, so the plant is not paused). Nothing here is asserted
 about timing: the fit reads what the plant applied from its telemetry.
 """
@@ -23,7 +23,7 @@ from test_plant_node import params_args, plant_argv
 pytestmark = pytest.mark.ros
 
 TRAINING = 30.0  # s of excitation, bag time (the README's flow records 60 s)
-VALIDATION = 10.0
+VALIDATION = 20.0
 MOVED = ('coulomb_friction', 'viscous_friction', 'resistance', 'back_emf_constant', 'mass',
          'com_distance')
 
