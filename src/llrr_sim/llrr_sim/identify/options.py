@@ -38,7 +38,7 @@ class ExcitationSpec:
 
     def __post_init__(self) -> None:
         if not self.duration > 2 * BLEND + 3 * 4.0:
-            raise IdentifyError(f'excitation duration {self.duration} s: at least '
+            raise IdentifyError(f'excitation duration {self.duration} s: must be longer than '
                                 f'{2 * BLEND + 12:g} s')
         low, high = self.band
         if not 0.0 < low < high:
