@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 
 import pytest
-from rosharness import CONFIG, fresh_domain, node_process, script
+from rosharness import CONFIG, fresh_domain, node_process, ros_args, script
 from test_cli import llrr
 
 from llrr_sim.cli.watch import DiagnosticsView, flow
@@ -20,12 +20,7 @@ HOLDING_SENSOR_TIMEOUT = 1000.0  # s: a paused twin's repeated state never turns
 
 
 def _ros_args(*pairs):
-    args = ['--ros-args']
-    for path in FILES:
-        args += ['--params-file', str(path)]
-    for name, value in pairs:
-        args += ['-p', f'{name}:={value}']
-    return args
+    return ros_args(FILES, pairs)
 
 
 @pytest.fixture(scope='module')
@@ -93,7 +88,9 @@ def test_echo_takes_any_topic_with_its_type_from_the_graph(controlled):
     urdf = llrr(controlled, 'echo', 'robot_description', '--count', '1')  # relative: in -n
     assert urdf.returncode == 0 and urdf.stdout.startswith("{data: '<?xml")
     assert urdf.stdout.count('\n') == 1  # one line, however long
-    typo = llrr(controlled, '--timeout', '2', 'echo', '/jont_states')
+    # A new process needs seconds of discovery to see the graph's topics at load: the
+    # near names come from what it has seen when the timeout ends (docs/bags.md).
+    typo = llrr(controlled, '--timeout', '6', 'echo', '/jont_states')
     assert typo.returncode == 1 and typo.stderr.strip().endswith(
         'topic /jont_states in the ROS graph (did you mean /joint_states, /motor_states, '
         '/joint_trajectory?)')
