@@ -4,12 +4,20 @@ import os
 import signal
 import sys
 
+from rosharness import DOMAINS_VARIABLE, domain_range, worker_domains
+
 # Network rule: set before anything loads rclpy, also inherited by every node subprocess.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
 os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(
     p for p in (sys.prefix, os.environ.get('AMENT_PREFIX_PATH')) if p)
 os.environ.setdefault('MPLBACKEND', 'Agg')
+# pytest-xdist worker gwN: its own share of the run's domains, inherited by its nodes.
+if 'PYTEST_XDIST_WORKER' in os.environ:
+    _share = worker_domains(domain_range(), int(os.environ['PYTEST_XDIST_WORKER'][2:]),
+                            int(os.environ['PYTEST_XDIST_WORKER_COUNT']))
+    os.environ[DOMAINS_VARIABLE] = f'{_share.start}-{_share[-1]}'
+    os.environ['ROS_DOMAIN_ID'] = str(_share.start)
 # A shell starts a background job (`nohup ... &` in a CI script) with SIGINT ignored, and an
 # ignored signal stays ignored across exec: every node and `llrr` child would then ignore the
 # Ctrl-C the tests send them and hang. A handler (unlike SIG_IGN) is reset by exec.
@@ -34,7 +42,11 @@ def pytest_collection_finish(session):
     """Start the cold-cache demo of ``test_cold_start`` now, if it is among the tests to run.
 
     Its compile then overlaps the tests before it instead of adding a minute to the suite.
+    Not on an xdist worker, which does not know yet whether it will run that test; the test
+    then starts the demo itself while the other worker goes on.
     """
+    if 'PYTEST_XDIST_WORKER' in os.environ:
+        return
     for item in session.items:
         demo_class = getattr(item.module, 'ColdDemo', None)
         if demo_class is not None:

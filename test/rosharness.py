@@ -7,7 +7,8 @@ Each test gets a DDS domain of its own (:func:`fresh_domain`), nodes run as subp
 The domains come from the caller, so that two suites on one host stay apart:
 ``LLRR_TEST_DOMAINS=51-60`` (first-last, inclusive) gives the ids to cycle through; without
 it, the ten ids from ``ROS_DOMAIN_ID`` on (``./dev`` and ``conftest.py`` set one per run if
-the caller has not). E.g. ``ROS_DOMAIN_ID=51 ./dev test`` keeps every node on 51-60.
+the caller has not). E.g. ``ROS_DOMAIN_ID=51 ./dev test`` keeps every node on 51-60. With
+pytest-xdist each worker takes an equal share of them (:func:`worker_domains`).
 """
 
 from __future__ import annotations
@@ -51,6 +52,22 @@ def domain_range(environ: Mapping[str, str] = os.environ) -> range:
     if not (text.strip().isdigit() and int(text) <= MAX_DOMAIN):
         raise ValueError(f'ROS_DOMAIN_ID={text!r}: expected an id in 0..{MAX_DOMAIN}')
     return range(int(text), min(int(text) + DOMAIN_SPAN, MAX_DOMAIN + 1))
+
+
+def worker_domains(domains: range, worker: int, workers: int) -> range:
+    """Return the share of ``domains`` of test worker ``worker`` of ``workers`` (pytest-xdist).
+
+    Equal slices that do not overlap, so two workers' nodes never meet; each slice has at
+    least two ids (:func:`fresh_domain`'s and :func:`background_domain`'s).
+
+    :raises ValueError: if ``domains`` has fewer than two ids per worker.
+    """
+    size = len(domains) // workers
+    if size < 2:
+        raise ValueError(f'{len(domains)} DDS domain ids for {workers} test workers: give at '
+                         f'least {2 * workers} ({DOMAINS_VARIABLE}=FIRST-LAST)')
+    first = domains.start + worker * size
+    return range(first, first + size)
 
 
 def background_domain(environ: Mapping[str, str] = os.environ) -> int:

@@ -57,8 +57,15 @@ class ColdDemo:
 COLD_DEMO = pytest.StashKey[ColdDemo]()
 
 
-def test_the_demo_runs_to_the_end_from_a_cold_cache(request):
-    demo = request.config.stash[COLD_DEMO]
+@pytest.fixture
+def demo(request):
+    """The demo ``conftest.py`` started, or (on an xdist worker) one started now."""
+    started = request.config.stash.get(COLD_DEMO, None) or ColdDemo.start()
+    yield started
+    started.stop()
+
+
+def test_the_demo_runs_to_the_end_from_a_cold_cache(demo):
     returncode = demo.proc.wait(timeout=400)
     out = (demo.workdir / 'stdout').read_text()
     assert returncode == 0, out + (demo.workdir / 'stderr').read_text()

@@ -58,8 +58,8 @@ def test_each_verb_installs_its_lock_once_then_the_local_packages_and_compiles(t
     # The test tools come on top, once; the demo then finds all it needs.
     test, _ = dev(venv, 'test', '-k', 'x')
     assert installs(test) == ['requirements/test-py3.11.txt', 'src/llrr_msgs_py src/llrr_sim']
-    assert test[-1] == 'python -m pytest -k x'
-    assert dev(venv, 'test')[0] == ['python -m pytest']
+    assert test[-1] == 'python -m pytest -n 2 --dist loadfile -k x'
+    assert dev(venv, 'test')[0] == ['python -m pytest -n 2 --dist loadfile']
     assert dev(venv, 'demo')[0] == ['llrr demo']
 
 
@@ -86,7 +86,7 @@ def test_under_load_runs_pytest_beside_a_hog_per_core_and_stops_them_whatever_it
     venv = fake_venv(tmp_path)
     dev(venv, 'setup')
     calls, stderr = dev(venv, 'test', '--under-load', '-k', 'x', status=status)
-    assert calls == ['python -m pytest -k x']
+    assert calls == ['python -m pytest -n 2 --dist loadfile -k x']
     hogs = [int(pid) for pid in re.search(r'CPU hogs at nice 19 \(pids ([\d ]+)\)',
                                           stderr)[1].split()]
     assert len(hogs) == os.cpu_count()

@@ -1,7 +1,7 @@
 """The test harness's domain ids come from the caller, so two suites on one host stay apart."""
 
 import pytest
-from rosharness import background_domain, domain_range, fresh_domain
+from rosharness import background_domain, domain_range, fresh_domain, worker_domains
 
 
 def test_an_explicit_range_is_cycled_through_but_its_last_id_kept_for_the_background():
@@ -32,3 +32,12 @@ def test_a_bad_range_is_refused_with_the_variable_and_the_rule(environ, message)
     with pytest.raises(ValueError, match='expected') as caught:
         domain_range(environ)
     assert message in str(caught.value)
+
+
+def test_xdist_workers_get_disjoint_shares_of_two_ids_or_more():
+    domains = range(100, 110)
+    shares = [worker_domains(domains, worker, 2) for worker in range(2)]
+    assert shares == [range(100, 105), range(105, 110)]
+    assert worker_domains(range(100, 107), 2, 3) == range(104, 106)  # the 7th id unused
+    with pytest.raises(ValueError, match='give at least 6'):
+        worker_domains(range(100, 105), 0, 3)

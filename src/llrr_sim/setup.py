@@ -100,8 +100,9 @@ setup(
     ],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
-        'test': ['pytest>=8', 'ruff>=0.5', 'mypy>=1.10', 'pin>=3', 'mujoco>=3',
-                 'rosbags>=0.10', 'mcap-ros2-support>=0.5',
+        # pytest-xdist: ./dev test runs the modules on two workers, each on its own domains.
+        'test': ['pytest>=8', 'pytest-xdist>=3.6', 'ruff>=0.5', 'mypy>=1.10', 'pin>=3',
+                 'mujoco>=3', 'rosbags>=0.10', 'mcap-ros2-support>=0.5',
                  # llrr view's protocol test: the server and a plain WebSocket client.
                  'foxglove-sdk>=0.30,<0.31', 'websockets>=17,<18'],
         # llrr view: the live 3D scene over the Foxglove WebSocket protocol.

@@ -80,11 +80,14 @@ def local_cluster(workers: int | None = None) -> LocalCluster:
     sources. The scheduler's HTTP server (health, dashboard if bokeh is installed) takes a
     free port on 127.0.0.1, so studies side by side do not collide on 8787; the workers'
     HTTP servers bind their host, 127.0.0.1 (``test_trials_engine.py`` lists the sockets).
+    The workers log nothing below CRITICAL: a failed chunk reaches us through its future
+    (and a lost worker as KilledWorker), while a worker whose scheduler closed first while a
+    Ctrl-C stopped the cluster printed a 30-line heartbeat traceback below our one line.
     """
     with sigint_ignored_by_children():
         return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                             processes=True, host='127.0.0.1', dashboard_address='127.0.0.1:0',
-                            silence_logs=logging.ERROR)
+                            silence_logs=logging.CRITICAL)
 
 
 @contextlib.contextmanager
