@@ -30,6 +30,7 @@ DOMAINS_VARIABLE = 'LLRR_TEST_DOMAINS'
 DOMAIN_SPAN = 10
 MAX_DOMAIN = 232  # the highest id whose DDS ports fit below 65536
 _domains = itertools.count()
+_held: set[int] = set()
 
 
 def domain_range(environ: Mapping[str, str] = os.environ) -> range:
@@ -82,12 +83,34 @@ def fresh_domain(environ: Mapping[str, str] = os.environ) -> int:
     """Return the next DDS domain id of :func:`domain_range`, cycling through them.
 
     An id comes round again only after every other one of the range, long after the nodes
-    of its earlier test have exited. The last id is :func:`background_domain`'s.
+    of its earlier test have exited, and never while :func:`held_domain` holds it (a
+    module's nodes outlive many tests). The last id is :func:`background_domain`'s.
+
+    :raises RuntimeError: if every id is held.
     """
     domains = domain_range(environ)
     if len(domains) > 1:
         domains = domains[:-1]
-    return domains[next(_domains) % len(domains)]
+    for _ in domains:
+        domain = domains[next(_domains) % len(domains)]
+        if domain not in _held:
+            return domain
+    raise RuntimeError(f'every DDS domain id of {domains} is held by a module\'s nodes')
+
+
+@contextmanager
+def held_domain(environ: Mapping[str, str] = os.environ) -> Iterator[int]:
+    """Yield a :func:`fresh_domain` that no other test gets until the block ends.
+
+    For a module fixture whose nodes serve many tests: with xdist a worker has five ids,
+    and the fifth test after the fixture got its id back, with the fixture's plant on it.
+    """
+    domain = fresh_domain(environ)
+    _held.add(domain)
+    try:
+        yield domain
+    finally:
+        _held.discard(domain)
 
 
 def ros_env(domain: int, **extra: str) -> dict[str, str]:

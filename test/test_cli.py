@@ -10,7 +10,16 @@ import subprocess
 import numpy as np
 import pytest
 from bag_helpers import FLOAT64, deserialize, read_with_rosbags
-from rosharness import CONFIG, ROOT, Harness, fresh_domain, node_process, ros_env, script
+from rosharness import (
+    CONFIG,
+    ROOT,
+    Harness,
+    fresh_domain,
+    held_domain,
+    node_process,
+    ros_env,
+    script,
+)
 from test_plant_node import FIG5_FILES, STEP, params_args, plant_argv
 
 from llrr_msgs_py.conversions import TELEMETRY_FIELDS
@@ -43,10 +52,9 @@ def times_echoed(output: str) -> list[float]:
 
 @pytest.fixture(scope='module')
 def plant_domain(tmp_path_factory):
-    domain = fresh_domain()
     log = tmp_path_factory.mktemp('cli') / 'plant.log'
-    with node_process(plant_argv(*params_args(*FIG5_FILES, start_paused='true')), domain,
-                      log=log):
+    with held_domain() as domain, node_process(
+            plant_argv(*params_args(*FIG5_FILES, start_paused='true')), domain, log=log):
         yield domain
 
 
@@ -191,23 +199,31 @@ def test_pub_profile_reads_the_simulators_csv(tmp_path, telemetry):
     start = len(telemetry.commands)
     done = telemetry.run('pub', '--profile', str(profile), '--rate', '50')
     assert done.returncode == 0, done.stderr
-    # A row is three messages, one per joint: a sample that falls between them shows a mix
-    # of two rows, for that one sample only. It is not a row of its own.
-    runs = telemetry.runs(start)
-    runs = [(c, n) for i, (c, n) in enumerate(runs)
-            if not (n == 1 and 0 < i < len(runs) - 1 and all(
-                v in (before, after) for v, before, after
-                in zip(c, runs[i - 1][0], runs[i + 1][0], strict=True)))]
-    rows = [c for c, _ in runs]
-    first = rows.index((1.0, 2.0, 3.0))
-    assert rows[first:] == [(1.0, 2.0, 3.0), (-1.0, 0.0, 0.5), (0.0, 0.0, 0.0)]
-    # Each row held as long as the profile says, to one publish period (20 ms) and a sample.
-    assert [n / 100.0 for _, n in runs[first:first + 2]] == pytest.approx([0.3, 0.2],
-                                                                          abs=0.02 + 0.01)
+    # A row is three messages, one per joint: the samples taken while they arrive show a
+    # mix of two rows (one sample on a quiet machine, several at load). The rows come whole,
+    # in the file's order; when each is sent is send_times' (tested above without ROS).
+    assert_rows_in_order(telemetry.runs(start),
+                         [(1.0, 2.0, 3.0), (-1.0, 0.0, 0.5), (0.0, 0.0, 0.0)])
     bad = tmp_path / 'bad.csv'
     bad.write_text('time,hip,knee\n0,1,2\n')
     refused = llrr(telemetry.domain, 'pub', '--profile', str(bad))
     assert refused.returncode == 2 and refused.stderr.startswith('llrr pub: error: ')
+
+
+def assert_rows_in_order(runs, rows):
+    """Assert that ``runs`` show every one of ``rows`` in order from the first on, with
+    nothing between two rows but joint-by-joint mixes of them."""
+    seen = [command for command, _ in runs]
+    at = seen.index(rows[0])
+    row = 0
+    for command in seen[at:]:
+        if row + 1 < len(rows) and command == rows[row + 1]:
+            row += 1
+        elif command != rows[row]:
+            assert row + 1 < len(rows) and all(
+                v in (before, after) for v, before, after
+                in zip(command, rows[row], rows[row + 1], strict=True)), (command, seen)
+    assert row == len(rows) - 1, seen
 
 
 def test_every_command_of_short_publishers_is_in_the_bag(tmp_path, telemetry):

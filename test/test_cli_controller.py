@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 
 import pytest
-from rosharness import CONFIG, fresh_domain, node_process, ros_args, script
+from rosharness import CONFIG, fresh_domain, held_domain, node_process, ros_args, script
 from test_cli import llrr
 
 from llrr_sim.cli.watch import DiagnosticsView, flow
@@ -25,12 +25,11 @@ def _ros_args(*pairs):
 
 @pytest.fixture(scope='module')
 def controlled(tmp_path_factory):
-    domain = fresh_domain()
     logs = tmp_path_factory.mktemp('controller')
     plant = [script('llrr-plant'), *_ros_args(('start_paused', True))]
     controller = [script('llrr-controller'),
                   *_ros_args(('safety.sensor_timeout', HOLDING_SENSOR_TIMEOUT))]
-    with node_process(plant, domain, log=logs / 'plant.log'), \
+    with held_domain() as domain, node_process(plant, domain, log=logs / 'plant.log'), \
             node_process(controller, domain, log=logs / 'controller.log'):
         for _ in range(30):  # until the controller has measured the twin
             status = llrr(domain, 'controller', 'status')

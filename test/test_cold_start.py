@@ -66,7 +66,7 @@ def demo(request):
 
 
 def test_the_demo_runs_to_the_end_from_a_cold_cache(demo):
-    returncode = demo.proc.wait(timeout=400)
+    returncode = demo.proc.wait(timeout=1200)  # a cold compile: 2.5 min quiet, 7 at load 13
     out = (demo.workdir / 'stdout').read_text()
     assert returncode == 0, out + (demo.workdir / 'stderr').read_text()
     # Said before the compile, then started the nodes, then said what it waited for.

@@ -28,7 +28,9 @@ def test_two_twins_publish_in_their_namespaces_with_their_params_and_stop_on_ctr
     try:
         for index, mass in enumerate((2.5, 3.5)):
             namespace = f'/llrr_{index}'
-            assert llrr(domain, '-n', namespace, 'step', '20').returncode == 0
+            # The first call waits for the twin to come up: seconds at load (--timeout 60).
+            assert llrr(domain, '--timeout', '60', '-n', namespace, 'step', '20',
+                        timeout=90).returncode == 0
             assert times_echoed(llrr(domain, '-n', namespace, 'echo', '--count', '1').stdout) \
                 == [20 * 0.001]  # config/llrr.yaml integrates at 1 ms
             got = llrr(domain, '-n', namespace, 'param', 'get', 'hip.mass').stdout

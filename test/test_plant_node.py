@@ -537,3 +537,24 @@ def test_a_section_shared_with_other_nodes_only_warns(tmp_path):
         text = log.read_text()
     assert 'ready:' in text and 'publishing at 50 Hz' in text, text
     assert f"ignoring parameter 'bag_path' from params file {shared} (section '/**')" in text
+
+
+def test_the_parameter_services_appear_last_so_llrr_waits_for_the_whole_node(tmp_path):
+    """``llrr`` takes a node showing ``~/get_parameters`` as up (client.plant._Absence): the
+    plant must not show them while it loads its kernels, before ``~/resume`` exists (then
+    ``llrr resume`` right after a start said ``no such service``)."""
+    domain = fresh_domain()
+    seen = []
+    with (node_process(plant_argv(*params_args(CONFIG / 'llrr.yaml')), domain,
+                       log=tmp_path / 'plant.log'), Harness(domain) as harness):
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            names = {name for name, _ in harness.node.get_service_names_and_types()}
+            if names:
+                seen.append(names)
+            if '/llrr_plant/get_parameters' in names and len(seen) > 1:
+                break
+            time.sleep(0.005)
+    assert seen, 'the plant never showed a service'
+    up = [names for names in seen if '/llrr_plant/get_parameters' in names]
+    assert up and all('/llrr_plant/resume' in names for names in up), seen[:3]

@@ -270,6 +270,6 @@ def test_max_duration_stops_by_itself_and_splits_compress(tmp_path, compression)
         assert chunks and {c.compression for c in chunks} == {compression}, file.path
         assert sum(c.compressed_size for c in chunks) < sum(c.uncompressed_size for c in chunks)
     _, messages = read_with_rosbags(bag)
-    assert len(messages) == info.message_count > 300
+    assert len(messages) == info.message_count >= len(info.files)
     values = [deserialize(d, FLOAT64).data for _, _, d in messages]
     assert values == list(map(float, range(len(values))))

@@ -1,7 +1,13 @@
 """The test harness's domain ids come from the caller, so two suites on one host stay apart."""
 
 import pytest
-from rosharness import background_domain, domain_range, fresh_domain, worker_domains
+from rosharness import (
+    background_domain,
+    domain_range,
+    fresh_domain,
+    held_domain,
+    worker_domains,
+)
 
 
 def test_an_explicit_range_is_cycled_through_but_its_last_id_kept_for_the_background():
@@ -41,3 +47,11 @@ def test_xdist_workers_get_disjoint_shares_of_two_ids_or_more():
     assert worker_domains(range(100, 107), 2, 3) == range(104, 106)  # the 7th id unused
     with pytest.raises(ValueError, match='give at least 6'):
         worker_domains(range(100, 105), 0, 3)
+
+
+def test_a_held_id_is_not_handed_out_until_released():
+    environ = {'LLRR_TEST_DOMAINS': '51-54'}  # 51-53 cycled, 54 the background's
+    with held_domain(environ) as held:
+        got = {fresh_domain(environ) for _ in range(6)}
+        assert got == {51, 52, 53} - {held}
+    assert held in {fresh_domain(environ) for _ in range(3)}

@@ -125,7 +125,7 @@ setup(
             'llrr-recorder = llrr_sim.nodes.recorder_node:main',
             'llrr-replay = llrr_sim.nodes.replay_node:main',
             'llrr-shadow = llrr_sim.nodes.shadow_node:main',
-            'llrr = llrr_sim.cli.main:main',
+            'llrr = llrr_sim.cli.main:run',
         ],
     },
 )

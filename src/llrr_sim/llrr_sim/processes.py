@@ -6,9 +6,11 @@ ROS-free, so ``llrr`` (which starts nodes as child processes) and the nodes shar
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 from types import FrameType
-from typing import Final
+from typing import Final, NoReturn
 
 #: The signals that stop a node process.
 STOP_SIGNALS: Final = (signal.SIGINT, signal.SIGTERM)
@@ -42,6 +44,21 @@ class StopRequest:
     def __call__(self) -> bool:
         """Return whether a stop was requested."""
         return self.requested
+
+
+def exit_at_once(status: int) -> NoReturn:
+    """End the process with ``status`` now, stdio flushed, without interpreter finalization.
+
+    For a command that has handled a Ctrl-C and cleaned up (its SIGINT ignored from then on):
+    a terminal's key repeat, or a test that sends SIGINT every 0.2 s until the command ends,
+    still killed 2 of 45 ``llrr trial`` runs under load during finalization (status -2 where
+    130 was returned), although SIGINT was still ignored when ``atexit`` ran; both times the
+    first interrupt had landed inside scipy's ``exec`` of a string during an import. Nothing
+    is left to finalize by then, and no signal can reach a process that has exited.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
 
 
 def first_message_line(topic: str) -> str:

@@ -14,7 +14,7 @@ import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Final, TextIO
+from typing import Any, Final, NoReturn, TextIO
 
 from llrr_msgs_py.names import PLANT_NODE
 from llrr_sim.argtypes import (
@@ -26,6 +26,7 @@ from llrr_sim.argtypes import (
     one_line,
     positive,
 )
+from llrr_sim.processes import exit_at_once
 from llrr_sim.trials.cli import expand_shorthand
 
 
@@ -190,5 +191,13 @@ def _describe(error: BaseException) -> str:
     return str(error)
 
 
+def run() -> NoReturn:
+    """Run the ``llrr`` console script: exit with :func:`main`'s status, at once after Ctrl-C."""
+    status = main()
+    if status == EXIT_INTERRUPTED:
+        exit_at_once(status)
+    sys.exit(status)
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    run()

@@ -317,9 +317,12 @@ class PlantClient:
 class _Absence:
     """Whether a service's node is in the graph without it; what to say while it is missing.
 
-    The node's services are announced together when its process is discovered, so a node
-    that shows others but not this one for :data:`ABSENCE_SETTLE` seconds lacks it: the
-    call fails then, not at the timeout.
+    A node is up once it shows its parameter services: our nodes create them last
+    (:mod:`llrr_sim.nodes.startup`), and rclpy's default creates them first, so another
+    node counts as up at once, as before. A node that is up without this service for
+    :data:`ABSENCE_SETTLE` seconds (the rest of its announcements arriving) lacks it: the
+    call fails then, not at the timeout. Before it is up (the plant loads its kernels
+    between its first services and ``~/resume``: seconds at load), the call waits.
     """
 
     def __init__(self, node: Node, name: str, type_name: str,
@@ -344,9 +347,10 @@ class _Absence:
                                                                    self._namespace))
 
     def settled(self) -> bool:
-        """Tell whether the node has shown other services, not this one, for a while."""
+        """Tell whether the node has been up without this service for a while."""
         services = self._services()
-        if not services or (self.name in services and self._type_name in services[self.name]):
+        if (not services or f'{self.node_path}/get_parameters' not in services
+                or (self.name in services and self._type_name in services[self.name])):
             self._since = None
             return False
         now = self._clock()

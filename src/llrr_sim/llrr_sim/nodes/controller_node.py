@@ -71,6 +71,7 @@ from llrr_sim.model import warmup
 from llrr_sim.model.params import PlantParams
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
 from llrr_sim.nodes.shutdown import events_executor, start_node
+from llrr_sim.nodes.startup import start_parameter_services
 from llrr_sim.parameters import Kind, ParameterSpec
 from llrr_sim.paramfile import ParamsFileError
 
@@ -157,7 +158,7 @@ class ControllerNode(Node):
         :raises ParameterError: if a parameter breaks a rule.
         :raises UnknownParameterError: for a parameter the controller does not have.
         """
-        super().__init__(names.CONTROLLER_NODE, **kwargs)
+        super().__init__(names.CONTROLLER_NODE, start_parameter_services=False, **kwargs)
         command_line_args = [*argv, *(kwargs.get('cli_args') or ())]
         files = ros_arguments(command_line_args, self.get_name()).params_files
         model = plant_model(files)
@@ -214,6 +215,7 @@ class ControllerNode(Node):
             f'{self._declared.config.controller.control_rate:g} Hz, feedforward '
             f'{self._declared.config.controller.feedforward}; model from '
             f'{", ".join(files) or "defaults (Table 2)"}')
+        start_parameter_services(self)  # last: the sign that every service is up
 
     def destroy_node(self) -> None:
         """Destroy the polled subscription, then the node."""

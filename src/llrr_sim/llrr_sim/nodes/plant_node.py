@@ -42,6 +42,7 @@ from llrr_msgs_py.serialized import ClockBytes, JointStateBytes, TelemetryBytes
 from llrr_sim.model import sampling, warmup
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
 from llrr_sim.nodes.shutdown import events_executor, start_node
+from llrr_sim.nodes.startup import start_parameter_services
 from llrr_sim.twin.commands import Verdict
 from llrr_sim.twin.config import PARAMETER_SPECS, TwinConfig, build_config
 from llrr_sim.twin.runtime import Answer, Output, Report, RunState, TwinRuntime
@@ -98,7 +99,7 @@ class PlantNode(Node):
         :raises ParameterError: if the parameters given at start-up break a rule.
         :raises UnknownParameterError: for a parameter the plant does not have.
         """
-        super().__init__(names.PLANT_NODE, **kwargs)
+        super().__init__(names.PLANT_NODE, start_parameter_services=False, **kwargs)
         command_line_args = [*argv, *(kwargs.get('cli_args') or ())]
         self._params_files = ros_arguments(command_line_args, self.get_name()).params_files
         # The kernels load (or compile, saying so) once the parameter names are known good
@@ -137,6 +138,7 @@ class PlantNode(Node):
                                  (names.STEP_SERVICE, self._twin.step)):
             self.create_service(Trigger, service, self._service(request))
         self.create_timer(_DIAGNOSTICS_PERIOD, self._publish_diagnostics)
+        start_parameter_services(self)  # last: the sign that every service is up
 
     # -- parameters ---------------------------------------------------------------------
     def _apply(self, old: TwinConfig, new: TwinConfig, changed: tuple[str, ...]) -> None:

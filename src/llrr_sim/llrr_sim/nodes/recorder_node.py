@@ -44,6 +44,7 @@ from llrr_sim.nodes.bag_settings import (
 )
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line
 from llrr_sim.nodes.shutdown import start_node
+from llrr_sim.nodes.startup import start_parameter_services
 from llrr_sim.processes import first_message_line
 
 PROG: Final = 'llrr-recorder'
@@ -98,7 +99,7 @@ class RecorderNode(Node):
         :raises ParameterError: if a parameter breaks its rule.
         :raises BagError: if the bag cannot be created.
         """
-        super().__init__(names.RECORDER_NODE, **kwargs)
+        super().__init__(names.RECORDER_NODE, start_parameter_services=False, **kwargs)
         self.parameters = DeclaredParameters(self, RECORDER_SPECS, recorder_config,
                                              self._apply, argv=argv)
         config = self.config
@@ -116,6 +117,7 @@ class RecorderNode(Node):
         self.create_timer(_DISCOVERY_PERIOD, self._discover)
         self._flush_timer = self.create_timer(config.flush_interval, self.writer.flush)
         self.get_logger().info(f'recording into {self.bag_path} ({self._what()})')
+        start_parameter_services(self)  # last: the sign that every service is up
 
     @property
     def config(self) -> RecorderConfig:

@@ -35,6 +35,7 @@ from llrr_sim.client.matching import MatchingWait, wait_for_matching
 from llrr_sim.nodes.bag_settings import REPLAY_SPECS, ReplayConfig, replay_config
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line
 from llrr_sim.nodes.shutdown import start_node
+from llrr_sim.nodes.startup import start_parameter_services
 
 PROG: Final = 'llrr-replay'
 #: Seconds to wait at the end for reliable subscribers to acknowledge the last messages.
@@ -68,7 +69,7 @@ class ReplayNode(Node):
         :raises BagError: if the bag cannot be read.
         :raises UnknownMessageTypeError: if a played topic's type is not installed.
         """
-        super().__init__(names.REPLAY_NODE, **kwargs)
+        super().__init__(names.REPLAY_NODE, start_parameter_services=False, **kwargs)
         self.parameters = DeclaredParameters(self, REPLAY_SPECS, replay_config, self._apply,
                                              argv=argv)
         config = self.config
@@ -95,6 +96,7 @@ class ReplayNode(Node):
             self.clock_publisher = self.create_publisher(Clock, names.CLOCK, CLOCK_QOS)
         self.failure: BaseException | None = None
         self.player: Player | None = None
+        start_parameter_services(self)  # last: the sign that every service is up
 
     @property
     def config(self) -> ReplayConfig:

@@ -44,6 +44,7 @@ from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import PlantParams
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line
 from llrr_sim.nodes.shutdown import events_executor, start_node
+from llrr_sim.nodes.startup import start_parameter_services
 from llrr_sim.parameters import Kind, ParameterSpec
 from llrr_sim.paramfile import ParamsFileError
 from llrr_sim.twin.config import TwinSettings
@@ -147,7 +148,7 @@ class ShadowNode(Node):
         :param argv: the command line the context was initialised with (to trace unknown
             parameters back to it).
         """
-        super().__init__(names.SHADOW_NODE, **kwargs)
+        super().__init__(names.SHADOW_NODE, start_parameter_services=False, **kwargs)
         self._declared = DeclaredParameters(
             self, SPECS, build_config, self._apply,
             argv=[*argv, *(kwargs.get('cli_args') or ())],
@@ -183,6 +184,7 @@ class ShadowNode(Node):
             f'{self._config.resync_period:g} s, '
             + ('thresholds from the fit' if self._config.thresholds else
                'no thresholds (monitoring off: give llrr identify\'s output)'))
+        start_parameter_services(self)  # last: the sign that every service is up
 
     def _build(self, config: ShadowConfig) -> None:
         """Start a shadow of ``config`` (a parameter change starts from a new join)."""

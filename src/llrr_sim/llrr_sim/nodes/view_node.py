@@ -37,6 +37,7 @@ from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import known_names as plant_names
 from llrr_sim.nodes.controller_node import PolledSubscription, read_joint_state
 from llrr_sim.nodes.shutdown import events_executor, start_node
+from llrr_sim.nodes.startup import start_parameter_services
 from llrr_sim.patient.params import known_names as patient_names
 from llrr_sim.scene.leg import leg_from_values
 from llrr_sim.scene.live import LiveView, Sink, safety_from_text
@@ -55,7 +56,7 @@ class ViewNode(Node):
     def __init__(self, view: LiveView, *, plant_node: str = names.PLANT_NODE,
                  controller_node: str = names.CONTROLLER_NODE, **kwargs: Any) -> None:
         """Subscribe; ask the plant for its parameters; draw nothing until they arrive."""
-        super().__init__(VIEW_NODE, **kwargs)
+        super().__init__(VIEW_NODE, start_parameter_services=False, **kwargs)
         self._view = view
         self._values: dict[str, Any] | None = None
         self._reader = JointStateReader()
@@ -79,6 +80,7 @@ class ViewNode(Node):
         self.create_subscription(String, f'{controller_node}/safety', self._on_safety,
                                  DESCRIPTION_QOS)
         self.create_timer(view.period_ns / 1e9, self._on_timer)
+        start_parameter_services(self)  # last: the sign that every service is up
 
     def destroy_node(self) -> None:
         """Destroy the polled subscriptions, then the node."""
