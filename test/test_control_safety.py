@@ -153,8 +153,8 @@ def test_first_measurement_non_finite_gives_no_output():
 @pytest.mark.parametrize(('name', 'value', 'rule'), [
     ('exercise.max_speed', math.nan, 'must be finite'),
     ('exercise.start_posture', [0.0, math.nan, 1.5], 'must be finite'),
-    ('exercise.repetitions', 0, 'whole number >= 1'),
-    ('exercise.repetitions', 2.5, 'whole number >= 1'),
+    ('exercise.repetitions', 0, 'must be an integer >= 1'),
+    ('exercise.repetitions', 2.5, 'must be an integer'),
     ('controller.kp', [1.0, 2.0], 'list of 3 numbers'),
     ('controller.kd', [1.0, -2.0, 0.0], 'must be >= 0'),
     ('controller.feedforward', 'yes', 'one of none, model, computed_torque'),

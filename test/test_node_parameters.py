@@ -9,22 +9,18 @@ from typing import Any
 
 import pytest
 
-from llrr_sim.model.errors import ParameterError
 from llrr_sim.nodes.declare import NodeHelp, command_line, ros_arguments
-from llrr_sim.parameters import (
-    Kind,
-    ParameterSpec,
-    UnknownParameterError,
-    did_you_mean,
-    format_help,
-)
+from llrr_sim.parameters import UnknownParameterError, did_you_mean, format_help
+from llrr_sim.schema import ANY, Kind, ParameterError, ParameterSpec, Rule
 
 SPECS = (
-    ParameterSpec('rate', 1.0, Kind.DOUBLE, 'Hz', '> 0', 'playback rate', minimum=0.0),
-    ParameterSpec('loop', False, Kind.BOOL, '', '', 'play again and again'),
-    ParameterSpec('count', 1, Kind.INTEGER, '1', '>= 1', 'how many', minimum=1),
-    ParameterSpec('topics', [], Kind.STRING_ARRAY, '', '', 'topics to play'),
-    ParameterSpec('path', '', Kind.STRING, '', '', 'bag', read_only=True),
+    ParameterSpec('rate', 1.0, Kind.DOUBLE, 'Hz', Rule('> 0', lambda v: v > 0, minimum=0.0),
+                  'playback rate'),
+    ParameterSpec('loop', False, Kind.BOOL, '', ANY, 'play again and again'),
+    ParameterSpec('count', 1, Kind.INTEGER, '1', Rule('>= 1', lambda v: v >= 1, minimum=1),
+                  'how many'),
+    ParameterSpec('topics', [], Kind.STRING_ARRAY, '', ANY, 'topics to play'),
+    ParameterSpec('path', '', Kind.STRING, '', ANY, 'bag', read_only=True),
 )
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from llrr_sim.model.errors import ParameterError
-from llrr_sim.model.params import PlantParams, from_flat, to_flat, unknown_names
+from llrr_sim.model.params import PlantParams, from_flat, known_names, to_flat
 from llrr_sim.paramfile import ParamsFileError, load_params_files
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -52,7 +52,7 @@ def test_config_file_holds_gravity_supply_and_the_documented_ranges():
     np.testing.assert_allclose(degrees['knee'], [-135.0, 5.0, 0.0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(degrees['ankle'], [40.0, 110.0, 90.0], rtol=0, atol=1e-12)
     assert from_flat(values) == PlantParams()
-    assert unknown_names(values) == [
+    assert sorted(set(values) - known_names()) == [
         'command_timeout', 'integration_step', 'publish_rate', 'real_time_factor']
 
 
@@ -80,7 +80,7 @@ def test_flat_round_trip():
     ({'ankle.coulomb_friction': 1.0}, 'must not exceed static_friction'),
     ({'hip.gear_ratio': 'nineteen'}, 'must be a number'),
     ({'hip.mass': True}, 'must be a number'),
-    ({'gravity': [0.0, -9.81]}, 'exactly 3 components'),
+    ({'gravity': [0.0, -9.81]}, 'must be a list of 3 numbers'),
     ({'gravity': 'down'}, 'must be a list of 3 numbers'),
     ({'limits_enabled': 'yes'}, 'must be a boolean'),
     ({'supply_voltage': 0.0}, "'supply_voltage' = 0.0: must be > 0"),

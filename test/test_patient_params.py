@@ -104,7 +104,7 @@ def test_composite_link_adds_mass_and_keeps_the_moment_of_the_parts() -> None:
     ('patient.sex', 'other', 'must be one of female, male'),
     ('patient.thigh_length', 0.1, 'must be 0 or within [0.25, 0.65] m'),
     ('patient.spasticity.knee_extensors', 2.5, 'must be a MAS grade'),
-    ('patient.enabled', 'yes', 'must be true or false'),
+    ('patient.enabled', 'yes', 'must be a boolean (true or false)'),
     ('patient.damping.knee', -1.0, 'within [0.0, 20.0]'),
     ('patient.height', 'tall', 'must be a number'),
 ])

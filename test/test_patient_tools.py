@@ -10,10 +10,10 @@ import pytest
 
 from llrr_sim.loader import load_plant
 from llrr_sim.model.simulator import simulate
-from llrr_sim.parameters import Kind
 from llrr_sim.paramfile import load_params_files
 from llrr_sim.patient import known_names
 from llrr_sim.patient.params import PatientParams, effective_plant, to_flat
+from llrr_sim.schema import Kind
 from llrr_sim.simulate.cli import main as simulate_main
 from llrr_sim.twin.config import PARAMETER_SPECS, build_config
 
@@ -30,7 +30,7 @@ def test_patient_names_are_declared_plant_node_parameters_once() -> None:
     assert specs['patient.enabled'].kind is Kind.BOOL and specs['patient.enabled'].default is False
     assert specs['patient.sex'].kind is Kind.STRING
     assert specs['patient.spasticity.knee_extensors'].kind is Kind.DOUBLE
-    assert specs['patient.height'].rule == 'within [1.2, 2.2]'
+    assert specs['patient.height'].rule.words == 'within [1.2, 2.2] m'
     for name, value in to_flat(PatientParams()).items():
         assert specs[name].check(value) == value  # every default passes its own type check
 

@@ -9,8 +9,8 @@ import pytest
 
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import flat_defaults
-from llrr_sim.parameters import Kind
 from llrr_sim.patient import known_names as patient_names
+from llrr_sim.schema import Kind
 from llrr_sim.twin.commands import CommandHold, Verdict
 from llrr_sim.twin.config import PARAMETER_SPECS, build_config
 from llrr_sim.twin.pacing import FULL_SPEED, Pacer

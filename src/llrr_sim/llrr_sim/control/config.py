@@ -1,7 +1,8 @@
 """Typed, validated configuration of the closed loop and its flat ROS parameter names.
 
-Three groups, each a frozen dataclass whose field metadata (unit, rule, description) is the
-one source of truth for validation and for the node's parameter descriptors:
+Three groups, each a frozen dataclass whose field declarations (:func:`llrr_sim.schema.declare`,
+unit, rule, description) are the one source of truth for validation and for the node's
+parameters:
 ``exercise.*`` (:class:`ExerciseConfig`), ``controller.*`` (:class:`ControllerConfig`) and
 ``safety.*`` (:class:`SafetyConfig`). Per-joint values are 3-lists in the order hip, knee,
 ankle (``controller.kp: [300.0, 150.0, 10.0]``); postures are ``[hip, knee, ankle]`` in rad
@@ -10,63 +11,23 @@ in the paper's frames (``docs/model.md``).
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Final
 
-from llrr_sim.model.errors import ParameterError
+from llrr_sim import schema
+from llrr_sim.schema import COUNT, FINITE, FRACTION, NONNEGATIVE, POSITIVE
+from llrr_sim.schema import declare as _spec
 
 Triple = tuple[float, float, float]
-
-POSITIVE: Final = 'positive'
-NONNEGATIVE: Final = 'nonnegative'
-FINITE: Final = 'finite'
-FRACTION: Final = 'fraction'
-COUNT: Final = 'count'
-CHOICE: Final = 'choice'
 
 #: ``controller.feedforward`` choices: PID only; PID + gravity, friction and back-EMF of
 #: the model; that + the inertial and velocity-coupling torques along the reference.
 FEEDFORWARD_CHOICES: Final = ('none', 'model', 'computed_torque')
 
 GROUPS: Final = ('exercise', 'controller', 'safety')
-
-
-def _spec(default: Any, unit: str, rule: str, description: str) -> Any:
-    return field(default=default,
-                 metadata={'unit': unit, 'rule': rule, 'description': description})
-
-
-def _check(name: str, value: Any, rule: str) -> None:
-    values = value if isinstance(value, tuple) else (value,)
-    if rule == CHOICE:
-        if value not in FEEDFORWARD_CHOICES:
-            raise ParameterError(name, value, f'must be one of {", ".join(FEEDFORWARD_CHOICES)}')
-        return
-    if rule == COUNT:
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ParameterError(name, value, 'must be a whole number >= 1')
-        return
-    for item in values:
-        if isinstance(item, bool) or not isinstance(item, (int, float)):
-            raise ParameterError(name, value, 'must be a number' if len(values) == 1
-                                 else 'must be a list of 3 numbers')
-        if not math.isfinite(item):
-            raise ParameterError(name, value, 'must be finite')
-        if rule == POSITIVE and not item > 0.0:
-            raise ParameterError(name, value, 'must be > 0')
-        if rule == NONNEGATIVE and not item >= 0.0:
-            raise ParameterError(name, value, 'must be >= 0')
-        if rule == FRACTION and not 0.0 <= item < 1.0:
-            raise ParameterError(name, value, 'must lie within [0, 1)')
-
-
-def _validate(instance: Any, group: str) -> None:
-    for f in dataclasses.fields(instance):
-        _check(f'{group}.{f.name}', getattr(instance, f.name), f.metadata['rule'])
 
 
 @dataclass(frozen=True)
@@ -86,7 +47,7 @@ class ExerciseConfig:
         'peak speed of the fastest joint in each minimum-jerk movement')
 
     def __post_init__(self) -> None:
-        _validate(self, 'exercise')
+        schema.validate(self)
 
 
 @dataclass(frozen=True)
@@ -95,10 +56,10 @@ class ControllerConfig:
 
     control_rate: float = _spec(
         1000.0, 'Hz', POSITIVE, 'control frequency; its period is a whole number of '
-        'integration steps')
+        'integration steps', read_only=True)
     feedforward: str = _spec(
-        'model', '', CHOICE, 'none | model (gravity, friction, back-EMF) | computed_torque '
-        '(model + inertia along the reference)')
+        'model', '', schema.one_of(FEEDFORWARD_CHOICES), 'none | model (gravity, friction, '
+        'back-EMF) | computed_torque (model + inertia along the reference)')
     kp: Triple = _spec((400.0, 250.0, 20.0), 'N m/rad', NONNEGATIVE, 'proportional gains')
     ki: Triple = _spec((2000.0, 1500.0, 100.0), 'N m/(rad s)', NONNEGATIVE, 'integral gains')
     kd: Triple = _spec((10.0, 5.0, 0.2), 'N m s/rad', NONNEGATIVE, 'derivative gains (on the '
@@ -111,7 +72,7 @@ class ControllerConfig:
     stop_time: float = _spec(1.0, 's', POSITIVE, 'duration of a controlled stop (~/stop)')
 
     def __post_init__(self) -> None:
-        _validate(self, 'controller')
+        schema.validate(self)
 
     @property
     def control_period(self) -> float:
@@ -140,7 +101,7 @@ class SafetyConfig:
         'feedback: one that needs more is refused')
 
     def __post_init__(self) -> None:
-        _validate(self, 'safety')
+        schema.validate(self)
 
 
 @dataclass(frozen=True)
@@ -152,52 +113,15 @@ class ControlConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
 
 
-_CLASSES: Final = {'exercise': ExerciseConfig, 'controller': ControllerConfig,
-                   'safety': SafetyConfig}
-
-
-def _fields(group: str) -> tuple[dataclasses.Field[Any], ...]:
-    return dataclasses.fields(_CLASSES[group])
-
-
 @functools.cache  # a constant: every load asks it once per name
 def known_names() -> frozenset[str]:
     """Return every flat name (``exercise.repetitions``, ``controller.kp``, ...)."""
-    return frozenset(f'{group}.{f.name}' for group in GROUPS for f in _fields(group))
+    return schema.flat_names(ControlConfig())
 
 
 def to_flat(config: ControlConfig) -> dict[str, Any]:
     """Return ``config`` under its flat names; triples become lists (ROS arrays)."""
-    flat: dict[str, Any] = {}
-    for group in GROUPS:
-        part = getattr(config, group)
-        for f in _fields(group):
-            value = getattr(part, f.name)
-            flat[f'{group}.{f.name}'] = list(value) if isinstance(value, tuple) else value
-    return flat
-
-
-def field_metadata(name: str) -> Mapping[str, str]:
-    """Return the unit, rule and description of the flat name ``name``."""
-    group, _, key = name.partition('.')
-    for f in _fields(group):
-        if f.name == key:
-            return f.metadata
-    raise KeyError(name)
-
-
-def _typed(name: str, value: Any, default: Any) -> Any:
-    if isinstance(default, tuple):
-        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or len(value) != 3:
-            raise ParameterError(name, value, 'must be a list of 3 numbers [hip, knee, ankle]')
-        items = tuple(value)
-        for item in items:
-            _check(name, item, FINITE)
-        return tuple(float(item) for item in items)
-    if isinstance(default, float):
-        _check(name, value, FINITE)
-        return float(value)
-    return value
+    return schema.to_flat(config)
 
 
 def from_flat(values: Mapping[str, Any], base: ControlConfig | None = None) -> ControlConfig:
@@ -207,12 +131,4 @@ def from_flat(values: Mapping[str, Any], base: ControlConfig | None = None) -> C
 
     :raises ParameterError: if a value has the wrong type or breaks a rule.
     """
-    base = base or ControlConfig()
-    groups: dict[str, Any] = {}
-    for group in GROUPS:
-        part = getattr(base, group)
-        changes = {f.name: _typed(f'{group}.{f.name}', values[f'{group}.{f.name}'],
-                                  getattr(part, f.name))
-                   for f in _fields(group) if f'{group}.{f.name}' in values}
-        groups[group] = dataclasses.replace(part, **changes)
-    return ControlConfig(**groups)
+    return schema.from_flat(values, base or ControlConfig())

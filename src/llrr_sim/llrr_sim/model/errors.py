@@ -1,15 +1,7 @@
-"""Exceptions of the plant model."""
+"""Exceptions of the plant model: :class:`~llrr_sim.schema.ParameterError`, the schema's."""
 
 from __future__ import annotations
 
-from typing import Any
+from llrr_sim.schema import ParameterError
 
-
-class ParameterError(ValueError):
-    """A parameter value breaks a rule; names the parameter, its value and the rule."""
-
-    def __init__(self, name: str, value: Any, rule: str) -> None:
-        super().__init__(f'parameter {name!r} = {value!r}: {rule}')
-        self.name = name
-        self.value = value
-        self.rule = rule
+__all__ = ['ParameterError']

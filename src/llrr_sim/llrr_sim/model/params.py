@@ -1,8 +1,9 @@
 """Typed, validated plant parameters and their flat ROS parameter names.
 
-Every value of the model is a field of :class:`JointParams` or :class:`PlantParams`. The
-field metadata (unit, rule, description) is the single source of truth for validation, for
-the ROS parameter descriptors of the plant node and for the names read from params files:
+Every value of the model is a field of :class:`JointParams` or :class:`PlantParams`,
+declared once (:func:`llrr_sim.schema.declare`: unit, rule, description): the single source
+of truth for validation, for the ROS parameters of the plant node and for the names read
+from params files:
 ``<joint>.<field>`` for joint fields (``hip.mass``), ``<field>`` for plant-wide ones
 (``gravity``).  Defaults are Table 2 of the paper; the joint limits are human ranges of
 motion expressed in the paper's angle convention (see ``docs/model.md``).
@@ -14,45 +15,19 @@ import dataclasses
 import functools
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Final
 
-from llrr_sim.model.errors import ParameterError
+from llrr_sim import schema
 from llrr_sim.model.passive import DISABLED, PassiveMoments
+from llrr_sim.schema import FINITE, NONNEGATIVE, POSITIVE, ParameterError, declare
 
 JOINT_NAMES: Final = ('hip', 'knee', 'ankle')
-
-POSITIVE: Final = 'positive'
-NONNEGATIVE: Final = 'nonnegative'
-FINITE: Final = 'finite'
-
-
-def _as_float(name: str, value: Any) -> float:
-    # bool is an int subclass; a switch is never a number.
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(name, value, 'must be a number')
-    return float(value)
-
-
-def _check_number(name: str, value: Any, rule: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(name, value, 'must be a number')
-    if not math.isfinite(value):
-        raise ParameterError(name, value, 'must be finite')
-    if rule == POSITIVE and not value > 0.0:
-        raise ParameterError(name, value, 'must be > 0')
-    if rule == NONNEGATIVE and not value >= 0.0:
-        raise ParameterError(name, value, 'must be >= 0')
 
 
 def _require(condition: bool, name: str, value: Any, rule: str) -> None:
     if not condition:
         raise ParameterError(name, value, rule)
-
-
-def _spec(default: float, unit: str, rule: str, description: str) -> Any:
-    metadata = {'unit': unit, 'rule': rule, 'description': description}
-    return field(default=default, metadata=metadata)
 
 
 @dataclass(frozen=True)
@@ -64,38 +39,39 @@ class JointParams:
     ``inertia`` is set).
     """
 
-    mass: float = _spec(3.2, 'kg', POSITIVE, 'link mass m_i')
-    length: float = _spec(0.4, 'm', POSITIVE, 'link length L_i, also the DH a_i')
-    com_distance: float = _spec(
+    mass: float = declare(3.2, 'kg', POSITIVE, 'link mass m_i')
+    length: float = declare(0.4, 'm', POSITIVE, 'link length L_i, also the DH a_i')
+    com_distance: float = declare(
         0.2, 'm', NONNEGATIVE, 'distance a_i of the link centre of mass from joint i (Table 2)')
-    inertia: float = _spec(
+    inertia: float = declare(
         0.0, 'kg m^2', NONNEGATIVE,
         'link moment of inertia about z through its centre of mass (transverse: about y too); '
         '0 = the slender-rod formula m l^2/12 of the paper')
-    dh_alpha: float = _spec(0.0, 'rad', FINITE, 'DH twist alpha_i')
-    dh_d: float = _spec(0.0, 'm', FINITE, 'DH offset d_i')
-    dh_theta_offset: float = _spec(0.0, 'rad', FINITE, 'DH angle offset added to q_i')
-    static_friction: float = _spec(0.9, 'N m', NONNEGATIVE, 'static friction F_s (joint side)')
-    coulomb_friction: float = _spec(
+    dh_alpha: float = declare(0.0, 'rad', FINITE, 'DH twist alpha_i')
+    dh_d: float = declare(0.0, 'm', FINITE, 'DH offset d_i')
+    dh_theta_offset: float = declare(0.0, 'rad', FINITE, 'DH angle offset added to q_i')
+    static_friction: float = declare(0.9, 'N m', NONNEGATIVE, 'static friction F_s (joint side)')
+    coulomb_friction: float = declare(
         0.8, 'N m', NONNEGATIVE, 'Coulomb friction F_c (joint side), at most F_s')
-    viscous_friction: float = _spec(
+    viscous_friction: float = declare(
         1.2, 'N m s/rad', NONNEGATIVE, 'viscous friction b (joint side)')
-    torque_constant: float = _spec(0.08, 'N m/A', POSITIVE, 'motor torque constant K_m')
-    back_emf_constant: float = _spec(
+    torque_constant: float = declare(0.08, 'N m/A', POSITIVE, 'motor torque constant K_m')
+    back_emf_constant: float = declare(
         0.287, 'V s/rad', POSITIVE, 'motor back-EMF constant K_e (per motor rad/s)')
-    inductance: float = _spec(0.0026, 'H', POSITIVE, 'armature inductance L_m')
-    resistance: float = _spec(1.2, 'ohm', POSITIVE, 'armature resistance R_m')
-    rotor_inertia: float = _spec(
+    inductance: float = declare(0.0026, 'H', POSITIVE, 'armature inductance L_m')
+    resistance: float = declare(1.2, 'ohm', POSITIVE, 'armature resistance R_m')
+    rotor_inertia: float = declare(
         0.000025, 'kg m^2', NONNEGATIVE, 'rotor inertia I_m (motor side)')
-    gear_ratio: float = _spec(19.0, '1', POSITIVE, 'gear ratio K_g = motor speed / joint speed')
-    position_min: float = _spec(-math.pi, 'rad', FINITE, 'lower hard stop of q_i')
-    position_max: float = _spec(math.pi, 'rad', FINITE, 'upper hard stop of q_i')
-    initial_position: float = _spec(0.0, 'rad', FINITE, 'q_i at start and after reset')
-    initial_velocity: float = _spec(0.0, 'rad/s', FINITE, 'dq_i/dt at start and after reset')
+    gear_ratio: float = declare(19.0, '1', POSITIVE, 'gear ratio K_g = motor speed / joint speed')
+    position_min: float = declare(-math.pi, 'rad', FINITE, 'lower hard stop of q_i')
+    position_max: float = declare(math.pi, 'rad', FINITE, 'upper hard stop of q_i')
+    initial_position: float = declare(
+        0.0, 'rad', FINITE, 'q_i at start and after reset (applies at the next reset)')
+    initial_velocity: float = declare(
+        0.0, 'rad/s', FINITE, 'dq_i/dt at start and after reset (applies at the next reset)')
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            _check_number(f.name, getattr(self, f.name), f.metadata['rule'])
+        schema.validate(self)
         _require(self.com_distance <= self.length, 'com_distance', self.com_distance,
                  f'must lie within the link, 0 <= com_distance <= length = {self.length}')
         _require(self.coulomb_friction <= self.static_friction, 'coulomb_friction',
@@ -139,15 +115,13 @@ class PlantParams:
     hip: JointParams = _DEFAULT_JOINTS[0]
     knee: JointParams = _DEFAULT_JOINTS[1]
     ankle: JointParams = _DEFAULT_JOINTS[2]
-    gravity: tuple[float, float, float] = field(
-        default=(0.0, -9.81, 0.0),
-        metadata={'unit': 'm/s^2', 'rule': FINITE,
-                  'description': 'gravity vector in the base frame (paper frames: y up)'})
-    supply_voltage: float = _spec(
+    gravity: tuple[float, float, float] = declare(
+        (0.0, -9.81, 0.0), 'm/s^2', FINITE, 'gravity vector in the base frame (paper frames: '
+        'y up)')
+    supply_voltage: float = declare(
         24.0, 'V', POSITIVE, 'motor supply voltage; commands are clamped to +-supply_voltage')
-    limits_enabled: bool = field(
-        default=True, metadata={'unit': '', 'rule': 'bool',
-                                'description': 'enforce position_min/position_max hard stops'})
+    limits_enabled: bool = declare(True, '', schema.ANY,
+                                   'enforce position_min/position_max hard stops')
     # Derived by the patient layer, not a flat ROS parameter (to_flat/from_flat skip it).
     passive: PassiveMoments = DISABLED
 
@@ -155,15 +129,9 @@ class PlantParams:
         for name in JOINT_NAMES:
             if not isinstance(getattr(self, name), JointParams):
                 raise ParameterError(name, getattr(self, name), 'must be a JointParams')
-        if len(self.gravity) != 3:
-            raise ParameterError('gravity', self.gravity, 'must have exactly 3 components')
-        for value in self.gravity:
-            _check_number('gravity', value, FINITE)
-        _check_number('supply_voltage', self.supply_voltage, POSITIVE)
         if not isinstance(self.passive, PassiveMoments):
             raise ParameterError('passive', self.passive, 'must be a PassiveMoments')
-        if not isinstance(self.limits_enabled, bool):
-            raise ParameterError('limits_enabled', self.limits_enabled, 'must be a boolean')
+        schema.validate(self)
         if self.limits_enabled:
             for name, joint in zip(JOINT_NAMES, self.joints, strict=True):
                 _require(joint.position_min <= joint.initial_position <= joint.position_max,
@@ -187,56 +155,20 @@ def flat_defaults() -> dict[str, Any]:
 
 def to_flat(params: PlantParams) -> dict[str, Any]:
     """Return ``params`` as ``{'hip.mass': 3.2, ..., 'gravity': [...], ...}``."""
-    flat: dict[str, Any] = {}
-    for name, joint in zip(JOINT_NAMES, params.joints, strict=True):
-        for key in JOINT_FIELDS:
-            flat[f'{name}.{key}'] = getattr(joint, key)
-    flat['gravity'] = list(params.gravity)
-    flat['supply_voltage'] = params.supply_voltage
-    flat['limits_enabled'] = params.limits_enabled
-    return flat
+    return schema.to_flat(params)
 
 
 def from_flat(values: Mapping[str, Any], base: PlantParams | None = None) -> PlantParams:
     """Build parameters from flat ROS names, starting from ``base`` (default: Table 2).
 
-    Names this model does not know are ignored (a params file also holds node settings);
-    use :func:`unknown_names` to report them.
+    Names this model does not know are ignored (a params file also holds node settings).
 
     :raises ParameterError: if a value has the wrong type or breaks a rule.
     """
-    base = base or PlantParams()
-    joints = []
-    for name, joint in zip(JOINT_NAMES, base.joints, strict=True):
-        changes = {key: _as_float(f'{name}.{key}', values[f'{name}.{key}'])
-                   for key in JOINT_FIELDS if f'{name}.{key}' in values}
-        joints.append(_replace(joint, name, changes))
-    plant: dict[str, Any] = dict(zip(JOINT_NAMES, joints, strict=True))
-    if 'gravity' in values:
-        gravity = values['gravity']
-        if isinstance(gravity, (str, bytes)) or not hasattr(gravity, '__len__'):
-            raise ParameterError('gravity', gravity, 'must be a list of 3 numbers')
-        plant['gravity'] = tuple(_as_float('gravity', v) for v in gravity)
-    if 'supply_voltage' in values:
-        plant['supply_voltage'] = _as_float('supply_voltage', values['supply_voltage'])
-    if 'limits_enabled' in values:
-        plant['limits_enabled'] = values['limits_enabled']
-    return dataclasses.replace(base, **plant)
+    return schema.from_flat(values, base or PlantParams())
 
 
 @functools.cache  # a constant: every load asks it once per name
 def known_names() -> frozenset[str]:
     """Return every flat parameter name of the plant model."""
-    return frozenset(to_flat(PlantParams()))
-
-
-def unknown_names(values: Mapping[str, Any]) -> list[str]:
-    """Return the names in ``values`` that are not plant parameters."""
-    return sorted(set(values) - known_names())
-
-
-def _replace(joint: JointParams, name: str, changes: dict[str, float]) -> JointParams:
-    try:
-        return dataclasses.replace(joint, **changes)
-    except ParameterError as error:
-        raise ParameterError(f'{name}.{error.name}', error.value, error.rule) from None
+    return schema.flat_names(PlantParams())

@@ -31,7 +31,6 @@ topics are published only while someone listens.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 import time
@@ -61,6 +60,7 @@ from llrr_msgs_py.serialized import (
     JointStateReader,
     VoltagesBytes,
 )
+from llrr_sim import schema
 from llrr_sim.control import config as control_config
 from llrr_sim.control.controller import Controller, steps_per_period
 from llrr_sim.control.runtime import PeriodClock
@@ -71,8 +71,8 @@ from llrr_sim.model import warmup
 from llrr_sim.model.params import PlantParams
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
 from llrr_sim.nodes.shutdown import events_executor, start_node
-from llrr_sim.parameters import Kind, ParameterSpec
 from llrr_sim.paramfile import ParamsFileError
+from llrr_sim.schema import ParameterSpec
 
 REFERENCE_TOPIC: Final = '~/reference'
 ERROR_TOPIC: Final = '~/error'
@@ -84,28 +84,11 @@ _ZEROS: Final = np.zeros(3)
 _UNKNOWN_NODE: Final = '_NODE_NAME_UNKNOWN_'
 #: While the graph lacks a command subscription's node, look again this often (s).
 _PATH_RECHECK: Final = 0.05
-_KINDS: Final = {tuple: Kind.DOUBLE_ARRAY, float: Kind.DOUBLE, int: Kind.INTEGER,
-                 str: Kind.STRING}
-_RULES: Final = {'positive': '> 0', 'nonnegative': '>= 0', 'finite': 'finite',
-                 'fraction': 'within [0, 1)', 'count': 'whole number >= 1',
-                 'choice': 'one of ' + ', '.join(control_config.FEEDFORWARD_CHOICES)}
 
 
 def parameter_specs() -> tuple[ParameterSpec, ...]:
-    """Return the node's parameters: every flat name of :mod:`llrr_sim.control.config`."""
-    defaults = control_config.to_flat(control_config.ControlConfig())
-    base = control_config.ControlConfig()
-    specs = []
-    for group in control_config.GROUPS:
-        for field in dataclasses.fields(getattr(base, group)):
-            name = f'{group}.{field.name}'
-            meta = field.metadata
-            specs.append(ParameterSpec(
-                name, defaults[name], _KINDS[type(getattr(getattr(base, group), field.name))],
-                meta['unit'], _RULES[meta['rule']], meta['description'],
-                read_only=name == 'controller.control_rate',
-                minimum=0.0 if meta['rule'] in ('positive', 'nonnegative') else None))
-    return tuple(specs)
+    """Return the node's parameters: every declared field of :mod:`llrr_sim.control.config`."""
+    return schema.specs(control_config.ControlConfig())
 
 
 PARAMETER_SPECS: Final = parameter_specs()

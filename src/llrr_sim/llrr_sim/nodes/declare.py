@@ -1,4 +1,4 @@
-"""Declared ROS parameters from :class:`~llrr_sim.parameters.ParameterSpec` s, and node start-up.
+"""Declared ROS parameters from :class:`~llrr_sim.schema.ParameterSpec` s, and node start-up.
 
 - :class:`DeclaredParameters` declares a node's specs, refuses parameters it does not know
   (naming where they came from, with a did-you-mean), builds the node's typed config, and
@@ -35,15 +35,9 @@ from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
 from llrr_sim.argtypes import EXIT_USAGE, OneLineParser
-from llrr_sim.model.errors import ParameterError
-from llrr_sim.parameters import (
-    Kind,
-    ParameterSpec,
-    UnknownParameterError,
-    did_you_mean,
-    format_help,
-)
+from llrr_sim.parameters import UnknownParameterError, did_you_mean, format_help
 from llrr_sim.paramfile import ParamsFileError, parameter_sections, read_params_file
+from llrr_sim.schema import Kind, ParameterError, ParameterSpec
 
 ConfigT = TypeVar('ConfigT')
 UnknownROSArgsError = rclpy_implementation.UnknownROSArgsError
@@ -59,7 +53,7 @@ def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     unit = f' [{spec.unit}]' if spec.unit not in ('', '1') else ''
     result = ParameterDescriptor(
         name=spec.name, description=f'{spec.description}{unit}',
-        additional_constraints=f'{spec.kind.value}; {spec.rule}' if spec.rule
+        additional_constraints=f'{spec.kind.value}; {spec.rule.words}' if spec.rule.words
         else spec.kind.value, read_only=spec.read_only, dynamic_typing=True)
     if spec.minimum is not None and spec.kind is Kind.DOUBLE:
         result.floating_point_range = [
@@ -144,8 +138,7 @@ class DeclaredParameters(Generic[ConfigT]):
                 node.declare_parameter(spec.name, spec.default, descriptor(spec))
             except InvalidParameterValueException:  # below the descriptor's range
                 value = node._parameter_overrides[spec.name].value
-                raise ParameterError(spec.name, value,
-                                     f'must be {spec.rule.split(";")[0]}') from None
+                raise ParameterError(spec.name, value, f'must be {spec.rule.words}') from None
         self._values = {spec.name: spec.check(node.get_parameter(spec.name).value)
                         for spec in specs}
         if before_build is not None:

@@ -44,31 +44,31 @@ from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import PlantParams
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line
 from llrr_sim.nodes.shutdown import events_executor, start_node
-from llrr_sim.parameters import Kind, ParameterSpec
 from llrr_sim.paramfile import ParamsFileError
+from llrr_sim.schema import NONNEGATIVE, POSITIVE, Kind, ParameterSpec, described
 from llrr_sim.twin.config import TwinSettings
 
 _DIAGNOSTICS_PERIOD: Final = 0.2
 _PENDING: Final = 200
 
 SPECS: Final = (
-    ParameterSpec('params_files', [], Kind.STRING_ARRAY, '', 'readable params files',
+    ParameterSpec('params_files', [], Kind.STRING_ARRAY, '', described('readable params files'),
                   'params files of the twin (their llrr_plant sections, in order: base, then '
                   'llrr identify\'s output); empty: Table 2', read_only=True),
-    ParameterSpec('integration_step', 1.0e-3, Kind.DOUBLE, 's', 'as the plant\'s',
+    ParameterSpec('integration_step', 1.0e-3, Kind.DOUBLE, 's', described('as the plant\'s'),
                   'fixed integration step of the shadow model', read_only=True),
-    ParameterSpec('resync_period', DEFAULT_RESYNC_PERIOD, Kind.DOUBLE, 's', '> 0',
-                  'put the twin back on the measured state this often', minimum=0.0),
-    ParameterSpec('window', DEFAULT_WINDOW, Kind.DOUBLE, 's', '> 0',
+    ParameterSpec('resync_period', DEFAULT_RESYNC_PERIOD, Kind.DOUBLE, 's', POSITIVE,
+                  'put the twin back on the measured state this often'),
+    ParameterSpec('window', DEFAULT_WINDOW, Kind.DOUBLE, 's', POSITIVE,
                   'residual rms window of the monitor; one full window of valid predictions '
-                  'after every (re)sync before any level is raised', minimum=0.0),
-    ParameterSpec('max_gap', DEFAULT_MAX_GAP, Kind.DOUBLE, 's', '> 0',
+                  'after every (re)sync before any level is raised'),
+    ParameterSpec('max_gap', DEFAULT_MAX_GAP, Kind.DOUBLE, 's', POSITIVE,
                   f'a joint_states stamp gap beyond this (and {GAP_PERIODS:g} sample periods) '
-                  'is lost data: resync and start the window again', minimum=0.0),
-    ParameterSpec('command_timeout', TwinSettings.command_timeout, Kind.DOUBLE, 's', '>= 0',
+                  'is lost data: resync and start the window again'),
+    ParameterSpec('command_timeout', TwinSettings.command_timeout, Kind.DOUBLE, 's', NONNEGATIVE,
                   'the robot\'s watchdog: a command older than this is 0 V, and a joint with '
-                  'no command for this long holds 0 V (0 = no watchdog)', minimum=0.0),
-    *(ParameterSpec(name, [], Kind.DOUBLE_ARRAY, unit, '3 values or empty',
+                  'no command for this long holds 0 V (0 = no watchdog)'),
+    *(ParameterSpec(name, [], Kind.DOUBLE_ARRAY, unit, described('3 values or empty'),
                     f'{level} threshold of the windowed {what} residual rms per joint '
                     '(from llrr identify; empty: no monitoring)')
       for name, unit, level, what in (

@@ -1,10 +1,10 @@
 """The patient's parameters, their flat ROS names, and the plant they make.
 
-Every field of :class:`PatientParams` carries its flat name (``patient.height``,
-``patient.spasticity.knee_extensors``, ...), unit, description and valid range in its
-metadata: the single source for validation, for the plant node's parameter descriptors and for
-params files. :func:`effective_plant` is the one function config builders call: flat values
-in, the plant the simulator integrates out.
+Every field of :class:`PatientParams` is declared once (:func:`llrr_sim.schema.declare`)
+with its flat name (``patient.height``, ``patient.spasticity.knee_extensors``, ...), unit,
+description and valid range: the single source for validation, for the plant node's
+parameters and for params files. :func:`effective_plant` is the one function config
+builders call: flat values in, the plant the simulator integrates out.
 """
 
 from __future__ import annotations
@@ -12,33 +12,32 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Final
 
-from llrr_sim.model.errors import ParameterError
+from llrr_sim import schema
 from llrr_sim.model.params import JointParams, PlantParams
 from llrr_sim.model.params import from_flat as plant_from_flat
 from llrr_sim.model.passive import MAX_TERMS, PassiveMoments
-from llrr_sim.parameters import Kind, ParameterSpec
 from llrr_sim.patient.anthropometry import SEXES, Segment, segments
 from llrr_sim.patient.elastic import paper_terms
 from llrr_sim.patient.spasticity import GROUP_NAMES, MAS_GRADES, MUSCLE_GROUPS, reflex
+from llrr_sim.schema import ParameterError, ParameterSpec, declare, within
 
 PREFIX: Final = 'patient.'
+_GRADE: Final = schema.one_of(MAS_GRADES, 'a MAS grade: 0, 1, 1.5 (1+), 2, 3 or 4')
 
 
 def _number(name: str, default: float, unit: str, low: float, high: float, description: str,
             zero_allowed: bool = False) -> Any:
-    return field(default=default, metadata={
-        'name': PREFIX + name, 'unit': unit, 'range': (low, high), 'zero_allowed': zero_allowed,
-        'description': description})
+    return declare(default, unit, within(low, high, unit, zero_allowed=zero_allowed),
+                   description, name=name)
 
 
 def _grade(group: str) -> Any:
-    return field(default=0.0, metadata={
-        'name': f'{PREFIX}spasticity.{group}', 'unit': 'MAS', 'grades': MAS_GRADES,
-        'description': f'Modified Ashworth Scale grade of the {group.replace("_", " ")} '
-                       '(0, 1, 1.5 for 1+, 2, 3, 4)'})
+    return declare(0.0, 'MAS', _GRADE, f'Modified Ashworth Scale grade of the '
+                   f'{group.replace("_", " ")} (0, 1, 1.5 for 1+, 2, 3, 4)',
+                   name=f'spasticity.{group}')
 
 
 @dataclass(frozen=True)
@@ -49,14 +48,13 @@ class PatientParams:
     switched off.
     """
 
-    enabled: bool = field(default=False, metadata={
-        'name': PREFIX + 'enabled', 'unit': '',
-        'description': 'strap the patient into the robot (false: the empty robot, bit for bit)'})
+    enabled: bool = declare(
+        False, '', schema.ANY,
+        'strap the patient into the robot (false: the empty robot, bit for bit)')
     body_mass: float = _number('body_mass', 78.0, 'kg', 30.0, 200.0, 'body mass')
     height: float = _number('height', 1.75, 'm', 1.2, 2.2, 'body height (stature)')
-    sex: str = field(default='male', metadata={
-        'name': PREFIX + 'sex', 'unit': '', 'choices': SEXES,
-        'description': 'female or male: selects the column of the anthropometric table'})
+    sex: str = declare('male', '', schema.one_of(SEXES),
+                       'female or male: selects the column of the anthropometric table')
     thigh_length: float = _number(
         'thigh_length', 0.0, 'm', 0.25, 0.65,
         'measured hip-to-knee joint centre distance (0 = from height)', zero_allowed=True)
@@ -83,11 +81,7 @@ class PatientParams:
         'stretch speed above which a MAS 1 muscle group resists (grade g: this / g)')
 
     def __post_init__(self) -> None:
-        for item in dataclasses.fields(self):
-            value = getattr(self, item.name)
-            _validate(item, value)
-            if isinstance(value, int) and not isinstance(value, bool):
-                object.__setattr__(self, item.name, float(value))
+        schema.validate(self)
 
     @property
     def damping(self) -> tuple[float, float, float]:
@@ -100,61 +94,20 @@ class PatientParams:
         return value
 
 
-def _validate(item: dataclasses.Field[Any], value: Any) -> None:
-    meta = item.metadata
-    name = meta['name']
-    if item.name == 'enabled':
-        if not isinstance(value, bool):
-            raise ParameterError(name, value, 'must be true or false')
-    elif 'choices' in meta:
-        if value not in meta['choices']:
-            raise ParameterError(name, value, f'must be one of {", ".join(meta["choices"])}')
-    elif isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(name, value, 'must be a number')
-    elif 'grades' in meta:
-        if float(value) not in meta['grades']:
-            raise ParameterError(name, value, 'must be a MAS grade: 0, 1, 1.5 (1+), 2, 3 or 4')
-    else:
-        low, high = meta['range']
-        if not (low <= value <= high or (meta['zero_allowed'] and value == 0.0)):
-            zero = '0 or ' if meta['zero_allowed'] else ''
-            raise ParameterError(name, value, f'must be {zero}within [{low}, {high}] '
-                                 f'{meta["unit"]}')
-
-
-PATIENT_FIELDS: Final = tuple(dataclasses.fields(PatientParams))
-_FIELD_BY_NAME: Final = {item.metadata['name']: item.name for item in PATIENT_FIELDS}
-
-
 @functools.cache  # a constant: every load asks it once per name
 def known_names() -> frozenset[str]:
     """Return every flat parameter name of the patient layer."""
-    return frozenset(_FIELD_BY_NAME)
-
-
-def _rule(meta: Mapping[str, Any]) -> str:
-    if 'choices' in meta:
-        return ' or '.join(meta['choices'])
-    if 'grades' in meta:
-        return '0, 1, 1.5 (1+), 2, 3 or 4'
-    if 'range' in meta:
-        low, high = meta['range']
-        return f'{"0 or " if meta["zero_allowed"] else ""}within [{low:g}, {high:g}]'
-    return ''
+    return schema.flat_names(PatientParams(), PREFIX)
 
 
 def parameter_specs() -> tuple[ParameterSpec, ...]:
     """Return the ROS parameter specs of the patient (the plant node declares them)."""
-    kinds = {bool: Kind.BOOL, str: Kind.STRING, float: Kind.DOUBLE}
-    return tuple(ParameterSpec(item.metadata['name'], item.default, kinds[type(item.default)],
-                               item.metadata['unit'], _rule(item.metadata),
-                               item.metadata['description'])
-                 for item in PATIENT_FIELDS)
+    return schema.specs(PatientParams(), PREFIX)
 
 
 def to_flat(patient: PatientParams) -> dict[str, Any]:
     """Return ``patient`` under its flat names."""
-    return {item.metadata['name']: getattr(patient, item.name) for item in PATIENT_FIELDS}
+    return schema.to_flat(patient, PREFIX)
 
 
 def from_flat(values: Mapping[str, Any], base: PatientParams | None = None) -> PatientParams:
@@ -162,8 +115,7 @@ def from_flat(values: Mapping[str, Any], base: PatientParams | None = None) -> P
 
     :raises ParameterError: naming the first value that breaks its rule.
     """
-    changes = {attr: values[name] for name, attr in _FIELD_BY_NAME.items() if name in values}
-    return dataclasses.replace(base or PatientParams(), **changes)
+    return schema.from_flat(values, base or PatientParams(), PREFIX)
 
 
 def body_segments(patient: PatientParams) -> tuple[Segment, Segment, Segment]:
@@ -257,6 +209,6 @@ def effective_plant(values: Mapping[str, Any], base: PlantParams | None = None) 
     return apply(plant_from_flat(values, base), from_flat(values))
 
 
-__all__ = ['GROUP_NAMES', 'PATIENT_FIELDS', 'PatientParams', 'apply', 'body_segments',
+__all__ = ['GROUP_NAMES', 'PatientParams', 'apply', 'body_segments',
            'composite_link', 'effective_plant', 'from_flat', 'known_names', 'parameter_specs',
            'passive_moments', 'to_flat']
