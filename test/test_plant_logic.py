@@ -58,16 +58,23 @@ def test_due_is_the_first_clock_time_that_owes_the_step(factor):
 
 
 def test_command_hold_watchdog_rejection_and_clamp_report():
-    hold = CommandHold(timeout_ns=500 * MS)
+    hold = CommandHold(timeout_ns=500 * MS, supply_voltage=24.0)
     np.testing.assert_array_equal(hold.timed_out(0), [True, True, True])  # nothing yet
-    assert hold.receive(0, 10.0, 1000 * MS, 24.0) is Verdict.ACCEPTED
-    assert hold.receive(1, -1e9, 1000 * MS, 24.0) is Verdict.OVER_SUPPLY
-    assert hold.receive(0, math.nan, 1200 * MS, 24.0) is Verdict.REJECTED
-    assert hold.receive(0, math.inf, 1200 * MS, 24.0) is Verdict.REJECTED
+    assert hold.receive(0, 10.0, 1000 * MS) is Verdict.ACCEPTED
+    assert hold.receive(1, -1e9, 1000 * MS) is Verdict.OVER_SUPPLY
+    assert hold.receive(0, math.nan, 1200 * MS) is Verdict.REJECTED
+    assert hold.receive(0, math.inf, 1200 * MS) is Verdict.REJECTED
     np.testing.assert_array_equal(hold.held(1400 * MS), [10.0, -1e9, 0.0])
+    # What the motors get: clamped once, on receipt, to the supply (and flagged).
+    np.testing.assert_array_equal(hold.applied[0], [10.0, -24.0, 0.0])
+    np.testing.assert_array_equal(hold.applied[1], [False, True, False])
+    hold.supply_voltage = 12.0  # a new supply clamps the held commands again
+    hold.held(1400 * MS)
+    np.testing.assert_array_equal(hold.applied[0], [10.0, -12.0, 0.0])
     np.testing.assert_array_equal(hold.held(1500 * MS), [10.0, -1e9, 0.0])  # not older
     np.testing.assert_array_equal(hold.held(1500 * MS + 1), [0.0, 0.0, 0.0])  # rejected: no feed
-    assert hold.receive(2, 5.0, 1700 * MS, 24.0) is Verdict.ACCEPTED
+    np.testing.assert_array_equal(hold.applied[1], [False, False, False])  # timed out: 0 V
+    assert hold.receive(2, 5.0, 1700 * MS) is Verdict.ACCEPTED
     np.testing.assert_array_equal(hold.held(1700 * MS), [0.0, 0.0, 5.0])
     np.testing.assert_array_equal(hold.held(2200 * MS), [0.0, 0.0, 5.0])
     np.testing.assert_array_equal(hold.held(2200 * MS + 1), [0.0, 0.0, 0.0])

@@ -19,7 +19,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from llrr_sim.model import hybrid, integrator
-from llrr_sim.model.packing import EXTERNAL, GEAR, KM, SUPPLY, held_torque, joint_rows, plant_row
+from llrr_sim.model.packing import EXTERNAL, GEAR, KM, held_torque, joint_rows, plant_row
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -110,25 +110,21 @@ def series_rows(states: FloatArray, modes: IntArray, torques: FloatArray, held: 
 
 
 @njit(cache=True)
-def advance_sampled(x: FloatArray, modes: IntArray, command: FloatArray, torque: FloatArray,
-                    n_steps: int, h: float, joints: FloatArray, plant: FloatArray,
-                    voltage: FloatArray, saturated: FloatArray, out: FloatArray
-                    ) -> tuple[float, bool]:
-    """Clamp ``command`` into ``voltage``, integrate ``n_steps`` and write the sample rows.
+def advance_sampled(x: FloatArray, modes: IntArray, voltage: FloatArray, saturated: FloatArray,
+                    torque: FloatArray, n_steps: int, h: float, joints: FloatArray,
+                    plant: FloatArray, out: FloatArray) -> tuple[float, bool]:
+    """Integrate ``n_steps`` holding ``voltage`` and write the sample rows into ``out``.
 
-    ``voltage`` and ``saturated`` are written in place (the clamped command and whether it
-    was clamped); ``x`` and ``modes`` are advanced in place as by
+    ``voltage`` is what the motors get, already clamped to the supply by the one rule
+    (:func:`~llrr_sim.model.simulator.clamp_to_supply`), ``saturated`` whether it was
+    clamped; ``x`` and ``modes`` are advanced in place as by
     :func:`~llrr_sim.model.integrator.advance`. Return its impact loss and whether the
     new state is finite.
 
-    :raises ValueError: if a command or torque is not finite (nothing changes).
+    :raises ValueError: if a torque is not finite (nothing changes).
     """
-    supply = plant[SUPPLY]
     for j in range(hybrid.N_JOINTS):
-        if not (np.isfinite(command[j]) and np.isfinite(torque[j])):
-            raise ValueError('voltages and external torques must be finite')
-    for j in range(hybrid.N_JOINTS):
-        voltage[j] = min(max(command[j], -supply), supply)
-        saturated[j] = 1.0 if voltage[j] != command[j] else 0.0
+        if not np.isfinite(torque[j]):
+            raise ValueError('external torques must be finite')
     lost = integrator.advance(x, modes, voltage, torque, n_steps, h, joints, plant)
     return lost, sample_rows(x, modes, voltage, saturated, joints, plant, out)

@@ -277,8 +277,8 @@ class Simulator:
                 external_torque: ArrayLike | None = None) -> None:
         """Integrate ``n_steps`` steps holding ``voltages`` (V, shape (3,)) constant.
 
-        Voltages beyond the supply are clamped to ``+-supply_voltage`` (see
-        :meth:`sample`'s ``saturated``). ``external_torque`` (N m, shape (3,), joint side;
+        Voltages beyond the supply are clamped to ``+-supply_voltage`` (:func:`clamp_to_supply`,
+        see :meth:`sample`'s ``saturated``). ``external_torque`` (N m, shape (3,), joint side;
         None = zeros) is held over the steps too.
 
         :raises ValueError: if a voltage or torque is not finite or ``n_steps`` is negative.
@@ -286,24 +286,37 @@ class Simulator:
         if n_steps < 0:
             raise ValueError(f'n_steps must be >= 0, got {n_steps}')
         torque = _external(external_torque)
-        self._voltage[:], self._saturated[:] = _clamp(voltages, self._params.supply_voltage)
-        self._impact_energy += integrator.advance(self._x, self._modes, self._voltage, torque,
-                                                  int(n_steps), self._step, self._joints,
-                                                  self._plant)
-        self._steps += int(n_steps)
+        self.apply(*clamp_to_supply(voltages, self._params.supply_voltage))
+        self.step(int(n_steps), torque)
 
-    def advance_sampled(self, voltages: FloatArray, n_steps: int, external_torque: FloatArray,
-                        out: FloatArray) -> bool:
-        """:meth:`advance`, then :meth:`sample_into` ``out``, in one compiled call.
+    def apply(self, voltages: FloatArray, saturated: BoolArray) -> None:
+        """Hold ``voltages`` for the steps that follow: the motors' voltages, already clamped.
 
-        For a caller at a sample rate (the live twin): ``voltages`` and ``external_torque``
-        must be float64 arrays of shape (3,) and ``n_steps`` >= 0 (not checked).
+        For a caller that applies :func:`clamp_to_supply` once per command itself (the
+        twin's command hold); ``saturated`` is its flag per joint (not checked).
+        """
+        self._voltage[:], self._saturated[:] = voltages, saturated
 
-        :raises ValueError: if a voltage or torque is not finite (nothing changes).
+    def step(self, n_steps: int, external_torque: FloatArray) -> None:
+        """Integrate ``n_steps`` (>= 0) holding the applied voltages and ``external_torque``.
+
+        ``external_torque``: float64, shape (3,); neither is checked.
+        """
+        self._impact_energy += integrator.advance(self._x, self._modes, self._voltage,
+                                                  external_torque, n_steps, self._step,
+                                                  self._joints, self._plant)
+        self._steps += n_steps
+
+    def step_sampled(self, n_steps: int, external_torque: FloatArray, out: FloatArray) -> bool:
+        """:meth:`step`, then :meth:`sample_into` ``out``, in one compiled call.
+
+        For a caller at a sample rate (the live twin).
+
+        :raises ValueError: if a torque is not finite (nothing changes).
         """
         lost, finite = sampling.advance_sampled(
-            self._x, self._modes, voltages, external_torque, n_steps, self._step,
-            self._joints, self._plant, self._voltage, self._saturated, out)
+            self._x, self._modes, self._voltage, self._saturated, external_torque, n_steps,
+            self._step, self._joints, self._plant, out)
         self._impact_energy += lost
         self._steps += n_steps
         return bool(finite)
@@ -563,8 +576,9 @@ def simulate_drive(joint: JointParams, voltage: float | Callable[[float], float]
 def clamp_to_supply(voltage: ArrayLike, supply: float) -> tuple[FloatArray, BoolArray]:
     """Return the voltages the motors get and whether each was clamped to ``+-supply``.
 
-    The one voltage rule of the twin: :meth:`Simulator.advance` and :func:`simulate` apply
-    it, and the plant node asks it before holding a command.
+    The one voltage rule of the twin, applied once per command: by :meth:`Simulator.advance`,
+    :func:`simulate` (per row of its voltage table) and the twin's command hold (on receipt;
+    the simulator then takes its result through :meth:`Simulator.apply`).
 
     :raises ValueError: unless ``voltage`` is three finite numbers.
     """

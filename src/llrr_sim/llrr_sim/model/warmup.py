@@ -83,7 +83,7 @@ def ensure_compiled(note: Note | None = None,
         simulator = Simulator(params)
         simulator.advance((0.0, 0.0, 0.0), 1)
         simulator.sample()
-        simulator.advance_sampled(np.zeros(3), 1, np.zeros(3), sampling.new_block())
+        simulator.step_sampled(1, np.zeros(3), sampling.new_block())
         simulate(params, (0.0, 0.0, 0.0), duration=0.002, rate=1000.0)
         passive_torque(PlantParams(passive=PassiveMoments(enabled=True)), (0.0, 0.0, 0.0))
         for call in also:

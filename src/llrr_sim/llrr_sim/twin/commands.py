@@ -1,8 +1,10 @@
 """Voltage commands: zero-order hold, per-joint watchdog, non-finite rejection (no ROS).
 
 What a valid voltage is (finite) and what the motors get (clamped to the supply) is the
-model's rule, :func:`~llrr_sim.model.simulator.clamp_to_supply`; the hold asks it and keeps
-the last valid command when a new one is refused.
+model's rule, :func:`~llrr_sim.model.simulator.clamp_to_supply`. The hold applies it once per
+command, on receipt (and again for a new supply voltage), keeps the last valid command when
+a new one is refused, and gives the runtime both: the voltages commanded (:meth:`held`) and
+what the motors get (:attr:`applied`), which the simulator takes as they are.
 """
 
 from __future__ import annotations
@@ -26,20 +28,25 @@ class Verdict(Enum):
 
     ACCEPTED = 'accepted'
     REJECTED = 'rejected'          # not finite: ignored, the held value stays
-    OVER_SUPPLY = 'over_supply'    # held; the model clamps it to +-supply_voltage
+    OVER_SUPPLY = 'over_supply'    # held; the motors get it clamped to +-supply_voltage
 
 
 class CommandHold:
     """The last valid voltage per joint, zeroed when older than the timeout (times in ns)."""
 
-    def __init__(self, timeout_ns: int) -> None:
+    def __init__(self, timeout_ns: int, supply_voltage: float) -> None:
         """``timeout_ns``: how long a command is held (0 = never time out)."""
         self._timeout_ns = timeout_ns
+        self._supply = supply_voltage
         self._volts = np.zeros(len(JOINT_NAMES))
+        self._motor, self._clamped = clamp_to_supply(self._volts, supply_voltage)
         self._received = np.full(len(JOINT_NAMES), _NEVER, dtype=np.int64)
         # held() is called at every tick; its result only changes when a command arrives,
         # the timeout changes or the oldest held command expires.
         self._held = np.zeros(len(JOINT_NAMES))
+        self.applied: tuple[NDArray[np.float64], NDArray[np.bool_]] = (self._motor,
+                                                                       self._clamped)
+        """What the motors get from :meth:`held`'s commands, and whether each was clamped."""
         self._held_until = _NEVER
 
     @property
@@ -52,14 +59,24 @@ class CommandHold:
         self._timeout_ns = value
         self._held_until = _NEVER
 
-    def receive(self, joint: int, volts: float, now_ns: int, supply_voltage: float) -> Verdict:
+    @property
+    def supply_voltage(self) -> float:
+        """The supply the held commands are clamped to, V."""
+        return self._supply
+
+    @supply_voltage.setter
+    def supply_voltage(self, value: float) -> None:
+        self._supply = value
+        self._motor, self._clamped = clamp_to_supply(self._volts, value)
+        self._held_until = _NEVER
+
+    def receive(self, joint: int, volts: float, now_ns: int) -> Verdict:
         """Hold ``volts`` for joint index ``joint``, received at ``now_ns``."""
         candidate = self._volts.copy()
         candidate[joint] = volts
-        return self._take(candidate, joint, now_ns, supply_voltage)
+        return self._take(candidate, joint, now_ns)
 
-    def receive_all(self, volts: Sequence[float], now_ns: int, supply_voltage: float
-                    ) -> Verdict:
+    def receive_all(self, volts: Sequence[float], now_ns: int) -> Verdict:
         """Hold one voltage per joint (:data:`JOINT_NAMES` order), all received at ``now_ns``.
 
         All or nothing: unless ``volts`` is one finite number per joint, nothing changes.
@@ -68,16 +85,16 @@ class CommandHold:
             candidate = np.array(volts, dtype=float)  # a copy: the caller keeps its buffer
         except (TypeError, ValueError):
             return Verdict.REJECTED
-        return self._take(candidate, slice(None), now_ns, supply_voltage)
+        return self._take(candidate, slice(None), now_ns)
 
-    def _take(self, candidate: NDArray[np.float64], joints: int | slice, now_ns: int,
-              supply_voltage: float) -> Verdict:
+    def _take(self, candidate: NDArray[np.float64], joints: int | slice, now_ns: int
+              ) -> Verdict:
         """Hold ``candidate`` as the voltages, fed at ``joints``, if the model's rule allows."""
         try:
-            _, clamped = clamp_to_supply(candidate, supply_voltage)
+            motor, clamped = clamp_to_supply(candidate, self._supply)
         except ValueError:
             return Verdict.REJECTED
-        self._volts = candidate
+        self._volts, self._motor, self._clamped = candidate, motor, clamped
         self._received[joints] = now_ns
         self._held_until = _NEVER
         return Verdict.OVER_SUPPLY if clamped[joints].any() else Verdict.ACCEPTED
@@ -108,6 +125,7 @@ class CommandHold:
             return self._held
         timed_out = self.timed_out(now_ns)
         self._held = np.where(timed_out, 0.0, self._volts)
+        self.applied = (np.where(timed_out, 0.0, self._motor), self._clamped & ~timed_out)
         if self._timeout_ns == 0 or timed_out.all():
             self._held_until = _FOREVER
         else:

@@ -138,7 +138,7 @@ class TwinRuntime:
         self._config = config
         self._clock = clock
         self._sim = Simulator(config.packed, settings.integration_step)
-        self._hold = CommandHold(settings.command_timeout_ns)
+        self._hold = CommandHold(settings.command_timeout_ns, config.plant.supply_voltage)
         self._state = RunState.PAUSED if settings.start_paused else RunState.RUNNING
         self._after_fault = self._state
         self._fault = ''
@@ -189,7 +189,7 @@ class TwinRuntime:
     def receive(self, joint: int, volts: float) -> Verdict:
         """Hold ``volts`` for joint index ``joint`` from now on (or refuse a non-finite one)."""
         return self._counted(
-            self._hold.receive(joint, volts, self._clock(), self._sim.params.supply_voltage))
+            self._hold.receive(joint, volts, self._clock()))
 
     def receive_all(self, volts: Sequence[float]) -> Verdict:
         """Hold one voltage per joint (joint order) from now on, all in the same next step.
@@ -198,7 +198,7 @@ class TwinRuntime:
         number per joint.
         """
         return self._counted(
-            self._hold.receive_all(volts, self._clock(), self._sim.params.supply_voltage))
+            self._hold.receive_all(volts, self._clock()))
 
     def _counted(self, verdict: Verdict) -> Verdict:
         if verdict is Verdict.REJECTED:
@@ -224,6 +224,7 @@ class TwinRuntime:
         if config.plant != self._config.plant:
             self._sim.set_params(config.packed)
         self._hold.timeout_ns = new.command_timeout_ns
+        self._hold.supply_voltage = config.plant.supply_voltage
         self._per_publish = new.steps_per_publish
         if new.real_time_factor != old.real_time_factor:
             self._pacer.rebase(self._clock(), self._sim.steps, new.real_time_factor)
@@ -322,14 +323,16 @@ class TwinRuntime:
         per_publish = self._per_publish
         sim = self._sim
         done = 0
+        if owed > 0:
+            sim.apply(*self._hold.applied)  # the held commands, clamped once on receipt
         while done < owed and self._state is not RunState.FAULTED:
             chunk = min(owed - done, per_publish - sim.steps % per_publish)
             done += chunk
             if (sim.steps + chunk) % per_publish:
-                sim.advance(self._command, chunk, self._external_torque)
+                sim.step(chunk, self._external_torque)
             else:  # a publish boundary: integrate and sample in one call
                 rows = sampling.new_block()
-                finite = sim.advance_sampled(self._command, chunk, self._external_torque, rows)
+                finite = sim.step_sampled(chunk, self._external_torque, rows)
                 self._output(outputs, now, rows, finite)
             if self._clock() > deadline:
                 break
