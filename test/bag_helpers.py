@@ -139,6 +139,39 @@ def plant_run():
     return stamps, position, velocity, current, volts
 
 
+def write_states_bag(path: Path, count: int = 300, voltage_every: int = 10, *,
+                     motor_states: bool = False, **options: Any) -> list[tuple[str, int, bytes]]:
+    """Write joint states every ms and a hip voltage every ``voltage_every`` ms; return them.
+
+    Joint state ``i`` is :func:`joint_state_cdr` with position ``i / 1000`` logged at
+    ``START + i`` ms (published 1 us before), the motor states (if asked) are
+    ``joint_state_cdr(i)`` 1 ns after it, the voltage ``i / 10`` V 500 ns after it, offered
+    by two publishers. ``options`` go to the writer. Return (topic, log time, bytes) of each.
+    """
+    from llrr_sim.bag.writer import BagWriter
+
+    written = []
+    with BagWriter(path, **options) as writer:
+        states = writer.add_topic('/joint_states', JOINT_STATE, [RELIABLE])
+        motors = writer.add_topic('/motor_states', JOINT_STATE, [RELIABLE]) \
+            if motor_states else None
+        volts = writer.add_topic('/hip/voltage', FLOAT64, [RELIABLE, RELIABLE])
+        for i in range(count):
+            log = START + i * 10**6
+            data = joint_state_cdr(i, position=i / 1000)
+            writer.write(states, data, log, log - 1000)
+            written.append(('/joint_states', log, data))
+            if motors is not None:
+                data = joint_state_cdr(i)
+                writer.write(motors, data, log + 1)
+                written.append(('/motor_states', log + 1, data))
+            if i % voltage_every == 0:
+                data = float64_cdr(i / 10)
+                writer.write(volts, data, log + 500)
+                written.append(('/hip/voltage', log + 500, data))
+    return written
+
+
 def write_plant_bag(path: Path) -> Path:
     """Write a bag as the recorder writes one of a running plant (telemetry joins late).
 

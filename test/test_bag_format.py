@@ -21,6 +21,7 @@ from bag_helpers import (
     joint_state_cdr,
     log_times_in_file_order,
     read_with_rosbags,
+    write_states_bag,
 )
 from mcap.reader import make_reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -34,23 +35,6 @@ from llrr_sim.bag.recover import recover
 from llrr_sim.bag.writer import BagWriter
 
 SHARE = Path(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0]) / 'share'
-
-
-def write_bag(path: Path, count: int = 300, **options: object) -> list[tuple[str, int, bytes]]:
-    """Write joint states every ms and a voltage every 10 ms; return what was written."""
-    written = []
-    with BagWriter(path, **options) as writer:  # type: ignore[arg-type]
-        states = writer.add_topic('/joint_states', JOINT_STATE, [RELIABLE])
-        volts = writer.add_topic('/hip/voltage', FLOAT64, [RELIABLE, RELIABLE])
-        for i in range(count):
-            data = joint_state_cdr(i)
-            writer.write(states, data, START + i * 10**6, START + i * 10**6 - 1000)
-            written.append(('/joint_states', START + i * 10**6, data))
-            if i % 10 == 0:
-                data = float64_cdr(i / 10)
-                writer.write(volts, data, START + i * 10**6 + 500)
-                written.append(('/hip/voltage', START + i * 10**6 + 500, data))
-    return written
 
 
 def test_definition_is_built_like_rosbag2_and_parses_to_the_installed_type():
@@ -81,7 +65,7 @@ def chunk_indexes(path: Path) -> list:
 @pytest.mark.parametrize('compression', ['none', 'zstd', 'lz4'])
 def test_rosbags_reads_every_message_with_type_definition_and_same_bytes(tmp_path, compression):
     bag = tmp_path / 'run'
-    written = write_bag(bag, compression=compression, chunk_size=4096)
+    written = write_states_bag(bag, compression=compression, chunk_size=4096)
     connections, messages = read_with_rosbags(bag)
     assert sorted(messages) == sorted(written)
     by_topic = {c.topic: c for c in connections}
@@ -91,7 +75,7 @@ def test_rosbags_reads_every_message_with_type_definition_and_same_bytes(tmp_pat
     assert by_topic['/joint_states'].digest == msgdefs.type_hash(JOINT_STATE)
     assert len(by_topic['/hip/voltage'].ext.offered_qos_profiles) == 2
     assert deserialize(messages[-1][2] if messages[-1][0] == '/joint_states'
-                       else messages[-2][2], JOINT_STATE).position[0] == 299
+                       else messages[-2][2], JOINT_STATE).position[0] == 0.299
     chunks = chunk_indexes(bag / 'run_0.mcap')
     assert len(chunks) >= 5  # 300 JointStates of 107 B: about 8 chunks of 4 KiB
     assert {c.compression for c in chunks} == {'' if compression == 'none' else compression}
@@ -104,7 +88,7 @@ def test_rosbags_reads_every_message_with_type_definition_and_same_bytes(tmp_pat
 
 def test_chunk_size_bounds_each_chunk_and_max_file_size_each_file(tmp_path):
     chunk_size, max_file_size = 4096, 40_000
-    write_bag(tmp_path / 'sized', count=2000, chunk_size=chunk_size,
+    write_states_bag(tmp_path / 'sized', count=2000, chunk_size=chunk_size,
               max_file_size=max_file_size)
     files = sorted((tmp_path / 'sized').glob('*.mcap'), key=lambda p: int(p.stem.split('_')[1]))
     assert len(files) >= 5
@@ -150,7 +134,7 @@ def test_messages_received_out_of_order_are_written_in_log_time_order(tmp_path):
     assert order[:late] + order[late + 1:] == sorted(order[:late] + order[late + 1:])
     assert sorted(order) != order
     # Without a window, each batch (flush or full chunk) is sorted, not across batches.
-    written = write_bag(tmp_path / 'plain', count=100)
+    written = write_states_bag(tmp_path / 'plain', count=100)
     assert log_times_in_file_order(tmp_path / 'plain' / 'plain_0.mcap') == sorted(
         t for _, t, _ in written)
 
@@ -171,7 +155,7 @@ def test_a_flush_keeps_back_only_the_reorder_window(tmp_path):
 
 def test_metadata_yaml_agrees_with_the_mcap_summaries(tmp_path):
     bag = tmp_path / 'split'
-    written = write_bag(bag, count=2000, max_file_size=40_000)
+    written = write_states_bag(bag, count=2000, max_file_size=40_000)
     info = read_metadata(bag)
     data = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert data['version'] == 9 and data['storage_identifier'] == 'mcap'
@@ -214,14 +198,14 @@ def test_metadata_yaml_agrees_with_the_mcap_summaries(tmp_path):
 
 
 def test_split_by_duration_starts_a_file_per_interval(tmp_path):
-    write_bag(tmp_path / 'd', count=1000, max_file_duration=250 * 10**6)
+    write_states_bag(tmp_path / 'd', count=1000, max_file_duration=250 * 10**6)
     files = read_metadata(tmp_path / 'd').files
     assert [f.message_count for f in files] == [275, 275, 275, 275]
     assert all(f.duration < 250 * 10**6 for f in files)
 
 
 def test_our_reader_returns_messages_in_log_time_order_across_files(tmp_path):
-    written = write_bag(tmp_path / 'b', count=1000, max_file_size=20_000)
+    written = write_states_bag(tmp_path / 'b', count=1000, max_file_size=20_000)
     with BagReader(tmp_path / 'b') as reader:
         got = [(m.topic, m.log_time, m.data) for m in reader.messages()]
         assert [m.publish_time for m in reader.messages(['/joint_states'])][:2] == [
@@ -305,7 +289,7 @@ def test_recover_of_one_killed_file_rebuilds_the_metadata_of_its_bag(tmp_path):
 
 
 def test_one_mcap_file_of_a_split_bag_reads_on_its_own(tmp_path):
-    written = write_bag(tmp_path / 'split', count=1000, max_file_size=20_000)
+    written = write_states_bag(tmp_path / 'split', count=1000, max_file_size=20_000)
     files = read_metadata(tmp_path / 'split').files
     second = tmp_path / 'split' / files[1].path
     (tmp_path / 'split' / 'metadata.yaml').unlink()  # a file alone needs no metadata.yaml
@@ -327,7 +311,7 @@ def test_bad_input_raises_clear_errors(tmp_path):
     (tmp_path / 'empty').mkdir()
     with pytest.raises(BagError, match='no metadata.yaml'):
         BagReader(tmp_path / 'empty')
-    write_bag(tmp_path / 'cut')
+    write_states_bag(tmp_path / 'cut')
     mcap_file = tmp_path / 'cut' / 'cut_0.mcap'
     mcap_file.write_bytes(mcap_file.read_bytes()[:-300])
     with pytest.raises(BagFormatError, match='not a complete MCAP file'):
@@ -364,7 +348,7 @@ def test_a_full_disk_is_a_clear_error(tmp_path):
 
 def test_reads_version_8_metadata_as_iron_and_jazzy_rosbag2_wrote_it(tmp_path):
     bag = tmp_path / 'v8'
-    written = write_bag(bag, count=20)
+    written = write_states_bag(bag, count=20)
     data = yaml.safe_load((bag / 'metadata.yaml').read_text())
     info = data['rosbag2_bagfile_information']
     info['version'] = 8
@@ -399,7 +383,7 @@ def test_foxglove_decoder_reads_every_message_from_our_schema_text(tmp_path):
     with BagWriter(bag, compression='zstd') as writer:
         topic = writer.add_topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', [])
         writer.write(topic, diagnostics, START)
-    written = write_bag(tmp_path / 'more', count=30)
+    written = write_states_bag(tmp_path / 'more', count=30)
     decoded = []
     for path in (bag / 'fox_0.mcap', tmp_path / 'more' / 'more_0.mcap'):
         with open(path, 'rb') as stream:

@@ -11,35 +11,20 @@ import numpy as np
 import pytest
 from bag_helpers import (
     FIRST_STAMP,
-    FLOAT64,
-    JOINT_STATE,
-    RELIABLE,
-    START,
     TELEMETRY_FROM,
-    float64_cdr,
-    joint_state_cdr,
     plant_run,
     write_plant_bag,
+    write_states_bag,
 )
 
-from llrr_sim.bag.writer import BagWriter
 from llrr_sim.cli.bag import main
 
 
 @pytest.fixture
 def bag(tmp_path):
     """A twin-like bag: joint and motor states at 1 kHz for 0.2 s, hip voltage steps."""
-    path = tmp_path / 'twin'
-    with BagWriter(path) as writer:
-        joints = writer.add_topic('/joint_states', JOINT_STATE, [RELIABLE])
-        motors = writer.add_topic('/motor_states', JOINT_STATE, [RELIABLE])
-        hip = writer.add_topic('/hip/voltage', FLOAT64, [RELIABLE])
-        for i in range(200):
-            writer.write(joints, joint_state_cdr(i, position=i / 1000), START + i * 10**6)
-            writer.write(motors, joint_state_cdr(i), START + i * 10**6 + 1)
-            if i % 50 == 0:
-                writer.write(hip, float64_cdr(i / 10), START + i * 10**6 + 2)
-    return path
+    write_states_bag(tmp_path / 'twin', 200, 50, motor_states=True)
+    return tmp_path / 'twin'
 
 
 @pytest.fixture

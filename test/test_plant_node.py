@@ -288,7 +288,7 @@ def test_robot_description_is_republished_after_a_change(paused_plant):
     ('hip.viscous_friction', -0.5, 'out of range'),
     ('integration_step', 0.001, 'read-only'),
     ('publish_rate', 300.0, 'whole number'),
-    ('gravity', [0.0, 9.81], 'exactly 3 components'),
+    ('gravity', [0.0, 9.81], 'must be a list of 3 numbers'),
 ])
 def test_invalid_runtime_change_is_refused_and_publishing_goes_on(paused_plant, name, value,
                                                                    reason):

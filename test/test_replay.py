@@ -8,7 +8,15 @@ import time
 
 import numpy as np
 import pytest
-from bag_helpers import FLOAT64, JOINT_STATE, RELIABLE, START, float64_cdr, joint_state_cdr
+from bag_helpers import (
+    FLOAT64,
+    JOINT_STATE,
+    RELIABLE,
+    START,
+    float64_cdr,
+    joint_state_cdr,
+    write_states_bag,
+)
 from rosharness import Harness, fresh_domain, node_process, ros_env, script
 
 from llrr_sim.bag.reader import BagReader
@@ -83,15 +91,8 @@ def test_record_replay_record_gives_the_same_messages_and_timing(tmp_path):
 @pytest.fixture
 def bag(tmp_path):
     """Joint states every ms for 1 s, a hip voltage every 10 ms."""
-    path = tmp_path / 'bag'
-    with BagWriter(path) as writer:
-        states = writer.add_topic('/joint_states', JOINT_STATE, [RELIABLE])
-        volts = writer.add_topic('/hip/voltage', FLOAT64, [RELIABLE])
-        for i in range(1000):
-            writer.write(states, joint_state_cdr(i), START + i * 10**6)
-            if i % 10 == 0:
-                writer.write(volts, float64_cdr(i), START + i * 10**6)
-    return path
+    write_states_bag(tmp_path / 'bag', 1000)
+    return tmp_path / 'bag'
 
 
 def test_topic_selection_offset_rate_remapping_and_clock(bag):
@@ -141,7 +142,7 @@ def test_loop_plays_again_until_interrupted(bag, tmp_path):
             player.send_signal(signal.SIGINT)
             assert player.wait(timeout=30) == 0
     values = [m.data for m in volts[:35]]
-    assert values == ([float(v) for v in range(900, 1000, 10)] * 4)[:35]
+    assert values == ([v / 10 for v in range(900, 1000, 10)] * 4)[:35]
 
 
 @pytest.mark.parametrize('case', ['missing', 'no-path', 'topic', 'unknown-type', 'truncated'])

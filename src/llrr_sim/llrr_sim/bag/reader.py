@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,7 +49,8 @@ def open_mcap(path: Path) -> tuple[IO[bytes], SeekingReader]:
         reader.get_header()
         if reader.get_summary() is None:
             raise BagFormatError(f'{path}: MCAP file has no summary')
-    except (McapError, ValueError, KeyError, EOFError, OSError, BagFormatError) as exc:
+    except (McapError, ValueError, KeyError, EOFError, OSError, struct.error,
+            BagFormatError) as exc:  # struct.error: mcap unpacking a record cut short
         stream.close()
         raise BagFormatError(f'{path}: not a complete MCAP file ({exc}); if the recorder was '
                              f'killed, run: llrr bag recover {path.parent}') from None
@@ -180,7 +182,7 @@ class BagReader:
                     yield BagMessage(channel.topic, schema.name if schema else '',
                                      message.data, message.log_time, message.publish_time,
                                      message.sequence)
-            except (McapError, ValueError, KeyError, EOFError) as exc:
+            except (McapError, ValueError, KeyError, EOFError, struct.error) as exc:
                 raise BagFormatError(f'{path}: corrupt MCAP data ({exc})') from None
 
         streams = [one_file(reader, Path(stream.name))
