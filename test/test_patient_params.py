@@ -175,3 +175,18 @@ def test_llrr_patient_bad_input_is_one_line(tmp_path, capsys, text, message) -> 
     assert llrr(['patient', '--params', str(params)]) == 2  # a wrong invocation
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and message in err
+
+
+@pytest.mark.parametrize(('text', 'message'), [
+    ('      max_speed: -0.5\n', "parameter 'exercise.max_speed' = -0.5: must be > 0"),
+    ('', 'missing exercise.max_speed'),
+])
+def test_llrr_patient_checks_exercise_files_with_the_loaders_rules(tmp_path, capsys, text,
+                                                                   message) -> None:
+    exercise = tmp_path / 'cpm_bad.yaml'
+    exercise.write_text('/**/llrr_controller:\n  ros__parameters:\n    exercise:\n'
+                        '      start_posture: [-1.5708, -1.5708, 1.5708]\n'
+                        '      end_posture: [-1.5708, -0.2618, 1.5708]\n' + text)
+    assert llrr(['patient', '--exercise', str(exercise)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and message in err

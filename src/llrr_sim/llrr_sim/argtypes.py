@@ -47,6 +47,13 @@ class OneLineParser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
+def add_set_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--set NAME=VALUE`` (repeatable, into ``overrides``), read by the loader."""
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        dest='overrides',
+                        help='override one parameter (repeatable; NAME:=VALUE works too)')
+
+
 def check_writable(path: Path) -> None:
     """Refuse an output ``path`` that cannot be written, before a long run and not after.
 

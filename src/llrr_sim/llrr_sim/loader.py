@@ -2,7 +2,7 @@
 
 Every tool and node that reads params files builds from here, so the same files give the
 same plant everywhere: the plant node's ``llrr_plant`` sections give the plant parameters,
-the patient (``patient.*``, strapped in by :func:`llrr_sim.patient.effective_plant`) and
+the patient (``patient.*``, strapped in by :func:`llrr_sim.patient.apply`) and
 ``integration_step``; the ``llrr_controller`` sections give ``exercise.*``, ``controller.*``
 and ``safety.*``. The order is always: the files in order, then the ``--set`` values, then
 the patient applied. The plant node's own settings (:data:`PLANT_NODE_SETTINGS`) mean
@@ -40,7 +40,8 @@ from llrr_sim.parameters import (
     split_assignment,
 )
 from llrr_sim.paramfile import ParamsFileError, load_node_sections
-from llrr_sim.patient import effective_plant
+from llrr_sim.patient import PatientParams, apply
+from llrr_sim.patient import from_flat as patient_from_flat
 from llrr_sim.patient import known_names as patient_names
 from llrr_sim.twin.config import RUNTIME_SETTINGS
 
@@ -52,15 +53,22 @@ PLANT_NODE_SETTINGS: Final = RUNTIME_SETTINGS - {INTEGRATION_STEP} | {'use_sim_t
 LOAD_ERRORS: Final = (ParamsFileError, ParameterError, InputError)
 
 Assignment = tuple[str, Any]
+#: The nodes whose params-file sections a load reads: the plant side, then the controller.
+NODES: Final = (PLANT_NODE, CONTROLLER_NODE)
 
 
 @dataclass(frozen=True)
 class PlantSettings:
-    """The plant the files describe (patient strapped in) and its integration step."""
+    """The plant the files describe (patient strapped in), its parts and integration step.
+
+    ``params`` is ``apply(robot, patient)``: the robot alone if ``patient.enabled`` is false.
+    """
 
     params: PlantParams
     integration_step: float
     warnings: tuple[str, ...] = ()
+    robot: PlantParams = PlantParams()
+    patient: PatientParams = PatientParams()
 
 
 @dataclass(frozen=True)
@@ -114,7 +122,7 @@ def load_plant(params_files: Iterable[str | Path],
 
     :raises ParamsFileError, ParameterError, InputError: see the module.
     """
-    plant, _control = _read(params_files)
+    plant, _control = load_node_sections(params_files, NODES)
     return _plant(plant, overrides, control_used=False)
 
 
@@ -128,7 +136,7 @@ def load(params_files: Iterable[str | Path],
     :raises ParamsFileError, ParameterError, InputError: see the module; also a
         control period that is not a whole number of integration steps.
     """
-    values, control_values = _read(params_files)
+    values, control_values = load_node_sections(params_files, NODES)
     plant = _plant(values, overrides, control_used=True)
     known = control_config.known_names()
     warnings = [f'params file: unknown controller parameter {name!r} ignored'
@@ -149,14 +157,9 @@ def known_values(params_files: Iterable[str | Path]) -> tuple[Assignment, ...]:
 
     :raises ParamsFileError: for an unreadable or malformed file.
     """
-    plant, control = _read(params_files)
+    plant, control = load_node_sections(params_files, NODES)
     return (*[(k, v) for k, v in plant.items() if k in plant_names()],
             *[(k, v) for k, v in control.items() if k in control_config.known_names()])
-
-
-def _read(params_files: Iterable[str | Path]) -> tuple[dict[str, Any], dict[str, Any]]:
-    plant, control = load_node_sections(params_files, (PLANT_NODE, CONTROLLER_NODE))
-    return plant, control
 
 
 def _plant(values: dict[str, Any], overrides: Sequence[Assignment], *,
@@ -173,8 +176,9 @@ def _plant(values: dict[str, Any], overrides: Sequence[Assignment], *,
             raise _unknown(name)
         else:
             values[name] = value
+    robot, patient = plant_params.from_flat(values), patient_from_flat(values)
     step = validate_integration_step(values.get(INTEGRATION_STEP, DEFAULT_INTEGRATION_STEP))
-    return PlantSettings(effective_plant(values), step, tuple(warnings))
+    return PlantSettings(apply(robot, patient), step, tuple(warnings), robot, patient)
 
 
 def _unknown(name: str) -> UnknownParameterError:

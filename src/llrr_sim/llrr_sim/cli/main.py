@@ -70,9 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--bag', help='bag directory to create (default bags/demo-<time>)')
     demo.set_defaults(func=_demo)
     _register_bag_tools(commands)
+    from llrr_sim.cli.patient import register as register_patient
     from llrr_sim.cli.view import register as register_view
     from llrr_sim.identify.cli import register as register_identify
-    from llrr_sim.patient.cli import register as register_patient
     from llrr_sim.trials.cli import register as register_trial
 
     register_patient(commands)

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Final, TextIO
 
 from llrr_msgs_py import names
-from llrr_sim.argtypes import count, positive
+from llrr_sim.argtypes import add_set_option, count, positive
 from llrr_sim.parameters import InputError
 
 if TYPE_CHECKING:  # the scene loads numba: every llrr command would wait for it
@@ -92,8 +92,7 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--params', nargs='+', default=[], metavar='FILE',
                         help="params files of the run (the leg's sizes, ranges of motion)")
-    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                        dest='overrides', help='override one parameter (repeatable)')
+    add_set_option(parser)
     parser.add_argument('--report', metavar='JSON',
                         help="llrr-exercise's report: its safety events are marked")
     parser.add_argument('--disturbance', metavar='CSV',

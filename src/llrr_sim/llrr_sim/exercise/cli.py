@@ -18,7 +18,14 @@ from typing import Final
 
 import numpy as np
 
-from llrr_sim.argtypes import EXIT_FAILED, EXIT_USAGE, OneLineParser, check_writable, positive
+from llrr_sim.argtypes import (
+    EXIT_FAILED,
+    EXIT_USAGE,
+    OneLineParser,
+    add_set_option,
+    check_writable,
+    positive,
+)
 from llrr_sim.control.closed_loop import Disturbance, ExerciseRun, run_exercise
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.exercise.output import figure, report, write_csv
@@ -64,9 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--params', nargs='+', default=[], metavar='FILE',
                         help='ROS 2 params files (plant and controller), later ones override')
-    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                        dest='overrides',
-                        help='override one parameter (repeatable; NAME:=VALUE works too)')
+    add_set_option(parser)
     parser.add_argument('--disturbance', metavar='CSV',
                         help='external joint torques over time (a spasm, a hand)')
     parser.add_argument('--duration', type=positive, metavar='SECONDS',

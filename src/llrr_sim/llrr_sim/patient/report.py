@@ -9,24 +9,15 @@ curves over each joint's range (``--plot``).
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 from collections.abc import Sequence
-from pathlib import Path
-from typing import Any, Final, TextIO
+from typing import Any, Final
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from llrr_sim.argtypes import EXIT_USAGE
-from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import JOINT_NAMES, PlantParams
-from llrr_sim.model.params import from_flat as plant_from_flat
 from llrr_sim.model.simulator import passive_torque
-from llrr_sim.paramfile import ParamsFileError, load_params_files
-from llrr_sim.patient import params as patient_params
 from llrr_sim.patient.anthropometry import TABLE
 from llrr_sim.patient.demand import Exercise, exercise_demand
 from llrr_sim.patient.elastic import (
@@ -38,9 +29,6 @@ from llrr_sim.patient.elastic import (
 )
 from llrr_sim.patient.params import PatientParams, apply, body_segments
 
-EXERCISE_NAMES: Final = ('exercise.start_posture', 'exercise.end_posture', 'exercise.max_speed')
-#: Nodes whose params-file sections may hold the exercise (the controller's first).
-EXERCISE_NODES: Final = ('llrr_controller',)
 _R: Final = math.radians
 #: Examples in the manner of the control issue (#9), for when no exercise file is given:
 #: postures [hip, knee, ankle] in the paper's frames, 30 deg/s. Knee: 90 -> 15 deg flexion
@@ -179,51 +167,3 @@ def passive_figure() -> Figure:
         ax.legend(fontsize=8)
     figure.suptitle('Passive elastic joint moments, Riener & Edrich 1999 (others at 0 deg)')
     return figure
-
-
-class ReportError(ValueError):
-    """A wrong exercise file or argument of ``llrr patient``; one-line message."""
-
-
-def _exercise_from_file(path: str) -> Exercise:
-    values: dict[str, Any] = {}
-    for node in EXERCISE_NODES:  # the controller's section, or a shared or plant one
-        values.update(load_params_files([path], node_name=node))
-    missing = [name for name in EXERCISE_NAMES if name not in values]
-    if missing:
-        raise ReportError(f'exercise file {path}: missing {", ".join(missing)}')
-    postures = []
-    for name in EXERCISE_NAMES[:2]:
-        posture = values[name]
-        if not (isinstance(posture, list) and len(posture) == 3
-                and all(isinstance(v, (int, float)) for v in posture)):
-            raise ReportError(f'exercise file {path}: {name} must be [hip, knee, ankle] in rad')
-        postures.append((float(posture[0]), float(posture[1]), float(posture[2])))
-    speed = values['exercise.max_speed']
-    if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not speed > 0.0:
-        raise ReportError(f'exercise file {path}: exercise.max_speed must be a number > 0')
-    return Exercise(Path(path).stem, postures[0], postures[1], float(speed))
-
-
-def run(args: argparse.Namespace, out: TextIO) -> int:
-    """Run ``llrr patient`` with parsed ``args``, printing to ``out``; return the exit status.
-
-    A wrong file, argument or parameter value is one line on stderr and status 2.
-    """
-    try:
-        values = load_params_files(args.params)
-        plant, patient = plant_from_flat(values), patient_params.from_flat(values)
-        exercises = ([_exercise_from_file(path) for path in args.exercise] if args.exercise
-                     else list(EXAMPLE_EXERCISES))
-        strapped = patient_params.from_flat({'patient.enabled': True}, patient)
-        posture = args.posture if args.posture is not None else [j.initial_position
-                                                                 for j in plant.joints]
-        report = build_report(plant, strapped, posture, exercises)
-    except (ParamsFileError, ParameterError, ReportError) as error:
-        print(f'llrr patient: error: {error}', file=sys.stderr)
-        return EXIT_USAGE
-    report['patient']['enabled_in_config'] = patient.enabled
-    if args.plot:
-        passive_figure().savefig(args.plot, dpi=110)
-    print(json.dumps(report, indent=2) if args.json else format_report(report), file=out)
-    return 0

@@ -18,7 +18,14 @@ from typing import Final, TextIO
 
 import numpy as np
 
-from llrr_sim.argtypes import EXIT_FAILED, EXIT_USAGE, OneLineParser, check_writable, positive
+from llrr_sim.argtypes import (
+    EXIT_FAILED,
+    EXIT_USAGE,
+    OneLineParser,
+    add_set_option,
+    check_writable,
+    positive,
+)
 from llrr_sim.loader import LOAD_ERRORS, PlantSettings, load_plant, parse_assignment
 from llrr_sim.model.params import JOINT_NAMES, to_flat
 from llrr_sim.model.simulator import Trajectory, simulate
@@ -72,9 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='simulated time')
     parser.add_argument('--rate', type=positive, default=1000.0, metavar='HZ',
                         help='output samples per second (default: 1000)')
-    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                        dest='overrides',
-                        help='override one parameter (repeatable; NAME:=VALUE works too)')
+    add_set_option(parser)
     parser.add_argument('--output', metavar='FILE',
                         help=f'output file, {"/".join(FORMATS)} by its suffix '
                              '(default: CSV on standard output)')
