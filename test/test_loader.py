@@ -4,12 +4,12 @@ from pathlib import Path
 
 import pytest
 
-from llrr_sim.loader import load, load_plant, parse_assignment
+from llrr_sim.loader import load, load_plant, node_config, parse_assignment
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import PlantParams
 from llrr_sim.model.simulator import DEFAULT_INTEGRATION_STEP
 from llrr_sim.parameters import InputError, UnknownParameterError
-from llrr_sim.paramfile import ParamsFileError
+from llrr_sim.paramfile import ParamsFileError, load_params_files
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 FIG5 = [CONFIG / 'llrr.yaml', CONFIG / 'paper_fig5.yaml']
@@ -144,3 +144,13 @@ def test_bad_assignments_are_refused(text, message):
     with pytest.raises(InputError) as caught:
         parse_assignment(text)
     assert str(caught.value) == message
+
+
+def test_the_plant_node_builds_the_plant_the_tools_build():
+    """The node's ROS values (rcl merges the same files) give load_plant's plant, patient in."""
+    files = [CONFIG / 'llrr.yaml', CONFIG / 'patient_median.yaml']
+    tools = load_plant(files)
+    node = node_config({**load_params_files(files), 'publish_rate': 100.0})
+    assert tools.patient.enabled and node.plant == tools.params
+    assert node.plant.hip.mass > tools.robot.hip.mass  # the thigh strapped onto the link
+    assert node.settings.integration_step == tools.integration_step

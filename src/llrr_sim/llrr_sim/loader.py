@@ -18,7 +18,7 @@ file may serve newer nodes).
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -43,7 +43,7 @@ from llrr_sim.paramfile import ParamsFileError, load_node_sections
 from llrr_sim.patient import PatientParams, apply
 from llrr_sim.patient import from_flat as patient_from_flat
 from llrr_sim.patient import known_names as patient_names
-from llrr_sim.twin.config import RUNTIME_SETTINGS
+from llrr_sim.twin.config import RUNTIME_SETTINGS, TwinConfig, twin_config
 
 INTEGRATION_STEP: Final = 'integration_step'
 #: The plant node's own settings (read from its settings class so the two cannot drift) and
@@ -150,6 +150,19 @@ def load(params_files: Iterable[str | Path],
     steps = steps_per_period(control.controller.control_rate, plant.integration_step)
     return ExerciseSettings(plant=plant, control=control, steps_per_period=steps,
                             warnings=(*plant.warnings, *warnings))
+
+
+def node_config(values: Mapping[str, Any]) -> TwinConfig:
+    """Return the plant node's configuration from its typed ROS parameters.
+
+    rcl has merged the node's params files and ``-p`` values; the plant is built from them as
+    :func:`load_plant` builds it (the robot, then the patient applied), the runtime settings
+    are the node's own.
+
+    :raises ParameterError: naming the first value that breaks a rule.
+    """
+    plant = _plant(dict(values), (), control_used=False)
+    return twin_config(plant.params, values)
 
 
 def known_values(params_files: Iterable[str | Path]) -> tuple[Assignment, ...]:

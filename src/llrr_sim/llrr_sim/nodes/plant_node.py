@@ -1,6 +1,7 @@
 """The plant node ``llrr-plant``: the twin runtime behind the topics of :mod:`llrr_msgs_py`.
 
-It only translates: ROS parameters -> one typed config (:mod:`llrr_sim.twin.config`, through
+It only translates: ROS parameters -> one typed config (built by the one loader,
+:func:`llrr_sim.loader.node_config`, as every tool builds its plant, through
 :class:`~llrr_sim.nodes.declare.DeclaredParameters`), voltage messages -> commands of the
 :class:`~llrr_sim.twin.runtime.TwinRuntime`, its ``wait_ns()`` -> how long the executor
 waits before its next ``tick()``, the samples it returns -> ``joint_states``,
@@ -39,11 +40,12 @@ from llrr_msgs_py.qos import (
     STATE_QOS,
 )
 from llrr_msgs_py.serialized import ClockBytes, JointStateBytes, TelemetryBytes
+from llrr_sim.loader import node_config
 from llrr_sim.model import sampling, warmup
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
 from llrr_sim.nodes.shutdown import events_executor, start_node
 from llrr_sim.twin.commands import Verdict
-from llrr_sim.twin.config import PARAMETER_SPECS, TwinConfig, build_config
+from llrr_sim.twin.config import PARAMETER_SPECS, TwinConfig
 from llrr_sim.twin.runtime import Answer, Output, Report, RunState, TwinRuntime
 from llrr_sim.urdf import urdf
 
@@ -104,7 +106,7 @@ class PlantNode(Node):
         # The kernels load (or compile, saying so) once the parameter names are known good
         # and before the first model is built: no publisher exists yet, nothing comes late.
         self._declared = DeclaredParameters(
-            self, PARAMETER_SPECS, build_config, self._apply, argv=command_line_args,
+            self, PARAMETER_SPECS, node_config, self._apply, argv=command_line_args,
             before_build=lambda: warmup.ensure_compiled(self.get_logger().info))
         self._twin = TwinRuntime(self._declared.config, time.monotonic_ns)
         self._ready = False

@@ -111,7 +111,15 @@ def build_config(values: Mapping[str, Any]) -> TwinConfig:
 
     :raises ParameterError: naming the first value that breaks a rule.
     """
-    plant = effective_plant(values)  # the patient strapped in, if patient.enabled
+    return twin_config(effective_plant(values), values)  # the patient strapped in, if enabled
+
+
+def twin_config(plant: model_params.PlantParams, values: Mapping[str, Any]) -> TwinConfig:
+    """Return the configuration of ``plant`` with the runtime settings among ``values``.
+
+    :raises ParameterError: naming the first setting that breaks a rule, or an integration
+        step these motors cannot take.
+    """
     settings = TwinSettings(**{k: v for k, v in values.items() if k in RUNTIME_SETTINGS})
     # Packed and checked here (motors too fast for the step are refused) so a runtime change
     # is refused instead of failing inside the running twin, and applied from this result.
