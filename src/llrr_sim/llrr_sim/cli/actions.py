@@ -73,8 +73,9 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     step_parser.set_defaults(func=step)
 
 
-def _client(session: Session, args: argparse.Namespace) -> PlantClient:
-    return PlantClient(session.node, session.executor, plant=args.node,
+def plant_client(session: Session, args: argparse.Namespace, node: str = '') -> PlantClient:
+    """Return the client of node ``node`` (default ``--node``) in ``--namespace``."""
+    return PlantClient(session.node, session.executor, plant=node or args.node,
                        namespace=args.namespace, timeout=args.timeout)
 
 
@@ -139,7 +140,7 @@ def publish(args: argparse.Namespace, out: TextIO) -> None:
     from rcl_interfaces.srv import GetParameters
 
     with Session('llrr_pub') as session:
-        client = _client(session, args)
+        client = plant_client(session, args)
         # Its discovery overlaps the wait for the subscribers (the supply check below).
         client.prepare(GetParameters, client.service(names.GET_PARAMETERS_SERVICE))
         if sys.stderr.isatty():  # the wait is seconds long: say why, where a person reads
@@ -219,7 +220,7 @@ def param_set(args: argparse.Namespace, out: TextIO) -> None:
     except yaml.YAMLError:
         raise UsageError(f'{name}: value {args.value!r} is not valid YAML') from None
     with Session('llrr_param') as session:
-        client = _client(session, args)
+        client = plant_client(session, args)
         client.prepare(SetParameters, client.service(names.SET_PARAMETERS_SERVICE))
         value = typed_value(name, value, client.describe([name])[name].type)
         client.set_parameters({name: value})
@@ -229,25 +230,31 @@ def param_set(args: argparse.Namespace, out: TextIO) -> None:
 def param_get(args: argparse.Namespace, out: TextIO) -> None:
     """``llrr param get NAME...``."""
     with Session('llrr_param') as session:
-        for name, value in _client(session, args).get_parameters(args.names).items():
+        for name, value in plant_client(session, args).get_parameters(args.names).items():
             print(f'{name} = {value!r}', file=out)
 
 
 def param_list(args: argparse.Namespace, out: TextIO) -> None:
     """``llrr param list``: every parameter name, one a line."""
     with Session('llrr_param') as session:
-        print('\n'.join(_client(session, args).parameter_names()), file=out)
+        print('\n'.join(plant_client(session, args).parameter_names()), file=out)
 
 
-def trigger(service: str) -> Callable[[argparse.Namespace, TextIO], None]:
-    """Return the action calling the plant's Trigger service ``service`` (``'~/reset'``)."""
+def trigger(service: str, node_option: str = 'node'
+            ) -> Callable[[argparse.Namespace, TextIO], None]:
+    """Return the action calling the Trigger service ``service`` (``'~/reset'``).
+
+    Of the node the option ``node_option`` names: the plant's ``--node`` or the
+    controller's ``--controller``.
+    """
     def action(args: argparse.Namespace, out: TextIO) -> None:
         with Session('llrr_call') as session:
-            print(_client(session, args).trigger(service), file=out)
+            client = plant_client(session, args, getattr(args, node_option))
+            print(client.trigger(service), file=out)
     return action
 
 
 def step(args: argparse.Namespace, out: TextIO) -> None:
     """``llrr step N``: advance the paused plant by N integration steps."""
     with Session('llrr_call') as session:
-        print(_client(session, args).step(args.count), file=out)
+        print(plant_client(session, args).step(args.count), file=out)

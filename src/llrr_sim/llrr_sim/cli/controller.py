@@ -11,11 +11,12 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from typing import Any, Final, TextIO
+from typing import Final, TextIO
 
 from llrr_msgs_py import names
 from llrr_sim.argtypes import UsageError, positive
-from llrr_sim.client import ClientError, PlantClient, Session
+from llrr_sim.cli.actions import plant_client, trigger
+from llrr_sim.client import ClientError, Session
 
 #: verb -> (service, help).
 TRIGGERS: Final = {
@@ -40,7 +41,7 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
                             help=f'controller node name (default {names.CONTROLLER_NODE})')
     verbs = controller.add_subparsers(dest='verb', required=True, metavar='VERB')
     for verb, (service, text) in TRIGGERS.items():
-        verbs.add_parser(verb, help=text).set_defaults(func=_trigger(service))
+        verbs.add_parser(verb, help=text).set_defaults(func=trigger(service, 'controller'))
     verbs.add_parser('status', help='its safety state (waiting, holding, tracking, fault: ...)'
                      ).set_defaults(func=status)
     move = verbs.add_parser(
@@ -80,23 +81,10 @@ def _joint_angle(text: str) -> tuple[str, float]:
     return joint, angle
 
 
-def _client(session: Session, args: argparse.Namespace) -> PlantClient:
-    return PlantClient(session.node, session.executor, plant=args.controller,
-                       namespace=args.namespace, timeout=args.timeout)
-
-
-def _trigger(service: str) -> Any:
-    def action(args: argparse.Namespace, out: TextIO) -> None:
-        with Session('llrr_controller_call') as session:
-            print(_client(session, args).trigger(service), file=out)
-    return action
-
-
 def call_service(args: argparse.Namespace, out: TextIO) -> None:
     """``llrr call SERVICE``: call a Trigger service, print its message."""
     with Session('llrr_call') as session:
-        client = PlantClient(session.node, session.executor, plant=args.node,
-                             namespace=args.namespace, timeout=args.timeout)
+        client = plant_client(session, args)
         print(client.call_trigger(client.topic(args.service)), file=out)
 
 
@@ -107,7 +95,7 @@ def status(args: argparse.Namespace, out: TextIO) -> None:
     from llrr_msgs_py.qos import DESCRIPTION_QOS
 
     with Session('llrr_controller_status') as session:
-        client = _client(session, args)
+        client = plant_client(session, args, args.controller)
         topic = client.service(names.SAFETY_TOPIC)
         texts: list[str] = []
         session.node.create_subscription(String, topic, lambda msg: texts.append(msg.data),
@@ -140,7 +128,7 @@ def move_to(args: argparse.Namespace, out: TextIO) -> None:
         positions=list(targets.values()), time_from_start=Duration(sec=seconds,
                                                                    nanosec=nanoseconds))])
     with Session('llrr_controller_move') as session:
-        client = _client(session, args)
+        client = plant_client(session, args, args.controller)
         node = session.node
         topic = client.topic(names.JOINT_TRAJECTORY)
         publisher = node.create_publisher(JointTrajectory, topic, COMMAND_QOS)
