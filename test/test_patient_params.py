@@ -104,7 +104,7 @@ def test_composite_link_adds_mass_and_keeps_the_moment_of_the_parts() -> None:
     ('patient.sex', 'other', 'must be one of female, male'),
     ('patient.thigh_length', 0.1, 'must be 0 or within [0.25, 0.65] m'),
     ('patient.spasticity.knee_extensors', 2.5, 'must be a MAS grade'),
-    ('patient.enabled', 'yes', 'must be true or false'),
+    ('patient.enabled', 'yes', 'must be a boolean (true or false)'),
     ('patient.damping.knee', -1.0, 'within [0.0, 20.0]'),
     ('patient.height', 'tall', 'must be a number'),
 ])
@@ -173,5 +173,20 @@ def test_llrr_patient_bad_input_is_one_line(tmp_path, capsys, text, message) -> 
     params = tmp_path / 'bad.yaml'
     params.write_text(text)
     assert llrr(['patient', '--params', str(params)]) == 2  # a wrong invocation
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and message in err
+
+
+@pytest.mark.parametrize(('text', 'message'), [
+    ('      max_speed: -0.5\n', "parameter 'exercise.max_speed' = -0.5: must be > 0"),
+    ('', 'missing exercise.max_speed'),
+])
+def test_llrr_patient_checks_exercise_files_with_the_loaders_rules(tmp_path, capsys, text,
+                                                                   message) -> None:
+    exercise = tmp_path / 'cpm_bad.yaml'
+    exercise.write_text('/**/llrr_controller:\n  ros__parameters:\n    exercise:\n'
+                        '      start_posture: [-1.5708, -1.5708, 1.5708]\n'
+                        '      end_posture: [-1.5708, -0.2618, 1.5708]\n' + text)
+    assert llrr(['patient', '--exercise', str(exercise)]) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and message in err
