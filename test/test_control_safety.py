@@ -83,7 +83,9 @@ def test_an_exercise_at_exactly_the_speed_limit_is_accepted():
 
 @pytest.mark.parametrize('joint', range(3))
 def test_the_running_speed_check_watches_each_joint_and_allows_exactly_the_limit(joint):
-    ctl = controller()
+    # Holding, with the check of motion while none is commanded (hold_speed) out of the way.
+    ctl = Controller(PLANT, ControlConfig(safety=SafetyConfig(hold_speed=100.0)))
+    ctl.step(0.0, SEATED, ZERO)
     limit = ctl.config.safety.max_speed
     velocity = ZERO.copy()
     velocity[joint] = -limit

@@ -12,8 +12,6 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from llrr_sim import loader
 from llrr_sim.control.closed_loop import Disturbance, run_exercise, spasm
 from llrr_sim.exercise import cli, output
-from llrr_sim.model.lagrange import gravity_vector
-from llrr_sim.model.packing import pack
 from llrr_sim.model.simulator import Simulator
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,38 +79,50 @@ def test_feedforward_of_the_model_buys_accuracy():
     assert np.all(rms[0][:2] * 5.0 < rms[1][:2])
 
 
-def _towards_nearer_limit(q, soft):
-    return np.where(soft[:, 1] - q < q - soft[:, 0], 1.0, -1.0)
+#: The interaction-torque cap out of the way, for the tracking-error path (a 40 N m spasm
+#: passes the default 30 N m knee cap first: test_control_monitor.py has that rule).
+NO_TORQUE_CAP = ('safety.max_interaction_torque', [1000.0, 1000.0, 1000.0])
 
 
 @pytest.mark.parametrize('torque', [-40.0, 40.0])
 def test_strong_knee_spasm_latches_a_tracking_fault_and_the_leg_is_held_safely(torque):
     onset = 7.0  # mid-movement of the first cycle
-    s, result = run('cpm_knee', spasm(KNEE, torque, onset, 0.5))
+    s, result = run('cpm_knee', spasm(KNEE, torque, onset, 0.5), NO_TORQUE_CAP)
     fault = result.fault
     assert fault is not None and not result.completed
     assert (fault.kind, fault.joint) == ('tracking_error', 'knee')
     assert onset < fault.time <= onset + 0.2
     assert abs(fault.value) > s.control.safety.max_tracking_error
-    # From the fault on, the voltage beyond what holds the leg against gravity never points
-    # towards the nearer limit. Gravity from the literal Lagrange definition (independent of
-    # the controller's Newton-Euler); U = R tau / (Kg Km) with no back-EMF term in the hold.
-    plant = s.plant.params
-    joints, _ = pack(plant)
-    gain = np.array([j.resistance / (j.gear_ratio * j.torque_constant) for j in plant.joints])
-    margin = s.control.safety.rom_margin
-    soft = np.array([(j.position_min + margin, j.position_max - margin) for j in plant.joints])
-    after = np.flatnonzero(result.time >= fault.time)
-    assert len(after) > 1000
-    supply = plant.supply_voltage
-    for k in after:
-        q = result.position[k]
-        hold = np.clip(gain * gravity_vector(q, joints, np.array(plant.gravity)), -supply, supply)
-        beyond = (result.voltage[k] - hold) * _towards_nearer_limit(q, soft)
-        assert np.all(beyond <= 1e-9), (result.time[k], beyond)
-    # The leg is held, not dropped: once the spasm is over it comes to rest.
+    # From the fault on the leg is held (docs/safety.md): the target trails it by at most
+    # max_tracking_error, so once the spasm lets go the knee is returned at most that far;
+    # the joints nobody pushed stay put; the leg comes to rest.
+    after = result.time >= fault.time
+    assert np.count_nonzero(after) > 1000
+    band = s.control.safety.max_tracking_error
+    assert np.all(np.abs(result.reference[after] - result.position[after]) <= band + 1e-12)
+    released = result.position[result.time >= onset + 0.5, KNEE]
+    assert np.max(np.abs(released - released[0])) <= band + math.radians(1.0)
+    moved = np.max(np.abs(result.position[after] - result.position[after][0]), axis=0)
+    assert moved[0] < math.radians(5.0) and moved[2] < math.radians(5.0)
     late = result.time > onset + 1.5
     assert np.max(np.abs(result.velocity[late])) < 1e-3
+
+
+@pytest.mark.parametrize('example, torque, onset', [
+    ('cpm_knee', 40.0, 4.0), ('cpm_knee', -40.0, 7.0), ('cpm_hip_knee', 40.0, 4.0),
+    ('cpm_hip_knee', -40.0, 7.0), ('cpm_hip_knee', 25.0, 4.0)])
+def test_after_a_knee_fault_the_joints_nobody_pushed_move_less_than_5_degrees(
+        example, torque, onset):
+    # The defect of stop 10: the hold followed a joint away from its nearer limit, and the
+    # hip, pushed only through its coupling with the knee's spasm, drifted 7-11 deg (towards
+    # mid-range, where the hold followed it: -60 to -40 deg seen live). The bar for
+    # the leg after a fault is 5 deg; the hold's stiffness (hip kp 400 N m/rad) against the
+    # coupling torque gives under 2.
+    _, result = run(example, spasm(KNEE, torque, onset, 0.5))
+    assert result.fault is not None and result.fault.joint == 'knee'
+    after = result.time >= result.fault.time
+    moved = np.max(np.abs(result.position[after] - result.position[after][0]), axis=0)
+    assert moved[0] < math.radians(5.0) and moved[2] < math.radians(5.0), np.degrees(moved)
 
 
 def test_spasm_the_controller_can_ride_out_does_not_stop_the_exercise():
@@ -208,7 +218,8 @@ def test_exercise_cli_reports_a_fault(tmp_path, capsys):
     torques.write_text('time,hip,knee,ankle\n0,0,0,0\n7.0,0,-40,0\n7.5,0,0,0\n')
     report = tmp_path / 'report.json'
     code = cli.main(['--params', *KNEE_FILES, '--disturbance', str(torques),
-                     '--report', str(report)])
+                     '--report', str(report), '--set',
+                     'safety.max_interaction_torque=[1000.0, 1000.0, 1000.0]'])
     assert code == cli.EXIT_FAULT
     assert 'safety fault: tracking_error on knee' in capsys.readouterr().err
     events = json.loads(report.read_text())['safety_events']

@@ -59,6 +59,11 @@ START_SERVICE: Final = '~/start'
 STOP_SERVICE: Final = '~/stop'
 RESET_FAULT_SERVICE: Final = '~/reset_fault'
 SAFETY_TOPIC: Final = '~/safety'
+#: The controller's stops (docs/safety.md): the emergency stop as a service (``Trigger``)
+#: and a topic of the same name (``std_msgs/Bool``: true engages and holds it, false
+#: releases it; it stays latched until ``~/reset_fault``), the protective stop (``Trigger``).
+EMERGENCY_STOP: Final = '~/emergency_stop'
+PROTECTIVE_STOP_SERVICE: Final = '~/protective_stop'
 
 #: Integer parameter of the plant node: integration steps one call of ``~/step`` advances.
 STEP_COUNT_PARAMETER: Final = 'step_count'

@@ -1,6 +1,7 @@
 """``llrr controller`` (the verbs of ``llrr-controller``) and ``llrr call`` (any Trigger service).
 
-``start``, ``stop`` and ``reset-fault`` call the controller's ``std_srvs/Trigger`` services,
+``start``, ``stop``, ``reset-fault``, ``emergency-stop`` and ``protective-stop`` call the
+controller's ``std_srvs/Trigger`` services,
 ``status`` reads its latched ``~/safety`` state, ``move`` sends one ``JointTrajectory`` to a
 posture and reports what the controller made of it (its log line on ``/rosout``: following,
 or refused with the reason). ``llrr call SERVICE`` calls any Trigger service by name.
@@ -23,6 +24,10 @@ TRIGGERS: Final = {
     'stop': (names.STOP_SERVICE, 'a controlled stop (within controller.stop_time)'),
     'reset-fault': (names.RESET_FAULT_SERVICE,
                     'leave a latched safety fault once no violation is present'),
+    'emergency-stop': (names.EMERGENCY_STOP, 'an emergency stop of '
+                       'safety.emergency_stop_category (0 or 1), latched until reset-fault'),
+    'protective-stop': (names.PROTECTIVE_STOP_SERVICE,
+                        'a protective stop: hold the leg under power until reset-fault'),
 }
 #: How the controller's log lines about a trajectory start (nodes/controller_node.py).
 FOLLOWING: Final = 'following a trajectory'
@@ -30,9 +35,10 @@ REFUSED: Final = 'joint_trajectory refused: '
 
 
 def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    """Add ``controller`` (start, stop, reset-fault, status, move) and ``call``."""
+    """Add ``controller`` (start, stop, reset-fault, the two stops, status, move), ``call``."""
     controller = commands.add_parser(
-        'controller', help='the controller node: start, stop, reset-fault, status, move',
+        'controller', help='the controller node: start, stop, reset-fault, emergency-stop, '
+        'protective-stop, status, move',
         description='Drive llrr-controller (docs/control.md) without ros2cli.',
         epilog='examples: llrr controller reset-fault; llrr controller start; '
         'llrr controller status; llrr controller move hip=-55 knee=-70 --time 3')

@@ -27,6 +27,11 @@ FINITE: Final = 'finite'
 FRACTION: Final = 'fraction'
 COUNT: Final = 'count'
 CHOICE: Final = 'choice'
+STOP_CATEGORY: Final = 'stop_category'
+
+#: ``safety.emergency_stop_category`` choices (IEC 60204-1): 0 drivers off at once, 1 a
+#: controlled stop under power, then drivers off.
+STOP_CATEGORIES: Final = (0, 1)
 
 #: ``controller.feedforward`` choices: PID only; PID + gravity, friction and back-EMF of
 #: the model; that + the inertial and velocity-coupling torques along the reference.
@@ -45,6 +50,10 @@ def _check(name: str, value: Any, rule: str) -> None:
     if rule == CHOICE:
         if value not in FEEDFORWARD_CHOICES:
             raise ParameterError(name, value, f'must be one of {", ".join(FEEDFORWARD_CHOICES)}')
+        return
+    if rule == STOP_CATEGORY:
+        if isinstance(value, bool) or value not in STOP_CATEGORIES:
+            raise ParameterError(name, value, 'must be 0 or 1 (IEC 60204-1 stop category)')
         return
     if rule == COUNT:
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -138,6 +147,30 @@ class SafetyConfig:
     motor_margin: float = _spec(
         0.1, '1', FRACTION, 'share of supply_voltage an exercise must leave to the '
         'feedback: one that needs more is refused')
+    # Stops, plausibility and motor heating (docs/safety.md, "Hazards and monitor rules").
+    emergency_stop_category: int = _spec(
+        1, '1', STOP_CATEGORY, 'emergency stop: 0 drivers off at once, 1 a controlled stop '
+        '(hold until at rest, at most controller.stop_time), then drivers off')
+    max_interaction_torque: Triple = _spec(
+        (30.0, 30.0, 10.0), 'N m', POSITIVE, 'largest joint torque between robot and leg '
+        'beyond the model (estimated from the motor current; set per patient)')
+    plausibility_angle: float = _spec(
+        math.radians(1.0), 'rad', POSITIVE, 'motion the motor current shows (back-EMF) '
+        'while the position reading stays constant, before a frozen-sensor fault')
+    max_current_error: float = _spec(
+        1.0, 'A', POSITIVE, 'largest |measured - model current| (the current the voltage '
+        'applied and the measured motion give: power loss, open circuit, driver fault)')
+    hold_speed: float = _spec(
+        0.5, 'rad/s', POSITIVE, 'largest joint speed while no motion is commanded')
+    rated_current: Triple = _spec(
+        (10.0, 10.0, 10.0), 'A', POSITIVE, 'continuous current of each motor: the I2t '
+        'model heats to 1 at it')
+    winding_time_constant: Triple = _spec(
+        (40.0, 40.0, 40.0), 's', POSITIVE, 'thermal time constant of each motor winding '
+        '(I2t model)')
+    thermal_derate: float = _spec(
+        0.8, '1', FRACTION, 'I2t heat (1 = the continuous limit) from which the motion\'s '
+        'voltage is derated, to zero at 1, where the motor stops')
 
     def __post_init__(self) -> None:
         _validate(self, 'safety')

@@ -32,7 +32,7 @@ FloatArray = NDArray[np.float64]
 
 MODE_NAMES: Final = ('waiting', 'holding', 'tracking', 'fault')
 _STATUS_SLOTS: Final = np.array((law.MODE, law.COMPLETED, law.FAULT_KIND, law.FAULT_JOINT,
-                                 law.FAULT_VALUE, law.FAULT_TIME))
+                                 law.FAULT_VALUE, law.FAULT_TIME, law.POWER_OFF, law.STOPPED))
 
 
 def steps_per_period(control_rate: float, integration_step: float) -> int:
@@ -88,6 +88,15 @@ class Controller:
         self.settings[law.MAX_CURRENT] = s.max_current
         self.settings[law.SENSOR_TIMEOUT] = s.sensor_timeout
         self.settings[law.PERIOD] = c.control_period
+        self.settings[law.MAX_INTERACTION:law.MAX_INTERACTION + 3] = s.max_interaction_torque
+        self.settings[law.PLAUSIBILITY_ANGLE] = s.plausibility_angle
+        self.settings[law.MAX_CURRENT_ERROR] = s.max_current_error
+        self.settings[law.HOLD_SPEED] = s.hold_speed
+        self.settings[law.RATED_CURRENT:law.RATED_CURRENT + 3] = s.rated_current
+        self.settings[law.WINDING_TIME:law.WINDING_TIME + 3] = s.winding_time_constant
+        self.settings[law.THERMAL_DERATE] = s.thermal_derate
+        self.settings[law.EMERGENCY_CATEGORY] = s.emergency_stop_category
+        self.settings[law.STOP_TIME] = c.stop_time
 
     # Control period ----------------------------------------------------------------------
 
@@ -150,19 +159,54 @@ class Controller:
                              self.soft[:, 1])
         self._begin(now, motion, exercise=False)
 
+    def emergency_stop(self, now: float, *, engaged: bool = False) -> None:
+        """Latch an emergency stop of ``safety.emergency_stop_category`` (0 or 1).
+
+        It supersedes any fault or stop latched before; a second one changes nothing. The
+        stopping angle is measured until the leg is at rest (:attr:`stopping_angle`). With
+        ``engaged`` (a held button) :meth:`reset_fault` is refused until
+        :meth:`release_emergency_stop`. Never refused: with nothing measured yet there is
+        nothing to hold, and the drivers go off at once (category 0).
+        """
+        if engaged:
+            self.state[law.ENGAGED] = 1.0
+        category = self.config.safety.emergency_stop_category
+        law.request_stop(self.state, self.events_table, float(now), law.EMERGENCY_STOP,
+                         law.STOP_OFF if self.mode == 'waiting' else category)
+
+    def release_emergency_stop(self) -> None:
+        """Release a held emergency stop: it stays latched until :meth:`reset_fault`."""
+        self.state[law.ENGAGED] = 0.0
+
+    def protective_stop(self, now: float) -> None:
+        """Latch a protective stop: hold the leg under power (category 2) until reset.
+
+        :raises MotionRefused: with no joint states yet (no posture to hold).
+        """
+        if self.mode == 'waiting':
+            raise MotionRefused('no joint states received yet: no posture to hold')
+        law.request_stop(self.state, self.events_table, float(now), law.PROTECTIVE_STOP,
+                         law.STOP_HOLD)
+
     def reset_fault(self) -> None:
-        """Leave a latched fault and hold the current posture.
+        """Leave a latched fault or stop and hold the current posture; nothing moves until a start.
 
         :raises MotionRefused: if not in a fault, or a violation is still present.
         """
         if self.mode != 'fault':
             raise MotionRefused('no fault to reset')
+        if self.state[law.ENGAGED]:
+            raise MotionRefused('the emergency stop is engaged; release it first')
         present = self.state[law.VIOLATED:law.VIOLATED + law.N_KINDS * 3]
         if np.any(present):
             kinds = sorted({law.KIND_NAMES[int(k) // 3] for k in np.flatnonzero(present)})
-            raise MotionRefused(f'fault still present: {", ".join(kinds)}')
+            raise MotionRefused(f'fault still present: {", ".join(kinds)}'
+                                + (' (the leg is not at rest yet)'
+                                   if 'emergency_stop' in kinds else ''))
         check_posture('the current posture', self.position, self.soft)
         self.state[law.MODE] = law.HOLDING
+        self.state[law.STOP_CATEGORY] = law.STOP_HOLD
+        self.state[law.POWER_OFF] = 0.0
         self.state[law.TARGET:law.TARGET + 3] = self.position
         self.state[law.INTEGRAL:law.INTEGRAL + 3] = 0.0
 
@@ -227,6 +271,42 @@ class Controller:
         return bytes(self.state[_STATUS_SLOTS].tobytes())
 
     @property
+    def stop_category(self) -> int | None:
+        """The stop category of the latched fault (0, 1, 2; IEC 60204-1), or ``None``."""
+        return int(self.state[law.STOP_CATEGORY]) if self.mode == 'fault' else None
+
+    @property
+    def drivers_off(self) -> bool:
+        """Whether an emergency stop has taken the drivers off (0 V commanded)."""
+        return self.stop_category in (law.STOP_OFF, law.STOP_CONTROLLED) and \
+            bool(self.state[law.POWER_OFF])
+
+    @property
+    def stopping_angle(self) -> FloatArray | None:
+        """Per joint, the largest angle moved since a latched emergency stop (rad).
+
+        Final once :attr:`stop_complete`; ``None`` without an emergency stop.
+        """
+        if self.stop_category not in (law.STOP_OFF, law.STOP_CONTROLLED):
+            return None
+        return self.state[law.STOP_ANGLE:law.STOP_ANGLE + 3].copy()
+
+    @property
+    def stop_complete(self) -> bool:
+        """Whether the leg is at rest after an emergency stop with the drivers off."""
+        return self.stopping_angle is not None and bool(self.state[law.STOPPED])
+
+    @property
+    def heat(self) -> FloatArray:
+        """The I2t heat of each winding (1 = its continuous limit; 0 without currents)."""
+        return self.state[law.HEAT:law.HEAT + 3].copy()
+
+    @property
+    def interaction_torque(self) -> FloatArray:
+        """The estimated joint torque of the leg beyond the model (N m; with currents)."""
+        return self.state[law.INTERACTION_TORQUE:law.INTERACTION_TORQUE + 3].copy()
+
+    @property
     def completed(self) -> bool:
         """Whether the last exercise ran to its end."""
         return bool(self.state[law.COMPLETED])
@@ -255,7 +335,19 @@ class Controller:
         fault = self.fault
         if fault is None:
             return ''
-        return (f'{fault.kind} on {fault.joint}: {fault.value:.4g} at t = {fault.time:.3f} s')
+        if fault.kind == 'protective_stop':
+            return f'protective_stop (category 2, holding) at t = {fault.time:.3f} s'
+        if fault.kind != 'emergency_stop':
+            return f'{fault.kind} on {fault.joint}: {fault.value:.4g} at t = {fault.time:.3f} s'
+        text = f'emergency_stop (category {int(fault.value)}) at t = {fault.time:.3f} s'
+        if self.drivers_off:
+            text += '; drivers off'
+        angle = self.stopping_angle
+        if self.stop_complete and angle is not None:
+            text += '; at rest, stopping angle ' + ', '.join(
+                f'{joint} {math.degrees(a):.2f}' for joint, a in zip(JOINT_NAMES, angle,
+                                                                     strict=True)) + ' deg'
+        return text
 
 
 def _event(time: float, kind: float, joint: float, value: float) -> SafetyEvent:

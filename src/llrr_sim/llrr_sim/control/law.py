@@ -17,10 +17,12 @@ Voltage of joint ``j`` (``docs/control.md`` derives it from the model)::
 
 ``tau_ff`` is ``G(q)`` plus friction ``s F + b qd_ref`` (``s`` ramps with ``qd_ref``, ``F``
 the break-away ``Fs`` while the joint is at rest, else ``Fc``), plus ``M(q) qdd_ref +
-V(q, qd_ref) + Kg^2 Im qdd_ref`` for computed torque. After a fault the leg is held: the
-reference freezes at the measured posture; it follows the leg when the leg moves away from
-its nearer limit, and trails it by at most ``max_tracking_error`` when pushed towards it; the
-feedback never pushes towards that limit; gravity stays compensated.
+V(q, qd_ref) + Kg^2 Im qdd_ref`` for computed torque. After a fault the leg is stopped by
+the fault's stop category (``docs/safety.md``): category 2, every monitor fault and the
+protective stop, holds it under power: the reference freezes at the measured posture and
+trails the leg by at most ``max_tracking_error`` either way, gravity stays compensated; an
+emergency stop takes the drivers off (0 V) at once (category 0) or after a category 2 hold
+has brought the leg to rest (category 1), and measures the stopping angle.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from llrr_sim.model.packing import (
     GX,
     GY,
     GZ,
+    INDUCTANCE,
     KE,
     KM,
     RESISTANCE,
@@ -71,7 +74,19 @@ ZERO: Final[Vec] = (0.0, 0.0, 0.0)
 WAITING: Final = 0    # no valid measurement yet: no output
 HOLDING: Final = 1    # holding a posture (before an exercise, after it, after a stop)
 TRACKING: Final = 2   # following a motion
-FAULT: Final = 3      # latched fault: safe hold (module docstring)
+FAULT: Final = 3      # latched fault: stopped by its category (module docstring)
+
+# Stop categories of IEC 60204-1 (state[STOP_CATEGORY]).
+STOP_OFF: Final = 0         # drivers off at once
+STOP_CONTROLLED: Final = 1  # hold until at rest (at most controller.stop_time), then off
+STOP_HOLD: Final = 2        # hold under power
+#: Seconds every joint must stay below friction_velocity for the leg to count as at rest
+#: (a reversal or a leg that starts to fall passes through zero speed for milliseconds).
+REST_TIME: Final = 0.2
+#: Seconds over which the motor's motion seen by its back-EMF fades from the frozen-sensor
+#: sum: at 30 deg/s a frozen reading passes 1 deg in 40 ms (the issue's bar: 100 ms), and
+#: an old transient cannot add up with a new one.
+PLAUSIBILITY_WINDOW: Final = 0.1
 
 # Fault kinds, in the order of their checks.
 RANGE: Final = 0
@@ -79,8 +94,18 @@ SPEED: Final = 1
 TRACKING_ERROR: Final = 2
 CURRENT: Final = 3
 STALE: Final = 4
-N_KINDS: Final = 5
-KIND_NAMES: Final = ('range_of_motion', 'speed', 'tracking_error', 'current', 'stale_state')
+EMERGENCY_STOP: Final = 5     # requested (value: the category)
+PROTECTIVE_STOP: Final = 6    # requested (value: 2)
+INTERACTION: Final = 7        # estimated joint torque between robot and leg beyond the cap
+FROZEN: Final = 8             # position constant while the motor current shows motion
+CURRENT_MISMATCH: Final = 9   # measured current unlike the model's (power lost, open circuit)
+UNCOMMANDED: Final = 10       # motion while none is commanded
+OVERHEATING: Final = 11       # I2t heat of a winding at its continuous limit
+N_KINDS: Final = 12
+KIND_NAMES: Final = ('range_of_motion', 'speed', 'tracking_error', 'current', 'stale_state',
+                     'emergency_stop', 'protective_stop', 'interaction_torque',
+                     'frozen_sensor', 'implausible_current', 'motion_without_command',
+                     'overheating')
 ALL_JOINTS: Final = -1
 
 # Feedforward choices (config.FEEDFORWARD_CHOICES in this order).
@@ -103,7 +128,16 @@ MAX_ERROR: Final = 3
 MAX_CURRENT: Final = 4
 SENSOR_TIMEOUT: Final = 5
 PERIOD: Final = 6
-N_SETTINGS: Final = 7
+MAX_INTERACTION: Final = 7     # per joint (3 slots)
+PLAUSIBILITY_ANGLE: Final = 10
+MAX_CURRENT_ERROR: Final = 11
+HOLD_SPEED: Final = 12
+RATED_CURRENT: Final = 13      # per joint
+WINDING_TIME: Final = 16       # per joint
+THERMAL_DERATE: Final = 19
+EMERGENCY_CATEGORY: Final = 20
+STOP_TIME: Final = 21
+N_SETTINGS: Final = 22
 
 # State slots (three consecutive slots for per-joint values).
 MODE: Final = 0
@@ -129,7 +163,22 @@ REFERENCE_VELOCITY: Final = 33
 REFERENCE_ACCELERATION: Final = 36
 ERROR: Final = 39
 VIOLATED: Final = 42       # N_KINDS x N_JOINTS flags, for edge detection of events
-N_STATE: Final = VIOLATED + N_KINDS * N_JOINTS
+STOP_CATEGORY: Final = VIOLATED + N_KINDS * N_JOINTS  # of the latched fault
+STOP_START: Final = STOP_CATEGORY + 1      # time of the emergency stop
+POWER_OFF: Final = STOP_CATEGORY + 2       # 1 once the drivers are off
+ENGAGED: Final = STOP_CATEGORY + 3         # 1 while the emergency stop is held engaged
+AT_REST_SINCE: Final = STOP_CATEGORY + 4   # since when every joint is at rest (inf: moving)
+STOPPED: Final = STOP_CATEGORY + 5         # 1 once the stopped leg is at rest
+STOP_POSITION: Final = STOP_CATEGORY + 6   # posture at the emergency stop
+STOP_ANGLE: Final = STOP_CATEGORY + 9      # largest |position - STOP_POSITION| since
+PREVIOUS_TIME: Final = STOP_CATEGORY + 12  # stamp of the measurement before the last
+PREVIOUS_POSITION: Final = STOP_CATEGORY + 13
+PREVIOUS_CURRENT: Final = STOP_CATEGORY + 16
+FROZEN_ANGLE: Final = STOP_CATEGORY + 19   # motor motion (back-EMF) while q stays constant
+HEAT: Final = STOP_CATEGORY + 22           # I2t heat per winding (1 = continuous limit)
+INTERACTION_TORQUE: Final = STOP_CATEGORY + 25  # estimate of the last period
+PREVIOUS_VELOCITY: Final = STOP_CATEGORY + 28
+N_STATE: Final = STOP_CATEGORY + 31
 
 # Event table columns.
 EVENT_TIME: Final = 0
@@ -178,9 +227,33 @@ def _record(state: FloatArray, events: FloatArray, now: float, kind: int, joint:
         state[MODE] = FAULT
         state[FAULT_KIND], state[FAULT_JOINT] = kind, joint
         state[FAULT_VALUE], state[FAULT_TIME] = value, now
+        state[STOP_CATEGORY] = STOP_HOLD
         for j in range(N_JOINTS):
             state[TARGET + j] = state[POSITION + j]
             state[INTEGRAL + j] = 0.0
+
+
+@njit(cache=True)
+def request_stop(state: FloatArray, events: FloatArray, now: float, kind: int,
+                 category: int) -> None:
+    """Latch a requested stop at ``now``: protective (category 2) or emergency (0 or 1).
+
+    An emergency stop supersedes any latched fault and any stop but an emergency stop.
+    """
+    already = state[MODE] == FAULT and state[FAULT_KIND] == EMERGENCY_STOP
+    _record(state, events, now, kind, ALL_JOINTS, float(category))
+    if kind == PROTECTIVE_STOP:
+        state[_flag(kind, ALL_JOINTS)] = 0.0  # a request, not a lasting violation
+    if kind != EMERGENCY_STOP or already:
+        return
+    state[FAULT_KIND], state[FAULT_JOINT] = kind, ALL_JOINTS
+    state[FAULT_VALUE], state[FAULT_TIME] = category, now
+    state[STOP_CATEGORY], state[STOP_START] = category, now
+    state[POWER_OFF] = 1.0 if category == STOP_OFF else 0.0
+    state[STOPPED], state[AT_REST_SINCE] = 0.0, np.inf
+    for j in range(N_JOINTS):
+        state[STOP_POSITION + j] = state[POSITION + j]
+        state[STOP_ANGLE + j] = 0.0
 
 
 @njit(cache=True, inline='always')
@@ -241,6 +314,10 @@ def _monitor(state: FloatArray, events: FloatArray, now: float, settings: Settin
     if age > settings[SENSOR_TIMEOUT]:
         _record(state, events, now, STALE, ALL_JOINTS, age)
     else:
+        if state[_flag(STALE, ALL_JOINTS)] == 1.0 and state[MODE] == FAULT:
+            # The states are back (a restart, power back): hold where the leg is now.
+            for j in range(N_JOINTS):
+                state[TARGET + j] = state[POSITION + j]
         state[_flag(STALE, ALL_JOINTS)] = 0.0
     for j in range(N_JOINTS):
         q, qd = state[POSITION + j], state[VELOCITY + j]
@@ -265,6 +342,73 @@ def _monitor(state: FloatArray, events: FloatArray, now: float, settings: Settin
             _record(state, events, now, CURRENT, j, current)
         else:
             state[_flag(CURRENT, j)] = 0.0
+        if state[MODE] == HOLDING and abs(qd) > settings[HOLD_SPEED]:
+            _record(state, events, now, UNCOMMANDED, j, qd)
+        else:
+            state[_flag(UNCOMMANDED, j)] = 0.0
+
+
+@njit(cache=True, inline='always')
+def _check(state: FloatArray, events: FloatArray, now: float, kind: int, j: int,
+           violated: bool, value: float) -> None:
+    if violated:
+        _record(state, events, now, kind, j, value)
+    else:
+        state[_flag(kind, j)] = 0.0
+
+
+@njit(cache=True, inline='always')
+def _monitor_motors(state: FloatArray, events: FloatArray, now: float, dt: float,
+                    settings: Settings, joints: JointRows, plant: PlantRow) -> None:
+    # The checks on the measured motor currents, once per new measurement (``dt`` seconds
+    # after the one before): interaction torque, frozen position, current against the
+    # model's, I2t heat (docs/safety.md).
+    gravity = gravity_torques(_slot(state, POSITION), links(joints), _gravity(plant))
+    for j in range(N_JOINTS):
+        row = joints[j]
+        q, qd, i = state[POSITION + j], state[VELOCITY + j], state[MOTOR_CURRENT + j]
+        i_before, voltage = state[PREVIOUS_CURRENT + j], state[VOLTAGE + j]
+        # The leg's torque on the joint beyond gravity and friction (quasi-static: the
+        # inertial terms are left out, small at CPM speeds): J qdd + V + G = Kg Km i +
+        # friction + external, solved for the external torque with qdd = 0.
+        ramp = min(max(qd / settings[FRICTION_VELOCITY], -1.0), 1.0)
+        external = (gravity[j] + ramp * row[COULOMB] + row[VISCOUS] * qd
+                    - row[GEAR] * row[KM] * i)
+        state[INTERACTION_TORQUE + j] = external
+        _check(state, events, now, INTERACTION, j,
+               abs(external) > settings[MAX_INTERACTION + j], external)
+        # The current the applied voltage and the measured speed give (L di/dt + R i = U -
+        # Ke Kg qd, solved exactly over the period with the mean of the two speed readings;
+        # a frozen position is the next rule's).
+        ke = row[KE] * row[GEAR]
+        moved = q - state[PREVIOUS_POSITION + j]
+        speed = 0.5 * (qd + state[PREVIOUS_VELOCITY + j])
+        settled = (voltage - ke * speed) / row[RESISTANCE]
+        model = settled + (i_before - settled) * math.exp(-row[RESISTANCE] * dt
+                                                          / row[INDUCTANCE])
+        mismatch = abs(i - model) > settings[MAX_CURRENT_ERROR]
+        _check(state, events, now, CURRENT_MISMATCH, j, mismatch, i - model)
+        if mismatch and state[MODE] == FAULT:
+            state[TARGET + j] = q  # no power to hold: when it returns, hold where the leg is
+        # The motor's own motion from its voltage equation over the period (the back-EMF is
+        # a second, motor-side speed sensor): Ke Kg dq = integral of U - R i - L di/dt.
+        # Summed, fading over PLAUSIBILITY_WINDOW, while the position reading stays constant;
+        # meaningless (reset) while the voltage does not reach the motor as commanded.
+        emf = (voltage * dt - row[RESISTANCE] * 0.5 * (i + i_before) * dt
+               - row[INDUCTANCE] * (i - i_before)) / ke
+        frozen = 0.0
+        if moved == 0.0 and not mismatch:
+            frozen = state[FROZEN_ANGLE + j] * (1.0 - dt / PLAUSIBILITY_WINDOW) + emf
+        state[FROZEN_ANGLE + j] = frozen
+        _check(state, events, now, FROZEN, j, abs(frozen) > settings[PLAUSIBILITY_ANGLE],
+               frozen)
+        heat = state[HEAT + j]
+        heat += ((i / settings[RATED_CURRENT + j]) ** 2 - heat) * dt / settings[WINDING_TIME + j]
+        state[HEAT + j] = heat
+        if heat >= 1.0:
+            _record(state, events, now, OVERHEATING, j, heat)
+        elif heat < settings[THERMAL_DERATE]:
+            state[_flag(OVERHEATING, j)] = 0.0
 
 
 @njit(cache=True, inline='always')
@@ -310,31 +454,53 @@ def _feedforward(state: FloatArray, settings: Settings, joints: JointRows,
 
 
 @njit(cache=True, inline='always')
-def _hold_feedback(j: int, state: FloatArray, gains: Rows, soft: Rows, band: float) -> float:
+def _hold_feedback(j: int, state: FloatArray, gains: Rows, band: float) -> float:
+    # A spring about the target, which the leg drags along beyond ``band`` either way: a
+    # spasm is yielded to beyond kp band and, when it lets go, the leg is returned at most
+    # ``band``; a joint nobody pushes stays where it was (within its load over kp). The
+    # target only ever lies where the leg has been.
     q = state[POSITION + j]
-    low, high = soft[j]
-    towards = 1.0 if high - q < q - low else -1.0
-    # Follow the leg away from its nearer limit (never pull it back towards it); towards
-    # the limit resist, but drag the target along beyond ``band`` so that the leg is not
-    # snapped back far when a spasm lets go.
-    offset = (q - state[TARGET + j]) * towards
-    if offset < 0.0:
-        state[TARGET + j] = q
-    elif offset > band:
-        state[TARGET + j] = q - towards * band
-    feedback = gains[j][KP] * (state[TARGET + j] - q) - gains[j][KD] * state[VELOCITY + j]
-    return 0.0 if feedback * towards > 0.0 else feedback
+    offset = q - state[TARGET + j]
+    if offset > band:
+        state[TARGET + j] = q - band
+    elif offset < -band:
+        state[TARGET + j] = q + band
+    return float(gains[j][KP] * (state[TARGET + j] - q) - gains[j][KD] * state[VELOCITY + j])
 
 
 @njit(cache=True, inline='always')
-def _hold_torque(state: FloatArray, gains: Rows, soft: Rows, joints: JointRows,
-                 plant: PlantRow, band: float, stale: bool) -> Vec:
+def _hold_torque(state: FloatArray, gains: Rows, joints: JointRows, plant: PlantRow,
+                 band: float, blind: bool) -> Vec:
     tau = gravity_torques(_slot(state, POSITION), links(joints), _gravity(plant))
-    if stale:  # no fresh posture to feed back: hold against gravity only
+    if blind:  # no trusted posture to feed back: hold against gravity only
         return tau
-    return (tau[0] + _hold_feedback(0, state, gains, soft, band),
-            tau[1] + _hold_feedback(1, state, gains, soft, band),
-            tau[2] + _hold_feedback(2, state, gains, soft, band))
+    return (tau[0] + _hold_feedback(0, state, gains, band),
+            tau[1] + _hold_feedback(1, state, gains, band),
+            tau[2] + _hold_feedback(2, state, gains, band))
+
+
+@njit(cache=True, inline='always')
+def _stop(state: FloatArray, now: float, settings: Settings) -> bool:
+    # The emergency stop's course; return whether the drivers are off. The stopping angle
+    # is measured until the leg is at rest.
+    at_rest = True
+    for j in range(N_JOINTS):
+        moved = abs(state[POSITION + j] - state[STOP_POSITION + j])
+        state[STOP_ANGLE + j] = max(state[STOP_ANGLE + j], moved)
+        at_rest = at_rest and abs(state[VELOCITY + j]) < settings[FRICTION_VELOCITY]
+    if not at_rest:
+        state[AT_REST_SINCE] = np.inf
+    elif state[AT_REST_SINCE] == np.inf:
+        state[AT_REST_SINCE] = now
+    rested = now - state[AT_REST_SINCE] >= REST_TIME
+    if state[POWER_OFF] == 0.0 and (rested or now - state[STOP_START] >= settings[STOP_TIME]):
+        state[POWER_OFF] = 1.0  # category 1: stopped under power, now off
+        state[AT_REST_SINCE] = np.inf
+    elif state[POWER_OFF] == 1.0 and rested:
+        state[STOPPED] = 1.0
+    flag = _flag(EMERGENCY_STOP, ALL_JOINTS)
+    state[flag] = 1.0 if state[ENGAGED] == 1.0 or state[STOPPED] == 0.0 else 0.0
+    return bool(state[POWER_OFF] == 1.0)
 
 
 def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: float,
@@ -352,6 +518,7 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
     believes it to be. Tuples in and out, no allocation: the node (:func:`control_step`) and
     the offline loops call this.
     """
+    measured_before = state[MODE] != WAITING and state[HAS_CURRENT] == 1.0
     accepted = _accept(state, position, velocity, current, has_current, stamp)
     if state[MODE] == WAITING:
         if not accepted:
@@ -361,10 +528,26 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
             state[TARGET + j] = position[j]
     _reference(state, segments, now)
     _monitor(state, events, now, settings, soft)
+    if accepted and has_current:
+        dt = stamp - state[PREVIOUS_TIME]
+        if measured_before and dt > 0.0:
+            _monitor_motors(state, events, now, dt, settings, joints, plant)
+        state[PREVIOUS_TIME] = stamp
+        for j in range(N_JOINTS):
+            state[PREVIOUS_POSITION + j] = position[j]
+            state[PREVIOUS_VELOCITY + j] = velocity[j]
+            state[PREVIOUS_CURRENT + j] = current[j]
     supply = plant[SUPPLY]
     if state[MODE] == FAULT:
-        stale = state[VIOLATED + STALE * N_JOINTS] == 1.0
-        tau = _hold_torque(state, gains, soft, joints, plant, settings[MAX_ERROR], stale)
+        if state[STOP_CATEGORY] != STOP_HOLD and _stop(state, now, settings):
+            for j in range(N_JOINTS):
+                state[VOLTAGE + j] = 0.0
+                state[REFERENCE + j] = state[TARGET + j] = state[POSITION + j]
+            return ZERO
+        blind = (state[VIOLATED + STALE * N_JOINTS] == 1.0
+                 or state[_flag(FROZEN, 0)] + state[_flag(FROZEN, 1)]
+                 + state[_flag(FROZEN, 2)] > 0.0)
+        tau = _hold_torque(state, gains, joints, plant, settings[MAX_ERROR], blind)
         for j in range(N_JOINTS):
             row = joints[j]
             gain = row[RESISTANCE] / (row[GEAR] * row[KM])
@@ -373,6 +556,10 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
         return _slot(state, VOLTAGE)
     feedforward = settings[FEEDFORWARD] != FF_NONE
     tau_ff = _feedforward(state, settings, joints, plant) if feedforward else ZERO
+    derate = settings[THERMAL_DERATE]
+    derating = max(state[HEAT], state[HEAT + 1], state[HEAT + 2]) > derate
+    hold = (gravity_torques(_slot(state, POSITION), links(joints), _gravity(plant))
+            if derating else ZERO)
     for j in range(N_JOINTS):
         error = state[ERROR + j]
         error_rate = state[REFERENCE_VELOCITY + j] - state[VELOCITY + j]
@@ -383,12 +570,18 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
         u = gain * tau
         if feedforward:
             u += row[KE] * row[GEAR] * state[REFERENCE_VELOCITY + j]
+        # A hot winding: the motion's voltage shrinks to the gravity hold's as the heat goes
+        # from thermal_derate to 1 (where an overheating fault stops the motion).
+        limit = supply
+        if derating:
+            share = min((1.0 - state[HEAT + j]) / (1.0 - derate), 1.0)
+            limit = min(max(supply * share, abs(gain * hold[j])), supply)
         # Anti-windup: integrate unless saturated with the error pushing further out.
-        if abs(u) <= supply or u * error < 0.0:
-            limit = gains[j][INTEGRAL_LIMIT]
+        if abs(u) <= limit or u * error < 0.0:
+            integral_limit = gains[j][INTEGRAL_LIMIT]
             integral = state[INTEGRAL + j] + gains[j][KI] * error * settings[PERIOD]
-            state[INTEGRAL + j] = min(max(integral, -limit), limit)
-        state[VOLTAGE + j] = min(max(u, -supply), supply)
+            state[INTEGRAL + j] = min(max(integral, -integral_limit), integral_limit)
+        state[VOLTAGE + j] = min(max(u, -limit), limit)
     return _slot(state, VOLTAGE)
 
 

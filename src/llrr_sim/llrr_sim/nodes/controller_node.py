@@ -5,7 +5,8 @@ It only translates: ROS parameters (``exercise.*``, ``controller.*``, ``safety.*
 the measurement of :class:`~llrr_sim.control.controller.Controller`; a timer at
 ``controller.control_rate`` -> its ``step`` -> ``voltages`` or ``<joint>/voltage``
 (:func:`combined_path`); ``joint_trajectory`` ->
-``follow``; services ``~/start``, ``~/stop``, ``~/reset_fault``; its reference, error and
+``follow``; services ``~/start``, ``~/stop``, ``~/reset_fault``, ``~/emergency_stop`` (also a
+``std_msgs/Bool`` topic), ``~/protective_stop``; its reference, error and
 safety state -> ``~/reference``, ``~/error`` (``sensor_msgs/JointState``), ``~/safety``
 (``std_msgs/String``, latched) and ``/diagnostics``.
 
@@ -48,7 +49,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.serialization import deserialize_message
 from rclpy.type_support import check_for_type_support
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, String
+from std_msgs.msg import Bool, Float64, Float64MultiArray, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -88,7 +89,8 @@ _KINDS: Final = {tuple: Kind.DOUBLE_ARRAY, float: Kind.DOUBLE, int: Kind.INTEGER
                  str: Kind.STRING}
 _RULES: Final = {'positive': '> 0', 'nonnegative': '>= 0', 'finite': 'finite',
                  'fraction': 'within [0, 1)', 'count': 'whole number >= 1',
-                 'choice': 'one of ' + ', '.join(control_config.FEEDFORWARD_CHOICES)}
+                 'choice': 'one of ' + ', '.join(control_config.FEEDFORWARD_CHOICES),
+                 'stop_category': '0 or 1'}
 
 
 def parameter_specs() -> tuple[ParameterSpec, ...]:
@@ -117,7 +119,8 @@ HELP: Final = NodeHelp(
             '(trajectory_msgs/JointTrajectory), publishes voltages at '
             'controller.control_rate (<joint>/voltage to a driver without it), '
             '~/reference, ~/error, ~/safety and /diagnostics; '
-            'services ~/start (the configured exercise), ~/stop, ~/reset_fault. The model '
+            'services ~/start (the configured exercise), ~/stop, ~/reset_fault, '
+            '~/emergency_stop (also a std_msgs/Bool topic), ~/protective_stop. The model '
             'comes from the llrr_plant sections of its params files.',
     specs=PARAMETER_SPECS,
     examples=(
@@ -204,8 +207,12 @@ class ControllerNode(Node):
                                  COMMAND_QOS)
         for service, action in ((names.START_SERVICE, self._start),
                                 (names.STOP_SERVICE, self._stop),
-                                (names.RESET_FAULT_SERVICE, self._reset_fault)):
+                                (names.RESET_FAULT_SERVICE, self._reset_fault),
+                                (names.EMERGENCY_STOP, self._emergency_stop),
+                                (names.PROTECTIVE_STOP_SERVICE, self._protective_stop)):
             self.create_service(Trigger, service, self._service(action))
+        self.create_subscription(Bool, names.EMERGENCY_STOP, self._on_emergency_stop,
+                                 COMMAND_QOS)
         self.create_timer(_DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self._choose_command_path()
         self._publish_safety()
@@ -302,7 +309,24 @@ class ControllerNode(Node):
 
     def _reset_fault(self) -> str:
         self._controller.reset_fault()
-        return 'fault reset; holding the current posture'
+        return 'fault reset; holding the current posture (~/start to move)'
+
+    def _emergency_stop(self) -> str:
+        self._controller.emergency_stop(self._timing.now())
+        return f'emergency stop: {self._controller.fault_text()}'
+
+    def _protective_stop(self) -> str:
+        self._controller.protective_stop(self._timing.now())
+        return f'protective stop: {self._controller.fault_text()}'
+
+    def _on_emergency_stop(self, msg: Bool) -> None:
+        if msg.data:
+            self._controller.emergency_stop(self._timing.now(), engaged=True)
+            self.get_logger().error(f'emergency stop engaged: {self._controller.fault_text()}')
+        else:
+            self._controller.release_emergency_stop()
+            self.get_logger().info('emergency stop released (still latched: ~/reset_fault)')
+        self._publish_safety()
 
     def _service(self, action: Callable[[], str]
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
@@ -427,6 +451,17 @@ class ControllerNode(Node):
                   KeyValue(key='safety events', value=str(len(controller.events)))]
         values += [KeyValue(key=f'{joint} error [rad]', value=f'{error:.6f}')
                    for joint, error in zip(names.JOINT_NAMES, controller.error, strict=True)]
+        values += [KeyValue(key=f'{joint} heat [I2t]', value=f'{heat:.4f}')
+                   for joint, heat in zip(names.JOINT_NAMES, controller.heat, strict=True)]
+        if controller.stop_category is not None:
+            values.append(KeyValue(key='stop category', value=str(controller.stop_category)))
+        angle = controller.stopping_angle
+        if angle is not None:
+            values.append(KeyValue(key='drivers off', value=str(controller.drivers_off)))
+            values.append(KeyValue(key='stop complete', value=str(controller.stop_complete)))
+            values += [KeyValue(key=f'{joint} stopping angle [deg]',
+                                value=f'{math.degrees(a):.3f}')
+                       for joint, a in zip(names.JOINT_NAMES, angle, strict=True)]
         if controller.fault:
             level, message = DiagnosticStatus.ERROR, controller.fault_text()
         elif controller.mode == 'waiting':

@@ -1,0 +1,273 @@
+"""The monitor's stops and hazard rules (docs/safety.md), the controller against the model.
+
+The controller is stepped against a :class:`~llrr_sim.model.simulator.Simulator` one
+control period at a time (as the node steps it against the twin), so a test can cut the
+power, freeze a reading or push the leg between two periods. Expected numbers come from
+the simulated leg (positions, applied torques) or from the rule's own equation solved by
+hand, not from the controller's read-outs.
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from llrr_sim import loader
+from llrr_sim.control import law
+from llrr_sim.control.controller import Controller
+from llrr_sim.control.safety import MotionRefused
+from llrr_sim.model.lagrange import gravity_vector
+from llrr_sim.model.packing import pack
+from llrr_sim.model.simulator import Simulator
+
+ROOT = Path(__file__).resolve().parents[1]
+KNEE = 1
+PERIOD = 1e-3
+
+
+def setup(*overrides, example='cpm_knee'):
+    s = loader.load([ROOT / 'config/llrr.yaml', ROOT / f'config/{example}.yaml'],
+                    [loader.parse_assignment(o) for o in overrides])
+    plant = s.plant.params
+    return plant, Controller(plant, s.control), Simulator(plant, s.plant.integration_step)
+
+
+class Loop:
+    """The controller and the leg, one control period per :meth:`run` step."""
+
+    def __init__(self, *overrides, example='cpm_knee'):
+        self.plant, self.controller, self.sim = setup(*overrides, example=example)
+        self.steps = round(PERIOD / self.sim.integration_step)
+        self.time, self.position, self.velocity, self.voltage = [], [], [], []
+        self.powered = True          # False: the motors get 0 V whatever is commanded
+        self.torque = np.zeros(3)    # external joint torque on the leg
+        self.frozen = None           # a joint whose position reading stays at its last value
+        self._reading = None
+
+    def run(self, seconds):
+        for _ in range(round(seconds / PERIOD)):
+            s = self.sim.sample()
+            reading = s.position.copy()
+            if self.frozen is not None and self._reading is not None:
+                reading[self.frozen] = self._reading[self.frozen]
+            self._reading = reading
+            u = self.controller.step(s.time, reading, s.velocity, s.current)
+            self.time.append(s.time)
+            self.position.append(s.position.copy())
+            self.velocity.append(s.velocity.copy())
+            self.voltage.append(u.copy())
+            self.sim.advance(u if self.powered else np.zeros(3), self.steps, self.torque)
+        return self
+
+    @property
+    def now(self):
+        return self.sim.sample().time
+
+    def since(self, t):
+        k = np.searchsorted(np.array(self.time), t - 1e-9)
+        return np.array(self.position[k:]), np.array(self.voltage[k:])
+
+
+# Emergency and protective stops --------------------------------------------------------
+
+def test_emergency_stop_category_0_cuts_the_drivers_at_once_and_measures_the_stop():
+    loop = Loop('safety.emergency_stop_category=0').run(0.3)
+    c = loop.controller
+    onset = loop.now
+    c.emergency_stop(onset)
+    loop.run(0.2)
+    assert c.mode == 'fault' and c.fault.kind == 'emergency_stop' and c.stop_category == 0
+    _, volts = loop.since(onset)
+    assert np.all(volts == 0.0)        # from the first period on: drivers off
+    with pytest.raises(MotionRefused, match='not at rest'):
+        c.reset_fault()                # the leg (no brake) is still falling
+    for _ in range(100):
+        if c.stop_complete:
+            break
+        loop.run(0.1)
+    assert c.stop_complete and c.drivers_off
+    positions, _ = loop.since(onset)
+    moved = np.max(np.abs(positions - positions[0]), axis=0)
+    assert moved[KNEE] > math.radians(5.0)   # without a brake the leg drops
+    np.testing.assert_allclose(c.stopping_angle, moved, atol=1e-9)
+    assert 'stopping angle' in c.fault_text()
+
+
+def test_emergency_stop_category_1_stops_under_power_then_takes_the_drivers_off():
+    loop = Loop('safety.emergency_stop_category=1', 'controller.stop_time=0.5').run(0.3)
+    c = loop.controller
+    onset = loop.now
+    c.emergency_stop(onset)
+    loop.run(0.6)
+    _, volts = loop.since(onset)
+    # Held under power first (the leg at rest, REST_TIME), then off, within stop_time.
+    powered = np.any(volts != 0.0, axis=1)
+    off = int(np.argmin(powered))
+    assert np.all(powered[:off]) and not np.any(powered[off:])
+    assert law.REST_TIME - 2 * PERIOD <= off * PERIOD <= 0.5 + PERIOD
+    assert c.drivers_off and c.stop_category == 1
+
+
+def test_emergency_stop_is_latched_needs_release_reset_and_a_start():
+    loop = Loop('safety.emergency_stop_category=0').run(0.2)
+    c = loop.controller
+    c.emergency_stop(loop.now, engaged=True)
+    c.protective_stop(loop.now)  # a later stop does not undo the emergency stop
+    assert c.fault.kind == 'emergency_stop'
+    for _ in range(100):
+        if c.stop_complete:
+            break
+        loop.run(0.1)
+    with pytest.raises(MotionRefused, match='engaged'):
+        c.reset_fault()
+    c.release_emergency_stop()
+    assert c.mode == 'fault'     # released, still latched
+    loop.run(0.1)
+    c.reset_fault()
+    assert c.mode == 'holding' and not c.drivers_off
+    rest = c.position
+    loop.run(0.5)
+    # No restart by itself: after the reset the leg is held where it is, nothing moves.
+    assert c.mode == 'holding'
+    assert np.max(np.abs(np.array(loop.position[-500:]) - rest)) < math.radians(0.5)
+
+
+def test_protective_stop_holds_the_leg_under_power():
+    loop = Loop().run(0.2)
+    c = loop.controller
+    c.start_exercise(loop.now)
+    loop.run(3.0)              # moving
+    onset = loop.now
+    c.protective_stop(onset)
+    loop.run(2.0)
+    assert c.fault.kind == 'protective_stop' and c.stop_category == 2 and not c.drivers_off
+    positions, volts = loop.since(onset)
+    assert np.all(np.any(volts != 0.0, axis=1))
+    # Held, not dropped: within 1 deg of where the stop found the leg.
+    assert np.max(np.abs(positions - positions[0])) < math.radians(1.0)
+    c.reset_fault()            # a request, not a lasting violation
+    assert c.mode == 'holding'
+
+
+# Hazard rules ----------------------------------------------------------------------------
+
+def test_interaction_torque_beyond_the_cap_is_a_fault_and_its_estimate_is_the_push():
+    loop = Loop('safety.max_interaction_torque=[30.0, 8.0, 10.0]').run(0.5)
+    loop.torque = np.array([0.0, 6.0, 0.0])   # below the cap: no fault
+    loop.run(0.5)
+    assert loop.controller.mode == 'holding'
+    np.testing.assert_allclose(loop.controller.interaction_torque[KNEE], 6.0, atol=1.0)
+    onset = loop.now
+    loop.torque = np.array([0.0, 12.0, 0.0])
+    loop.run(0.3)
+    fault = loop.controller.fault
+    assert fault is not None and (fault.kind, fault.joint) == ('interaction_torque', 'knee')
+    assert onset < fault.time <= onset + 0.1
+    assert 8.0 < fault.value < 12.0 + 1.0
+
+
+def test_a_frozen_position_reading_while_the_motor_turns_is_a_fault_within_100_ms():
+    loop = Loop().run(0.2)
+    c = loop.controller
+    c.start_exercise(loop.now)
+    loop.run(1.2)             # mid-way to the start posture: the knee at about 30 deg/s
+    onset = loop.now
+    loop.frozen = KNEE
+    loop.run(0.3)
+    fault = c.fault
+    assert fault is not None and (fault.kind, fault.joint) == ('frozen_sensor', 'knee')
+    assert onset < fault.time <= onset + 0.1
+
+
+def test_still_joint_with_its_current_at_rest_is_not_frozen():
+    loop = Loop().run(2.0)   # holding: the readings are constant where the joints stick
+    assert loop.controller.mode == 'holding' and not loop.controller.events
+
+
+def test_power_lost_is_detected_and_when_it_returns_the_leg_is_held_where_it_is():
+    loop = Loop().run(0.3)
+    c = loop.controller
+    onset = loop.now
+    loop.powered = False      # the drivers' output at 0 V: the leg sinks (no brake)
+    loop.run(1.0)
+    fault = c.fault
+    assert fault is not None and fault.kind == 'implausible_current'
+    assert onset < fault.time <= onset + 0.1
+    back = loop.now
+    loop.powered = True
+    loop.run(1.0)
+    positions, _ = loop.since(back)
+    # Power back: no motion (no pull back to where the leg was before the loss).
+    assert np.max(np.abs(positions - positions[0])) < math.radians(0.5)
+    assert c.mode == 'fault'
+    c.reset_fault()
+    loop.run(0.5)
+    assert c.mode == 'holding'
+    assert np.max(np.abs(np.array(loop.position[-500:]) - positions[0])) < math.radians(0.5)
+
+
+def test_motion_while_none_is_commanded_is_a_fault_beyond_the_hold_speed():
+    plant, c, _ = setup('safety.hold_speed=0.5')
+    q = np.array([j.initial_position for j in plant.joints])
+    c.step(0.0, q, np.zeros(3))
+    c.step(0.001, q, np.array([0.0, 0.5, 0.0]))      # at the limit: allowed
+    assert c.mode == 'holding'
+    c.step(0.002, q, np.array([0.0, -0.5001, 0.0]))
+    assert c.fault is not None and (c.fault.kind, c.fault.joint) == \
+        ('motion_without_command', 'knee')
+
+
+def _heated(time_constant, current, *overrides):
+    # Holding with a constant measured current (the other current rules out of the way).
+    plant, c, _ = setup(f'safety.winding_time_constant=[{time_constant}, {time_constant}, '
+                        f'{time_constant}]', 'safety.rated_current=[10.0, 10.0, 10.0]',
+                        'safety.max_current_error=1000.0', 'safety.plausibility_angle=100.0',
+                        'safety.max_interaction_torque=[1000.0, 1000.0, 1000.0]', *overrides)
+    q = np.array([j.initial_position for j in plant.joints])
+    return c, q, np.array([0.0, current, 0.0])
+
+
+def test_overheating_stops_when_the_i2t_heat_reaches_the_continuous_limit():
+    # heat' = ((i / In)^2 - heat) / tau from 0: heat = (i / In)^2 (1 - exp(-t / tau)), 1 at
+    # t = -tau ln(1 - (In / i)^2): 0.2877 s for tau = 1 s and i = 2 In.
+    c, q, current = _heated(1.0, 20.0)
+    expected = -math.log(1.0 - 0.25)
+    t = 0.0
+    while c.mode != 'fault' and t < 1.0:
+        c.step(t, q, np.zeros(3), current)
+        t = round(t + PERIOD, 9)
+    assert (c.fault.kind, c.fault.joint) == ('overheating', 'knee')
+    assert abs(c.fault.time - expected) <= 2 * PERIOD
+    assert c.heat[0] == 0.0
+    with pytest.raises(MotionRefused, match='overheating'):
+        c.reset_fault()       # until it has cooled below safety.thermal_derate
+
+
+def test_a_hot_winding_derates_the_motion_voltage_down_to_the_gravity_hold():
+    c, q, current = _heated(1.0, 0.0)
+    c.step(0.0, q, np.zeros(3), current)
+    c.start_exercise(0.0)
+    supply = c.plant.supply_voltage
+    behind = q + np.array([0.0, math.radians(5.0), 0.0])   # kp e = 21.8 N m beyond gravity
+    # What holds the leg against gravity there (the literal Lagrange gravity, independent of
+    # the controller's).
+    joints, _ = pack(c.plant)
+    knee = c.plant.joints[KNEE]
+    gain = knee.resistance / (knee.gear_ratio * knee.torque_constant)
+    hold = abs(gain * gravity_vector(behind, joints, np.array(c.plant.gravity))[KNEE])
+
+    def knee_volts(heat, t):
+        c.state[law.HEAT + KNEE] = heat
+        c.state[law.INTEGRAL:law.INTEGRAL + 3] = 0.0
+        return abs(c.step(t, behind, np.zeros(3), current)[KNEE])
+
+    free = knee_volts(0.5, 0.001)       # cool: not derated
+    assert 0.7 * supply < free < supply
+    # The period first cools the winding (no current) by heat dt / tau (tau = 1 s), then
+    # derates linearly from thermal_derate 0.8 (the whole supply) to 1 (none).
+    heat = 0.9 * (1.0 - PERIOD)
+    assert hold < 0.5 * supply
+    assert knee_volts(0.9, 0.002) == pytest.approx((1.0 - heat) / 0.2 * supply)
+    # At the limit: what holds the leg, never less.
+    assert knee_volts(0.999, 0.003) == pytest.approx(hold)
