@@ -7,8 +7,8 @@ import pytest
 
 from llrr_sim.control.config import ControlConfig, ExerciseConfig, SafetyConfig, from_flat
 from llrr_sim.control.controller import Controller, steps_per_period
-from llrr_sim.control.safety import MotionRefused
-from llrr_sim.control.trajectory import cpm_motion
+from llrr_sim.control.safety import CHECK_RATE, MotionRefused
+from llrr_sim.control.trajectory import cpm_motion, sample
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import JOINT_NAMES, PlantParams
 
@@ -70,6 +70,21 @@ def test_a_plan_too_fast_is_refused_whichever_joint_is_the_fastest(joint):
     with pytest.raises(MotionRefused, match=refusal):
         ctl.follow(0.0, fast_plan(joint, 1.2 * limit))
     assert ctl.mode == 'holding'
+
+
+@pytest.mark.parametrize('joint', range(3))
+def test_a_plan_whose_sampled_peak_is_exactly_the_limit_is_accepted(joint):
+    # The limit set to the largest speed the check finds on the plan (its own samples, at
+    # CHECK_RATE): at the limit is allowed, only above it is refused.
+    motion = fast_plan(joint, 1.0)
+    times = np.linspace(0.0, motion.duration, max(2, math.ceil(motion.duration * CHECK_RATE)))
+    speeds = np.array([np.abs(sample(motion.segments, t)[1]) for t in times])
+    peak = float(speeds.max())
+    assert int(np.argmax(speeds.max(axis=0))) == joint and peak > 0.99
+    ctl = Controller(PLANT, ControlConfig(safety=SafetyConfig(max_speed=peak)))
+    ctl.step(0.0, SEATED, ZERO)
+    ctl.follow(0.0, motion)
+    assert ctl.mode == 'tracking'
 
 
 def test_an_exercise_at_exactly_the_speed_limit_is_accepted():
