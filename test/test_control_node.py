@@ -23,6 +23,9 @@ OVERRIDES = (('exercise.repetitions', 1), ('exercise.hold_time', 0.2),
 START = (('knee.initial_position', -math.pi / 2),)
 PLANT = (('publish_rate', 1000.0), ('real_time_factor', 0.25), ('start_paused', True), *START)
 FILES = (CONFIG / 'llrr.yaml', CONFIG / 'cpm_knee.yaml')
+MODEL_CURRENT_RULES_OFF = (('safety.max_current_error', 1000.0),
+                           ('safety.plausibility_angle', 100.0),
+                           ('safety.max_interaction_torque', [1000.0, 1000.0, 1000.0]))
 
 
 def _ros_args(*pairs):
@@ -230,9 +233,12 @@ def test_the_current_check_reads_the_current_row_of_motor_states(tmp_path):
     from llrr_msgs_py.qos import COMMAND_QOS, DESCRIPTION_QOS, STATE_QOS
 
     domain = fresh_domain()
-    # No stale-state fault however late this driver's timer runs on a busy machine.
+    # No stale-state fault however late this driver's timer runs on a busy machine, and the
+    # rules that compare the currents with the model out of the way (this driver's currents
+    # answer no voltage: test_control_monitor.py has those rules).
     controller = [script('llrr-controller'), *_ros_args(
-        *OVERRIDES, ('safety.max_current', 10.0), ('safety.sensor_timeout', 30.0))]
+        *OVERRIDES, ('safety.max_current', 10.0), ('safety.sensor_timeout', 30.0),
+        *MODEL_CURRENT_RULES_OFF)]
     with node_process(controller, domain, log=tmp_path / 'controller.log'), \
             Harness(domain, name='driver') as harness:
         driver = harness.node
@@ -261,3 +267,39 @@ def test_the_current_check_reads_the_current_row_of_motor_states(tmp_path):
         fault = next(text for text in safety if text.startswith('fault'))
         assert fault.startswith('fault: current on knee: 15 at t = '), fault
         assert float(fault.split('t = ')[1].split()[0]) > switched[0]
+
+
+def test_the_stops_through_ros_latch_report_the_stopping_angle_and_never_restart(
+        twin_and_controller):
+    from std_msgs.msg import Bool
+
+    from llrr_msgs_py.qos import COMMAND_QOS
+
+    harness = twin_and_controller
+    log = _recorder(harness)
+    _resume_and_hold(harness, log)
+    # The protective stop (service): held under power, reset at once.
+    answer = _call(harness, '/llrr_controller/protective_stop')
+    assert answer.success and 'category 2' in answer.message, answer.message
+    answer = _reset_fault(harness, lambda answer: answer.success)
+    assert answer.success, answer.message
+    # The emergency stop (topic, engaged): latched, no reset while engaged.
+    button = harness.node.create_publisher(Bool, '/llrr_controller/emergency_stop', COMMAND_QOS)
+    harness.spin_until(lambda: button.get_subscription_count() > 0, timeout=30.0)
+    button.publish(Bool(data=True))
+    harness.spin_until(lambda: any('emergency_stop (category 1)' in text
+                                   for text in log['safety']), timeout=30.0)
+    answer = _call(harness, '/llrr_controller/reset_fault')
+    assert not answer.success and 'engaged' in answer.message, answer.message
+    button.publish(Bool(data=False))
+    # Held to rest, the drivers off, the leg (no brake) falls to rest: the stopping angle.
+    harness.spin_until(lambda: any('stopping angle' in text for text in log['safety']),
+                       timeout=90.0)
+    final = next(text for text in log['safety'] if 'stopping angle' in text)
+    assert 'drivers off' in final
+    answer = _reset_fault(harness, lambda answer: answer.success)
+    assert answer.success and '~/start' in answer.message, answer.message
+    harness.spin_for(1.0)
+    assert log['safety'][-1] == 'holding'   # no restart by itself
+    answer = _call(harness, '/llrr_controller/emergency_stop')
+    assert answer.success and 'emergency_stop (category 1)' in answer.message, answer.message
