@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Final
 
 import numpy as np
-from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+from matplotlib.animation import FFMpegWriter, PillowWriter
 from matplotlib.artist import Artist
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -192,9 +192,12 @@ class LegAnimation:
             writer = FFMpegWriter(fps=self.timing.fps)
         else:
             raise AnimationError(f'{target}: the output must end in .gif or .mp4')
-        animation = FuncAnimation(self.figure, self.draw, frames=self.timing.count,
-                                  blit=False, repeat=False)
-        animation.save(str(target), writer=writer, dpi=DPI)
+        # Each frame drawn once: FuncAnimation.save draws it for the screen, then again
+        # for the file (twice the time, and a run of a minute takes minutes).
+        with writer.saving(self.figure, str(target), dpi=DPI):
+            for k in range(self.timing.count):
+                self.draw(k)
+                writer.grab_frame()
         return target
 
 
