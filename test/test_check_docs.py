@@ -1,6 +1,6 @@
 """scripts/check_docs.py: which shell lines of the docs it runs, and how (no line is run here).
 
-Running them is `./dev docs`; this checks, fast, that every
+Running them is `./dev docs` (in .ci/run after ./dev test); this checks, fast, that every
 documented command is either run or skipped for a stated reason, and that no foreground line
 starts a node that never ends.
 """
@@ -22,7 +22,8 @@ sys.modules['check_docs'] = check_docs
 _SPEC.loader.exec_module(check_docs)
 
 #: Commands that run until Ctrl-C unless told otherwise.
-SERVERS = re.compile(r'^(llrr-plant|llrr-recorder|llrr-shadow|llrr-controller|llrr fleet)\b')
+SERVERS = re.compile(
+    r'^(llrr-plant|llrr-recorder|llrr-shadow|llrr-controller|llrr fleet|llrr view)\b')
 BOUNDED = re.compile(r'max_duration:=|--duration|--help')
 
 
