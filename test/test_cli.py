@@ -15,6 +15,7 @@ from test_plant_node import FIG5_FILES, STEP, params_args, plant_argv
 
 from llrr_msgs_py.conversions import TELEMETRY_FIELDS
 from llrr_sim.cli.demo import RECORDED_FIRST
+from llrr_sim.cli.main import retype_command
 from llrr_sim.twin.config import PARAMETER_SPECS
 
 pytestmark = pytest.mark.ros
@@ -266,6 +267,17 @@ def test_no_plant_is_a_one_line_error():
     assert result.stderr.strip().splitlines() == [
         'llrr reset: error: timed out waiting for service /llrr_plant/reset '
         '(is llrr_plant running on this ROS_DOMAIN_ID?)']
+
+
+def test_the_demos_hint_names_an_llrr_the_shell_finds(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    venv_llrr = tmp_path / '.venv' / 'bin' / 'llrr'
+    venv_llrr.parent.mkdir(parents=True)
+    venv_llrr.touch()
+    assert retype_command(str(venv_llrr), None) == '.venv/bin/llrr'  # ./dev demo, no venv
+    assert retype_command(str(venv_llrr), '/usr/bin/llrr') == '.venv/bin/llrr'  # another one
+    assert retype_command(str(venv_llrr), str(venv_llrr)) == 'llrr'  # an activated venv
+    assert retype_command('-c', None) == 'llrr'  # not started as the llrr script
 
 
 def test_demo_records_the_papers_step_as_the_offline_simulator_predicts(tmp_path):

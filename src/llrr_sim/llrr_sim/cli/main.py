@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import signal
 import sys
 from collections.abc import Sequence
@@ -40,8 +41,21 @@ def _demo(args: argparse.Namespace, out: TextIO) -> None:
     from llrr_sim.cli.demo import run_demo
 
     result = run_demo(args, out)
+    llrr = retype_command(sys.argv[0], shutil.which('llrr'))
     print(f'bag:  {result.bag}\nplot: {result.plot}\n'
-          f'(llrr bag info {result.bag}; llrr bag export {result.bag})', file=out)
+          f'({llrr} bag info {result.bag}; {llrr} bag export {result.bag})', file=out)
+
+
+def retype_command(invoked: str, on_path: str | None) -> str:
+    """Return how to type this ``llrr`` again: its name if the PATH finds it, else its path.
+
+    ``./dev demo`` runs ``.venv/bin/llrr`` from a shell whose PATH has no venv: a hint that
+    says ``llrr bag info`` would be the new user's first "command not found".
+    """
+    here = Path(invoked)
+    if here.name != 'llrr' or (on_path and Path(on_path).resolve() == here.resolve()):
+        return 'llrr'
+    return os.path.relpath(here)
 
 
 def build_parser() -> argparse.ArgumentParser:
