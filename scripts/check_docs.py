@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Final
 
 ROOT: Final = Path(__file__).resolve().parents[1]
-LINE_TIMEOUT: Final = 600.0
+LINE_TIMEOUT: Final = 1200.0  # the README's llrr identify alone took 5 min at load 15 on 2 cores
 STOP_TIMEOUT: Final = 30.0
 #: (pattern of a line, why the checker does not run it); the first match wins.
 SKIPS: Final = (
