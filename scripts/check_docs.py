@@ -15,7 +15,7 @@ are skipped, each for the reason :data:`SKIPS` gives; the list is printed first.
 
 DDS stays on this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the caller's
 ``ROS_DOMAIN_ID`` (required); run it as ``./dev docs`` for a private network namespace.
-Exit status: 0 every line passed, 1 a line failed, 2 usage.
+Exit status: 0 every line passed, 1 a line failed, 2 usage, 130 Ctrl-C.
 """
 
 from __future__ import annotations
@@ -260,6 +260,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         logs = scratch / 'logs'
         logs.mkdir()
         failures = check(blocks, workdir, environment(args.venv.resolve()), logs)
+    except KeyboardInterrupt:  # the block's jobs were stopped on the way out
+        print('check_docs: interrupted', file=sys.stderr)
+        return 130
     finally:
         if args.keep:
             print(f'check_docs: clone and logs kept in {scratch}')
