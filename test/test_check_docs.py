@@ -70,3 +70,10 @@ def test_inputs_the_docs_name_are_shipped():
         shipped = r'(?:^|\s|=|\[|,)((?:config|docs)/[\w./-]+\.(?:yaml|csv))'
         for name in re.findall(shipped, line.text):
             assert (ROOT / name).is_file(), (line, name)
+
+
+def test_ci_runs_the_docs_after_the_tests():
+    steps = [line.split('#')[0].strip() for line in
+             (ROOT / '.ci' / 'run').read_text(encoding='utf-8').splitlines()
+             if line.startswith('./dev ')]
+    assert steps == ['./dev demo', './dev test', './dev docs']
