@@ -33,6 +33,7 @@ from llrr_sim.control.closed_loop import (
 )
 from llrr_sim.control.config import ControlConfig
 from llrr_sim.control.safety import MotionRefused
+from llrr_sim.faults.spec import Fault
 from llrr_sim.model.params import PlantParams
 
 FloatArray = NDArray[np.float64]
@@ -47,6 +48,7 @@ class ExerciseCase:
     control: ControlConfig
     integration_step: float
     disturbance: Disturbance | None = None
+    faults: tuple[Fault, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -135,7 +137,9 @@ def _run_started(starts: Sequence[ExerciseStart], threads: int) -> list[Outcome]
             np.array([s.joints for s in starts]), np.array([s.plant for s in starts]),
             _offsets([len(s.disturbance_time) for s in starts]),
             np.concatenate([s.disturbance_time for s in starts]),
-            np.concatenate([s.disturbance_torque for s in starts]), state, events,
+            np.concatenate([s.disturbance_torque for s in starts]),
+            _offsets([len(s.faults) for s in starts]), np.concatenate([s.faults for s in starts]),
+            state, events,
             _offsets([len(c.segments) for c in controllers]),
             np.concatenate([c.segments for c in controllers]),
             np.array([c.gains for c in controllers]), np.array([c.settings for c in controllers]),
@@ -166,7 +170,7 @@ def run_batch(cases: Sequence[ExerciseCase], *, threads: int = 1) -> list[Outcom
     for case in cases:
         try:
             starts.append(prepare_exercise(case.plant, case.control, case.integration_step,
-                                           case.disturbance))
+                                           case.disturbance, faults=case.faults))
         except MotionRefused as refusal:
             results.append(refused(str(refusal)))
             continue

@@ -12,6 +12,7 @@ a batch (:mod:`llrr_sim.control.batch`) alike.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -23,6 +24,7 @@ from llrr_sim.control.config import ControlConfig
 from llrr_sim.control.controller import Controller, steps_per_period
 from llrr_sim.control.safety import SafetyEvent
 from llrr_sim.control.trajectory import Motion
+from llrr_sim.faults.spec import Fault, fault_table
 from llrr_sim.model import hybrid
 from llrr_sim.model.packing import pack
 from llrr_sim.model.params import PlantParams
@@ -148,12 +150,13 @@ class ExerciseStart:
     n_periods: int
     disturbance_time: FloatArray
     disturbance_torque: FloatArray
+    faults: FloatArray
 
 
 def prepare_exercise(plant: PlantParams, config: ControlConfig, integration_step: float,
                      disturbance: Disturbance | None = None, *,
-                     model: PlantParams | None = None, duration: float | None = None
-                     ) -> ExerciseStart:
+                     model: PlantParams | None = None, duration: float | None = None,
+                     faults: Sequence[Fault] = ()) -> ExerciseStart:
     """Start the configured exercise from the plant's initial state, nothing simulated yet.
 
     The controller takes the initial posture at t = 0 and starts the exercise (the checks
@@ -177,31 +180,34 @@ def prepare_exercise(plant: PlantParams, config: ControlConfig, integration_step
                       else (np.empty(0), np.empty((0, 3))))
     return ExerciseStart(controller, motion, x, modes, joints, table, integration_step, steps,
                          math.ceil(total / (steps * integration_step) - 1e-9),
-                         np.ascontiguousarray(times), np.ascontiguousarray(torques))
+                         np.ascontiguousarray(times), np.ascontiguousarray(torques),
+                         fault_table(faults))
 
 
 def run_exercise(plant: PlantParams, config: ControlConfig, integration_step: float,
                  disturbance: Disturbance | None = None, *,
-                 model: PlantParams | None = None, duration: float | None = None
-                 ) -> ExerciseRun:
+                 model: PlantParams | None = None, duration: float | None = None,
+                 faults: Sequence[Fault] = ()) -> ExerciseRun:
     """Run the configured exercise from the plant's initial state; return the log.
 
     :param model: the plant as the controller believes it to be (default: ``plant``).
     :param duration: simulated seconds (default: the exercise plus :data:`TAIL`); a fault
         ends the run :data:`FAULT_TAIL` seconds later.
+    :param faults: faults injected into the run (:mod:`llrr_sim.faults`); the log's voltage
+        is then what the motors got.
     :raises MotionRefused: if the exercise may not start (nothing is simulated).
     :raises ParameterError: if the control period is not a whole number of steps.
     """
     start = prepare_exercise(plant, config, integration_step, disturbance, model=model,
-                             duration=duration)
+                             duration=duration, faults=faults)
     c = start.controller
     log = np.empty((start.n_periods + 1, law.N_LOG))
     metrics = np.zeros(law.N_METRICS)
     rows = law.closed_loop(start.x, start.modes, integration_step, start.steps,
                            start.n_periods, start.joints, start.plant, start.disturbance_time,
-                           start.disturbance_torque, c.state, c.events_table, c.segments,
-                           c.gains, c.settings, c.soft, c.joints, c.plant_table, FAULT_TAIL,
-                           metrics, log)
+                           start.disturbance_torque, start.faults, c.state, c.events_table,
+                           c.segments, c.gains, c.settings, c.soft, c.joints, c.plant_table,
+                           FAULT_TAIL, metrics, log)
     log = log[:rows]
 
     def columns(first: int) -> FloatArray:

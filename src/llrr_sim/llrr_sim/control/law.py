@@ -33,6 +33,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from llrr_sim.control.trajectory import DURATION, START, sample_vec
+from llrr_sim.faults import kernels as faulting
 from llrr_sim.model import hybrid, integrator
 from llrr_sim.model.dynamics import gravity_torques, joint_torques, links
 from llrr_sim.model.hybrid import State
@@ -56,7 +57,7 @@ from llrr_sim.model.packing import (
     joint_rows,
     plant_row,
 )
-from llrr_sim.model.vec3 import Vec
+from llrr_sim.model.vec3 import Vec, add
 
 FloatArray = NDArray[np.float64]
 #: A read-only table of three joint rows as tuples (the gains, the soft range) and the
@@ -457,10 +458,10 @@ def _measure(metrics: FloatArray, log: FloatArray, k: int, t: float, state: Floa
 def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
                 n_periods: int, joints: FloatArray, plant: FloatArray,
                 disturbance_time: FloatArray, disturbance_torque: FloatArray,
-                state: FloatArray, events: FloatArray, segments: FloatArray,
-                gains: FloatArray, settings: FloatArray, soft: FloatArray,
-                model_joints: FloatArray, model_plant: FloatArray, fault_tail: float,
-                metrics: FloatArray, log: FloatArray) -> int:
+                faults: FloatArray, state: FloatArray, events: FloatArray,
+                segments: FloatArray, gains: FloatArray, settings: FloatArray,
+                soft: FloatArray, model_joints: FloatArray, model_plant: FloatArray,
+                fault_tail: float, metrics: FloatArray, log: FloatArray) -> int:
     """Run ``n_periods`` control periods of ``steps`` integration steps against the plant.
 
     The plant state ``x``/``modes`` (tables ``joints``/``plant``, only read) and the
@@ -468,8 +469,11 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
     reference, position, velocity, the voltage applied over the period, current) goes into
     ``metrics`` (zeros at the start, :data:`N_METRICS`) and, unless it has no rows, into
     ``log`` (:data:`N_LOG` columns). The disturbance is held (zero-order) from each of its
-    times, zero before the first. The run ends ``fault_tail`` seconds after a fault; the
-    rows are returned.
+    times, zero before the first. ``faults`` is a fault table (:mod:`llrr_sim.faults.
+    kernels`, only read; no rows for none): each period the plant's tables follow it, the
+    controller is given the measurement it says, the plant gets its voltages and its torque
+    besides the disturbance. The run ends ``fault_tail`` seconds after a fault; the rows are
+    returned.
     """
     row = -1
     voltage, torque = ZERO, ZERO
@@ -483,13 +487,36 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
     gain_rows, setting_values, soft_rows = limits(gains, settings, soft)
     lost = 0.0
     rows = n_periods + 1
+    # Faults: their table's memory, the commands' ring, the plant's faulted joint table,
+    # the last measurement that arrived and the fault torque of the period.
+    faulty = faults.shape[0] > 0
+    table = faults.copy()
+    work = np.zeros(faulting.work_size(table, steps * h))
+    faulted, signature = joints.copy(), -1
+    seen = (ZERO, ZERO, ZERO, 0.0)
+    fault_torque = ZERO
     for k in range(n_periods + 1):
         t = k * steps * h
         if k < n_periods:
-            voltage = period_inlined(state, events, segments, t, plant_state[0:3],
-                                     plant_state[3:6], plant_state[6:9], True, t,
-                                     gain_rows, setting_values, soft_rows, model_rows,
-                                     model_constants)
+            measured = (plant_state[0:3], plant_state[3:6], plant_state[6:9], t)
+            if faulty:
+                signature, changed, plant_state, plant_modes = faulting.refresh_plant(
+                    table, t, signature, joints, faulted, plant_state, plant_modes,
+                    plant_constants, held)
+                if changed:
+                    plant_rows, cached = joint_rows(faulted), False
+                sensed = faulting.sensed(table, t, plant_state[0:3], plant_state[3:6],
+                                         plant_state[6:9])
+                if sensed[3]:  # arrived
+                    seen = (sensed[0], sensed[1], sensed[2], t)
+                measured = seen
+            voltage = period_inlined(state, events, segments, t, measured[0], measured[1],
+                                     measured[2], True, measured[3], gain_rows,
+                                     setting_values, soft_rows, model_rows, model_constants)
+            if faulty:
+                voltage = faulting.actuated(table, work, t, voltage, plant_constants[SUPPLY])
+                fault_torque = faulting.fault_torque(table, t, plant_state[0:3],
+                                                     plant_state[3:6])
         _measure(metrics, log, k, t, state, plant_state, voltage)
         if k == n_periods or (state[MODE] == FAULT and t >= state[FAULT_TIME] + fault_tail):
             rows = k + 1
@@ -507,11 +534,12 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
             if row + 1 < disturbance_time.shape[0]:
                 until = math.ceil((disturbance_time[row + 1] - now) / h - 1e-9)
                 chunk = max(1, min(chunk, until))
+            total = add(torque, fault_torque) if faulty else torque
             for _ in range(chunk):
                 plant_state, plant_modes, rates, event_values, cached, lost = integrator.step(
-                    plant_state, plant_modes, rates, event_values, cached, voltage, torque,
+                    plant_state, plant_modes, rates, event_values, cached, voltage, total,
                     held, h, lost, plant_rows, plant_constants)
-                held = torque
+                held = total
             done += chunk
     for i in range(hybrid.N_STATE):
         x[i] = plant_state[i]
@@ -524,7 +552,8 @@ def _closed_loops(x: FloatArray, modes: NDArray[np.int64], h: FloatArray,
                   steps: NDArray[np.int64], n_periods: NDArray[np.int64], joints: FloatArray,
                   plant: FloatArray, disturbance_rows: NDArray[np.int64],
                   disturbance_time: FloatArray, disturbance_torque: FloatArray,
-                  state: FloatArray, events: FloatArray, segment_rows: NDArray[np.int64],
+                  fault_rows: NDArray[np.int64], faults: FloatArray, state: FloatArray,
+                  events: FloatArray, segment_rows: NDArray[np.int64],
                   segments: FloatArray, gains: FloatArray, settings: FloatArray,
                   soft: FloatArray, model_joints: FloatArray, model_plant: FloatArray,
                   fault_tail: float, metrics: FloatArray) -> None:
@@ -533,7 +562,8 @@ def _closed_loops(x: FloatArray, modes: NDArray[np.int64], h: FloatArray,
     Per exercise ``b``, row ``b`` of each argument: of ``x`` (B, 9), ``modes`` (B, 3),
     ``h``, ``steps``, ``n_periods`` (B,), the tables (B, ...), ``state``, ``events``,
     ``metrics``. Its disturbance rows are ``disturbance_rows[b]:disturbance_rows[b + 1]``
-    of ``disturbance_time``/``disturbance_torque``, its motion's segments
+    of ``disturbance_time``/``disturbance_torque``, its fault table
+    ``fault_rows[b]:fault_rows[b + 1]`` of ``faults``, its motion's segments
     ``segment_rows[b]:segment_rows[b + 1]`` of ``segments``. Each exercise is the same
     sequential computation as alone: the results depend neither on the batch nor on the
     thread count.
@@ -542,10 +572,10 @@ def _closed_loops(x: FloatArray, modes: NDArray[np.int64], h: FloatArray,
     for b in prange(x.shape[0]):
         first, last = disturbance_rows[b], disturbance_rows[b + 1]
         closed_loop(x[b], modes[b], h[b], steps[b], n_periods[b], joints[b], plant[b],
-                    disturbance_time[first:last], disturbance_torque[first:last], state[b],
-                    events[b], segments[segment_rows[b]:segment_rows[b + 1]], gains[b],
-                    settings[b], soft[b], model_joints[b], model_plant[b], fault_tail,
-                    metrics[b], no_log)
+                    disturbance_time[first:last], disturbance_torque[first:last],
+                    faults[fault_rows[b]:fault_rows[b + 1]], state[b], events[b],
+                    segments[segment_rows[b]:segment_rows[b + 1]], gains[b], settings[b],
+                    soft[b], model_joints[b], model_plant[b], fault_tail, metrics[b], no_log)
 
 
 #: :func:`_closed_loops` in numba's threads, and in the calling thread only (safe from

@@ -22,6 +22,7 @@ from llrr_sim.argtypes import EXIT_FAILED, EXIT_USAGE, OneLineParser, check_writ
 from llrr_sim.control.closed_loop import Disturbance, ExerciseRun, run_exercise
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.exercise.output import figure, report, write_csv
+from llrr_sim.faults.spec import Fault, FaultError, load_faults, parse_entry
 from llrr_sim.loader import LOAD_ERRORS, ExerciseSettings, load, parse_assignment
 from llrr_sim.parameters import InputError
 from llrr_sim.scene import animation
@@ -33,7 +34,8 @@ from llrr_sim.simulate.profile import read_profile
 PROG: Final = 'llrr-exercise'
 EXIT_REFUSED: Final = 3
 EXIT_FAULT: Final = 4
-USER_ERRORS: Final = LOAD_ERRORS  # also what profiles and output checks raise (InputError)
+# LOAD_ERRORS are also what profiles and output checks raise (InputError).
+USER_ERRORS: Final = (*LOAD_ERRORS, FaultError)
 
 DESCRIPTION: Final = ('Run a continuous-passive-motion exercise in closed loop against the '
                       'LLRR model (controller, safety monitor, plant; no ROS); write a CSV '
@@ -43,6 +45,10 @@ parameters: the llrr_plant sections of the files give the plant (as llrr-simulat
   llrr_controller sections give exercise.*, controller.* and safety.*; files are merged
   in order, then --set overrides apply, values are YAML:
   --set exercise.repetitions=1 --set controller.feedforward=none --set gravity=[0,0,0]
+faults: --fault FILE.yaml (one fault, a list, or faults: [...]) or --fault ENTRY, an
+  entry being kind,key=value,... (repeatable; docs/safety.md, Faults, lists the kinds):
+  --fault clonus,joint=knee,onset=2,end=5,amplitude=4,frequency=6
+  --fault power_loss,onset=1.5,brake=40
 disturbance CSV: header time,hip,knee,ankle (s, N m, external joint torque); times start
   at 0 and increase strictly; each row holds until the next (zero-order hold).
 output CSV: time, then <joint>_reference,_position,_velocity,_voltage,_current for hip,
@@ -69,6 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help='override one parameter (repeatable; NAME:=VALUE works too)')
     parser.add_argument('--disturbance', metavar='CSV',
                         help='external joint torques over time (a spasm, a hand)')
+    parser.add_argument('--fault', action='append', default=[], metavar='FILE|ENTRY',
+                        dest='faults',
+                        help='inject faults: a YAML file (.yaml/.yml) or kind,key=value,... '
+                             '(repeatable)')
     parser.add_argument('--duration', type=positive, metavar='SECONDS',
                         help='simulated time (default: the exercise plus 0.5 s)')
     parser.add_argument('--output', metavar='CSV', help='write the log as CSV')
@@ -113,6 +123,7 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
     overrides = [parse_assignment(item) for item in args.overrides]
     settings = load(args.params, overrides)
     disturbance = _disturbance(args.disturbance) if args.disturbance else None
+    faults = _faults(args.faults)
     if args.animate and Path(args.animate).suffix not in animation.SUFFIXES:
         raise InputError(f'--animate {args.animate}: must end in .gif or .mp4')
     for target in (args.output, args.report, args.plot, args.animate):
@@ -121,7 +132,8 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
     for warning in settings.warnings:
         print(f'{PROG}: warning: {warning}', file=sys.stderr)
     run = run_exercise(settings.plant.params, settings.control,
-                       settings.plant.integration_step, disturbance, duration=args.duration)
+                       settings.plant.integration_step, disturbance, duration=args.duration,
+                       faults=faults)
     _write(args, run, settings)
     if args.animate:
         leg = load_leg(args.params, overrides)
@@ -137,6 +149,16 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
 def _disturbance(path: str) -> Disturbance:
     profile = read_profile(path, kind='disturbance')
     return Disturbance(np.array(profile.times), np.array(profile.volts))
+
+
+def _faults(items: Sequence[str]) -> tuple[Fault, ...]:
+    faults: list[Fault] = []
+    for item in items:
+        if Path(item).suffix in ('.yaml', '.yml'):
+            faults.extend(load_faults(item))
+        else:
+            faults.append(parse_entry(item))
+    return tuple(faults)
 
 
 def _write(args: argparse.Namespace, run: ExerciseRun, settings: ExerciseSettings) -> None:

@@ -273,6 +273,22 @@ class Simulator:
                     self._x[3 + j] = 0.0
         self._modes = _settled_modes(self._x, self._joints, self._plant)
 
+    @property
+    def state(self) -> FloatArray:
+        """A copy of the state ``(q, qd, i)`` (9,)."""
+        return self._x.copy()
+
+    def override(self, joints: FloatArray, x: FloatArray) -> None:
+        """Go on from state ``x`` (9,) with the joint table ``joints`` until the next override.
+
+        For faults (:mod:`llrr_sim.faults`), which change the joint table (an open motor, a
+        brake, friction) and the currents; the parameters stay those in force. The modes of
+        the joints at rest are resolved again, with the external torque held so far.
+        """
+        self._joints[:] = joints
+        self._x[:] = x
+        self._modes = _settled_modes(self._x, self._joints, self._plant)
+
     def advance(self, voltages: ArrayLike, n_steps: int = 1,
                 external_torque: ArrayLike | None = None) -> None:
         """Integrate ``n_steps`` steps holding ``voltages`` (V, shape (3,)) constant.

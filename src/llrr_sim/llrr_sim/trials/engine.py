@@ -67,7 +67,7 @@ def run_chunk(study: Study, inputs: Mapping[str, NDArray[Any]]) -> list[Outcome]
             invalid[index] = refused(f'invalid parameters: {error}')
             continue
         cases.append(ExerciseCase(settings.plant.params, settings.control,
-                                  settings.plant.integration_step))
+                                  settings.plant.integration_step, faults=study.faults))
     ran = iter(run_batch(cases))
     return [invalid[index] if index in invalid else next(ran) for index in range(count)]
 

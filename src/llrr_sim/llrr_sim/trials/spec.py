@@ -12,6 +12,8 @@ Layout (docs/trials.md)::
     sampling: {method: lhs, runs: 64, seed: 1}   # grid (levels: N) | lhs | sobol | saltelli
     chunk_size: 16                               # runs per task and per Parquet file
     report: {rms_bar: 1 deg}                     # read by llrr trial report (report_section.py)
+    faults:                                      # injected into every run (docs/safety.md)
+      - {kind: clonus, joint: knee, onset: 2.0, amplitude: 3.0, frequency: 6.0}
 
 :func:`load_study` checks everything before any run: a wrong key or value is one
 :class:`SpecError` line naming it.
@@ -32,13 +34,14 @@ import yaml
 from numpy.typing import NDArray
 
 from llrr_sim import loader
+from llrr_sim.faults.spec import Fault, FaultError, parse_faults
 from llrr_sim.loader import LOAD_ERRORS, ExerciseSettings
 from llrr_sim.parameters import did_you_mean
 from llrr_sim.trials import sampling
 from llrr_sim.trials.report_section import ReportSectionError, check_report
 from llrr_sim.trials.sampling import Choice, Distribution, FloatArray, Variable
 
-SECTIONS: Final = ('fixed', 'varied', 'sampling', 'chunk_size', 'report')
+SECTIONS: Final = ('fixed', 'varied', 'sampling', 'chunk_size', 'report', 'faults')
 _SHAPES: Final = {'uniform': ('low', 'high'), 'normal': ('mean', 'sd'),
                   'lognormal': ('median', 'sigma')}
 Assignment = tuple[str, Any]
@@ -63,6 +66,7 @@ class Study:
     chunk_size: int
     report: Mapping[str, Any] = field(default_factory=dict)
     base: tuple[Assignment, ...] = ()
+    faults: tuple[Fault, ...] = ()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -121,10 +125,13 @@ def to_yaml(study: Study) -> dict[str, Any]:
     method = {'method': study.method, 'runs': study.runs, 'seed': study.seed}
     if study.method == 'grid':
         method['levels'] = study.levels
-    return {'fixed': {'params': [str(path) for path in study.fixed],
-                      'set': dict(study.overrides)},
-            'varied': varied, 'sampling': method, 'chunk_size': study.chunk_size,
-            'report': dict(study.report)}
+    out = {'fixed': {'params': [str(path) for path in study.fixed],
+                     'set': dict(study.overrides)},
+           'varied': varied, 'sampling': method, 'chunk_size': study.chunk_size,
+           'report': dict(study.report)}
+    if study.faults:  # only then: the fingerprints of studies without faults stay
+        out['faults'] = [fault.describe() for fault in study.faults]
+    return out
 
 
 def load_study(path: str | Path) -> Study:
@@ -173,10 +180,14 @@ def _parse(source: Path, raw: Any) -> Study:
         check_report(report, variables)
     except ReportSectionError as error:
         raise SpecError(str(error)) from None
+    try:
+        faults = parse_faults(top.get('faults', []))
+    except FaultError as error:
+        raise SpecError(str(error)) from None
     base = _base(files, overrides)
     return Study(source=source, fixed=files, overrides=overrides, variables=variables,
                  method=method, runs=runs, seed=seed, levels=levels, chunk_size=chunk_size,
-                 report=report, base=base)
+                 report=report, base=base, faults=faults)
 
 
 def _base(files: Sequence[Path], overrides: Sequence[Assignment]) -> tuple[Assignment, ...]:

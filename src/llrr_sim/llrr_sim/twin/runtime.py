@@ -4,7 +4,9 @@
 gives ``time.monotonic_ns``, tests a fake one). Each :meth:`TwinRuntime.tick` takes the
 integration steps the clock owes (all of them at ``real_time_factor`` 0, up to a time
 budget) and returns the samples due at the publish boundaries it crossed. Commands go in
-through :meth:`~TwinRuntime.receive`; pause, resume, step and reset change an explicit
+through :meth:`~TwinRuntime.receive`; faults through :meth:`~TwinRuntime.inject_faults`
+(:mod:`llrr_sim.faults`, the functions the offline closed loop applies); pause, resume, step
+and reset change an explicit
 :class:`RunState`; :meth:`~TwinRuntime.report` sums up what happened for diagnostics.
 
 The driver's loop is: ``wait = runtime.wait_ns()``; tick when it is 0, else sleep up to
@@ -24,6 +26,8 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from llrr_sim.faults.live import LiveFaults
+from llrr_sim.faults.spec import Fault
 from llrr_sim.model import sampling
 from llrr_sim.model.params import JOINT_NAMES, PlantParams
 from llrr_sim.model.simulator import PlantSample, Simulator, plant_sample
@@ -138,6 +142,8 @@ class TwinRuntime:
         self._config = config
         self._clock = clock
         self._sim = Simulator(config.packed, settings.integration_step)
+        self._faults = LiveFaults(self._sim, config.packed.joints,
+                                  settings.steps_per_publish * settings.integration_step)
         self._hold = CommandHold(settings.command_timeout_ns)
         self._state = RunState.PAUSED if settings.start_paused else RunState.RUNNING
         self._after_fault = self._state
@@ -164,6 +170,11 @@ class TwinRuntime:
     def fault(self) -> str:
         """Why the twin is faulted, ``''`` when it is not."""
         return self._fault
+
+    @property
+    def faults(self) -> tuple[Fault, ...]:
+        """The faults injected since the last reset or clear (onsets in simulated s)."""
+        return self._faults.faults
 
     @property
     def config(self) -> TwinConfig:
@@ -218,11 +229,24 @@ class TwinRuntime:
         self._external_torque[joint] = torque
         return True
 
+    def inject_faults(self, faults: Sequence[Fault]) -> Answer:
+        """Inject ``faults``, their onsets and ends counted from now (simulated time)."""
+        self._faults.inject(faults, self.time)
+        kinds = ', '.join(fault.kind for fault in faults)
+        return Answer(True, f'{len(faults)} faults injected at t = {self.time:.9g} s: {kinds}')
+
+    def clear_faults(self) -> Answer:
+        """Remove every fault; the plant is whole again from the next step."""
+        count = len(self._faults.faults)
+        self._faults.clear()
+        return Answer(True, f'{count} faults cleared at t = {self.time:.9g} s')
+
     def configure(self, config: TwinConfig) -> None:
         """Use ``config`` from the next step on; the state is kept (see ``set_params``)."""
         old, new = self._config.settings, config.settings
         if config.plant != self._config.plant:
             self._sim.set_params(config.packed)
+            self._faults.rebase(config.packed.joints)
         self._hold.timeout_ns = new.command_timeout_ns
         self._per_publish = new.steps_per_publish
         if new.real_time_factor != old.real_time_factor:
@@ -261,6 +285,8 @@ class TwinRuntime:
     def reset(self) -> Answer:
         """Return to the initial state at t = 0 and clear a fault; running stays running."""
         self._sim.reset()
+        self._faults.clear()
+        self._faults.rebase(self._config.packed.joints)
         self._pending_steps = 0
         if self._state is RunState.FAULTED:
             self._state, self._fault = self._after_fault, ''
@@ -325,11 +351,15 @@ class TwinRuntime:
         while done < owed and self._state is not RunState.FAULTED:
             chunk = min(owed - done, per_publish - sim.steps % per_publish)
             done += chunk
+            command, torque = self._command, self._external_torque
+            if self._faults:
+                command, torque = self._faults.before_chunk(sim.time, command, torque,
+                                                            sim.params.supply_voltage)
             if (sim.steps + chunk) % per_publish:
-                sim.advance(self._command, chunk, self._external_torque)
+                sim.advance(command, chunk, torque)
             else:  # a publish boundary: integrate and sample in one call
                 rows = sampling.new_block()
-                finite = sim.advance_sampled(self._command, chunk, self._external_torque, rows)
+                finite = sim.advance_sampled(command, chunk, torque, rows)
                 self._output(outputs, now, rows, finite)
             if self._clock() > deadline:
                 break
@@ -346,6 +376,8 @@ class TwinRuntime:
             self._state = RunState.FAULTED
             self._fault = f'model state not finite at t = {self.time:.9g} s'
             return
+        if self._faults and not self._faults.sense(self.time, rows):
+            return  # states lost: nothing published
         self._last_output_ns = now
         self._window.note(rows)
         outputs.append(Output(self.time, rows, self._command))

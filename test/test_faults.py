@@ -1,0 +1,416 @@
+"""Faults in the twin: parsing, each kind against a derived expectation, offline and live."""
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from llrr_sim import loader
+from llrr_sim.control.batch import ExerciseCase, run_batch
+from llrr_sim.control.closed_loop import run_exercise, spasm
+from llrr_sim.control.trajectory import sample
+from llrr_sim.exercise import cli
+from llrr_sim.faults import kernels
+from llrr_sim.faults.spec import (
+    KINDS,
+    FaultError,
+    fault_table,
+    load_faults,
+    parse_entry,
+    parse_fault,
+    parse_faults,
+)
+from llrr_sim.model import sampling
+from llrr_sim.model.packing import COULOMB, STATIC, pack
+from llrr_sim.model.simulator import Simulator
+from llrr_sim.twin.config import build_config
+from llrr_sim.twin.runtime import TwinRuntime
+
+ROOT = Path(__file__).resolve().parents[1]
+HIP, KNEE, ANKLE = 0, 1, 2
+
+
+def settings(*overrides, example='cpm_knee'):
+    return loader.load([ROOT / 'config/llrr.yaml', ROOT / f'config/{example}.yaml'],
+                       [('exercise.repetitions', 1), *overrides])
+
+
+def run(*faults, duration=None, overrides=(), disturbance=None):
+    s = settings(*overrides)
+    return s, run_exercise(s.plant.params, s.control, s.plant.integration_step, disturbance,
+                           duration=duration, faults=[parse_fault(f) for f in faults])
+
+
+def row_at(result, t):
+    return int(np.argmin(np.abs(result.time - t)))
+
+
+# -- parsing ------------------------------------------------------------------------------
+@pytest.mark.parametrize('raw, message', [
+    ({'kind': 'clonnus', 'joint': 'knee', 'onset': 1}, 'did you mean clonus'),
+    ({'kind': 'clonus', 'joint': 'elbow', 'onset': 1, 'amplitude': 2},
+     "unknown joint 'elbow'"),
+    ({'kind': 'clonus', 'joint': 'knee', 'onset': 1}, 'amplitude: required'),
+    ({'kind': 'clonus', 'joint': 'knee', 'onset': 1, 'amplitude': 'x'}, 'expected a number'),
+    ({'kind': 'command_drop', 'joint': 'all', 'onset': 0, 'probability': 1.5},
+     'outside [0, 1]'),
+    ({'kind': 'supply_sag', 'joint': 'hip', 'onset': 0, 'voltage': 5},
+     'acts on every joint'),
+    ({'kind': 'obstruction', 'joint': 'all', 'onset': 0, 'angle': 0, 'stiffness': 1},
+     'unknown joint'),
+    ({'kind': 'encoder_offset', 'joint': 'hip', 'onset': 2, 'end': 1, 'offset': 0.1},
+     'must be after the onset'),
+    ({'kind': 'encoder_offset', 'joint': 'hip', 'onset': 0, 'offset': 0.1, 'offest': 1},
+     'offest: not a parameter'),
+    ({'kind': 'power_loss', 'onset': 0, 'brake': [1, 2]}, 'give one number or 3'),
+    ({'kind': 'states_lost'}, 'onset: required'),
+])
+def test_a_bad_fault_is_one_line_naming_the_key(raw, message):
+    with pytest.raises(FaultError) as error:
+        parse_faults([raw])
+    assert message in str(error.value) and '\n' not in str(error.value)
+    assert str(error.value).startswith('faults[0]')
+
+
+def test_a_fault_file_and_an_entry_read_the_same_fault(tmp_path):
+    path = tmp_path / 'faults.yaml'
+    path.write_text('faults:\n  - {kind: power_loss, onset: 1.5, brake: 40}\n'
+                    '  - {kind: clonus, joint: knee, onset: 2, end: 5, amplitude: 4}\n')
+    loss, clonus = load_faults(path)
+    assert loss == parse_entry('power_loss,onset=1.5,brake=40')
+    assert loss.values == (40.0, 40.0, 40.0) and loss.joint == kernels.ALL_JOINTS
+    assert clonus.values == (4.0, 6.0) and clonus.end == 5.0 and clonus.joint == KNEE
+    assert parse_fault(clonus.describe()) == clonus
+    (tmp_path / 'bad.yaml').write_text('- {kind: clonus, joint: knee, onset: -1}\n')
+    with pytest.raises(FaultError, match=r'bad.yaml: faults\[0\] \(clonus\).onset: must be >= 0'):
+        load_faults(tmp_path / 'bad.yaml')
+
+
+def test_every_kind_has_a_kernel_number_in_order():
+    assert len(KINDS) == kernels.N_KINDS
+    assert KINDS[kernels.VOLUNTARY_PUSH].name == 'voluntary_push'
+    assert KINDS[kernels.POWER_LOSS].name == 'power_loss'
+    assert max(len(kind.values) + 2 * any(v.per_joint for v in kind.values)
+               for kind in KINDS) <= kernels.N_VALUES
+
+
+# -- no faults, and faults that never act ---------------------------------------------------
+def test_a_fault_that_never_acts_changes_no_bit_of_the_run():
+    s, plain = run()
+    _, idle = run({'kind': 'voluntary_push', 'joint': 'knee', 'onset': 1e6, 'torque': 5.0})
+    for name in ('position', 'velocity', 'current', 'voltage', 'reference'):
+        np.testing.assert_array_equal(getattr(idle, name), getattr(plain, name), err_msg=name)
+
+
+def test_a_voluntary_push_is_the_same_torque_as_a_disturbance():
+    push = {'kind': 'voluntary_push', 'joint': 'knee', 'onset': 1.0, 'end': 1.5, 'torque': 6.0}
+    _, faulted = run(push)
+    _, disturbed = run(disturbance=spasm(KNEE, 6.0, 1.0, 0.5))
+    np.testing.assert_allclose(faulted.position, disturbed.position, rtol=0, atol=1e-12)
+
+
+def test_a_batch_runs_faults_as_single_runs_do():
+    s = settings()
+    faults = (parse_fault({'kind': 'clonus', 'joint': 'knee', 'onset': 2.0, 'amplitude': 3.0}),)
+    cases = [ExerciseCase(s.plant.params, s.control, s.plant.integration_step),
+             ExerciseCase(s.plant.params, s.control, s.plant.integration_step, faults=faults)]
+    plain, faulted = run_batch(cases)
+    alone = run_exercise(s.plant.params, s.control, s.plant.integration_step, faults=faults)
+    assert faulted.final_position == tuple(alone.position[-1])
+    assert plain.final_position != faulted.final_position
+
+
+# -- sensors --------------------------------------------------------------------------------
+def test_a_frozen_encoder_reads_a_constant_and_the_monitor_sees_the_reference_run_off():
+    table = fault_table([parse_fault({'kind': 'encoder_frozen', 'joint': 'knee',
+                                      'onset': 1.0})])
+    seen = [kernels.sensed(table, t, (0.1, t, 0.3), (1.0, 2.0, 3.0), (0.0, 0.0, 0.0))
+            for t in (0.5, 1.0, 1.5, 2.0)]
+    assert [s[0][KNEE] for s in seen] == [0.5, 1.0, 1.0, 1.0]
+    assert [s[1][KNEE] for s in seen] == [2.0, 0.0, 0.0, 0.0]
+    assert all(s[0][HIP] == 0.1 and s[1][ANKLE] == 3.0 for s in seen)
+    # In closed loop during the flexion, the controller's error is reference minus the frozen
+    # reading: the tracking check fires when that passes max_tracking_error.
+    s = settings()
+    probe = run_exercise(s.plant.params, s.control, s.plant.integration_step)
+    onset = 3.5
+    _, frozen = run({'kind': 'encoder_frozen', 'joint': 'knee', 'onset': onset})
+    held = frozen.position[row_at(frozen, onset), KNEE]
+    limit = s.control.safety.max_tracking_error
+    period = 1.0 / s.control.controller.control_rate
+    times = np.arange(onset, probe.motion.duration, period)
+    error = np.array([sample(probe.motion.segments, t)[0][KNEE] for t in times]) - held
+    expected = times[np.argmax(np.abs(error) > limit)]
+    assert frozen.fault is not None and frozen.fault.kind == 'tracking_error'
+    assert frozen.fault.joint == 'knee'
+    assert frozen.fault.time == pytest.approx(expected, abs=1.5 * period)
+
+
+def test_an_offset_jump_moves_the_held_leg_by_minus_the_offset():
+    s, plain = run(duration=None)
+    end = plain.motion.duration + 0.1
+    offset = 0.03
+    _, shifted = run({'kind': 'encoder_offset', 'joint': 'knee', 'onset': end,
+                      'offset': offset}, duration=end + 3.0)
+    _, reference = run(duration=end + 3.0)
+    assert shifted.fault is None
+    drift = shifted.position[-1] - reference.position[-1]
+    assert drift[KNEE] == pytest.approx(-offset, abs=0.05 * offset)
+    # The other joints feel the knee's new posture only through the coupling.
+    assert abs(drift[HIP]) < 0.02 * offset and abs(drift[ANKLE]) < 0.02 * offset
+
+
+def test_noise_has_its_sigma_and_repeats_with_its_seed():
+    def draws(seed):
+        table = fault_table([parse_fault({'kind': 'encoder_noise', 'joint': 'hip',
+                                          'onset': 0.0, 'sigma': 0.01, 'seed': seed})])
+        return np.array([kernels.sensed(table, 0.0, (1.0, 0.0, 0.0), (0.0,) * 3,
+                                        (0.0,) * 3)[0][HIP] for _ in range(20000)]) - 1.0
+
+    first = draws(7)
+    # 20000 normal draws: the sample sd is within 3 % of sigma, the mean within 4 sd/sqrt(n).
+    assert np.std(first) == pytest.approx(0.01, rel=0.03)
+    assert abs(np.mean(first)) < 4 * 0.01 / math.sqrt(20000)
+    np.testing.assert_array_equal(draws(7), first)
+    assert not np.array_equal(draws(8), first)
+
+
+@pytest.mark.parametrize('kind', ['states_lost', 'sensor_nan'])
+def test_states_lost_or_nan_stop_the_exercise_after_the_sensor_timeout(kind):
+    onset = 2.0
+    fault = {'kind': kind, 'onset': onset}
+    if kind == 'sensor_nan':
+        fault['joint'] = 'knee'
+    s, result = run(fault)
+    timeout = s.control.safety.sensor_timeout
+    period = 1.0 / s.control.controller.control_rate
+    assert result.fault is not None and result.fault.kind == 'stale_state'
+    assert result.fault.time == pytest.approx(onset + timeout, abs=1.5 * period)
+    assert (result.rejected > 0) == (kind == 'sensor_nan')
+
+
+def test_a_current_reading_stuck_at_zero():
+    table = fault_table([parse_fault({'kind': 'current_zero', 'joint': 'all', 'onset': 1.0})])
+    before = kernels.sensed(table, 0.5, (0.0,) * 3, (0.0,) * 3, (1.0, 2.0, 3.0))
+    after = kernels.sensed(table, 1.0, (0.0,) * 3, (0.0,) * 3, (1.0, 2.0, 3.0))
+    assert before[2] == (1.0, 2.0, 3.0) and after[2] == (0.0, 0.0, 0.0)
+
+
+# -- actuators and power -------------------------------------------------------------------
+def test_an_open_circuit_carries_no_current():
+    onset = 2.0
+    _, result = run({'kind': 'open_circuit', 'joint': 'knee', 'onset': onset, 'end': 3.0})
+    window = (result.time >= onset) & (result.time < 3.0)
+    assert np.all(result.current[window, KNEE] == 0.0)
+    assert np.all(result.voltage[window, KNEE] == 0.0)
+    assert np.any(result.current[result.time > 3.01, KNEE] != 0.0)  # closed again
+
+
+def test_a_stuck_driver_drives_into_the_stop_at_stall_current():
+    s, result = run({'kind': 'driver_stuck', 'joint': 'knee', 'onset': 1.0, 'voltage': 6.0},
+                    duration=4.0)
+    knee = s.plant.params.knee
+    assert np.all(result.voltage[result.time >= 1.0, KNEE] == 6.0)
+    assert result.position[-1, KNEE] == knee.position_max
+    # At rest on the stop there is no back-EMF: i = U / R.
+    assert result.current[-1, KNEE] == pytest.approx(6.0 / knee.resistance, rel=1e-6)
+
+
+def test_a_supply_sag_clamps_every_driver():
+    _, plain = run()
+    _, sagged = run({'kind': 'supply_sag', 'onset': 2.0, 'voltage': 1.5})
+    assert np.max(np.abs(plain.voltage[plain.time >= 2.0])) > 1.5
+    assert np.max(np.abs(sagged.voltage[sagged.time >= 2.0])) <= 1.5
+
+
+def _open_leg(params):
+    """The plant with every motor giving no torque and no back-EMF: what a power loss is."""
+    # The parameters must be > 0: 1e-30 gives torques and back-EMF far below rounding.
+    joints = [dataclasses.replace(j, torque_constant=1e-30, back_emf_constant=1e-30)
+              for j in params.joints]
+    return dataclasses.replace(params, hip=joints[0], knee=joints[1], ankle=joints[2])
+
+
+def test_power_loss_without_a_brake_the_leg_falls_as_the_passive_dynamics_say():
+    onset, span = 2.0, 0.4
+    s, result = run({'kind': 'power_loss', 'onset': onset}, duration=onset + span)
+    k = row_at(result, onset)
+    params = s.plant.params
+    start = [dataclasses.replace(j, initial_position=float(result.position[k, n]),
+                                 initial_velocity=float(result.velocity[k, n]))
+             for n, j in enumerate(_open_leg(params).joints)]
+    sim = Simulator(dataclasses.replace(_open_leg(params), hip=start[0], knee=start[1],
+                                        ankle=start[2]), s.plant.integration_step)
+    expected = []
+    for _ in range(len(result.time) - k - 1):
+        sim.advance([0.0, 0.0, 0.0], 1)
+        expected.append(sim.sample().position)
+    np.testing.assert_allclose(result.position[k + 1:], expected, rtol=0, atol=1e-9)
+    assert result.position[-1, HIP] - result.position[k, HIP] < -math.radians(5.0)
+
+
+def test_power_loss_with_a_brake_holds_the_leg():
+    onset = 2.0
+    _, result = run({'kind': 'power_loss', 'onset': onset, 'brake': 40.0}, duration=5.0)
+    k = row_at(result, onset)
+    drop = np.max(np.abs(result.position[k:] - result.position[k]), axis=0)
+    assert np.all(drop < math.radians(5.0))
+    assert np.all(result.current[k:] == 0.0)
+
+
+# -- mechanics -----------------------------------------------------------------------------
+def test_a_friction_jump_adds_to_static_and_coulomb_friction_and_can_hold_the_leg():
+    s = settings()
+    nominal, _ = pack(s.plant.params)
+    table = fault_table([parse_fault({'kind': 'friction_jump', 'joint': 'hip', 'onset': 1.0,
+                                      'torque': 40.0})])
+    out = np.empty_like(nominal)
+    kernels.faulted_joints(table, 1.0, nominal, out)
+    assert out[HIP, STATIC] == nominal[HIP, STATIC] + 40.0
+    assert out[HIP, COULOMB] == nominal[HIP, COULOMB] + 40.0
+    np.testing.assert_array_equal(out[1:], nominal[1:])
+    # A power loss with the hip's friction 40 N m higher: the hip holds as on a brake.
+    onset = 2.0
+    _, result = run({'kind': 'power_loss', 'onset': onset},
+                    {'kind': 'friction_jump', 'joint': 'hip', 'onset': onset, 'torque': 40.0},
+                    duration=4.0)
+    k = row_at(result, onset)
+    assert np.max(np.abs(result.position[k:, HIP] - result.position[k, HIP])) < math.radians(1)
+
+
+def test_an_obstruction_stops_the_joint_at_angle_plus_torque_over_stiffness():
+    # No gravity, a stuck driver pushing the knee up against a spring: at rest the motor
+    # torque Kg Km U / R balances the spring within the static friction band.
+    s = settings(('gravity', [0.0, 0.0, 0.0]))
+    knee = s.plant.params.knee
+    angle, stiffness, volts = -0.6, 2000.0, 8.0
+    tau = knee.gear_ratio * knee.torque_constant * volts / knee.resistance
+    result = run_exercise(s.plant.params, s.control, s.plant.integration_step, duration=4.0,
+                          faults=[parse_fault(f) for f in (
+                              {'kind': 'driver_stuck', 'joint': 'knee', 'onset': 1.0,
+                               'voltage': volts},
+                              {'kind': 'obstruction', 'joint': 'knee', 'onset': 0.0,
+                               'angle': angle, 'stiffness': stiffness})])
+    assert result.velocity[-1, KNEE] == 0.0
+    assert result.position[-1, KNEE] == pytest.approx(angle + tau / stiffness,
+                                                      abs=knee.static_friction / stiffness)
+    assert tau / stiffness > 2 * knee.static_friction / stiffness  # the band is narrow
+
+
+# -- communication -------------------------------------------------------------------------
+def test_a_delayed_command_arrives_delay_later():
+    period, delay = 0.001, 0.02
+    table = fault_table([parse_fault({'kind': 'command_delay', 'joint': 'knee', 'onset': 0.0,
+                                      'delay': delay})])
+    work = np.zeros(kernels.work_size(table, period))
+    out = [kernels.actuated(table, work, k * period, (k, float(k), -k), 24.0)
+           for k in range(100)]
+    lag = round(delay / period)
+    # Clamped to the 24 V supply as any voltage; the other joints are not delayed.
+    assert [u[KNEE] for u in out] == [0.0] * lag + [min(k, 24.0) for k in range(100 - lag)]
+    assert [u[HIP] for u in out] == [min(k, 24.0) for k in range(100)]
+
+
+def test_dropped_commands_keep_the_last_voltage_with_their_probability():
+    table = fault_table([parse_fault({'kind': 'command_drop', 'joint': 'all', 'onset': 0.0,
+                                      'probability': 0.3, 'seed': 5})])
+    work = np.zeros(kernels.work_size(table, 0.001))
+    out = np.array([kernels.actuated(table, work, 0.0, (float(k),) * 3, 1e9)[0]
+                    for k in range(1, 10001)])
+    dropped = out != np.arange(1, 10001)
+    # Each command lost with p = 0.3: the count is binomial, sd sqrt(n p (1 - p)) = 46.
+    assert abs(dropped.sum() - 3000) < 4 * 46
+    kept = np.maximum.accumulate(np.where(dropped, 0.0, np.arange(1, 10001)))
+    np.testing.assert_array_equal(out[dropped], kept[dropped])
+
+
+# -- patient -------------------------------------------------------------------------------
+def test_a_spastic_catch_resists_above_its_threshold_speed():
+    table = fault_table([parse_fault({'kind': 'spastic_catch', 'joint': 'knee', 'onset': 0.0,
+                                      'threshold': 0.5, 'gain': 20.0})])
+    torque = [kernels.fault_torque(table, 1.0, (0.0,) * 3, (0.0, v, 0.0))[KNEE]
+              for v in (0.4, 0.8, -0.4, -1.0)]
+    assert torque == pytest.approx([0.0, -20.0 * 0.3, 0.0, 20.0 * 0.5])
+
+
+def test_clonus_oscillates_at_its_frequency():
+    frequency, rate = 6.5, 1000.0
+    table = fault_table([parse_fault({'kind': 'clonus', 'joint': 'knee', 'onset': 1.0,
+                                      'amplitude': 4.0, 'frequency': frequency})])
+    times = 1.0 + np.arange(4000) / rate
+    torque = np.array([kernels.fault_torque(table, t, (0.0,) * 3, (0.0,) * 3)[KNEE]
+                       for t in times])
+    spectrum = np.abs(np.fft.rfft(torque))
+    assert np.fft.rfftfreq(len(torque), 1 / rate)[np.argmax(spectrum)] == frequency
+    assert np.max(torque) == pytest.approx(4.0, rel=1e-3)
+    # In closed loop the held knee shakes at that frequency.
+    s, result = run({'kind': 'clonus', 'joint': 'knee', 'onset': 0.5, 'amplitude': 4.0,
+                     'frequency': frequency}, duration=4.5)
+    shake = result.velocity[result.time > 0.5, KNEE]
+    freqs = np.fft.rfftfreq(len(shake), 1 / rate)
+    power = np.abs(np.fft.rfft(shake - np.mean(shake)))
+    band = freqs > 2.0
+    assert freqs[band][np.argmax(power[band])] == pytest.approx(frequency, abs=0.3)
+
+
+def test_a_sustained_resistance_opposes_the_motion():
+    table = fault_table([parse_fault({'kind': 'sustained_resistance', 'joint': 'hip',
+                                      'onset': 0.0, 'torque': 8.0})])
+    torque = [kernels.fault_torque(table, 0.0, (0.0,) * 3, (v, 0.0, 0.0))[HIP]
+              for v in (0.2, -0.2, 0.0, 0.025)]
+    assert torque == [-8.0, 8.0, 0.0, -4.0]
+
+
+# -- the live twin -------------------------------------------------------------------------
+def _runtime():
+    from llrr_sim.paramfile import load_params_files
+    now = [0]
+    values = load_params_files([ROOT / 'config/llrr.yaml'])
+    runtime = TwinRuntime(build_config({**values, 'publish_rate': 100.0, 'start_paused': True,
+                                        'command_timeout': 0.0, 'step_count': 10}), lambda: now[0])
+    return runtime
+
+
+def _step(runtime):
+    runtime.step()
+    return runtime.tick()
+
+
+def test_the_live_twin_applies_the_same_faults():
+    faulted, plain = _runtime(), _runtime()
+    for twin in (faulted, plain):
+        twin.receive_all([0.0, 3.0, 0.0])
+        _step(twin)
+    answer = faulted.inject_faults([
+        parse_fault({'kind': 'encoder_offset', 'joint': 'hip', 'onset': 0.0, 'offset': 0.25})])
+    assert answer.accepted and faulted.faults[0].onset == pytest.approx(plain.time)
+    got, want = _step(faulted), _step(plain)
+    rows, reference = got[-1].rows, want[-1].rows
+    assert rows[sampling.POSITION, HIP] == reference[sampling.POSITION, HIP] + 0.25
+    motor = sampling.MOTOR_POSITION
+    np.testing.assert_array_equal(rows[motor], reference[motor])
+    faulted.inject_faults([parse_fault({'kind': 'open_circuit', 'joint': 'knee', 'onset': 0}),
+                           parse_fault({'kind': 'states_lost', 'onset': 0.05})])
+    rows, reference = _step(faulted)[-1].rows, _step(plain)[-1].rows
+    assert rows[sampling.CURRENT, KNEE] == 0.0 and reference[sampling.CURRENT, KNEE] != 0.0
+    for _ in range(6):  # states lost from 50 ms after the injection: nothing published
+        got = _step(faulted)
+    assert got == []
+    faulted.clear_faults()
+    assert _step(faulted) and faulted.faults == ()
+    assert faulted.tick() == []  # paused, the sample not yet due again
+
+
+def test_the_exercise_cli_takes_fault_files_and_entries(tmp_path, capsys):
+    path = tmp_path / 'loss.yaml'
+    path.write_text('{kind: states_lost, onset: 2.0}\n')
+    args = ['--params', str(ROOT / 'config/llrr.yaml'), str(ROOT / 'config/cpm_knee.yaml'),
+            '--set', 'exercise.repetitions=1', '--report', str(tmp_path / 'r.json')]
+    assert cli.main([*args, '--fault', str(path)]) == cli.EXIT_FAULT
+    events = json.loads((tmp_path / 'r.json').read_text())['safety_events']
+    assert events[0]['kind'] == 'stale_state'
+    assert cli.main([*args, '--fault', 'clonus,joint=kneee,onset=1,amplitude=2']) == 2
+    assert "unknown joint 'kneee'" in capsys.readouterr().err
