@@ -60,6 +60,13 @@ STOP_SERVICE: Final = '~/stop'
 RESET_FAULT_SERVICE: Final = '~/reset_fault'
 SAFETY_TOPIC: Final = '~/safety'
 
+#: The twin's faults (docs/safety.md, Faults): faults in (``std_msgs/String``, YAML or JSON:
+#: one fault, or a list; onsets count from their arrival), their removal (``std_srvs/
+#: Trigger``) and the faults in force (``std_msgs/String``, JSON, transient local).
+INJECT_FAULT_TOPIC: Final = '~/inject_fault'
+CLEAR_FAULTS_SERVICE: Final = '~/clear_faults'
+FAULTS_TOPIC: Final = '~/faults'
+
 #: Integer parameter of the plant node: integration steps one call of ``~/step`` advances.
 STEP_COUNT_PARAMETER: Final = 'step_count'
 

@@ -12,12 +12,14 @@ requests, and its reports -> ``/diagnostics``.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, Final
 
 import numpy as np
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
 from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
@@ -39,6 +41,7 @@ from llrr_msgs_py.qos import (
     STATE_QOS,
 )
 from llrr_msgs_py.serialized import ClockBytes, JointStateBytes, TelemetryBytes
+from llrr_sim.faults.spec import FaultError, parse_faults
 from llrr_sim.model import sampling, warmup
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
 from llrr_sim.nodes.shutdown import events_executor, start_node
@@ -137,6 +140,13 @@ class PlantNode(Node):
                                  (names.STEP_SERVICE, self._twin.step)):
             self.create_service(Trigger, service, self._service(request))
         self.create_timer(_DIAGNOSTICS_PERIOD, self._publish_diagnostics)
+        # Twin only, like the external torque: faults in, their removal, those in force.
+        self._pub_faults = self.create_publisher(String, names.FAULTS_TOPIC, DESCRIPTION_QOS)
+        self.create_subscription(String, names.INJECT_FAULT_TOPIC,
+                                 lambda msg: self._on_faults(msg.data), COMMAND_QOS)
+        self.create_service(Trigger, names.CLEAR_FAULTS_SERVICE,
+                            self._service(self._twin.clear_faults))
+        self._publish_faults('no faults')
 
     # -- parameters ---------------------------------------------------------------------
     def _apply(self, old: TwinConfig, new: TwinConfig, changed: tuple[str, ...]) -> None:
@@ -181,12 +191,33 @@ class PlantNode(Node):
                 f'{names.JOINT_NAMES[joint]}/external_torque: rejected non-finite {torque!r}',
                 throttle_duration_sec=_WARN_PERIOD)
 
+    def _on_faults(self, text: str) -> None:
+        try:
+            faults = parse_faults(yaml.safe_load(text), names.INJECT_FAULT_TOPIC)
+        except yaml.YAMLError:
+            message = f'{names.INJECT_FAULT_TOPIC}: not YAML or JSON: {text!r}'
+        except FaultError as error:
+            message = str(error)
+        else:
+            answer = self._twin.inject_faults(faults)
+            self.get_logger().info(answer.message)
+            self._publish_faults(answer.message)
+            return
+        self.get_logger().warning(f'fault refused: {message}')
+        self._publish_faults(f'refused: {message}')
+
+    def _publish_faults(self, message: str) -> None:
+        self._pub_faults.publish(String(data=json.dumps(
+            {'faults': [fault.describe() for fault in self._twin.faults], 'message': message})))
+
     def _service(self, request: Callable[[], Answer]
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
         def serve(_request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
             answer = request()
             for output in answer.outputs:
                 self._publish(output)
+            if request in (self._twin.clear_faults, self._twin.reset):
+                self._publish_faults(answer.message)
             response.success, response.message = answer.accepted, answer.message
             return response
 
