@@ -261,6 +261,20 @@ def test_power_loss_with_a_brake_holds_the_leg():
     assert np.all(result.current[k:] == 0.0)
 
 
+def test_a_push_beyond_the_brake_breaks_the_held_hip_away():
+    # Held by a 40 N m brake against about 12 N m of gravity, the hip must slip when a push
+    # of 80 N m more than doubles what the brake holds (its modes resolved again when the
+    # fault torque changes).
+    onset = 2.0
+    _, held = run({'kind': 'power_loss', 'onset': onset, 'brake': 40.0}, duration=3.5)
+    _, pushed = run({'kind': 'power_loss', 'onset': onset, 'brake': 40.0},
+                    {'kind': 'voluntary_push', 'joint': 'hip', 'onset': 3.0, 'torque': 80.0},
+                    duration=3.5)
+    k = row_at(held, 3.0)
+    assert abs(held.position[-1, HIP] - held.position[k, HIP]) < math.radians(0.5)
+    assert pushed.position[-1, HIP] - pushed.position[k, HIP] > math.radians(5.0)
+
+
 # -- mechanics -----------------------------------------------------------------------------
 def test_a_friction_jump_adds_to_static_and_coulomb_friction_and_can_hold_the_leg():
     s = settings()
@@ -414,3 +428,35 @@ def test_the_exercise_cli_takes_fault_files_and_entries(tmp_path, capsys):
     assert events[0]['kind'] == 'stale_state'
     assert cli.main([*args, '--fault', 'clonus,joint=kneee,onset=1,amplitude=2']) == 2
     assert "unknown joint 'kneee'" in capsys.readouterr().err
+
+
+# -- studies -------------------------------------------------------------------------------
+def _study(tmp_path, faults=None):
+    import yaml
+
+    spec = {'fixed': {'params': [str(ROOT / 'config/llrr.yaml'),
+                                 str(ROOT / 'config/cpm_knee.yaml')],
+                      'set': {'exercise.repetitions': 1}},
+            'varied': {'knee.mass': {'distribution': 'uniform', 'low': 2.9, 'high': 3.1}},
+            'sampling': {'method': 'lhs', 'runs': 2, 'seed': 1}, 'chunk_size': 2}
+    if faults is not None:
+        spec['faults'] = faults
+    path = tmp_path / f'study{len(list(tmp_path.iterdir()))}.yaml'
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def test_a_study_injects_its_faults_into_every_run(tmp_path):
+    from llrr_sim.trials.engine import run_chunk
+    from llrr_sim.trials.spec import SpecError, load_study
+
+    plain = load_study(_study(tmp_path))
+    lost = load_study(_study(tmp_path, [{'kind': 'states_lost', 'onset': 2.0}]))
+    assert lost.faults == (parse_fault({'kind': 'states_lost', 'onset': 2.0}),)
+    assert lost.fingerprint() != plain.fingerprint()
+    inputs = lost.inputs(lost.unit_design())
+    assert [o.event_kinds[:1] for o in run_chunk(lost, inputs)] == [('stale_state',)] * 2
+    assert all(not o.event_kinds for o in run_chunk(plain, inputs))
+    with pytest.raises(SpecError, match=r"faults\[0\] \(clonus\).joint: required") as error:
+        load_study(_study(tmp_path, [{'kind': 'clonus', 'onset': 1, 'amplitude': 1}]))
+    assert '\n' not in str(error.value)

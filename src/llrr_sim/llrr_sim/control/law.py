@@ -492,6 +492,7 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
     faulty = faults.shape[0] > 0
     table = faults.copy()
     work = np.zeros(faulting.work_size(table, steps * h))
+    first_onset = np.min(table[:, faulting.ONSET]) if faulty else np.inf
     faulted, signature = joints.copy(), -1
     seen = (ZERO, ZERO, ZERO, 0.0)
     fault_torque = ZERO
@@ -499,22 +500,24 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
         t = k * steps * h
         if k < n_periods:
             measured = (plant_state[0:3], plant_state[3:6], plant_state[6:9], t)
-            if faulty:
-                signature, changed, plant_state, plant_modes = faulting.refresh_plant(
-                    table, t, signature, joints, faulted, plant_state, plant_modes,
-                    plant_constants, held)
-                if changed:
+            acting = faulty and t >= first_onset
+            if acting:
+                if faulting.plant_signature(table, t) != signature:
+                    signature, _, plant_state, plant_modes = faulting.refresh_plant(
+                        table, t, signature, joints, faulted, plant_state, plant_modes,
+                        plant_constants, held)
                     plant_rows, cached = joint_rows(faulted), False
                 sensed = faulting.sensed(table, t, plant_state[0:3], plant_state[3:6],
                                          plant_state[6:9])
-                if sensed[3]:  # arrived
-                    seen = (sensed[0], sensed[1], sensed[2], t)
-                measured = seen
+                # Nothing arrives: the controller has the last measurement that did.
+                measured = (sensed[0], sensed[1], sensed[2], t) if sensed[3] else seen
+            seen = measured
             voltage = period_inlined(state, events, segments, t, measured[0], measured[1],
                                      measured[2], True, measured[3], gain_rows,
                                      setting_values, soft_rows, model_rows, model_constants)
-            if faulty:
+            if acting or work.shape[0] > faulting.RING:  # delays keep every command
                 voltage = faulting.actuated(table, work, t, voltage, plant_constants[SUPPLY])
+            if acting:
                 fault_torque = faulting.fault_torque(table, t, plant_state[0:3],
                                                      plant_state[3:6])
         _measure(metrics, log, k, t, state, plant_state, voltage)
@@ -535,6 +538,10 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
                 until = math.ceil((disturbance_time[row + 1] - now) / h - 1e-9)
                 chunk = max(1, min(chunk, until))
             total = add(torque, fault_torque) if faulty else torque
+            if faulty and (total[0] != held[0] or total[1] != held[1] or total[2] != held[2]) \
+                    and faulting.modes_hold(plant_state, plant_modes, voltage, total,
+                                            plant_rows, plant_constants):
+                held, cached = total, False  # the rates change, the modes stand
             for _ in range(chunk):
                 plant_state, plant_modes, rates, event_values, cached, lost = integrator.step(
                     plant_state, plant_modes, rates, event_values, cached, voltage, total,

@@ -15,9 +15,11 @@ time ``t``; each leaves its inputs alone when no row is active:
   loss and its brake, friction), and the plant state it continues from.
 
 The compiled closed loop (:func:`llrr_sim.control.law.closed_loop`) calls them once per
-control period; the live twin (:class:`llrr_sim.faults.live.LiveFaults`) once per integration
-chunk. Random faults draw from a counter-based hash of their seed (splitmix64), so a run's
-draws depend neither on threads nor on other runs.
+control period from the first onset on (inlined: a call would cost reference counting of the
+arrays every period), and :func:`modes_hold` when a fault torque changes; the live twin
+(:class:`llrr_sim.faults.live.LiveFaults`) once per integration chunk. Random faults draw
+from a counter-based hash of their seed (splitmix64), so a run's draws depend neither on
+threads nor on other runs.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from numpy.typing import NDArray
 
 from llrr_sim.model import hybrid
 from llrr_sim.model.hybrid import Modes, State
-from llrr_sim.model.packing import COULOMB, INDUCTANCE, STATIC, PlantRow
+from llrr_sim.model.packing import COULOMB, INDUCTANCE, STATIC, JointRows, PlantRow
 from llrr_sim.model.vec3 import Vec
 
 FloatArray = NDArray[np.float64]
@@ -97,13 +99,13 @@ def work_size(table: FloatArray, period: float) -> int:
 
 
 @njit(cache=True, inline='always')
-def _active(row: FloatArray, t: float) -> bool:
-    return bool(row[ONSET] <= t < row[END])
+def _active(table: FloatArray, f: int, t: float) -> bool:
+    return bool(table[f, ONSET] <= t < table[f, END])
 
 
 @njit(cache=True, inline='always')
-def _applies(row: FloatArray, j: int) -> bool:
-    joint = int(row[JOINT])
+def _applies(table: FloatArray, f: int, j: int) -> bool:
+    joint = int(table[f, JOINT])
     return joint == ALL_JOINTS or joint == j
 
 
@@ -136,7 +138,7 @@ def gaussian(seed: float, counter: float) -> float:
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def sensed(table: FloatArray, t: float, position: Vec, velocity: Vec, current: Vec
            ) -> tuple[Vec, Vec, Vec, bool]:
     """Return the measurement the controller is given at ``t`` and whether one arrives.
@@ -147,27 +149,26 @@ def sensed(table: FloatArray, t: float, position: Vec, velocity: Vec, current: V
     """
     delivered = True
     for f in range(table.shape[0]):
-        row = table[f]
-        if not _active(row, t):
+        if not _active(table, f, t):
             continue
-        kind = int(row[KIND])
+        kind = int(table[f, KIND])
         if kind == STATES_LOST:
             delivered = False
             continue
         for j in range(3):
-            if not _applies(row, j):
+            if not _applies(table, f, j):
                 continue
             if kind == ENCODER_FROZEN:
-                if row[MEMORY] == 0.0:
-                    row[MEMORY], row[MEMORY + 1] = 1.0, position[j]
-                position = _with(position, j, row[MEMORY + 1])
+                if table[f, MEMORY] == 0.0:
+                    table[f, MEMORY], table[f, MEMORY + 1] = 1.0, position[j]
+                position = _with(position, j, table[f, MEMORY + 1])
                 velocity = _with(velocity, j, 0.0)
             elif kind == ENCODER_OFFSET:
-                position = _with(position, j, position[j] + row[VALUE])
+                position = _with(position, j, position[j] + table[f, VALUE])
             elif kind == ENCODER_NOISE:
-                draw = gaussian(row[VALUE + 1], row[MEMORY])
-                row[MEMORY] += 1.0
-                position = _with(position, j, position[j] + row[VALUE] * draw)
+                draw = gaussian(table[f, VALUE + 1], table[f, MEMORY])
+                table[f, MEMORY] += 1.0
+                position = _with(position, j, position[j] + table[f, VALUE] * draw)
             elif kind == SENSOR_NAN:
                 position = _with(position, j, np.nan)
             elif kind == CURRENT_ZERO:
@@ -187,7 +188,7 @@ def _delayed(work: FloatArray, t: float, delay: float, j: int) -> float:
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def actuated(table: FloatArray, work: FloatArray, t: float, command: Vec, supply: float
              ) -> Vec:
     """Return the voltages the motors get at ``t`` for the controller's ``command``.
@@ -207,41 +208,38 @@ def actuated(table: FloatArray, work: FloatArray, t: float, command: Vec, supply
         work[RING_HEAD], work[RING_COUNT] = head, min(work[RING_COUNT] + 1.0, size)
     applied = command
     for f in range(table.shape[0]):
-        row = table[f]
-        if _active(row, t) and int(row[KIND]) == COMMAND_DELAY:
+        if _active(table, f, t) and int(table[f, KIND]) == COMMAND_DELAY:
             for j in range(3):
-                if _applies(row, j):
-                    applied = _with(applied, j, _delayed(work, t, row[VALUE], j))
+                if _applies(table, f, j):
+                    applied = _with(applied, j, _delayed(work, t, table[f, VALUE], j))
     for f in range(table.shape[0]):
-        row = table[f]
-        if not _active(row, t):
+        if not _active(table, f, t):
             continue
-        kind = int(row[KIND])
+        kind = int(table[f, KIND])
         if kind == COMMAND_DROP:
-            dropped = uniform(row[VALUE + 1], row[MEMORY]) < row[VALUE]
-            row[MEMORY] += 1.0
+            dropped = uniform(table[f, VALUE + 1], table[f, MEMORY]) < table[f, VALUE]
+            table[f, MEMORY] += 1.0
             if dropped:
                 for j in range(3):
-                    if _applies(row, j):
+                    if _applies(table, f, j):
                         applied = _with(applied, j, work[LAST_APPLIED + j])
     for f in range(table.shape[0]):
-        row = table[f]
-        if not _active(row, t):
+        if not _active(table, f, t):
             continue
-        kind = int(row[KIND])
+        kind = int(table[f, KIND])
         for j in range(3):
-            if not _applies(row, j):
+            if not _applies(table, f, j):
                 continue
             if kind == DRIVER_STUCK:
-                applied = _with(applied, j, row[VALUE])
+                applied = _with(applied, j, table[f, VALUE])
             elif kind == SUPPLY_SAG:
-                applied = _with(applied, j, min(max(applied[j], -row[VALUE]), row[VALUE]))
+                sag = table[f, VALUE]
+                applied = _with(applied, j, min(max(applied[j], -sag), sag))
     for f in range(table.shape[0]):
-        row = table[f]
-        kind = int(row[KIND])
-        if _active(row, t) and (kind == OPEN_CIRCUIT or kind == POWER_LOSS):
+        kind = int(table[f, KIND])
+        if _active(table, f, t) and (kind == OPEN_CIRCUIT or kind == POWER_LOSS):
             for j in range(3):
-                if _applies(row, j):
+                if _applies(table, f, j):
                     applied = _with(applied, j, 0.0)
     for j in range(3):
         applied = _with(applied, j, min(max(applied[j], -supply), supply))
@@ -250,23 +248,24 @@ def actuated(table: FloatArray, work: FloatArray, t: float, command: Vec, supply
 
 
 @njit(cache=True, inline='always')
-def _joint_torque(row: FloatArray, kind: int, t: float, q: float, qd: float) -> float:
+def _joint_torque(table: FloatArray, f: int, kind: int, t: float, q: float, qd: float) -> float:
     if kind == OBSTRUCTION:
-        angle, stiffness, side = row[VALUE], row[VALUE + 1], row[VALUE + 2]
+        angle, stiffness, side = table[f, VALUE], table[f, VALUE + 1], table[f, VALUE + 2]
         return float(-stiffness * (q - angle)) if side * (q - angle) > 0.0 else 0.0
     if kind == SPASTIC_CATCH:
-        threshold, gain = row[VALUE], row[VALUE + 1]
+        threshold, gain = table[f, VALUE], table[f, VALUE + 1]
         return float(-gain * (max(qd - threshold, 0.0) - max(-qd - threshold, 0.0)))
     if kind == CLONUS:
-        return float(row[VALUE] * math.sin(2.0 * math.pi * row[VALUE + 1] * (t - row[ONSET])))
+        amplitude, frequency = table[f, VALUE], table[f, VALUE + 1]
+        return float(amplitude * math.sin(2.0 * math.pi * frequency * (t - table[f, ONSET])))
     if kind == SUSTAINED_RESISTANCE:
-        return float(-row[VALUE] * min(max(qd / RESISTANCE_RAMP, -1.0), 1.0))
+        return float(-table[f, VALUE] * min(max(qd / RESISTANCE_RAMP, -1.0), 1.0))
     if kind == VOLUNTARY_PUSH:
-        return float(row[VALUE])
+        return float(table[f, VALUE])
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def fault_torque(table: FloatArray, t: float, position: Vec, velocity: Vec) -> Vec:
     """Return the joint torque (N m) that mechanics and patient faults add at ``t``.
 
@@ -277,25 +276,24 @@ def fault_torque(table: FloatArray, t: float, position: Vec, velocity: Vec) -> V
     """
     tau = (0.0, 0.0, 0.0)
     for f in range(table.shape[0]):
-        row = table[f]
-        if not _active(row, t):
+        if not _active(table, f, t):
             continue
-        kind = int(row[KIND])
+        kind = int(table[f, KIND])
         for j in range(3):
-            if _applies(row, j):
-                tau = _with(tau, j, tau[j] + _joint_torque(row, kind, t, position[j],
+            if _applies(table, f, j):
+                tau = _with(tau, j, tau[j] + _joint_torque(table, f, kind, t, position[j],
                                                            velocity[j]))
     return tau
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def plant_signature(table: FloatArray, t: float) -> int:
     """Return a number that changes whenever the set of active table-changing faults does."""
     signature = 0
     for f in range(table.shape[0]):
         kind = int(table[f, KIND])
         if (kind == OPEN_CIRCUIT or kind == POWER_LOSS or kind == FRICTION_JUMP) \
-                and _active(table[f], t):
+                and _active(table, f, t):
             signature += 1 << f
     return signature
 
@@ -312,22 +310,21 @@ def faulted_joints(table: FloatArray, t: float, nominal: FloatArray, out: FloatA
     """
     out[:] = nominal
     for f in range(table.shape[0]):
-        row = table[f]
-        if not _active(row, t):
+        if not _active(table, f, t):
             continue
-        kind = int(row[KIND])
+        kind = int(table[f, KIND])
         for j in range(3):
-            if not _applies(row, j):
+            if not _applies(table, f, j):
                 continue
             if kind == OPEN_CIRCUIT:
                 out[j, INDUCTANCE] = np.inf
             elif kind == POWER_LOSS:
                 out[j, INDUCTANCE] = np.inf
-                out[j, STATIC] += row[VALUE + j]
-                out[j, COULOMB] += row[VALUE + j]
+                out[j, STATIC] += table[f, VALUE + j]
+                out[j, COULOMB] += table[f, VALUE + j]
             elif kind == FRICTION_JUMP:
-                out[j, STATIC] += row[VALUE]
-                out[j, COULOMB] += row[VALUE]
+                out[j, STATIC] += table[f, VALUE]
+                out[j, COULOMB] += table[f, VALUE]
 
 
 @njit(cache=True)
@@ -362,3 +359,25 @@ def refresh_plant(table: FloatArray, t: float, signature: int, nominal: FloatArr
     new_modes, _ = hybrid.handle_events(x, np.array(modes), np.zeros(6, np.bool_), joints,
                                         np.array(plant + held))
     return now, True, hybrid.as_state(x), hybrid.as_modes(new_modes)
+
+
+@njit(cache=True, inline='always')
+def modes_hold(state: State, modes: Modes, voltage: Vec, torque: Vec, joints: JointRows,
+               plant: PlantRow) -> bool:
+    """Return whether ``modes`` stay valid at ``state`` with the external ``torque``.
+
+    True when no event function (:func:`~llrr_sim.model.hybrid.plant_events`) is negative
+    and every joint at rest is held: then the integrator's resolving of the modes for a
+    changed torque (:func:`llrr_sim.model.integrator.step`: events with a negative value,
+    then the most held joints) would change nothing, and the closed loop may skip it. Fault
+    torques change every period (clonus, a catch); resolving costs ten plant periods.
+    """
+    _, joint_torque = hybrid.plant_rates(state, voltage, modes, joints, plant, torque)
+    events = hybrid.plant_events(state, modes, joint_torque, joints, plant)
+    for e in range(6):
+        if events[e] < 0.0:
+            return False
+    for j in range(3):
+        if state[3 + j] == 0.0 and hybrid.is_free(modes[j]):
+            return False
+    return True

@@ -64,7 +64,7 @@ class Kind:
 
 _SEED = Value('seed', '', 0.0, 0.0, 2.0**53)
 KINDS: Final = (
-    Kind('encoder_frozen', 'sensor', 'any', (),
+    Kind('encoder_frozen', 'sensor', 'one', (),
          'the joint encoder reads its value at onset; the velocity derived from it reads 0'),
     Kind('encoder_offset', 'sensor', 'any', (Value('offset', 'rad'),),
          'the position reading jumps by offset (a slipped coupling, a miscounted index)'),
@@ -277,7 +277,7 @@ def parse_entry(text: str) -> Fault:
             raw[key.strip()] = yaml.safe_load(value)
         except yaml.YAMLError:
             raise FaultError(f'--fault {text}: {key.strip()}: not a YAML value') from None
-    return parse_fault(raw, f'--fault {kind.strip()}')
+    return parse_fault(raw, '--fault')
 
 
 def fault_table(faults: Sequence[Fault]) -> FloatArray:
