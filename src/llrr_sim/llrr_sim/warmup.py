@@ -31,7 +31,9 @@ def _closed_loop() -> None:
 
 def ensure_all_compiled(note: Note | None = None) -> Warmup:
     """Load or compile every kernel of the package; ``note`` as in :func:`ensure_compiled`."""
-    return ensure_compiled(note, also=(_closed_loop,))
+    from llrr_sim.faults.live import warm_up as _live_faults
+
+    return ensure_compiled(note, also=(_closed_loop, _live_faults))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -15,9 +15,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from llrr_sim.faults import kernels
-from llrr_sim.faults.spec import NO_FAULTS, Fault, fault_table
+from llrr_sim.faults.spec import NO_FAULTS, Fault, fault_table, parse_fault
 from llrr_sim.model import sampling
-from llrr_sim.model.simulator import Simulator
+from llrr_sim.model.params import PlantParams
+from llrr_sim.model.simulator import Simulator, pack_plant
 
 FloatArray = NDArray[np.float64]
 
@@ -96,3 +97,14 @@ class LiveFaults:
         rows[sampling.POSITION], rows[sampling.VELOCITY] = position, velocity
         rows[sampling.CURRENT] = current
         return bool(arrived)
+
+
+def warm_up() -> None:
+    """Load or compile the kernels :class:`LiveFaults` calls: at start-up, not at a first fault."""
+    packed = pack_plant(PlantParams())
+    live = LiveFaults(Simulator(packed), packed.joints, 0.01)
+    live.inject([parse_fault({'kind': 'command_delay', 'joint': 'all', 'onset': 0.0,
+                              'delay': 0.01}),
+                 parse_fault({'kind': 'open_circuit', 'joint': 'all', 'onset': 0.0})], 0.0)
+    live.before_chunk(0.0, np.zeros(3), np.zeros(3), packed.params.supply_voltage)
+    live.sense(0.0, sampling.new_block())
