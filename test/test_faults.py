@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import math
+import shlex
 from pathlib import Path
 
 import numpy as np
@@ -457,6 +458,11 @@ def test_a_study_injects_its_faults_into_every_run(tmp_path):
     inputs = lost.inputs(lost.unit_design())
     assert [o.event_kinds[:1] for o in run_chunk(lost, inputs)] == [('stale_state',)] * 2
     assert all(not o.event_kinds for o in run_chunk(plain, inputs))
+    # The command that replays a run alone carries the study's faults.
+    from llrr_sim.trials.store import replay_command
+    words = shlex.split(replay_command(lost, {name: column[0] for name, column in
+                                              inputs.items()}))
+    assert parse_entry(words[words.index('--fault') + 1]) == lost.faults[0]
     with pytest.raises(SpecError, match=r"faults\[0\] \(clonus\).joint: required") as error:
         load_study(_study(tmp_path, [{'kind': 'clonus', 'onset': 1, 'amplitude': 1}]))
     assert '\n' not in str(error.value)

@@ -46,7 +46,8 @@ parameters: the llrr_plant sections of the files give the plant (as llrr-simulat
   in order, then --set overrides apply, values are YAML:
   --set exercise.repetitions=1 --set controller.feedforward=none --set gravity=[0,0,0]
 faults: --fault FILE.yaml (one fault, a list, or faults: [...]) or --fault ENTRY, an
-  entry being kind,key=value,... (repeatable; docs/safety.md, Faults, lists the kinds):
+  entry being kind,key=value,... or one YAML mapping {kind: ..., ...} (repeatable;
+  docs/safety.md, Faults, lists the kinds):
   --fault clonus,joint=knee,onset=2,end=5,amplitude=4,frequency=6
   --fault power_loss,onset=1.5,brake=40
 disturbance CSV: header time,hip,knee,ankle (s, N m, external joint torque); times start

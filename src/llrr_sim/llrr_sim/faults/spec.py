@@ -265,8 +265,15 @@ def load_faults(path: str | Path) -> tuple[Fault, ...]:
 def parse_entry(text: str) -> Fault:
     """Return the fault of one command-line entry ``kind,key=value,...`` (values are YAML).
 
+    An entry that starts with ``{`` is one YAML (or JSON) mapping, as in a fault file.
+
     :raises FaultError: one line naming the entry and the key at fault.
     """
+    if text.lstrip().startswith('{'):
+        try:
+            return parse_fault(yaml.safe_load(text), '--fault')
+        except yaml.YAMLError:
+            raise FaultError(f'--fault {text}: not a YAML mapping') from None
     kind, *items = text.split(',')
     raw: dict[str, Any] = {'kind': kind.strip()}
     for item in items:

@@ -178,6 +178,8 @@ def replay_command(study: Study, row: Mapping[str, Any]) -> str:
         words += ['--params', *[str(path) for path in study.fixed]]
     for name, value in study.assignments({name: row[name] for name in study.names}):
         words += ['--set', f'{name}={_yaml_text(value)}']
+    for fault in study.faults:
+        words += ['--fault', json.dumps(fault.describe())]
     return shlex.join(words)
 
 
