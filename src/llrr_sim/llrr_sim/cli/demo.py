@@ -93,7 +93,7 @@ def run_demo(args: argparse.Namespace, out: TextIO) -> DemoResult:
           f'ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]}',
           file=out)
     _refuse_if_occupied(domain, args.timeout)
-    from llrr_sim.model.warmup import ensure_compiled
+    from llrr_sim.twin.runtime import ensure_compiled  # what the plant will load
 
     warm = ensure_compiled(lambda note: print(f'llrr demo: {note} ...', file=out, flush=True))
     if warm.compiled:

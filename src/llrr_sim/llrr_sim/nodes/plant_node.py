@@ -41,14 +41,20 @@ from llrr_msgs_py.qos import (
     STATE_QOS,
 )
 from llrr_msgs_py.serialized import ClockBytes, JointStateBytes, TelemetryBytes
-from llrr_sim.faults import live
 from llrr_sim.faults.spec import FaultError, parse_faults
-from llrr_sim.model import sampling, warmup
+from llrr_sim.model import sampling
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
 from llrr_sim.nodes.shutdown import events_executor, start_node
 from llrr_sim.twin.commands import Verdict
 from llrr_sim.twin.config import PARAMETER_SPECS, TwinConfig, build_config
-from llrr_sim.twin.runtime import Answer, Output, Report, RunState, TwinRuntime
+from llrr_sim.twin.runtime import (
+    Answer,
+    Output,
+    Report,
+    RunState,
+    TwinRuntime,
+    ensure_compiled,
+)
 from llrr_sim.urdf import urdf
 
 _WARN_PERIOD: Final = 1.0
@@ -109,8 +115,7 @@ class PlantNode(Node):
         # and before the first model is built: no publisher exists yet, nothing comes late.
         self._declared = DeclaredParameters(
             self, PARAMETER_SPECS, build_config, self._apply, argv=command_line_args,
-            before_build=lambda: warmup.ensure_compiled(self.get_logger().info,
-                                                        also=(live.warm_up,)))
+            before_build=lambda: ensure_compiled(self.get_logger().info))
         self._twin = TwinRuntime(self._declared.config, time.monotonic_ns)
         self._ready = False
         self._description_due = True

@@ -26,9 +26,9 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from llrr_sim.faults.live import LiveFaults
+from llrr_sim.faults.live import LiveFaults, warm_up
 from llrr_sim.faults.spec import Fault
-from llrr_sim.model import sampling
+from llrr_sim.model import sampling, warmup
 from llrr_sim.model.params import JOINT_NAMES, PlantParams
 from llrr_sim.model.simulator import PlantSample, Simulator, plant_sample
 from llrr_sim.twin.commands import CommandHold, Verdict
@@ -45,6 +45,15 @@ _NEVER: Final = -(2**62)
 Clock = Callable[[], int]
 BoolArray = NDArray[np.bool_]
 FloatArray = NDArray[np.float64]
+
+
+def ensure_compiled(note: warmup.Note | None = None) -> warmup.Warmup:
+    """Load or compile every kernel the twin runs: the model's and the live faults'.
+
+    :func:`llrr_sim.model.warmup.ensure_compiled` with the faults: what a plant loads before
+    it starts, and what ``llrr demo`` compiles before it starts one.
+    """
+    return warmup.ensure_compiled(note, also=(warm_up,))
 
 
 class RunState(Enum):
