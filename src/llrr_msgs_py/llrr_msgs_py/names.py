@@ -65,6 +65,13 @@ SAFETY_TOPIC: Final = '~/safety'
 EMERGENCY_STOP: Final = '~/emergency_stop'
 PROTECTIVE_STOP_SERVICE: Final = '~/protective_stop'
 
+#: The twin's faults (docs/safety.md, Faults): faults in (``std_msgs/String``, YAML or JSON:
+#: one fault, or a list; onsets count from their arrival), their removal (``std_srvs/
+#: Trigger``) and the faults in force (``std_msgs/String``, JSON, transient local).
+INJECT_FAULT_TOPIC: Final = '~/inject_fault'
+CLEAR_FAULTS_SERVICE: Final = '~/clear_faults'
+FAULTS_TOPIC: Final = '~/faults'
+
 #: Integer parameter of the plant node: integration steps one call of ``~/step`` advances.
 STEP_COUNT_PARAMETER: Final = 'step_count'
 

@@ -13,12 +13,14 @@ requests, and its reports -> ``/diagnostics``.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, Final
 
 import numpy as np
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
 from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
@@ -40,14 +42,22 @@ from llrr_msgs_py.qos import (
     STATE_QOS,
 )
 from llrr_msgs_py.serialized import ClockBytes, JointStateBytes, TelemetryBytes
+from llrr_sim.faults.spec import FaultError, parse_faults
 from llrr_sim.loader import node_config
-from llrr_sim.model import sampling, warmup
+from llrr_sim.model import sampling
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
 from llrr_sim.nodes.shutdown import events_executor, start_node
 from llrr_sim.nodes.startup import start_parameter_services
 from llrr_sim.twin.commands import Verdict
 from llrr_sim.twin.config import PARAMETER_SPECS, TwinConfig
-from llrr_sim.twin.runtime import Answer, Output, Report, RunState, TwinRuntime
+from llrr_sim.twin.runtime import (
+    Answer,
+    Output,
+    Report,
+    RunState,
+    TwinRuntime,
+    ensure_compiled,
+)
 from llrr_sim.urdf import urdf
 
 _WARN_PERIOD: Final = 1.0
@@ -108,7 +118,7 @@ class PlantNode(Node):
         # and before the first model is built: no publisher exists yet, nothing comes late.
         self._declared = DeclaredParameters(
             self, PARAMETER_SPECS, node_config, self._apply, argv=command_line_args,
-            before_build=lambda: warmup.ensure_compiled(self.get_logger().info))
+            before_build=lambda: ensure_compiled(self.get_logger().info))
         self._twin = TwinRuntime(self._declared.config, time.monotonic_ns)
         self._ready = False
         self._description_due = True
@@ -140,6 +150,13 @@ class PlantNode(Node):
                                  (names.STEP_SERVICE, self._twin.step)):
             self.create_service(Trigger, service, self._service(request))
         self.create_timer(_DIAGNOSTICS_PERIOD, self._publish_diagnostics)
+        # Twin only, like the external torque: faults in, their removal, those in force.
+        self._pub_faults = self.create_publisher(String, names.FAULTS_TOPIC, DESCRIPTION_QOS)
+        self.create_subscription(String, names.INJECT_FAULT_TOPIC,
+                                 lambda msg: self._on_faults(msg.data), COMMAND_QOS)
+        self.create_service(Trigger, names.CLEAR_FAULTS_SERVICE,
+                            self._service(self._twin.clear_faults))
+        self._publish_faults('no faults')
         start_parameter_services(self)  # last: the sign that every service is up
 
     # -- parameters ---------------------------------------------------------------------
@@ -185,12 +202,33 @@ class PlantNode(Node):
                 f'{names.JOINT_NAMES[joint]}/external_torque: rejected non-finite {torque!r}',
                 throttle_duration_sec=_WARN_PERIOD)
 
+    def _on_faults(self, text: str) -> None:
+        try:
+            faults = parse_faults(yaml.safe_load(text), names.INJECT_FAULT_TOPIC)
+        except yaml.YAMLError:
+            message = f'{names.INJECT_FAULT_TOPIC}: not YAML or JSON: {text!r}'
+        except FaultError as error:
+            message = str(error)
+        else:
+            answer = self._twin.inject_faults(faults)
+            self.get_logger().info(answer.message)
+            self._publish_faults(answer.message)
+            return
+        self.get_logger().warning(f'fault refused: {message}')
+        self._publish_faults(f'refused: {message}')
+
+    def _publish_faults(self, message: str) -> None:
+        self._pub_faults.publish(String(data=json.dumps(
+            {'faults': [fault.describe() for fault in self._twin.faults], 'message': message})))
+
     def _service(self, request: Callable[[], Answer]
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
         def serve(_request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
             answer = request()
             for output in answer.outputs:
                 self._publish(output)
+            if request in (self._twin.clear_faults, self._twin.reset):
+                self._publish_faults(answer.message)
             response.success, response.message = answer.accepted, answer.message
             return response
 
