@@ -18,6 +18,7 @@ from llrr_sim.identify.shadow import (
     Level,
     LiveShadow,
     ResidualMonitor,
+    SampleStream,
     ShadowTwin,
     replay,
     thresholds,
@@ -89,21 +90,64 @@ def test_resync_puts_the_twin_on_the_measured_state():
 
 # -- the shadow on a live stream: a join, lost states, lost commands -------------------------
 
-def _feed(shadow, recording, keep, commands_from=0):
-    """Feed ``recording``'s samples where ``keep`` is true, and after each sample ``k`` (from
-    ``commands_from`` on, kept or not: commands are a stream of their own) its voltages, as
-    a controller answers a state; return the times and levels of the kept samples."""
+def _messages(recording, *, lost=0.0, delayed=0.0, seed=0, start=0, commands_from=0):
+    """The robot's messages from sample ``start`` on, in the order a listener takes them.
+
+    Per sample ``k`` the robot sends its joint state, its motor state, and then (from
+    ``commands_from`` on) the three voltages that answer it, as a controller does. The
+    states arrive up to 0.3 periods late, in either order, the commands after the first
+    of them that arrives, up to 0.3 periods late, a fraction ``delayed`` of them up to
+    0.99 periods, but before the next sample's states; a fraction
+    ``lost`` of the joint states never arrives (their motor states do). Rows of
+    ``(kind, k, joint)``, kind one of ``'joint'``, ``'motor'``, ``'command'``."""
+    rng = np.random.default_rng(seed)
+    arrivals = []
+    for k in range(start, len(recording.time)):
+        joint, motor = 0.3 * rng.random(2)  # periods after the sampling instant
+        if rng.random() >= lost:
+            arrivals.append((k + joint, 'joint', k, -1))
+        else:
+            joint = motor
+        arrivals.append((k + motor, 'motor', k, -1))
+        first = min(joint, motor)
+        for j in range(3) if k >= commands_from else ():
+            latest = 0.99 if rng.random() < delayed else 0.3
+            arrivals.append((k + first + 1e-3 + (latest - first) * rng.random(), 'command',
+                             k, j))
+    arrivals.sort()
+    return [row[1:] for row in arrivals]
+
+
+def _play(shadow, recording, messages):
+    """Feed the messages through a :class:`SampleStream`; return the times and levels of
+    the samples it completed."""
+    stream = SampleStream(shadow)
     times, levels = [], []
+    for kind, k, j in messages:
+        time = float(recording.time[k])
+        if kind == 'command':
+            stream.command(j, float(recording.voltage[k, j]))
+            continue
+        steps = (stream.joint_state(time, recording.position[k], recording.velocity[k])
+                 if kind == 'joint' else stream.motor_state(time, recording.current[k]))
+        for step in steps:
+            times.append(step.time)
+            levels.append(shadow.levels.copy())
+    return np.array(times), np.array(levels)
+
+
+def _feed(shadow, recording, keep):
+    """Feed ``recording``'s samples where ``keep`` is true, each one's voltages after it
+    (also after a lost one: commands are a stream of their own); return the levels."""
+    levels = []
     for k in range(len(recording.time)):
         if keep[k]:
             shadow.sample(float(recording.time[k]), recording.position[k],
                           recording.velocity[k], recording.current[k])
-            times.append(recording.time[k])
             levels.append(shadow.levels.copy())
-        if k >= commands_from and (keep[k] or times):
-            for j in range(3):  # the robot applies it from sample k on
-                shadow.command(j, float(recording.voltage[k, j]), at=float(recording.time[k]))
-    return np.array(times), np.array(levels)
+        for j in range(3):
+            shadow.command(j, float(recording.voltage[k, j]))
+    return np.array(levels)
 
 
 @pytest.fixture(scope='module')
@@ -152,13 +196,66 @@ def test_joined_mid_stream_it_waits_for_the_commands_and_a_full_window(limits, n
     assert shadow.report().unknown_commands == 3 and shadow.report().gaps == 0
 
 
-def test_five_percent_of_the_states_lost_raise_nothing_and_are_bridged(limits, nominal):
-    keep = np.random.default_rng(3).random(len(nominal.time)) >= 0.05
-    shadow = _live(limits)
-    _, levels = _feed(shadow, nominal, keep)
+@pytest.fixture(scope='module')
+def limits_100():
+    return thresholds([_recording(30.0, 1, 100.0)], NOMINAL, STEP, RESYNC, WINDOW)
+
+
+@pytest.mark.parametrize('rate', [100.0, 1000.0])
+def test_five_percent_of_the_joint_states_lost_and_commands_delayed_raise_nothing(
+        rate, limits, limits_100, nominal):
+    """At 100 Hz the voltages change at nearly every sample, so nearly every lost joint
+    state hides a command change: its motor state must place the commands after it."""
+    robot = nominal if rate == 1000.0 else _recording(30.0, 5, 100.0)
+    messages = _messages(robot, lost=0.05, delayed=0.2, seed=3)
+    shadow = _live(limits if rate == 1000.0 else limits_100)
+    _, levels = _play(shadow, robot, messages)
     report = shadow.report()
+    kept = {k for kind, k, _ in messages if kind == 'joint'}
+    dropped = max(kept) + 1 - len(kept)  # those after the last one are still open
+    assert dropped > 0.04 * len(robot.time)
     assert levels.max() == Level.OK and report.phase == 'monitoring'
-    assert report.gaps == 0  # a lost sample or two: the twin advances over them
+    assert report.lost == dropped and report.gaps == report.resets == report.unplaced == 0
+
+
+def test_a_lost_sample_is_bridged_unless_it_hides_a_command_change(limits, nominal):
+    """Both parts of one sample lost (nothing marks it): with the voltages unchanged the
+    twin runs over it; with a change, which sample it answered is unknown, so the twin
+    syncs again (measured: one sample off moved the windowed rms to 6-7x WARN)."""
+    same = (nominal.voltage[1:] == nominal.voltage[:-1]).all(axis=1)  # k + 1 held as k
+    monitored = np.arange(5000, 8000)
+    # the commands after samples k - 1 and k, all the same as those held before / not
+    quiet = monitored[same[monitored - 2] & same[monitored - 1]][0]
+    changing = monitored[~same[monitored - 1]][0]
+    for lost, unplaced in ((quiet, 0), (changing, 1)):
+        shadow = _live(limits)
+        keep = np.arange(lost + 20) != lost
+        levels = _feed(shadow, _head(nominal, lost + 20), keep)
+        report = shadow.report()
+        assert levels.max() == Level.OK and report.lost == 1
+        assert report.unplaced == unplaced
+        assert report.phase == ('syncing' if unplaced else 'monitoring')
+
+
+def _head(recording, n):
+    return Recording(recording.name, recording.time[:n], recording.position[:n],
+                     recording.velocity[:n], recording.current[:n], recording.voltage[:n])
+
+
+def test_a_late_part_of_a_lost_sample_is_ignored(limits, nominal):
+    """A motor state that comes after its sample was given up is no reset of the robot."""
+    shadow = _live(limits)
+    stream = SampleStream(shadow)
+    r = nominal
+    for k in range(100):
+        stream.joint_state(float(r.time[k]), r.position[k], r.velocity[k])
+        if k != 50:
+            stream.motor_state(float(r.time[k]), r.current[k])
+        if k == 52:  # sample 50's motor state, late
+            stream.motor_state(float(r.time[50]), r.current[50])
+    report = shadow.report()
+    assert report.lost == 1 and report.resets == report.gaps == 0
+    assert report.time == r.time[99]
 
 
 def test_a_gap_with_lost_commands_resyncs_and_restarts_the_window(limits, nominal):
@@ -194,27 +291,19 @@ def test_no_commander_at_all_means_0_V_after_the_robots_command_timeout(limits, 
     assert shadow.report().phase == 'syncing'
 
 
-def test_the_friction_fault_after_a_join_is_flagged_within_two_seconds(limits):
+@pytest.mark.parametrize('rate', [100.0, 1000.0])
+def test_the_friction_fault_after_a_join_is_flagged_within_two_seconds(rate, limits,
+                                                                        limits_100):
+    """Joined at 5 s, commands from 20 ms later, 5 % of the joint states lost."""
     change = 15.0
     worn = from_flat({'knee.static_friction': 2 * NOMINAL.knee.static_friction,
                       'knee.coulomb_friction': 2 * NOMINAL.knee.coulomb_friction}, NOMINAL)
-    recording = _recording(30.0, 7, 1000.0, [(change, worn)])
-    keep = (np.arange(len(recording.time)) >= 5000) & (
-        np.random.default_rng(4).random(len(recording.time)) >= 0.05)
-    shadow = _live(limits)
-    time, levels = _feed(shadow, recording, keep, commands_from=5020)
+    recording = _recording(30.0, 7, rate, [(change, worn)])
+    per_s = round(rate)
+    messages = _messages(recording, lost=0.05, delayed=0.2, seed=4, start=5 * per_s,
+                         commands_from=5 * per_s + per_s // 50)
+    shadow = _live(limits if rate == 1000.0 else limits_100)
+    time, levels = _play(shadow, recording, messages)
     assert levels[time < change].max() == Level.OK
     flagged = time[(time >= change) & (levels[:, 1] >= Level.WARN)][0]
     assert flagged - change <= 2.0
-
-
-
-def test_five_percent_lost_at_100_hz_where_a_lost_sample_holds_a_command_change():
-    """At 100 Hz a command changes at nearly every sample, so each lost sample hides one;
-    it must apply from the lost sample also before the first window has set the period."""
-    limits_100 = thresholds([_recording(30.0, 1, 100.0)], NOMINAL, STEP, RESYNC, WINDOW)
-    robot = _recording(30.0, 5, 100.0)
-    keep = np.random.default_rng(3).random(len(robot.time)) >= 0.05
-    shadow = _live(limits_100)
-    _, levels = _feed(shadow, robot, keep)
-    assert levels.max() == Level.OK and shadow.report().phase == 'monitoring'

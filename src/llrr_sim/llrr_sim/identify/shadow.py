@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Final
 
@@ -259,6 +259,10 @@ class ShadowReport:
     gaps: int
     resets: int
     unknown_commands: int
+    #: Samples lost within the bound (marked or not), never compared; and lost stretches
+    #: no mark placed while a command changed a voltage (each one a resync and a new window).
+    lost: int
+    unplaced: int
 
 
 class LiveShadow:
@@ -298,71 +302,52 @@ class LiveShadow:
         self._resyncs = 0  # periodic resyncs since the twin was put on a measured state
         self._period = math.inf
         self._monitor: ResidualMonitor | None = None
-        self._pending: list[tuple[float, int, float]] = []  # (at, joint, volts)
         self._recent: deque[float] = deque(maxlen=50)  # intervals, for the period till a fill
         self._filling: list[ShadowStep] = []
         self._intervals: list[float] = []
         self._levels = np.zeros(3, dtype=np.int64)
         self._alarm_since: float | None = None
-        self._gaps = self._resets = self._unknown_commands = 0
+        self._gaps = self._resets = self._unknown_commands = self._lost = self._unplaced = 0
+        self._changed = False  # a command changed a voltage since the latest sample
 
     @property
     def levels(self) -> NDArray[np.int64]:
         """Per joint :class:`Level` now (all OK until a full window of valid predictions)."""
         return self._levels
 
-    def command(self, joint: int, volts: float, at: float | None = None) -> None:
-        """Hold ``volts`` on joint index ``joint`` from the latest sample on.
+    def command(self, joint: int, volts: float) -> None:
+        """Hold ``volts`` on joint index ``joint`` from the latest sample (or mark) on.
 
-        :param at: the robot's time (s) when it came, if known (the latest sample's stamp
-            plus the time since it was received). Used only when the next sample shows
-            that samples were lost in between: the command then applies from the lost
-            sample nearest to ``at``, as the robot applied it, not from the latest one.
+        Where a command goes is its order among the samples, never when it came: a loaded
+        listener takes its messages in bursts, so a wall-clock time says nothing about
+        which sample the robot answered.
         """
         if not math.isfinite(volts):
             return
-        if at is not None and self._time is not None and at > self._time:
-            self._pending.append((at, joint, volts))
-        else:
-            self._twin.command(joint, volts)
+        self._changed |= bool(volts != self._twin.voltage[joint])
+        self._twin.command(joint, volts)
         self._commanded_at[joint] = math.nan if self._time is None else self._time
         if not self._known[joint] and self._time is not None:
             self._unknown_commands += 1
         self._known[joint] = True
 
-    def _apply_pending(self, last: float, time: float) -> None:
-        """Apply the commands that came since the sample at ``last``, before ``time``'s.
+    def mark(self, time: float) -> None:
+        """Take a sample at ``time`` (s) whose state was lost (its stamp came, not all of it).
 
-        Without a lost sample between, from ``last`` (the twin alignment rule). When samples
-        were lost, each from the lost sample nearest to when it came (``at``).
+        Nothing is compared; the twin advances to it, so the commands that follow apply
+        from it, as the robot applied them.
         """
-        period = self._period if math.isfinite(self._period) else (
-            float(np.median(self._recent)) if self._recent else max(time - last, 1e-9))
-        intervals = max(round((time - last) / period), 1)
-        for at, joint, volts in sorted(self._pending):
-            sample = min(max(round((at - last) / period), 0), intervals - 1)
-            if sample > 0:
-                self._twin.advance_to(last + sample * period)
-            self._twin.command(joint, volts)
-        self._pending.clear()
+        self._lost += 1
+        if self._step_in(time):
+            self._twin.advance_to(time)
+        else:  # after a gap or a reset: the next whole sample syncs the twin
+            self._blind = True
 
     def sample(self, time: float, position: FloatArray, velocity: FloatArray | None,
                current: FloatArray | None) -> ShadowStep:
         """Advance to the measured sample at ``time`` (s), compare, and update the levels."""
-        last = self._time
-        self._time = time
-        if last is None or time < last or self._is_gap(time - last):
-            if last is not None and time < last:
-                self._resets += 1
-            elif last is not None:
-                self._gaps += 1
-                self._known[:] = False
-            self._joined = time
-            self._apply_pending(time, time)
+        if not self._step_in(time):
             return self._resync(time, position, velocity, current)
-        self._recent.append(time - last)
-        self._apply_pending(last, time)
-        self._watchdog(time)
         if not self._known.all():
             self._blind = True
             return self._twin.update(time, position, velocity, current)
@@ -373,7 +358,7 @@ class LiveShadow:
             self._resyncs += step.resynced
             return step
         if self._monitor is None:
-            self._fill(step, time - last)
+            self._fill(step, self._recent[-1])
             return step
         self._monitor.add(step)
         self._levels = self._monitor.levels()
@@ -382,6 +367,40 @@ class LiveShadow:
         elif self._alarm_since is None:
             self._alarm_since = time
         return step
+
+    def _step_in(self, time: float) -> bool:
+        """Take the stamp of a sample or mark; return whether the twin may run on to it.
+
+        Not after a gap beyond the bound or a reset (both counted), and not after lost
+        samples nobody marked while a command changed a voltage: which of them the robot
+        applied it from is unknown, and one sample off is enough to move the twin's own
+        velocity for seconds, so the twin syncs again.
+        """
+        last, changed = self._time, self._changed
+        self._time, self._changed = time, False
+        if last is None or time < last or self._is_gap(time - last):
+            if last is not None and time < last:
+                self._resets += 1
+            elif last is not None:
+                self._gaps += 1
+                self._known[:] = False
+            self._joined = time
+            return False
+        lost = self._lost_samples(time - last)
+        self._recent.append(time - last)
+        self._watchdog(time)
+        if lost:
+            self._lost += lost
+            if changed:
+                self._unplaced += 1
+                self._blind = True
+        return True
+
+    def _lost_samples(self, interval: float) -> int:
+        """Return the samples missing in a stamp interval (0 while the period is unknown)."""
+        period = self._period if math.isfinite(self._period) else (
+            float(np.median(self._recent)) if self._recent else math.inf)
+        return max(round(interval / period) - 1, 0) if math.isfinite(period) else 0
 
     def _fill(self, step: ShadowStep, interval: float) -> None:
         """Collect a valid prediction; start monitoring once they span a whole window.
@@ -447,4 +466,93 @@ class LiveShadow:
             phase = 'monitoring'
         position, current = self.rms()
         return ShadowReport(phase, self._levels.copy(), position, current, self._alarm_since,
-                            self._time, self._gaps, self._resets, self._unknown_commands)
+                            self._time, self._gaps, self._resets, self._unknown_commands,
+                            self._lost, self._unplaced)
+
+
+#: Samples :class:`SampleStream` keeps open (waiting for their other half) at most.
+OPEN_SAMPLES: Final = 200
+
+
+@dataclass
+class _OpenSample:
+    position: FloatArray | None = None
+    velocity: FloatArray | None = None
+    current: FloatArray | None = None
+    commands: list[tuple[int, float]] = field(default_factory=list)  # came after it
+
+
+class SampleStream:
+    """A robot's messages, in the order they came, as samples, marks and commands.
+
+    A sample is its ``joint_states`` (positions) and, once the robot has sent any,
+    its ``motor_states`` (currents) of the same stamp, taken in either order. A command
+    belongs after the newest sample any part of which came before it (the robot sent the
+    state, then answered it), and waits for that sample to be taken. A sample that stays
+    incomplete when a later one completes was lost: it goes to the shadow as a mark, which
+    still places the commands after it. A part of a sample already taken or marked is
+    ignored (it came late).
+    """
+
+    def __init__(self, shadow: LiveShadow) -> None:
+        self._shadow = shadow
+        self._open: dict[float, _OpenSample] = {}  # by stamp, in the order they came
+        self._newest: float | None = None
+        self._taken: deque[float] = deque(maxlen=OPEN_SAMPLES)
+        self._currents_seen = False
+
+    def command(self, joint: int, volts: float) -> None:
+        """Take a command on joint index ``joint``."""
+        if self._newest in self._open:
+            self._open[self._newest].commands.append((joint, volts))
+        else:
+            self._shadow.command(joint, volts)
+
+    def joint_state(self, time: float, position: FloatArray, velocity: FloatArray | None
+                    ) -> list[ShadowStep]:
+        """Take a joint state; return the samples it completed (none or one)."""
+        if time in self._taken:
+            return []
+        part = self._part(time)
+        part.position, part.velocity = position, velocity
+        return self._complete(time) if not self._currents_seen else self._take_if_whole(time)
+
+    def motor_state(self, time: float, current: FloatArray) -> list[ShadowStep]:
+        """Take a motor state (its currents); return the samples it completed."""
+        self._currents_seen = True
+        if time in self._taken:
+            return []
+        self._part(time).current = current
+        return self._take_if_whole(time)
+
+    def _part(self, time: float) -> _OpenSample:
+        self._newest = time
+        part = self._open.setdefault(time, _OpenSample())
+        while len(self._open) > OPEN_SAMPLES:  # never completed: lost
+            self._close(next(iter(self._open)), whole=False)
+        return part
+
+    def _take_if_whole(self, time: float) -> list[ShadowStep]:
+        part = self._open[time]
+        whole = part.position is not None and part.current is not None
+        return self._complete(time) if whole else []
+
+    def _complete(self, time: float) -> list[ShadowStep]:
+        for earlier in list(self._open):
+            if earlier == time:
+                break
+            self._close(earlier, whole=False)
+        step = self._close(time, whole=True)
+        return [] if step is None else [step]
+
+    def _close(self, time: float, whole: bool) -> ShadowStep | None:
+        part = self._open.pop(time)
+        self._taken.append(time)
+        step = None
+        if whole and part.position is not None:
+            step = self._shadow.sample(time, part.position, part.velocity, part.current)
+        else:
+            self._shadow.mark(time)
+        for joint, volts in part.commands:
+            self._shadow.command(joint, volts)
+        return step

@@ -14,7 +14,6 @@ from __future__ import annotations
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from time import monotonic
 from typing import Any, Final
 
 import numpy as np
@@ -34,6 +33,7 @@ from llrr_sim.identify.shadow import (
     GAP_PERIODS,
     Level,
     LiveShadow,
+    SampleStream,
     ShadowStep,
     ShadowTwin,
     Thresholds,
@@ -49,7 +49,6 @@ from llrr_sim.paramfile import ParamsFileError
 from llrr_sim.twin.config import TwinSettings
 
 _DIAGNOSTICS_PERIOD: Final = 0.2
-_PENDING: Final = 200
 
 SPECS: Final = (
     ParameterSpec('params_files', [], Kind.STRING_ARRAY, '', 'readable params files',
@@ -153,11 +152,6 @@ class ShadowNode(Node):
             argv=[*argv, *(kwargs.get('cli_args') or ())],
             before_build=lambda: warmup.ensure_compiled(self.get_logger().info))
         self._build(self._declared.config)
-        self._pending_states: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
-        self._after_pending: list[tuple[int, float]] = []  # commands behind a pending state
-        self._pending_currents: dict[int, np.ndarray] = {}
-        self._currents_seen = False
-        self._received: tuple[float, float] | None = None  # (stamp, monotonic) of the latest
         self._prediction = JointState()
         self._residuals = JointState()
         self._pub_prediction = self.create_publisher(JointState, names.SHADOW_JOINT_STATES,
@@ -192,6 +186,7 @@ class ShadowNode(Node):
                                   thresholds=config.thresholds,
                                   command_timeout=config.command_timeout,
                                   max_gap=config.max_gap)
+        self._stream = SampleStream(self._shadow)
 
     def _apply(self, _old: ShadowConfig, new: ShadowConfig, _changed: tuple[str, ...]) -> None:
         self._build(new)
@@ -213,67 +208,26 @@ class ShadowNode(Node):
         except MessageError as error:
             self.get_logger().warning(f'joint_states: {error}', throttle_duration_sec=1.0)
             return
-        if arrays.position is None:
-            return
-        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if not self._currents_seen:
-            self._update(arrays.time, arrays.position, arrays.velocity, None)
-        elif key in self._pending_currents:
-            self._update(arrays.time, arrays.position, arrays.velocity,
-                         self._pending_currents.pop(key))
-        else:
-            self._remember(self._pending_states, key, (arrays.position, arrays.velocity))
+        if arrays.position is not None:
+            self._publish(self._stream.joint_state(arrays.time, arrays.position,
+                                                   arrays.velocity))
 
     def _on_motor_states(self, msg: JointState) -> None:
         try:
             arrays = joint_arrays(msg)
         except MessageError:
             return
-        if arrays.effort is None:
-            return
-        self._currents_seen = True
-        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if key in self._pending_states:
-            position, velocity = self._pending_states.pop(key)
-            for older in [k for k in self._pending_states if k < key]:  # their motor state
-                del self._pending_states[older]  # was lost: they never complete
-            self._update(arrays.time, position, velocity, arrays.effort)
-        else:
-            self._remember(self._pending_currents, key, arrays.effort)
-
-    @staticmethod
-    def _remember(store: dict[int, Any], key: int, value: Any) -> None:
-        store[key] = value
-        while len(store) > _PENDING:
-            del store[next(iter(store))]
-
-    def _update(self, time: float, position: np.ndarray, velocity: np.ndarray | None,
-                current: np.ndarray | None) -> None:
-        self._received = (time, monotonic())
-        self._publish(self._shadow.sample(time, position, velocity, current))
-        for joint, volts in self._after_pending:
-            self._shadow.command(joint, volts, time)
-        self._after_pending.clear()
+        if arrays.effort is not None:
+            self._publish(self._stream.motor_state(arrays.time, arrays.effort))
 
     def _command(self, joint: int, volts: float) -> None:
-        """Hold a command, or keep it until the sample whose state came before it is in.
+        self._stream.command(joint, volts)
 
-        The robot sends a sample's joint state, then its motor state; a command that came
-        between the two belongs after that sample, so it waits until the sample is in.
-        """
-        if self._pending_states:
-            self._after_pending.append((joint, volts))
-        else:
-            self._shadow.command(joint, volts, self._robot_time())
+    def _publish(self, steps: list[ShadowStep]) -> None:
+        for step in steps:
+            self._publish_step(step)
 
-    def _robot_time(self) -> float | None:
-        """Return the robot's time now: the latest sample's stamp plus the time since."""
-        if self._received is None:
-            return None
-        stamp, received = self._received
-        return stamp + (monotonic() - received)
-
-    def _publish(self, step: ShadowStep) -> None:
+    def _publish_step(self, step: ShadowStep) -> None:
         predicted = step.predicted
         self._pub_prediction.publish(fill_joint_state(
             self._prediction, step.time, predicted[0:3], predicted[3:6], predicted[6:9]))
@@ -295,7 +249,9 @@ class ShadowNode(Node):
                   KeyValue(key='time', value='' if report.time is None else f'{report.time:.6f}'),
                   KeyValue(key='gaps', value=str(report.gaps)),
                   KeyValue(key='resets', value=str(report.resets)),
-                  KeyValue(key='unknown commands', value=str(report.unknown_commands))]
+                  KeyValue(key='unknown commands', value=str(report.unknown_commands)),
+                  KeyValue(key='lost states', value=str(report.lost)),
+                  KeyValue(key='unplaced', value=str(report.unplaced))]
         levels = report.levels
         for j, joint in enumerate(names.JOINT_NAMES):
             text = f'{report.rms_position[j]:.3g} rad' + (
