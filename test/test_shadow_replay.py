@@ -5,14 +5,19 @@ excitation seen through encoders and a noisy current sensor, 100 Hz, the plant's
 whose knee friction doubles at :data:`FAULT`; the thresholds come from another nominal run,
 as ``llrr identify`` derives them from its training bags. The shadow runs before the
 replayer starts, so it joins the stream whenever the replayer's publishers match it; its
-diagnostics carry the bag time of their latest sample and of the alarm's start.
+diagnostics carry the bag time of their latest sample and of the alarm's start. The same
+bag with 5 % of its joint states removed (their motor states kept) must give the same:
+the shadow places the commands by their order among the samples, so how fast the machine
+plays and delivers them does not change what it predicts.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from rosharness import Harness, fresh_domain, node_process, script
 
+from llrr_msgs_py.names import JOINT_STATES
 from llrr_sim.identify.excite import ExcitationSpec, design, run_excitation
 from llrr_sim.identify.recording import Recording
 from llrr_sim.identify.shadow import Level, thresholds
@@ -32,7 +37,27 @@ def _run(seed, changes=()):
     return run_excitation(NOMINAL, NOMINAL, excitation, rate=RATE, step=STEP, changes=changes)
 
 
-def test_the_shadow_is_quiet_on_the_nominal_part_and_warns_within_2_s_of_the_fault(tmp_path):
+def _without_joint_states(bag, path, fraction, seed):
+    """Copy ``bag`` to ``path`` without a random ``fraction`` of its joint states."""
+    from llrr_sim.bag.reader import BagReader
+    from llrr_sim.bag.writer import BagWriter
+
+    rng = np.random.default_rng(seed)
+    dropped = 0
+    with BagReader(bag) as reader, BagWriter(path) as writer:
+        topics = {name: writer.add_topic(name, info.type, info.offered_qos_profiles)
+                  for name, info in reader.topics.items()}
+        for message in reader.messages():
+            if message.topic == '/' + JOINT_STATES and rng.random() < fraction:
+                dropped += 1
+                continue
+            writer.write(topics[message.topic], message.data, message.log_time)
+    return path, dropped
+
+
+@pytest.mark.parametrize('lost', [0.0, 0.05])
+def test_the_shadow_is_quiet_on_the_nominal_part_and_warns_within_2_s_of_the_fault(tmp_path,
+                                                                                   lost):
     from diagnostic_msgs.msg import DiagnosticArray
 
     from llrr_msgs_py import names
@@ -45,6 +70,9 @@ def test_the_shadow_is_quiet_on_the_nominal_part_and_warns_within_2_s_of_the_fau
     worn = from_flat({'knee.static_friction': 2 * NOMINAL.knee.static_friction,
                       'knee.coulomb_friction': 2 * NOMINAL.knee.coulomb_friction}, NOMINAL)
     bag = write_robot_bag(tmp_path / 'robot', _run(7, [(FAULT, worn)]), SENSORS)
+    if lost:
+        bag, dropped = _without_joint_states(bag, tmp_path / 'lossy', lost, seed=9)
+        assert dropped > 0.04 * RATE * training.time[-1]
     triple = lambda values: '[' + ', '.join(repr(float(v)) for v in values) + ']'  # noqa: E731
     # The synthetic robot has no watchdog, and its bag has a command only when it changes.
     shadow = [script('llrr-shadow'), '--ros-args', '-p', f'integration_step:={STEP}',
@@ -76,3 +104,6 @@ def test_the_shadow_is_quiet_on_the_nominal_part_and_warns_within_2_s_of_the_fau
     assert fault <= min(alarms) <= fault + 2.0, alarms  # nothing before, WARN within 2 s
     monitored = [float(v['time']) for _, v in statuses if v['phase'] == 'monitoring']
     assert monitored and min(monitored) < fault - 3.0  # it did watch the nominal part
+    final = statuses[-1][1]
+    assert (int(final['lost states']) > 0) == bool(lost) and final['gaps'] == '0'
+    assert final['unplaced'] == '0'  # every lost joint state was marked by its motor state

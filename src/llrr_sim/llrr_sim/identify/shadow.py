@@ -311,6 +311,11 @@ class LiveShadow:
         self._changed = False  # a command changed a voltage since the latest sample
 
     @property
+    def max_gap(self) -> float:
+        """The largest stamp gap (s) bridged without a resync."""
+        return self._max_gap
+
+    @property
     def levels(self) -> NDArray[np.int64]:
         """Per joint :class:`Level` now (all OK until a full window of valid predictions)."""
         return self._levels
@@ -490,8 +495,9 @@ class SampleStream:
     belongs after the newest sample any part of which came before it (the robot sent the
     state, then answered it), and waits for that sample to be taken. A sample that stays
     incomplete when a later one completes was lost: it goes to the shadow as a mark, which
-    still places the commands after it. A part of a sample already taken or marked is
-    ignored (it came late).
+    still places the commands after it. A part of a sample already taken or marked, or of
+    one older than the latest taken (by less than the shadow's ``max_gap``: a reset goes
+    back further) is ignored: it came late.
     """
 
     def __init__(self, shadow: LiveShadow) -> None:
@@ -500,9 +506,20 @@ class SampleStream:
         self._newest: float | None = None
         self._taken: deque[float] = deque(maxlen=OPEN_SAMPLES)
         self._currents_seen = False
+        self._answered = np.zeros(3, dtype=bool)  # per joint, since the newest sample came
+        self._ahead: dict[int, float] = {}  # joint -> volts, answers to the next sample
 
     def command(self, joint: int, volts: float) -> None:
-        """Take a command on joint index ``joint``."""
+        """Take a command on joint index ``joint``.
+
+        A controller answers each sample once per joint, so a second command of a joint
+        before the next sample's states answers that next sample: it overtook them on its
+        own topic (DDS orders per topic only), and waits for it.
+        """
+        if self._answered[joint]:
+            self._ahead[joint] = volts
+            return
+        self._answered[joint] = True
         if self._newest in self._open:
             self._open[self._newest].commands.append((joint, volts))
         else:
@@ -511,7 +528,7 @@ class SampleStream:
     def joint_state(self, time: float, position: FloatArray, velocity: FloatArray | None
                     ) -> list[ShadowStep]:
         """Take a joint state; return the samples it completed (none or one)."""
-        if time in self._taken:
+        if self._late(time):
             return []
         part = self._part(time)
         part.position, part.velocity = position, velocity
@@ -520,13 +537,29 @@ class SampleStream:
     def motor_state(self, time: float, current: FloatArray) -> list[ShadowStep]:
         """Take a motor state (its currents); return the samples it completed."""
         self._currents_seen = True
-        if time in self._taken:
+        if self._late(time):
             return []
         self._part(time).current = current
         return self._take_if_whole(time)
 
+    def _late(self, time: float) -> bool:
+        """Return whether a part came late: its sample was taken or given up.
+
+        Given up: older than the latest taken by less than a gap (a reset goes back further).
+        """
+        if not self._taken or time in self._taken:
+            return bool(self._taken)
+        latest = max(self._taken)
+        return latest - self._shadow.max_gap <= time < latest
+
     def _part(self, time: float) -> _OpenSample:
-        self._newest = time
+        if time != self._newest:  # a new sample: what came ahead of it answers it
+            self._newest = time
+            self._answered[:] = False
+            self._open.setdefault(time, _OpenSample())
+            ahead, self._ahead = self._ahead, {}
+            for joint, volts in ahead.items():
+                self.command(joint, volts)
         part = self._open.setdefault(time, _OpenSample())
         while len(self._open) > OPEN_SAMPLES:  # never completed: lost
             self._close(next(iter(self._open)), whole=False)

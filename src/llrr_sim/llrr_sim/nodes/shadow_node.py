@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Mapping, Sequence
+from copy import copy
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -49,6 +50,10 @@ from llrr_sim.paramfile import ParamsFileError
 from llrr_sim.twin.config import TwinSettings
 
 _DIAGNOSTICS_PERIOD: Final = 0.2
+#: The commands as reliably queued as the states: with the commands' depth of 10 a loaded
+#: shadow, stalled 0.1 s, lost 36 commands a joint in 1 s at 100 Hz (each one a residual).
+_COMMANDS_IN: Final = copy(COMMAND_QOS)
+_COMMANDS_IN.depth = STATE_QOS.depth
 
 SPECS: Final = (
     ParameterSpec('params_files', [], Kind.STRING_ARRAY, '', 'readable params files',
@@ -168,9 +173,9 @@ class ShadowNode(Node):
             self.create_subscription(
                 Float64, names.voltage_topic(joint),
                 lambda msg, index=index: self._command(index, msg.data),
-                COMMAND_QOS)
+                _COMMANDS_IN)
         self.create_subscription(Float64MultiArray, names.VOLTAGES,
-                                 lambda msg: self._on_voltages(msg.data), COMMAND_QOS)
+                                 lambda msg: self._on_voltages(msg.data), _COMMANDS_IN)
         self.create_timer(_DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self.get_logger().info(
             f'ready: {self.get_fully_qualified_name()}, resync every '
