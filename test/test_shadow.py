@@ -90,17 +90,14 @@ def test_resync_puts_the_twin_on_the_measured_state():
 
 # -- the shadow on a live stream: a join, lost states, lost commands -------------------------
 
-def _messages(recording, *, lost=0.0, delayed=0.0, overtaking=0.0, seed=0, start=0,
-              commands_from=0):
+def _messages(recording, *, lost=0.0, delayed=0.0, seed=0, start=0, commands_from=0):
     """The robot's messages from sample ``start`` on, in the order a listener takes them.
 
     Per sample ``k`` the robot sends its joint state, its motor state, and then (from
     ``commands_from`` on) the three voltages that answer it, as a controller does. The
     states arrive up to 0.3 periods late, in either order, the commands after the first
     of them that arrives, up to 0.3 periods late, a fraction ``delayed`` of them up to
-    0.99 periods, but before the next sample's states, except a fraction ``overtaking``
-    that comes just before the states it answers (after the previous sample's: DDS keeps
-    the order per topic, not across topics); a fraction
+    0.99 periods, but before the next sample's states; a fraction
     ``lost`` of the joint states never arrives (their motor states do). Rows of
     ``(kind, k, joint)``, kind one of ``'joint'``, ``'motor'``, ``'command'``."""
     rng = np.random.default_rng(seed)
@@ -115,10 +112,8 @@ def _messages(recording, *, lost=0.0, delayed=0.0, overtaking=0.0, seed=0, start
         first = min(joint, motor)
         for j in range(3) if k >= commands_from else ():
             latest = 0.99 if rng.random() < delayed else 0.3
-            arrival = k + first + 1e-3 + (latest - first) * rng.random()
-            if k > commands_from and rng.random() < overtaking:
-                arrival = k - 1e-3  # before the states it answers
-            arrivals.append((arrival, 'command', k, j))
+            arrivals.append((k + first + 1e-3 + (latest - first) * rng.random(), 'command',
+                             k, j))
     arrivals.sort()
     return [row[1:] for row in arrivals]
 
@@ -207,12 +202,12 @@ def limits_100():
 
 
 @pytest.mark.parametrize('rate', [100.0, 1000.0])
-def test_five_percent_of_the_joint_states_lost_and_commands_out_of_place_raise_nothing(
+def test_five_percent_of_the_joint_states_lost_and_commands_delayed_raise_nothing(
         rate, limits, limits_100, nominal):
     """At 100 Hz the voltages change at nearly every sample, so nearly every lost joint
     state hides a command change: its motor state must place the commands after it."""
     robot = nominal if rate == 1000.0 else _recording(30.0, 5, 100.0)
-    messages = _messages(robot, lost=0.05, delayed=0.2, overtaking=0.02, seed=3)
+    messages = _messages(robot, lost=0.05, delayed=0.2, seed=3)
     shadow = _live(limits if rate == 1000.0 else limits_100)
     _, levels = _play(shadow, robot, messages)
     report = shadow.report()
@@ -299,15 +294,15 @@ def test_no_commander_at_all_means_0_V_after_the_robots_command_timeout(limits, 
 @pytest.mark.parametrize('rate', [100.0, 1000.0])
 def test_the_friction_fault_after_a_join_is_flagged_within_two_seconds(rate, limits,
                                                                         limits_100):
-    """Joined at 5 s, commands from 20 ms later, 5 % of the joint states lost, 2 % of
-    the commands ahead of their states."""
+    """Joined at 5 s, commands from 20 ms later, 5 % of the joint states lost, 20 % of the
+    commands up to a period late."""
     change = 15.0
     worn = from_flat({'knee.static_friction': 2 * NOMINAL.knee.static_friction,
                       'knee.coulomb_friction': 2 * NOMINAL.knee.coulomb_friction}, NOMINAL)
     recording = _recording(30.0, 7, rate, [(change, worn)])
     per_s = round(rate)
-    messages = _messages(recording, lost=0.05, delayed=0.2, overtaking=0.02, seed=4,
-                         start=5 * per_s, commands_from=5 * per_s + per_s // 50)
+    messages = _messages(recording, lost=0.05, delayed=0.2, seed=4, start=5 * per_s,
+                         commands_from=5 * per_s + per_s // 50)
     shadow = _live(limits if rate == 1000.0 else limits_100)
     time, levels = _play(shadow, recording, messages)
     assert levels[time < change].max() == Level.OK

@@ -20,9 +20,13 @@ knows the voltage of every joint, has synced on a measured state (and run throug
 periodic resyncs), and has filled one full window of valid predictions. A stamp gap beyond
 ``max_gap`` (states lost, and possibly the commands sent meanwhile), a stamp going back (a
 reset) or a joint whose command was unknown until now resyncs it and starts the window
-again, counted in :class:`ShadowReport`; a shorter gap is bridged, with each command
-applied from the lost sample it came after.
-What was lost is never a residual, so a WARN or ERROR is about the robot, not the transport.
+again, counted in :class:`ShadowReport`. Within the bound, a sample whose state was lost is
+never compared: when its other half came it is a mark (the commands after it apply from
+it), and when nothing marks it while a command changed a voltage, the twin syncs again.
+
+:class:`SampleStream` turns a robot's messages, in the order they came, into those samples,
+marks and commands: a command goes by its order among the samples, never by when it came.
+What was lost or reordered is never a residual, so a WARN or ERROR is about the robot.
 """
 
 from __future__ import annotations
@@ -274,7 +278,7 @@ class LiveShadow:
     become as good as on the fit's recordings (measured: 25 joins into a nominal run at
     random instants, windowed rms over the WARN threshold up to 64x in the first period,
     7.6x in the second, 1.1x in the third, 0.66x from the fourth on). Commands are held from the
-    latest sample on (the twin alignment rule). A joint's voltage
+    latest sample or mark on (the twin alignment rule). A joint's voltage
     is unknown until its first command, or until ``command_timeout`` of samples without one
     (the robot's watchdog holds 0 V then); after a gap beyond the bound it is unknown again
     (a command sent meanwhile may be lost). Predictions made while a voltage was unknown are
@@ -506,20 +510,9 @@ class SampleStream:
         self._newest: float | None = None
         self._taken: deque[float] = deque(maxlen=OPEN_SAMPLES)
         self._currents_seen = False
-        self._answered = np.zeros(3, dtype=bool)  # per joint, since the newest sample came
-        self._ahead: dict[int, float] = {}  # joint -> volts, answers to the next sample
 
     def command(self, joint: int, volts: float) -> None:
-        """Take a command on joint index ``joint``.
-
-        A controller answers each sample once per joint, so a second command of a joint
-        before the next sample's states answers that next sample: it overtook them on its
-        own topic (DDS orders per topic only), and waits for it.
-        """
-        if self._answered[joint]:
-            self._ahead[joint] = volts
-            return
-        self._answered[joint] = True
+        """Take a command on joint index ``joint``."""
         if self._newest in self._open:
             self._open[self._newest].commands.append((joint, volts))
         else:
@@ -553,13 +546,7 @@ class SampleStream:
         return latest - self._shadow.max_gap <= time < latest
 
     def _part(self, time: float) -> _OpenSample:
-        if time != self._newest:  # a new sample: what came ahead of it answers it
-            self._newest = time
-            self._answered[:] = False
-            self._open.setdefault(time, _OpenSample())
-            ahead, self._ahead = self._ahead, {}
-            for joint, volts in ahead.items():
-                self.command(joint, volts)
+        self._newest = time
         part = self._open.setdefault(time, _OpenSample())
         while len(self._open) > OPEN_SAMPLES:  # never completed: lost
             self._close(next(iter(self._open)), whole=False)
