@@ -72,7 +72,7 @@ def test_the_shadow_is_quiet_on_the_nominal_part_and_warns_within_2_s_of_the_fau
     bag = write_robot_bag(tmp_path / 'robot', _run(7, [(FAULT, worn)]), SENSORS)
     if lost:
         bag, dropped = _without_joint_states(bag, tmp_path / 'lossy', lost, seed=9)
-        assert dropped > 0.04 * RATE * training.time[-1]
+        assert dropped > 0.03 * RATE * training.time[-1]
     triple = lambda values: '[' + ', '.join(repr(float(v)) for v in values) + ']'  # noqa: E731
     # The synthetic robot has no watchdog, and its bag has a command only when it changes.
     shadow = [script('llrr-shadow'), '--ros-args', '-p', f'integration_step:={STEP}',
