@@ -2,11 +2,13 @@
 
 It only translates: ROS parameters -> one typed config, ``<joint>/voltage`` and
 ``voltages`` (the three at once, :func:`~llrr_sim.analysis.twin.joint_voltages`) -> held
-commands, ``joint_states`` (+ ``motor_states`` of the same stamp) -> one
-:meth:`~llrr_sim.identify.shadow.LiveShadow.sample`, its prediction -> ``shadow/joint_states``
-and ``shadow/residuals``, and its report (levels once a full window of valid predictions is
-in; the gaps, resets and unknown commands it resynced after) -> ``/diagnostics``. The same
-node runs against the live plant and a replayed bag, joined at any moment: it only listens.
+commands, ``joint_states`` and ``motor_states``, each message as it comes, into a
+:class:`~llrr_sim.identify.shadow.SampleStream` (which pairs them into samples and places
+the commands by their order), the predictions -> ``shadow/joint_states`` and
+``shadow/residuals``, and its report (levels once a full window of valid predictions is
+in; the gaps, resets, unknown commands, lost states and unplaced losses) ->
+``/diagnostics``. The same node runs against the live plant and a replayed bag, joined at
+any moment: it only listens.
 """
 
 from __future__ import annotations
