@@ -2,19 +2,21 @@
 
 It only translates: ROS parameters -> one typed config, ``<joint>/voltage`` and
 ``voltages`` (the three at once, :func:`~llrr_sim.analysis.twin.joint_voltages`) -> held
-commands, ``joint_states`` (+ ``motor_states`` of the same stamp) -> one
-:meth:`~llrr_sim.identify.shadow.LiveShadow.sample`, its prediction -> ``shadow/joint_states``
-and ``shadow/residuals``, and its report (levels once a full window of valid predictions is
-in; the gaps, resets and unknown commands it resynced after) -> ``/diagnostics``. The same
-node runs against the live plant and a replayed bag, joined at any moment: it only listens.
+commands, ``joint_states`` and ``motor_states``, each message as it comes, into a
+:class:`~llrr_sim.identify.shadow.SampleStream` (which pairs them into samples and places
+the commands by their order), the predictions -> ``shadow/joint_states`` and
+``shadow/residuals``, and its report (levels once a full window of valid predictions is
+in; the gaps, resets, unknown commands, lost states and unplaced losses) ->
+``/diagnostics``. The same node runs against the live plant and a replayed bag, joined at
+any moment: it only listens.
 """
 
 from __future__ import annotations
 
 import sys
 from collections.abc import Mapping, Sequence
+from copy import copy
 from dataclasses import dataclass
-from time import monotonic
 from typing import Any, Final
 
 import numpy as np
@@ -34,6 +36,7 @@ from llrr_sim.identify.shadow import (
     GAP_PERIODS,
     Level,
     LiveShadow,
+    SampleStream,
     ShadowStep,
     ShadowTwin,
     Thresholds,
@@ -50,7 +53,10 @@ from llrr_sim.schema import NONNEGATIVE, POSITIVE, Kind, ParameterSpec, describe
 from llrr_sim.twin.config import TwinSettings
 
 _DIAGNOSTICS_PERIOD: Final = 0.2
-_PENDING: Final = 200
+#: The commands as reliably queued as the states: with the commands' depth of 10 a loaded
+#: shadow, stalled 0.1 s, lost 36 commands a joint in 1 s at 100 Hz (each one a residual).
+_COMMANDS_IN: Final = copy(COMMAND_QOS)
+_COMMANDS_IN.depth = STATE_QOS.depth
 
 SPECS: Final = (
     ParameterSpec('params_files', [], Kind.STRING_ARRAY, '', described('readable params files'),
@@ -154,11 +160,6 @@ class ShadowNode(Node):
             argv=[*argv, *(kwargs.get('cli_args') or ())],
             before_build=lambda: warmup.ensure_compiled(self.get_logger().info))
         self._build(self._declared.config)
-        self._pending_states: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
-        self._after_pending: list[tuple[int, float]] = []  # commands behind a pending state
-        self._pending_currents: dict[int, np.ndarray] = {}
-        self._currents_seen = False
-        self._received: tuple[float, float] | None = None  # (stamp, monotonic) of the latest
         self._prediction = JointState()
         self._residuals = JointState()
         self._pub_prediction = self.create_publisher(JointState, names.SHADOW_JOINT_STATES,
@@ -175,9 +176,9 @@ class ShadowNode(Node):
             self.create_subscription(
                 Float64, names.voltage_topic(joint),
                 lambda msg, index=index: self._command(index, msg.data),
-                COMMAND_QOS)
+                _COMMANDS_IN)
         self.create_subscription(Float64MultiArray, names.VOLTAGES,
-                                 lambda msg: self._on_voltages(msg.data), COMMAND_QOS)
+                                 lambda msg: self._on_voltages(msg.data), _COMMANDS_IN)
         self.create_timer(_DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self.get_logger().info(
             f'ready: {self.get_fully_qualified_name()}, resync every '
@@ -194,6 +195,7 @@ class ShadowNode(Node):
                                   thresholds=config.thresholds,
                                   command_timeout=config.command_timeout,
                                   max_gap=config.max_gap)
+        self._stream = SampleStream(self._shadow)
 
     def _apply(self, _old: ShadowConfig, new: ShadowConfig, _changed: tuple[str, ...]) -> None:
         self._build(new)
@@ -215,67 +217,26 @@ class ShadowNode(Node):
         except MessageError as error:
             self.get_logger().warning(f'joint_states: {error}', throttle_duration_sec=1.0)
             return
-        if arrays.position is None:
-            return
-        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if not self._currents_seen:
-            self._update(arrays.time, arrays.position, arrays.velocity, None)
-        elif key in self._pending_currents:
-            self._update(arrays.time, arrays.position, arrays.velocity,
-                         self._pending_currents.pop(key))
-        else:
-            self._remember(self._pending_states, key, (arrays.position, arrays.velocity))
+        if arrays.position is not None:
+            self._publish(self._stream.joint_state(arrays.time, arrays.position,
+                                                   arrays.velocity))
 
     def _on_motor_states(self, msg: JointState) -> None:
         try:
             arrays = joint_arrays(msg)
         except MessageError:
             return
-        if arrays.effort is None:
-            return
-        self._currents_seen = True
-        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if key in self._pending_states:
-            position, velocity = self._pending_states.pop(key)
-            for older in [k for k in self._pending_states if k < key]:  # their motor state
-                del self._pending_states[older]  # was lost: they never complete
-            self._update(arrays.time, position, velocity, arrays.effort)
-        else:
-            self._remember(self._pending_currents, key, arrays.effort)
-
-    @staticmethod
-    def _remember(store: dict[int, Any], key: int, value: Any) -> None:
-        store[key] = value
-        while len(store) > _PENDING:
-            del store[next(iter(store))]
-
-    def _update(self, time: float, position: np.ndarray, velocity: np.ndarray | None,
-                current: np.ndarray | None) -> None:
-        self._received = (time, monotonic())
-        self._publish(self._shadow.sample(time, position, velocity, current))
-        for joint, volts in self._after_pending:
-            self._shadow.command(joint, volts, time)
-        self._after_pending.clear()
+        if arrays.effort is not None:
+            self._publish(self._stream.motor_state(arrays.time, arrays.effort))
 
     def _command(self, joint: int, volts: float) -> None:
-        """Hold a command, or keep it until the sample whose state came before it is in.
+        self._stream.command(joint, volts)
 
-        The robot sends a sample's joint state, then its motor state; a command that came
-        between the two belongs after that sample, so it waits until the sample is in.
-        """
-        if self._pending_states:
-            self._after_pending.append((joint, volts))
-        else:
-            self._shadow.command(joint, volts, self._robot_time())
+    def _publish(self, steps: list[ShadowStep]) -> None:
+        for step in steps:
+            self._publish_step(step)
 
-    def _robot_time(self) -> float | None:
-        """Return the robot's time now: the latest sample's stamp plus the time since."""
-        if self._received is None:
-            return None
-        stamp, received = self._received
-        return stamp + (monotonic() - received)
-
-    def _publish(self, step: ShadowStep) -> None:
+    def _publish_step(self, step: ShadowStep) -> None:
         predicted = step.predicted
         self._pub_prediction.publish(fill_joint_state(
             self._prediction, step.time, predicted[0:3], predicted[3:6], predicted[6:9]))
@@ -297,7 +258,9 @@ class ShadowNode(Node):
                   KeyValue(key='time', value='' if report.time is None else f'{report.time:.6f}'),
                   KeyValue(key='gaps', value=str(report.gaps)),
                   KeyValue(key='resets', value=str(report.resets)),
-                  KeyValue(key='unknown commands', value=str(report.unknown_commands))]
+                  KeyValue(key='unknown commands', value=str(report.unknown_commands)),
+                  KeyValue(key='lost states', value=str(report.lost)),
+                  KeyValue(key='unplaced', value=str(report.unplaced))]
         levels = report.levels
         for j, joint in enumerate(names.JOINT_NAMES):
             text = f'{report.rms_position[j]:.3g} rad' + (
