@@ -38,6 +38,22 @@ def pytest_sessionstart(session):
                     else None)
 
 
+#: The modules that take a minute or more (a cold compile, live recordings, a loop stepped
+#: through services), first: pytest-xdist hands whole modules out in this order, so the two
+#: workers do not wait for one of these at the end.
+SLOW_FIRST = ('test_controller_model.py', 'test_cold_start.py', 'test_identify_live.py',
+              'test_pub_recording.py', 'test_control_node.py', 'test_shadow_replay.py')
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Put the modules of :data:`SLOW_FIRST` first, in its order; the rest keep theirs."""
+    def rank(item):
+        name = item.path.name
+        return SLOW_FIRST.index(name) if name in SLOW_FIRST else len(SLOW_FIRST)
+
+    items.sort(key=rank)  # stable: the order within each module stays
+
+
 def pytest_collection_finish(session):
     """Start the cold-cache demo of ``test_cold_start`` now, if it is among the tests to run.
 

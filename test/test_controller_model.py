@@ -165,7 +165,8 @@ def test_with_the_small_patient_the_ros_controller_tracks_as_offline(tmp_path):
         # Step until it has completed, then as long again as offline's tail.
         while 'holding: exercise completed' not in loop.safety:
             loop.step()
-            assert len(loop.states) < 20 * len(offline.time), 'the exercise never completed'
+            assert len(loop.states) < 20 * len(offline.time), \
+                f'the exercise never completed: {loop.safety}'
         for _ in range(len(offline.time)):
             loop.step()
     stamps = sorted(loop.states)

@@ -134,7 +134,8 @@ def test_a_frozen_encoder_reads_a_constant_and_the_monitor_sees_the_reference_ru
     assert [s[1][KNEE] for s in seen] == [2.0, 0.0, 0.0, 0.0]
     assert all(s[0][HIP] == 0.1 and s[1][ANKLE] == 3.0 for s in seen)
     # In closed loop during the flexion, the controller's error is reference minus the frozen
-    # reading: the tracking check fires when that passes max_tracking_error.
+    # reading: the tracking check would fire when that passes max_tracking_error. The
+    # frozen-sensor rule (the motor moves by its back-EMF, the reading does not) is sooner.
     s = settings()
     probe = run_exercise(s.plant.params, s.control, s.plant.integration_step)
     onset = 3.5
@@ -145,9 +146,9 @@ def test_a_frozen_encoder_reads_a_constant_and_the_monitor_sees_the_reference_ru
     times = np.arange(onset, probe.motion.duration, period)
     error = np.array([sample(probe.motion.segments, t)[0][KNEE] for t in times]) - held
     expected = times[np.argmax(np.abs(error) > limit)]
-    assert frozen.fault is not None and frozen.fault.kind == 'tracking_error'
+    assert frozen.fault is not None and frozen.fault.kind == 'frozen_sensor'
     assert frozen.fault.joint == 'knee'
-    assert frozen.fault.time == pytest.approx(expected, abs=1.5 * period)
+    assert onset < frozen.fault.time <= expected + 1.5 * period
 
 
 def test_an_offset_jump_moves_the_held_leg_by_minus_the_offset():

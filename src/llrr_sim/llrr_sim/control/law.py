@@ -179,7 +179,8 @@ FROZEN_ANGLE: Final = STOP_CATEGORY + 19   # motor motion (back-EMF) while q sta
 HEAT: Final = STOP_CATEGORY + 22           # I2t heat per winding (1 = continuous limit)
 INTERACTION_TORQUE: Final = STOP_CATEGORY + 25  # estimate of the last period
 PREVIOUS_VELOCITY: Final = STOP_CATEGORY + 28
-N_STATE: Final = STOP_CATEGORY + 31
+PREVIOUS_VOLTAGE: Final = STOP_CATEGORY + 31   # the output before the last
+N_STATE: Final = STOP_CATEGORY + 34
 
 # Event table columns.
 EVENT_TIME: Final = 0
@@ -384,11 +385,16 @@ def _monitor_motors(state: FloatArray, events: FloatArray, now: float, dt: float
         ke = row[KE] * row[GEAR]
         moved = q - state[PREVIOUS_POSITION + j]
         speed = 0.5 * (qd + state[PREVIOUS_VELOCITY + j])
-        settled = (voltage - ke * speed) / row[RESISTANCE]
-        model = settled + (i_before - settled) * math.exp(-row[RESISTANCE] * dt
-                                                          / row[INDUCTANCE])
-        mismatch = abs(i - model) > settings[MAX_CURRENT_ERROR]
-        _check(state, events, now, CURRENT_MISMATCH, j, mismatch, i - model)
+        # Through ROS a command may reach the driver a period late: the current must match
+        # neither the last output nor the one before it to be implausible.
+        fade = math.exp(-row[RESISTANCE] * dt / row[INDUCTANCE])
+        error = math.inf
+        for applied in (voltage, state[PREVIOUS_VOLTAGE + j]):
+            settled = (applied - ke * speed) / row[RESISTANCE]
+            model = settled + (i_before - settled) * fade
+            error = i - model if abs(i - model) < abs(error) else error
+        mismatch = abs(error) > settings[MAX_CURRENT_ERROR]
+        _check(state, events, now, CURRENT_MISMATCH, j, mismatch, error)
         if mismatch and state[MODE] == FAULT:
             state[TARGET + j] = q  # no power to hold: when it returns, hold where the leg is
         # The motor's own motion from its voltage equation over the period (the back-EMF is
@@ -538,6 +544,7 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
             state[PREVIOUS_POSITION + j] = position[j]
             state[PREVIOUS_VELOCITY + j] = velocity[j]
             state[PREVIOUS_CURRENT + j] = current[j]
+            state[PREVIOUS_VOLTAGE + j] = state[VOLTAGE + j]
     supply = plant[SUPPLY]
     if state[MODE] == FAULT:
         if state[STOP_CATEGORY] != STOP_HOLD and _stop(state, now, settings):
