@@ -539,22 +539,36 @@ def test_a_section_shared_with_other_nodes_only_warns(tmp_path):
     assert f"ignoring parameter 'bag_path' from params file {shared} (section '/**')" in text
 
 
-def test_the_parameter_services_appear_last_so_llrr_waits_for_the_whole_node(tmp_path):
-    """``llrr`` takes a node showing ``~/get_parameters`` as up (client.plant._Absence): the
-    plant must not show them while it loads its kernels, before ``~/resume`` exists (then
-    ``llrr resume`` right after a start said ``no such service``)."""
-    domain = fresh_domain()
-    seen = []
-    with (node_process(plant_argv(*params_args(CONFIG / 'llrr.yaml')), domain,
-                       log=tmp_path / 'plant.log'), Harness(domain) as harness):
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            names = {name for name, _ in harness.node.get_service_names_and_types()}
-            if names:
-                seen.append(names)
-            if '/llrr_plant/get_parameters' in names and len(seen) > 1:
-                break
-            time.sleep(0.005)
-    assert seen, 'the plant never showed a service'
-    up = [names for names in seen if '/llrr_plant/get_parameters' in names]
-    assert up and all('/llrr_plant/resume' in names for names in up), seen[:3]
+#: rclpy's parameter services (rclpy.parameter_service.ParameterService).
+PARAMETER_SERVICES = ('describe_parameters', 'get_parameter_types', 'get_parameters',
+                      'list_parameters', 'set_parameters', 'set_parameters_atomically')
+
+
+@pytest.mark.parametrize('module, node_class, ros_args', [
+    ('plant_node', 'PlantNode', []), ('controller_node', 'ControllerNode', []),
+    ('recorder_node', 'RecorderNode', ['-p', 'bag_path:={tmp}/bag']),
+    ('shadow_node', 'ShadowNode', [])])
+def test_the_parameter_services_are_created_last(tmp_path, module, node_class, ros_args):
+    """``llrr`` takes a node showing ``~/get_parameters`` as up, and a service it then lacks
+    for ``ABSENCE_SETTLE`` as missing (client.plant._Absence): rclpy's default creates them
+    first, seconds before the plant (loading its kernels) created ``~/resume``, and
+    ``llrr resume`` right after a start said ``no such service``."""
+    import importlib
+
+    import rclpy
+    from rclpy.context import Context
+
+    cls = getattr(importlib.import_module(f'llrr_sim.nodes.{module}'), node_class)
+    context = Context()
+    rclpy.init(context=context, domain_id=fresh_domain(),
+               args=['--ros-args', *(a.format(tmp=tmp_path) for a in ros_args)])
+    try:
+        node = cls(context=context)
+        created = [service.srv_name.rsplit('/', 1)[1] for service in node.services]
+        node.destroy_node()
+    finally:
+        context.try_shutdown()
+    own = [i for i, name in enumerate(created) if name not in PARAMETER_SERVICES]
+    parameters = [i for i, name in enumerate(created) if name in PARAMETER_SERVICES]
+    assert own and len(parameters) == len(PARAMETER_SERVICES), created
+    assert min(parameters) > max(own), created
