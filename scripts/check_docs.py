@@ -235,6 +235,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--only', nargs='+', metavar='DOC',
                         help='run only these files (README.md, docs/bags.md, ...), in order')
     args = parser.parse_args(argv)
+    # Started as a background job (`.ci/run ... &`, nohup), this process ignores SIGINT,
+    # and an ignored signal stays ignored across exec: a documented `llrr view ... &` then
+    # ignored the `kill -INT %1` after it. A handler (unlike SIG_IGN) is reset by exec.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     files = doc_files(ROOT) if not args.only else [ROOT / name for name in args.only]
     missing = [str(path) for path in files if not path.is_file()]
     if missing:
