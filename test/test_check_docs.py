@@ -77,3 +77,16 @@ def test_ci_runs_the_docs_after_the_tests():
              (ROOT / '.ci' / 'run').read_text(encoding='utf-8').splitlines()
              if line.startswith('./dev ')]
     assert steps == ['./dev demo', './dev test', './dev docs']
+
+
+def test_the_jobs_it_starts_take_sigint_even_if_it_was_started_ignoring_it(capsys):
+    """A background job of a script (CI) ignores SIGINT, and so would every ``llrr view &``
+    it starts: their ``kill -INT %1`` then waited 30 s and failed."""
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        assert check_docs.main(['--list']) == 0
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
