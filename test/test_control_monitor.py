@@ -20,6 +20,7 @@ from llrr_sim.control.safety import MotionRefused
 from llrr_sim.model.lagrange import gravity_vector
 from llrr_sim.model.packing import pack
 from llrr_sim.model.simulator import Simulator
+from llrr_sim.schema import ParameterError
 
 ROOT = Path(__file__).resolve().parents[1]
 KNEE = 1
@@ -43,7 +44,9 @@ class Loop:
         self.powered = True          # False: the motors get 0 V whatever is commanded
         self.torque = np.zeros(3)    # external joint torque on the leg
         self.frozen = None           # a joint whose position reading stays at its last value
+        self.late = 0                # periods each command takes to reach the motors
         self._reading = None
+        self._sent = []
 
     def run(self, seconds):
         for _ in range(round(seconds / PERIOD)):
@@ -57,7 +60,9 @@ class Loop:
             self.position.append(s.position.copy())
             self.velocity.append(s.velocity.copy())
             self.voltage.append(u.copy())
-            self.sim.advance(u if self.powered else np.zeros(3), self.steps, self.torque)
+            self._sent.append(u.copy())
+            applied = self._sent.pop(0) if len(self._sent) > self.late else np.zeros(3)
+            self.sim.advance(applied if self.powered else np.zeros(3), self.steps, self.torque)
         return self
 
     @property
@@ -205,6 +210,33 @@ def test_power_lost_is_detected_and_when_it_returns_the_leg_is_held_where_it_is(
     loop.run(0.5)
     assert c.mode == 'holding'
     assert np.max(np.abs(np.array(loop.position[-500:]) - positions[0])) < math.radians(0.5)
+
+
+@pytest.mark.parametrize('late', [1, 5, 19])
+def test_commands_reaching_the_motors_up_to_command_latency_late_are_no_fault(late):
+    # The exercise's start: the voltages change fastest while the knee accelerates from the
+    # hold; each one reaches the motors `late` periods (ms) later, within the default 20 ms.
+    loop = Loop()
+    loop.late = late
+    loop.run(0.2)
+    loop.controller.start_exercise(loop.now)
+    loop.run(1.5)
+    assert loop.controller.mode == 'tracking', loop.controller.fault_text()
+
+
+def test_a_command_later_than_command_latency_is_taken_for_a_driver_fault():
+    # Holding with no latency allowed: from the first hold voltage, 5 ms late, the current
+    # is not that of the voltage sent, and the rule cannot tell lateness from a driver fault.
+    loop = Loop('safety.command_latency=0.0')
+    loop.late = 5
+    loop.run(0.2)
+    assert loop.controller.fault is not None
+    assert loop.controller.fault.kind == 'implausible_current'
+
+
+def test_command_latency_beyond_the_kept_outputs_is_refused():
+    with pytest.raises(ParameterError, match='at most 63 control periods'):
+        setup('safety.command_latency=0.064')
 
 
 def test_motion_while_none_is_commanded_is_a_fault_beyond_the_hold_speed():

@@ -57,12 +57,10 @@ def test_the_median_patients_thigh_is_in_the_controllers_hip_link():
 # controller answered the previous sample: the loop runs on the plant's clock alone. No stale
 # state then (a paused plant repeats its sample), and no command times out.
 PERIOD_STEPS = 4                  # 250 Hz control on the 1 ms integration step
-# The current-against-model rule off (1 MA): through the stepped ROS loop a command may reach
-# the plant periods late, which that rule takes for a driver fault (an open defect, stop 21's
-# note); this test is about the model the controller builds.
+# Every monitor rule on: through the stepped loop a command may reach the plant a period or
+# more late, within safety.command_latency.
 CONTROL = (('controller.control_rate', 250.0), ('safety.sensor_timeout', 1000.0),
-           ('exercise.repetitions', 1), ('exercise.hold_time', 0.2),
-           ('safety.max_current_error', 1e6))
+           ('exercise.repetitions', 1), ('exercise.hold_time', 0.2))
 PLANT = (('publish_rate', 250.0), ('step_count', PERIOD_STEPS), ('start_paused', True),
          ('command_timeout', 0.0))
 

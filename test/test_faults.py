@@ -263,6 +263,16 @@ def test_power_loss_with_a_brake_holds_the_leg():
     assert np.all(result.current[k:] == 0.0)
 
 
+@pytest.mark.parametrize('brake', [0.0, 40.0])
+def test_power_loss_is_one_fault_not_a_frozen_sensor_too(brake):
+    # With the drivers off the leg lies still (braked, or on its stops) while the hold
+    # voltages sent never reach the motors: the current rule sees the loss, and the
+    # frozen-sensor rule must not take the voltages that never arrived for motion.
+    _, result = run({'kind': 'power_loss', 'onset': 3.0, 'brake': brake})
+    kinds = {event.kind for event in result.events}
+    assert 'implausible_current' in kinds and 'frozen_sensor' not in kinds, kinds
+
+
 def test_a_push_beyond_the_brake_breaks_the_held_hip_away():
     # Held by a 40 N m brake against about 12 N m of gravity, the hip must slip when a push
     # of 80 N m more than doubles what the brake holds (its modes resolved again when the

@@ -32,6 +32,9 @@ STOP_CATEGORIES: Final = (0, 1)
 FEEDFORWARD_CHOICES: Final = ('none', 'model', 'computed_torque')
 
 GROUPS: Final = ('exercise', 'controller', 'safety')
+#: Control periods a command may be late (safety.command_latency): the outputs the monitor
+#: keeps for the current rule.
+MAX_LATENCY_PERIODS: Final = 63
 
 
 @dataclass(frozen=True)
@@ -117,6 +120,10 @@ class SafetyConfig:
     max_current_error: float = _spec(
         1.0, 'A', POSITIVE, 'largest |measured - model current| (the current the voltage '
         'applied and the measured motion give: power loss, open circuit, driver fault)')
+    command_latency: float = _spec(
+        0.02, 's', NONNEGATIVE, 'longest time a command may take to reach the drivers '
+        '(transport, a driver\'s cycle): the current rule takes the voltage of a measured '
+        'period to be any output of that long before; at most 63 control periods')
     hold_speed: float = _spec(
         0.5, 'rad/s', POSITIVE, 'largest joint speed while no motion is commanded')
     rated_current: Triple = _spec(
@@ -140,6 +147,15 @@ class ControlConfig:
     exercise: ExerciseConfig = field(default_factory=ExerciseConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+
+    def __post_init__(self) -> None:
+        periods = self.safety.command_latency / self.controller.control_period
+        if periods > MAX_LATENCY_PERIODS * (1.0 + 1e-9):
+            raise schema.ParameterError(
+                'safety.command_latency', self.safety.command_latency,
+                f'at most {MAX_LATENCY_PERIODS} control periods '
+                f'({MAX_LATENCY_PERIODS * self.controller.control_period:g} s at '
+                f'controller.control_rate {self.controller.control_rate:g} Hz)')
 
 
 @functools.cache  # a constant: every load asks it once per name

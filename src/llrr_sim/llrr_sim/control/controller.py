@@ -97,6 +97,10 @@ class Controller:
         self.settings[law.THERMAL_DERATE] = s.thermal_derate
         self.settings[law.EMERGENCY_CATEGORY] = s.emergency_stop_category
         self.settings[law.STOP_TIME] = c.stop_time
+        # The outputs a measured period's voltage may come from: the last one and those of
+        # command_latency before it.
+        late = math.ceil(s.command_latency / c.control_period * (1.0 - 1e-9))
+        self.settings[law.LATENCY_OUTPUTS] = 1 + late
 
     # Control period ----------------------------------------------------------------------
 
@@ -209,6 +213,7 @@ class Controller:
         self.state[law.POWER_OFF] = 0.0
         self.state[law.TARGET:law.TARGET + 3] = self.position
         self.state[law.INTEGRAL:law.INTEGRAL + 3] = 0.0
+        self.state[law.UNPOWERED:law.UNPOWERED + 3] = 0.0
 
     def _require_ready(self) -> None:
         if self.mode == 'fault':

@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
+from llrr_sim.control.config import MAX_LATENCY_PERIODS
 from llrr_sim.control.trajectory import DURATION, START, sample_vec
 from llrr_sim.faults import kernels as faulting
 from llrr_sim.model import hybrid, integrator
@@ -138,7 +139,8 @@ WINDING_TIME: Final = 16       # per joint
 THERMAL_DERATE: Final = 19
 EMERGENCY_CATEGORY: Final = 20
 STOP_TIME: Final = 21
-N_SETTINGS: Final = 22
+LATENCY_OUTPUTS: Final = 22    # outputs one measured period's voltage may come from
+N_SETTINGS: Final = 23
 
 # State slots (three consecutive slots for per-joint values).
 MODE: Final = 0
@@ -179,8 +181,14 @@ FROZEN_ANGLE: Final = STOP_CATEGORY + 19   # motor motion (back-EMF) while q sta
 HEAT: Final = STOP_CATEGORY + 22           # I2t heat per winding (1 = continuous limit)
 INTERACTION_TORQUE: Final = STOP_CATEGORY + 25  # estimate of the last period
 PREVIOUS_VELOCITY: Final = STOP_CATEGORY + 28
-PREVIOUS_VOLTAGE: Final = STOP_CATEGORY + 31   # the output before the last
-N_STATE: Final = STOP_CATEGORY + 34
+#: The last MAX_OUTPUTS outputs, newest at OUTPUT_COUNT mod MAX_OUTPUTS (rows of three): a
+#: command may reach the driver periods late, so the voltage of a measured period is any of
+#: the last LATENCY_OUTPUTS (docs/safety.md, "implausible current").
+MAX_OUTPUTS: Final = MAX_LATENCY_PERIODS + 1
+OUTPUT_COUNT: Final = STOP_CATEGORY + 31
+UNPOWERED: Final = STOP_CATEGORY + 32      # 1: the latched fault found the motor unpowered
+OUTPUTS: Final = STOP_CATEGORY + 35
+N_STATE: Final = OUTPUTS + MAX_OUTPUTS * N_JOINTS
 
 # Event table columns.
 EVENT_TIME: Final = 0
@@ -360,6 +368,36 @@ def _check(state: FloatArray, events: FloatArray, now: float, kind: int, j: int,
 
 
 @njit(cache=True, inline='always')
+def _current_after(voltage: float, back_emf: float, current: float, fade: float,
+                   resistance: float) -> float:
+    # L di/dt + R i = U - Ke Kg qd over a period, from ``current``, solved exactly.
+    settled = (voltage - back_emf) / resistance
+    return settled + (current - settled) * fade
+
+
+@njit(cache=True, inline='always')
+def _output_range(state: FloatArray, j: int, count: int) -> tuple[float, float]:
+    # The lowest and highest of joint j's last ``count`` outputs.
+    newest = int(state[OUTPUT_COUNT])
+    low = high = state[OUTPUTS + (newest % MAX_OUTPUTS) * N_JOINTS + j]
+    for back in range(1, count):
+        voltage = state[OUTPUTS + ((newest - back) % MAX_OUTPUTS) * N_JOINTS + j]
+        low, high = min(low, voltage), max(high, voltage)
+    return low, high
+
+
+@njit(cache=True, inline='always')
+def _remember(state: FloatArray, voltage: Vec) -> Vec:
+    # The period's output, into the ring of the last MAX_OUTPUTS.
+    newest = int(state[OUTPUT_COUNT]) + 1
+    state[OUTPUT_COUNT] = newest
+    row = OUTPUTS + (newest % MAX_OUTPUTS) * N_JOINTS
+    for j in range(N_JOINTS):
+        state[row + j] = voltage[j]
+    return voltage
+
+
+@njit(cache=True, inline='always')
 def _monitor_motors(state: FloatArray, events: FloatArray, now: float, dt: float,
                     settings: Settings, joints: JointRows, plant: PlantRow) -> None:
     # The checks on the measured motor currents, once per new measurement (``dt`` seconds
@@ -385,26 +423,30 @@ def _monitor_motors(state: FloatArray, events: FloatArray, now: float, dt: float
         ke = row[KE] * row[GEAR]
         moved = q - state[PREVIOUS_POSITION + j]
         speed = 0.5 * (qd + state[PREVIOUS_VELOCITY + j])
-        # Through ROS a command may reach the driver a period late: the current must match
-        # neither the last output nor the one before it to be implausible.
+        # A period's voltage is some mix of the last LATENCY_OUTPUTS outputs (a command
+        # reaches the driver up to safety.command_latency late), and the current at its end
+        # grows with the voltage: implausible only outside the currents of the lowest and the
+        # highest of them.
+        low, high = _output_range(state, j, int(settings[LATENCY_OUTPUTS]))
         fade = math.exp(-row[RESISTANCE] * dt / row[INDUCTANCE])
-        error = math.inf
-        for applied in (voltage, state[PREVIOUS_VOLTAGE + j]):
-            settled = (applied - ke * speed) / row[RESISTANCE]
-            model = settled + (i_before - settled) * fade
-            error = i - model if abs(i - model) < abs(error) else error
+        lowest = _current_after(low, ke * speed, i_before, fade, row[RESISTANCE])
+        highest = _current_after(high, ke * speed, i_before, fade, row[RESISTANCE])
+        error = i - highest if i > highest else min(i - lowest, 0.0)
         mismatch = abs(error) > settings[MAX_CURRENT_ERROR]
         _check(state, events, now, CURRENT_MISMATCH, j, mismatch, error)
         if mismatch and state[MODE] == FAULT:
             state[TARGET + j] = q  # no power to hold: when it returns, hold where the leg is
+            state[UNPOWERED + j] = 1.0
         # The motor's own motion from its voltage equation over the period (the back-EMF is
         # a second, motor-side speed sensor): Ke Kg dq = integral of U - R i - L di/dt.
         # Summed, fading over PLAUSIBILITY_WINDOW, while the position reading stays constant;
-        # meaningless (reset) while the voltage does not reach the motor as commanded.
+        # meaningless (reset) while the voltage does not reach the motor as commanded, and
+        # at rest until the fault is reset once that was seen (a hold voltage too small for
+        # the current rule would add up to a false frozen sensor on a leg without power).
         emf = (voltage * dt - row[RESISTANCE] * 0.5 * (i + i_before) * dt
                - row[INDUCTANCE] * (i - i_before)) / ke
         frozen = 0.0
-        if moved == 0.0 and not mismatch:
+        if moved == 0.0 and not mismatch and state[UNPOWERED + j] == 0.0:
             frozen = state[FROZEN_ANGLE + j] * (1.0 - dt / PLAUSIBILITY_WINDOW) + emf
         state[FROZEN_ANGLE + j] = frozen
         _check(state, events, now, FROZEN, j, abs(frozen) > settings[PLAUSIBILITY_ANGLE],
@@ -525,6 +567,16 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
     believes it to be. Tuples in and out, no allocation: the node (:func:`control_step`) and
     the offline loops call this.
     """
+    return _remember(state, _output(state, events, segments, now, position, velocity, current,
+                                    has_current, stamp, gains, settings, soft, joints, plant))
+
+
+@njit(cache=True, inline='always')
+def _output(state: FloatArray, events: FloatArray, segments: FloatArray, now: float,
+            position: Vec, velocity: Vec, current: Vec, has_current: bool, stamp: float,
+            gains: Rows, settings: Settings, soft: Rows, joints: JointRows,
+            plant: PlantRow) -> Vec:
+    # The period of :func:`_period` up to its output.
     measured_before = state[MODE] != WAITING and state[HAS_CURRENT] == 1.0
     accepted = _accept(state, position, velocity, current, has_current, stamp)
     if state[MODE] == WAITING:
@@ -544,7 +596,6 @@ def _period(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
             state[PREVIOUS_POSITION + j] = position[j]
             state[PREVIOUS_VELOCITY + j] = velocity[j]
             state[PREVIOUS_CURRENT + j] = current[j]
-            state[PREVIOUS_VOLTAGE + j] = state[VOLTAGE + j]
     supply = plant[SUPPLY]
     if state[MODE] == FAULT:
         if state[STOP_CATEGORY] != STOP_HOLD and _stop(state, now, settings):
