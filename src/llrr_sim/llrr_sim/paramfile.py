@@ -1,6 +1,8 @@
 """Read standard ROS 2 params files (``--params-file``) without ROS.
 
-The plant node and ``llrr-simulate`` read the same files, so one file serves both.
+The plant node and ``llrr-simulate`` read the same files, so one file serves both. A file is
+parsed once (:func:`read_params_file`) into its sections, each flattened; which sections
+apply to a node is a question about their keys alone (:func:`_matches`).
 """
 
 from __future__ import annotations
@@ -12,6 +14,9 @@ from typing import Any
 import yaml
 
 from llrr_msgs_py.names import PLANT_NODE
+
+#: A params file: per section key (``/**``, ``llrr_plant``...), its parameters flattened.
+Sections = dict[str, dict[str, Any]]
 
 
 class ParamsFileError(ValueError):
@@ -30,11 +35,18 @@ def load_params_files(paths: Iterable[str | Path], node_name: str = PLANT_NODE, 
     With ``required`` false a file without a section for ``node_name`` adds nothing (a
     file of other nodes).
 
-    :raises ParamsFileError: if a file cannot be read or has no ``ros__parameters``.
+    :raises ParamsFileError: if a file cannot be read, is malformed or (``required``) has
+        no section for ``node_name``.
     """
     merged: dict[str, Any] = {}
     for path in paths:
-        merged.update(_load_one(Path(path), node_name, required))
+        found = [parameters for key, parameters in read_params_file(path).items()
+                 if _matches(key, node_name)]
+        if not found and required:
+            raise ParamsFileError(
+                f'params file {path}: no section for node {node_name!r} (nor /**)')
+        for parameters in found:
+            merged.update(parameters)
     return merged
 
 
@@ -49,21 +61,15 @@ def load_node_sections(paths: Iterable[str | Path], node_names: Sequence[str]
     """
     merged: list[dict[str, Any]] = [{} for _ in node_names]
     for path in paths:
-        found = [_sections(Path(path), node, required=False) for node in node_names]
-        if not any(found):
+        sections = read_params_file(path)
+        keys = [[key for key in sections if _matches(key, node)] for node in node_names]
+        if not any(keys):
             raise ParamsFileError(f'params file {path}: no section for node '
                                   f'{" or ".join(map(repr, node_names))} (nor /**)')
-        for values, sections in zip(merged, found, strict=True):
-            for _key, parameters in sections:
-                values.update(parameters)
+        for values, node_keys in zip(merged, keys, strict=True):
+            for key in node_keys:
+                values.update(sections[key])
     return merged
-
-
-def _load_one(path: Path, node_name: str, required: bool) -> dict[str, Any]:
-    found: dict[str, Any] = {}
-    for _key, parameters in _sections(path, node_name, required):
-        found.update(parameters)
-    return found
 
 
 def parameter_sections(path: str | Path, node_name: str = PLANT_NODE) -> dict[str, str]:
@@ -73,18 +79,23 @@ def parameter_sections(path: str | Path, node_name: str = PLANT_NODE) -> dict[st
     :func:`load_params_files`), so a caller can tell a name from a section of this node
     (``llrr_plant``) from one of a section shared with other nodes (``/**``).
 
-    :raises ParamsFileError: as :func:`load_params_files`.
+    :raises ParamsFileError: if the file cannot be read or is malformed.
     """
     keys: dict[str, str] = {}
-    for key, parameters in _sections(Path(path), node_name):
-        keys.update(dict.fromkeys(parameters, key))
+    for key, parameters in read_params_file(path).items():
+        if _matches(key, node_name):
+            keys.update(dict.fromkeys(parameters, key))
     return keys
 
 
-def read_params_file(path: str | Path) -> Mapping[str, Any]:
-    """Return the YAML document of a params file: a mapping of node-name keys to sections.
+def read_params_file(path: str | Path) -> Sections:
+    """Return the sections of a params file, each key's ``ros__parameters`` flattened.
 
-    :raises ParamsFileError: if the file cannot be read, is not YAML or not a mapping.
+    In the order they apply: wildcard keys (``/**``) before the keys naming a node, each
+    group in the file's order, so merging in order lets the more specific key win.
+
+    :raises ParamsFileError: if the file cannot be read, is not YAML, not a mapping of node
+        names, or has a section without a mapping ``ros__parameters``.
     """
     try:
         document = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
@@ -95,26 +106,15 @@ def read_params_file(path: str | Path) -> Mapping[str, Any]:
                               ) from None
     if not isinstance(document, Mapping):
         raise ParamsFileError(f'params file {path}: expected a mapping of node names')
-    return document
-
-
-def _sections(path: Path, node_name: str, required: bool = True
-              ) -> list[tuple[str, dict[str, Any]]]:
-    document = read_params_file(path)
-    found: list[tuple[str, dict[str, Any]]] = []
+    sections: Sections = {}
     for key, section in sorted(document.items(), key=lambda item: _specificity(str(item[0]))):
-        if not _matches(str(key), node_name):
-            continue
         if not isinstance(section, Mapping) or 'ros__parameters' not in section:
             raise ParamsFileError(f'params file {path}: section {key!r} has no ros__parameters')
         parameters = section['ros__parameters']
         if not isinstance(parameters, Mapping):
             raise ParamsFileError(f'params file {path}: {key!r}.ros__parameters is not a mapping')
-        found.append((str(key), _flatten(parameters)))
-    if not found and required:
-        raise ParamsFileError(
-            f'params file {path}: no section for node {node_name!r} (nor /**)')
-    return found
+        sections[str(key)] = _flatten(parameters)
+    return sections
 
 
 def _one_line(error: yaml.YAMLError) -> str:
