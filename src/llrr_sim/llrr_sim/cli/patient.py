@@ -8,6 +8,7 @@ for ``llrr-exercise`` and the controller node.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -38,7 +39,6 @@ def _exercise(path: str) -> Exercise:
 def _run(args: argparse.Namespace, out: TextIO) -> int:
     """Run ``llrr patient``: a wrong file, argument or value is one line and status 2."""
     from llrr_sim import loader
-    from llrr_sim.patient import from_flat
     from llrr_sim.patient.report import (
         EXAMPLE_EXERCISES,
         build_report,
@@ -50,7 +50,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
         plant = loader.load_plant(args.params)
         exercises = ([_exercise(path) for path in args.exercise] if args.exercise
                      else list(EXAMPLE_EXERCISES))
-        strapped = from_flat({'patient.enabled': True}, plant.patient)
+        strapped = dataclasses.replace(plant.patient, enabled=True)
         posture = args.posture if args.posture is not None else [j.initial_position
                                                                  for j in plant.robot.joints]
         report = build_report(plant.robot, strapped, posture, exercises)

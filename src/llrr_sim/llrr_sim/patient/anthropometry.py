@@ -13,7 +13,7 @@ cross-check, in ``docs/patient.md``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, Protocol
 
 SEXES: Final = ('female', 'male')
 
@@ -87,8 +87,34 @@ def scaled_length(sex: str, segment: str, height: float) -> float:
     return TABLE[sex][segment].length * height / REFERENCE_STATURE[sex]
 
 
-def segments(body_mass: float, height: float, sex: str, thigh_length: float | None = None,
-             shank_length: float | None = None) -> tuple[Segment, Segment, Segment]:
+class Body(Protocol):
+    """What a patient's segments follow from (:class:`~llrr_sim.patient.params.PatientParams`).
+
+    A measured length of 0 means "not measured": the segment then scales with height.
+    """
+
+    @property
+    def body_mass(self) -> float:
+        """[kg]."""
+
+    @property
+    def height(self) -> float:
+        """Stature [m]."""
+
+    @property
+    def sex(self) -> str:
+        """One of :data:`SEXES`."""
+
+    @property
+    def thigh_length(self) -> float:
+        """Measured hip-to-knee joint centre distance [m], or 0."""
+
+    @property
+    def shank_length(self) -> float:
+        """Measured knee-to-ankle joint centre distance [m], or 0."""
+
+
+def body_segments(body: Body) -> tuple[Segment, Segment, Segment]:
     """Return the thigh, shank and foot of a patient.
 
     Lengths scale with height unless measured lengths are given; masses scale with body mass.
@@ -98,12 +124,12 @@ def segments(body_mass: float, height: float, sex: str, thigh_length: float | No
 
     :raises KeyError: for an unknown ``sex`` (:class:`PatientParams` validates it first).
     """
-    measured = {'thigh': thigh_length, 'shank': shank_length, 'foot': None}
+    measured = {'thigh': body.thigh_length, 'shank': body.shank_length, 'foot': 0.0}
     result = []
     for name in SEGMENT_NAMES:
-        row = TABLE[sex][name]
-        length = measured[name] or scaled_length(sex, name, height)
-        mass = row.mass_fraction * body_mass
+        row = TABLE[body.sex][name]
+        length = measured[name] or scaled_length(body.sex, name, body.height)
+        mass = row.mass_fraction * body.body_mass
         com_from_proximal = row.com_fraction
         if name == 'foot':
             com_from_proximal -= ANKLE_FROM_HEEL

@@ -1,10 +1,11 @@
 """The patient's parameters, their flat ROS names, and the plant they make.
 
 Every field of :class:`PatientParams` is declared once (:func:`llrr_sim.schema.declare`)
-with its flat name (``patient.height``, ``patient.spasticity.knee_extensors``, ...), unit,
-description and valid range: the single source for validation, for the plant node's
-parameters and for params files. :func:`effective_plant` is the one function config
-builders call: flat values in, the plant the simulator integrates out.
+with its whole flat name (``patient.height``, ``patient.spasticity.knee_extensors``, ...),
+unit, description and valid range: the single source for validation, for the plant node's
+parameters and for params files, all through :mod:`llrr_sim.schema` as for any settings
+class. :func:`apply` straps the patient into the robot; :func:`effective_plant` does both
+steps for flat values: values in, the plant the simulator integrates out.
 """
 
 from __future__ import annotations
@@ -19,10 +20,10 @@ from llrr_sim import schema
 from llrr_sim.model.params import JointParams, PlantParams
 from llrr_sim.model.params import from_flat as plant_from_flat
 from llrr_sim.model.passive import MAX_TERMS, PassiveMoments
-from llrr_sim.patient.anthropometry import SEXES, Segment, segments
+from llrr_sim.patient.anthropometry import SEXES, Segment, body_segments
 from llrr_sim.patient.elastic import paper_terms
 from llrr_sim.patient.spasticity import GROUP_NAMES, MAS_GRADES, MUSCLE_GROUPS, reflex
-from llrr_sim.schema import ParameterError, ParameterSpec, declare, within
+from llrr_sim.schema import ParameterError, declare, within
 
 PREFIX: Final = 'patient.'
 _GRADE: Final = schema.one_of(MAS_GRADES, 'a MAS grade: 0, 1, 1.5 (1+), 2, 3 or 4')
@@ -31,13 +32,13 @@ _GRADE: Final = schema.one_of(MAS_GRADES, 'a MAS grade: 0, 1, 1.5 (1+), 2, 3 or 
 def _number(name: str, default: float, unit: str, low: float, high: float, description: str,
             zero_allowed: bool = False) -> Any:
     return declare(default, unit, within(low, high, unit, zero_allowed=zero_allowed),
-                   description, name=name)
+                   description, name=PREFIX + name)
 
 
 def _grade(group: str) -> Any:
     return declare(0.0, 'MAS', _GRADE, f'Modified Ashworth Scale grade of the '
                    f'{group.replace("_", " ")} (0, 1, 1.5 for 1+, 2, 3, 4)',
-                   name=f'spasticity.{group}')
+                   name=f'{PREFIX}spasticity.{group}')
 
 
 @dataclass(frozen=True)
@@ -50,11 +51,13 @@ class PatientParams:
 
     enabled: bool = declare(
         False, '', schema.ANY,
-        'strap the patient into the robot (false: the empty robot, bit for bit)')
+        'strap the patient into the robot (false: the empty robot, bit for bit)',
+        name=PREFIX + 'enabled')
     body_mass: float = _number('body_mass', 78.0, 'kg', 30.0, 200.0, 'body mass')
     height: float = _number('height', 1.75, 'm', 1.2, 2.2, 'body height (stature)')
     sex: str = declare('male', '', schema.one_of(SEXES),
-                       'female or male: selects the column of the anthropometric table')
+                       'female or male: selects the column of the anthropometric table',
+                       name=PREFIX + 'sex')
     thigh_length: float = _number(
         'thigh_length', 0.0, 'm', 0.25, 0.65,
         'measured hip-to-knee joint centre distance (0 = from height)', zero_allowed=True)
@@ -97,17 +100,12 @@ class PatientParams:
 @functools.cache  # a constant: every load asks it once per name
 def known_names() -> frozenset[str]:
     """Return every flat parameter name of the patient layer."""
-    return schema.flat_names(PatientParams(), PREFIX)
-
-
-def parameter_specs() -> tuple[ParameterSpec, ...]:
-    """Return the ROS parameter specs of the patient (the plant node declares them)."""
-    return schema.specs(PatientParams(), PREFIX)
+    return schema.flat_names(PatientParams())
 
 
 def to_flat(patient: PatientParams) -> dict[str, Any]:
     """Return ``patient`` under its flat names."""
-    return schema.to_flat(patient, PREFIX)
+    return schema.to_flat(patient)
 
 
 def from_flat(values: Mapping[str, Any], base: PatientParams | None = None) -> PatientParams:
@@ -115,14 +113,7 @@ def from_flat(values: Mapping[str, Any], base: PatientParams | None = None) -> P
 
     :raises ParameterError: naming the first value that breaks its rule.
     """
-    return schema.from_flat(values, base or PatientParams(), PREFIX)
-
-
-def body_segments(patient: PatientParams) -> tuple[Segment, Segment, Segment]:
-    """Return the patient's thigh, shank and foot (:func:`anthropometry.segments`)."""
-    return segments(patient.body_mass, patient.height, patient.sex,
-                    thigh_length=patient.thigh_length or None,
-                    shank_length=patient.shank_length or None)
+    return schema.from_flat(values, base or PatientParams())
 
 
 def adjusted_link(joint: JointParams, length: float) -> JointParams:
@@ -210,5 +201,5 @@ def effective_plant(values: Mapping[str, Any], base: PlantParams | None = None) 
 
 
 __all__ = ['GROUP_NAMES', 'PatientParams', 'apply', 'body_segments',
-           'composite_link', 'effective_plant', 'from_flat', 'known_names', 'parameter_specs',
+           'composite_link', 'effective_plant', 'from_flat', 'known_names',
            'passive_moments', 'to_flat']

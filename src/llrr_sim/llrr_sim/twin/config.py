@@ -24,7 +24,7 @@ from llrr_sim.model.simulator import (
     pack_plant,
     validate_integration_step,
 )
-from llrr_sim.patient.params import effective_plant, parameter_specs
+from llrr_sim.patient.params import PatientParams, effective_plant
 from llrr_sim.schema import COUNT, NONNEGATIVE, POSITIVE, ParameterError, declare
 from llrr_sim.twin.pacing import NS_PER_S
 
@@ -83,8 +83,8 @@ class TwinSettings:
 
 
 #: Every parameter of the twin, model ones first.
-PARAMETER_SPECS: Final = (*schema.specs(model_params.PlantParams()), *parameter_specs(),
-                          *schema.specs(TwinSettings()))
+PARAMETER_SPECS: Final = (*schema.specs(model_params.PlantParams()),
+                          *schema.specs(PatientParams()), *schema.specs(TwinSettings()))
 #: The runtime's own settings: they mean nothing to the offline simulator.
 RUNTIME_SETTINGS: Final = schema.flat_names(TwinSettings())
 
