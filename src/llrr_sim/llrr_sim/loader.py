@@ -5,8 +5,9 @@ same plant everywhere: the plant node's ``llrr_plant`` sections give the plant p
 the patient (``patient.*``, strapped in by :func:`llrr_sim.patient.apply`) and
 ``integration_step``; the ``llrr_controller`` sections give ``exercise.*``, ``controller.*``
 and ``safety.*``. The order is always: the files in order, then the ``--set`` values, then
-the patient applied. The plant node's own settings (:data:`PLANT_NODE_SETTINGS`) mean
-nothing offline and are ignored with a warning.
+the patient applied, all in :func:`load_plant`, the one builder of the plant: :func:`load`
+and the plant node (:func:`node_config`) build theirs there. The plant node's own settings
+(:data:`PLANT_NODE_SETTINGS`) mean nothing offline and are ignored with a warning.
 
 Errors are of three kinds, all one line: :class:`~llrr_sim.paramfile.ParamsFileError` (a
 file), :class:`~llrr_sim.model.errors.ParameterError` (a value breaks its rule) and
@@ -26,6 +27,7 @@ from typing import Any, Final
 import yaml
 
 from llrr_msgs_py.names import CONTROLLER_NODE, PLANT_NODE
+from llrr_sim import schema
 from llrr_sim.control import config as control_config
 from llrr_sim.control.controller import steps_per_period
 from llrr_sim.model import params as plant_params
@@ -39,9 +41,8 @@ from llrr_sim.parameters import (
     parse_value,
     split_assignment,
 )
-from llrr_sim.paramfile import ParamsFileError, load_node_sections
+from llrr_sim.paramfile import ParamsFileError, load_node_sections, load_params_files
 from llrr_sim.patient import PatientParams, apply
-from llrr_sim.patient import from_flat as patient_from_flat
 from llrr_sim.patient import known_names as patient_names
 from llrr_sim.twin.config import RUNTIME_SETTINGS, TwinConfig, twin_config
 
@@ -117,13 +118,28 @@ def load_plant(params_files: Iterable[str | Path],
                overrides: Sequence[Assignment] = ()) -> PlantSettings:
     """Return the plant of ``params_files`` (``llrr_plant`` sections) after ``overrides``.
 
-    Without files the defaults apply (Table 2, :data:`DEFAULT_INTEGRATION_STEP`). A
+    The one builder of the plant side: :func:`load` and :func:`node_config` build theirs
+    here. Without files the defaults apply (Table 2, :data:`DEFAULT_INTEGRATION_STEP`). A
     controller name among ``overrides`` is ignored with a warning, as a node setting is.
 
     :raises ParamsFileError, ParameterError, InputError: see the module.
     """
-    plant, _control = load_node_sections(params_files, NODES)
-    return _plant(plant, overrides, control_used=False)
+    values, _control = load_node_sections(params_files, NODES)
+    warnings = [f'params file: unknown parameter {name!r} ignored{_suggestions(name)}'
+                for name in sorted(set(values) - plant_names() - PLANT_NODE_SETTINGS)]
+    for name, value in overrides:
+        if name in PLANT_NODE_SETTINGS:
+            warnings.append(f'--set {name}: a plant-node setting, not used offline; ignored')
+        elif name in control_config.known_names():
+            warnings.append(f'--set {name}: a controller setting, not used here; ignored')
+        elif name not in plant_names():
+            raise _unknown(name)
+        else:
+            values[name] = value
+    robot, patient = schema.from_flat(values, PlantParams()), schema.from_flat(values,
+                                                                               PatientParams())
+    step = validate_integration_step(values.get(INTEGRATION_STEP, DEFAULT_INTEGRATION_STEP))
+    return PlantSettings(apply(robot, patient), step, tuple(warnings), robot, patient)
 
 
 def load(params_files: Iterable[str | Path],
@@ -136,8 +152,8 @@ def load(params_files: Iterable[str | Path],
     :raises ParamsFileError, ParameterError, InputError: see the module; also a
         control period that is not a whole number of integration steps.
     """
-    values, control_values = load_node_sections(params_files, NODES)
-    plant = _plant(values, overrides, control_used=True)
+    plant = load_plant(params_files, [item for item in overrides if not is_control_name(item[0])])
+    control_values = load_params_files(params_files, CONTROLLER_NODE, required=False)
     known = control_config.known_names()
     warnings = [f'params file: unknown controller parameter {name!r} ignored'
                 f'{did_you_mean(name, known)}' for name in sorted(set(control_values) - known)]
@@ -155,13 +171,14 @@ def load(params_files: Iterable[str | Path],
 def node_config(values: Mapping[str, Any]) -> TwinConfig:
     """Return the plant node's configuration from its typed ROS parameters.
 
-    rcl has merged the node's params files and ``-p`` values; the plant is built from them as
-    :func:`load_plant` builds it (the robot, then the patient applied), the runtime settings
-    are the node's own.
+    rcl has merged the node's params files and ``-p`` values: the plant is built from the
+    plant side of them by :func:`load_plant`, as given values, the runtime settings are the
+    node's own.
 
     :raises ParameterError: naming the first value that breaks a rule.
     """
-    plant = _plant(dict(values), (), control_used=False)
+    plant = load_plant((), [(name, value) for name, value in values.items()
+                            if name in plant_names()])
     return twin_config(plant.params, values)
 
 
@@ -173,25 +190,6 @@ def known_values(params_files: Iterable[str | Path]) -> tuple[Assignment, ...]:
     plant, control = load_node_sections(params_files, NODES)
     return (*[(k, v) for k, v in plant.items() if k in plant_names()],
             *[(k, v) for k, v in control.items() if k in control_config.known_names()])
-
-
-def _plant(values: dict[str, Any], overrides: Sequence[Assignment], *,
-           control_used: bool) -> PlantSettings:
-    warnings = [f'params file: unknown parameter {name!r} ignored{_suggestions(name)}'
-                for name in sorted(set(values) - plant_names() - PLANT_NODE_SETTINGS)]
-    for name, value in overrides:
-        if name in PLANT_NODE_SETTINGS:
-            warnings.append(f'--set {name}: a plant-node setting, not used offline; ignored')
-        elif name in control_config.known_names():
-            if not control_used:
-                warnings.append(f'--set {name}: a controller setting, not used here; ignored')
-        elif name not in plant_names():
-            raise _unknown(name)
-        else:
-            values[name] = value
-    robot, patient = plant_params.from_flat(values), patient_from_flat(values)
-    step = validate_integration_step(values.get(INTEGRATION_STEP, DEFAULT_INTEGRATION_STEP))
-    return PlantSettings(apply(robot, patient), step, tuple(warnings), robot, patient)
 
 
 def _unknown(name: str) -> UnknownParameterError:
