@@ -109,3 +109,13 @@ def test_params_file_errors_are_clear(tmp_path):
     other.write_text('some_node:\n  ros__parameters: {x: 1}\n')
     with pytest.raises(ParamsFileError, match="no section for node 'llrr_plant'"):
         load_params_files([other])
+
+
+def test_a_misshapen_section_of_another_node_is_refused_as_rcl_refuses_the_file(tmp_path):
+    # A file is parsed whole, once: a section without ros__parameters is an error for every
+    # node that reads the file, not only for the node it names.
+    path = tmp_path / 'both.yaml'
+    path.write_text('llrr_plant:\n  ros__parameters: {hip.mass: 3.0}\n'
+                    'llrr_recorder:\n  topics: [a]\n')
+    with pytest.raises(ParamsFileError, match="section 'llrr_recorder' has no ros__parameters"):
+        load_params_files([path])

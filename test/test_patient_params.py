@@ -190,3 +190,11 @@ def test_llrr_patient_checks_exercise_files_with_the_loaders_rules(tmp_path, cap
     assert llrr(['patient', '--exercise', str(exercise)]) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and message in err
+
+
+def test_a_patient_value_out_of_range_is_named_as_the_user_types_it() -> None:
+    # The fields declare their whole flat names: the error of a patient built directly (a
+    # study, a test) names the parameter as params files and --set spell it.
+    with pytest.raises(ParameterError, match=r"parameter 'patient\.height' = 3\.0: must be "
+                                             r'within \[1\.2, 2\.2\] m'):
+        PatientParams(height=3.0)
