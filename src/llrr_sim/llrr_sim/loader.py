@@ -136,8 +136,8 @@ def load_plant(params_files: Iterable[str | Path],
             raise _unknown(name)
         else:
             values[name] = value
-    robot, patient = schema.from_flat(values, PlantParams()), schema.from_flat(values,
-                                                                               PatientParams())
+    robot = schema.from_flat(values, PlantParams())
+    patient = schema.from_flat(values, PatientParams())
     step = validate_integration_step(values.get(INTEGRATION_STEP, DEFAULT_INTEGRATION_STEP))
     return PlantSettings(apply(robot, patient), step, tuple(warnings), robot, patient)
 
@@ -171,9 +171,9 @@ def load(params_files: Iterable[str | Path],
 def node_config(values: Mapping[str, Any]) -> TwinConfig:
     """Return the plant node's configuration from its typed ROS parameters.
 
-    rcl has merged the node's params files and ``-p`` values: the plant is built from the
-    plant side of them by :func:`load_plant`, as given values, the runtime settings are the
-    node's own.
+    rcl has merged the node's params files and ``-p`` values: their plant side goes to
+    :func:`load_plant` as ``--set`` values do (no files), so the node's plant is the tools'
+    plant; the runtime settings are the node's own.
 
     :raises ParameterError: naming the first value that breaks a rule.
     """
