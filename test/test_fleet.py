@@ -132,7 +132,9 @@ def test_ctrl_c_at_the_terminal_stops_every_twin_cleanly(tmp_path, point):
                                  stderr=subprocess.STDOUT, start_new_session=True)
         try:
             for namespace in ('/llrr_0', '/llrr_1'):
-                assert llrr(domain, '-n', namespace, 'param', 'get', 'hip.mass').returncode == 0
+                # The first call waits for the twin to come up: seconds at load.
+                assert llrr(domain, '--timeout', '60', '-n', namespace, 'param', 'get',
+                            'hip.mass', timeout=90).returncode == 0
                 if point in ('stepped', 'echoed'):
                     assert llrr(domain, '-n', namespace, 'step', '5').returncode == 0
                 if point == 'echoed':
