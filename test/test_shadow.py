@@ -128,6 +128,11 @@ def _play(shadow, recording, messages):
         if kind == 'command':
             stream.command(j, float(recording.voltage[k, j]))
             continue
+        if kind == 'applied':  # over the period up to sample k: held from sample k - 1
+            steps = stream.applied(recording.voltage[max(k - 1, 0)])
+            times.extend(step.time for step in steps)
+            levels.extend(shadow.levels.copy() for _ in steps)
+            continue
         steps = (stream.joint_state(time, recording.position[k], recording.velocity[k])
                  if kind == 'joint' else stream.motor_state(time, recording.current[k]))
         for step in steps:
@@ -308,3 +313,95 @@ def test_the_friction_fault_after_a_join_is_flagged_within_two_seconds(rate, lim
     assert levels[time < change].max() == Level.OK
     flagged = time[(time >= change) & (levels[:, 1] >= Level.WARN)][0]
     assert flagged - change <= 2.0
+
+
+# -- the voltages the robot reports applied (telemetry) ---------------------------------------
+
+def _overtaken(recording, overtaking, seed, telemetry=True):
+    """Per sample its joint state, motor state and (``telemetry``) applied voltages, then the
+    commands that answer it; a fraction ``overtaking`` of the commands comes ahead of the
+    states of the sample it answers (DDS orders each topic alone)."""
+    rng = np.random.default_rng(seed)
+    messages = []
+    for k in range(len(recording.time)):
+        ahead = [j for j in range(3) if rng.random() < overtaking]
+        messages += [('command', k, j) for j in ahead]
+        messages += [('joint', k, -1), ('motor', k, -1)] + ([('applied', k, -1)] if telemetry
+                                                            else [])
+        messages += [('command', k, j) for j in range(3) if j not in ahead]
+    return messages
+
+
+def _exact(shadow, recording, first):
+    """Each sample from ``first`` on after the voltages held up to it, in order: the
+    residuals of the truth."""
+    steps = []
+    for k in range(first, len(recording.time)):
+        for j in range(3):
+            shadow.command(j, float(recording.voltage[max(k - 1, 0), j]))
+        steps.append(shadow.sample(float(recording.time[k]), recording.position[k],
+                                   recording.velocity[k], recording.current[k]))
+    return np.array([step.position_residual for step in steps])
+
+
+def test_with_applied_voltages_commands_that_overtake_their_sample_change_nothing(limits_100):
+    """At 100 Hz the voltages change at nearly every sample. 5 % of the commands come ahead
+    of their sample's states: taken by their order they hold a sample early, which raises
+    a false alarm on the nominal robot; with the applied voltages every residual is the
+    one of the exact order, and nothing is flagged or lost."""
+    robot = _recording(20.0, 5, 100.0)
+    # The first sample is whole before the first telemetry came (the stream cannot know
+    # one will): its voltages unknown, the twin syncs again on the second, as one started there.
+    exact = _exact(_live(limits_100), robot, first=1)
+    for telemetry in (False, True):
+        shadow = _live(limits_100)
+        stream = SampleStream(shadow)
+        residuals, worst = [], Level.OK
+        for kind, k, j in _overtaken(robot, 0.05, seed=6, telemetry=telemetry):
+            time = float(robot.time[k])
+            if kind == 'command':
+                stream.command(j, float(robot.voltage[k, j]))
+                continue
+            steps = (stream.joint_state(time, robot.position[k], robot.velocity[k])
+                     if kind == 'joint' else stream.motor_state(time, robot.current[k])
+                     if kind == 'motor' else stream.applied(robot.voltage[max(k - 1, 0)]))
+            residuals += [step.position_residual for step in steps]
+            worst = max(worst, int(shadow.levels.max()))
+        if not telemetry:  # the scenario does raise a false alarm on the commands
+            assert worst >= Level.WARN
+            continue
+        np.testing.assert_array_equal(np.array(residuals[1:]), exact)
+        report = shadow.report()
+        assert worst == Level.OK and report.phase == 'monitoring'
+        assert report.lost == report.unplaced == report.gaps == report.resets == 0
+
+
+def test_applied_voltages_ahead_of_their_joint_state_are_dropped_and_the_sample_lost(
+        limits, nominal):
+    """Telemetry has no stamp: voltages that find their sample's voltages already given came
+    ahead of their own sample; never placed a sample early, they lose that sample."""
+    changed = (nominal.voltage[1:] != nominal.voltage[:-1]).any(axis=1)  # k + 1 from k
+    ahead = 300 + int(np.argmax(changed[298:]))  # voltages 300 and 299 apply differ
+    r = _head(nominal, ahead + 100)
+    exact = _exact(_live(limits), r, first=1)
+    shadow = _live(limits)
+    stream = SampleStream(shadow)
+    taken = []
+    for k in range(len(r.time)):
+        time = float(r.time[k])
+        if k == ahead - 1:  # sample 300's voltages come before its states (and 299's motor)
+            taken += stream.joint_state(time, r.position[k], r.velocity[k])
+            taken += stream.applied(r.voltage[k - 1])
+            taken += stream.applied(r.voltage[k])
+            taken += stream.motor_state(time, r.current[k])
+            continue
+        taken += stream.joint_state(time, r.position[k], r.velocity[k])
+        taken += stream.motor_state(time, r.current[k])
+        if k != ahead:
+            taken += stream.applied(r.voltage[max(k - 1, 0)])
+    times = [step.time for step in taken]
+    assert r.time[ahead] not in times and len(times) == len(r.time) - 1
+    np.testing.assert_array_equal([step.position_residual for step in taken[1:ahead]],
+                                  exact[:ahead - 1])
+    report = shadow.report()
+    assert report.lost == 1 and report.gaps == report.resets == 0

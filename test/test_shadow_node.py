@@ -1,13 +1,15 @@
 """``llrr-shadow`` as a process: it follows the states it is sent and flags an obstruction.
 
 The test publishes what a robot (here: the model, exact, 100 Hz) would: commands, joint
-states and motor states; the node's prediction must equal them, its diagnostics stay OK,
-until the hip is held still while the twin keeps moving (an obstruction): ERROR.
+states and motor states, and in one run the applied voltages (``telemetry``) too; the
+node's prediction must equal them, its diagnostics stay OK, until the hip is held still
+while the twin keeps moving (an obstruction): ERROR.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from rosharness import Harness, fresh_domain, node_process, script
 
 from llrr_sim.identify.excite import ExcitationSpec, design, run_excitation
@@ -17,13 +19,16 @@ RATE = 100.0
 STEP = 1.0e-3
 
 
-def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path):
+@pytest.mark.parametrize('applied', [False, True], ids=['commands', 'telemetry'])
+def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path, applied):
+    """With telemetry the commands it is sent are a sample ahead (as if each overtook its
+    sample's states): it must run on the applied voltages and ignore them."""
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
 
     from llrr_msgs_py import names
-    from llrr_msgs_py.conversions import joint_arrays, joint_state
+    from llrr_msgs_py.conversions import TELEMETRY_FIELDS, joint_arrays, joint_state, telemetry
     from llrr_msgs_py.qos import COMMAND_QOS, DIAGNOSTICS_QOS, STATE_QOS
 
     nominal = PlantParams()
@@ -40,6 +45,7 @@ def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path):
         commands = [node.create_publisher(Float64, names.voltage_topic(j), COMMAND_QOS)
                     for j in names.JOINT_NAMES]
         voltages = node.create_publisher(Float64MultiArray, names.VOLTAGES, COMMAND_QOS)
+        reports = node.create_publisher(Float64MultiArray, names.TELEMETRY, STATE_QOS)
         predicted: dict[float, np.ndarray] = {}
         levels: list[int] = []
         node.create_subscription(
@@ -54,6 +60,7 @@ def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path):
         harness.spin_until(lambda: states.get_subscription_count() and
                            motors.get_subscription_count() and
                            voltages.get_subscription_count() and
+                           reports.get_subscription_count() and
                            all(c.get_subscription_count() for c in commands), timeout=30)
 
         def send(k: int, position: np.ndarray) -> None:
@@ -61,15 +68,19 @@ def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path):
             states.publish(joint_state(t, position, run.state[k, 3:6], np.zeros(3)))
             motors.publish(joint_state(t, 19 * position, 19 * run.state[k, 3:6],
                                        run.state[k, 6:9]))
+            if applied:  # the voltage applied over the period up to this sample
+                rows = dict.fromkeys(TELEMETRY_FIELDS, np.zeros(3))
+                reports.publish(telemetry({**rows, 'voltage': run.voltage[max(k - 1, 0)]}))
             # A controller answers a state after reading it: the commands follow the
             # prediction of their sample, so they cannot overtake its states.
             harness.spin_until(lambda: round(t, 6) in predicted, timeout=10)
             # Held from this sample on, as the twin alignment rule says; every other sample
             # all three at once, as llrr-controller sends them.
+            command = run.voltage[k + 1] if applied else run.voltage[k]
             if k % 2:
-                voltages.publish(Float64MultiArray(data=run.voltage[k].tolist()))
+                voltages.publish(Float64MultiArray(data=command.tolist()))
             for j in [] if k % 2 else range(3):
-                commands[j].publish(Float64(data=float(run.voltage[k, j])))
+                commands[j].publish(Float64(data=float(command[j])))
             harness.spin_for(0.004)
 
         follow = 300

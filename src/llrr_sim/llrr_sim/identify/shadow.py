@@ -25,8 +25,11 @@ never compared: when its other half came it is a mark (the commands after it app
 it), and when nothing marks it while a command changed a voltage, the twin syncs again.
 
 :class:`SampleStream` turns a robot's messages, in the order they came, into those samples,
-marks and commands: a command goes by its order among the samples, never by when it came.
-What was lost or reordered is never a residual, so a WARN or ERROR is about the robot.
+marks and voltages. The voltage is the one the robot reports it applied (the ``voltage``
+row of ``telemetry``, one message right after each joint state) when it sends that: then
+the commands' order does not matter. Without it, a command goes by its order among the
+samples, never by when it came. What was lost or reordered is never a residual, so a WARN
+or ERROR is about the robot.
 """
 
 from __future__ import annotations
@@ -488,20 +491,32 @@ class _OpenSample:
     position: FloatArray | None = None
     velocity: FloatArray | None = None
     current: FloatArray | None = None
+    voltage: FloatArray | None = None  # applied over the period that ends at it
     commands: list[tuple[int, float]] = field(default_factory=list)  # came after it
 
 
 class SampleStream:
-    """A robot's messages, in the order they came, as samples, marks and commands.
+    """A robot's messages, in the order they came, as samples, marks and voltages.
 
-    A sample is its ``joint_states`` (positions) and, once the robot has sent any,
-    its ``motor_states`` (currents) of the same stamp, taken in either order. A command
-    belongs after the newest sample any part of which came before it (the robot sent the
-    state, then answered it), and waits for that sample to be taken. A sample that stays
-    incomplete when a later one completes was lost: it goes to the shadow as a mark, which
-    still places the commands after it. A part of a sample already taken or marked, or of
-    one older than the latest taken (by less than the shadow's ``max_gap``: a reset goes
-    back further) is ignored: it came late.
+    A sample is its ``joint_states`` (positions) and, once the robot has sent any, its
+    ``motor_states`` (currents) of the same stamp, taken in either order, and its applied
+    voltages (:meth:`applied`) once the robot has reported any. Applied voltages have no
+    stamp: the robot sends them right after the joint state, so they go with the newest
+    sample any part of which came before them. If that sample has its voltages already,
+    they came ahead of their own sample (DDS orders each topic alone, and repairs a lost
+    packet later): they are dropped, and the sample they belong to is lost.
+
+    Commands count only while the robot reports no applied voltage (a driver without
+    telemetry). A command belongs after the newest sample any part of which came before it
+    (the robot sent the state, then answered it), and waits for that sample to be taken;
+    a command that overtook its own sample's states is then placed a sample early.
+
+    A sample that stays incomplete when a later one completes was lost: it goes to the
+    shadow as a mark (which still places the commands after it) when its stamp and, with
+    applied voltages, its voltages came; without its voltages the shadow is not told (it
+    counts the missing stamp and syncs again if the voltages changed). A part of a sample
+    already taken or marked, or of one older than the latest taken (by less than the
+    shadow's ``max_gap``: a reset goes back further) is ignored: it came late.
     """
 
     def __init__(self, shadow: LiveShadow) -> None:
@@ -510,13 +525,29 @@ class SampleStream:
         self._newest: float | None = None
         self._taken: deque[float] = deque(maxlen=OPEN_SAMPLES)
         self._currents_seen = False
+        self._voltages_seen = False
 
     def command(self, joint: int, volts: float) -> None:
-        """Take a command on joint index ``joint``."""
+        """Take a command on joint index ``joint`` (ignored once voltages were reported)."""
+        if self._voltages_seen:
+            return
         if self._newest in self._open:
             self._open[self._newest].commands.append((joint, volts))
         else:
             self._shadow.command(joint, volts)
+
+    def applied(self, voltage: FloatArray) -> list[ShadowStep]:
+        """Take the voltages (3,) the robot applied over the period up to its newest sample.
+
+        :return: the samples they completed (none or one).
+        """
+        self._voltages_seen = True
+        newest = self._newest
+        part = None if newest is None else self._open.get(newest)
+        if newest is None or part is None or part.voltage is not None:
+            return []
+        part.voltage = voltage
+        return self._take_if_whole(newest)
 
     def joint_state(self, time: float, position: FloatArray, velocity: FloatArray | None
                     ) -> list[ShadowStep]:
@@ -525,7 +556,7 @@ class SampleStream:
             return []
         part = self._part(time)
         part.position, part.velocity = position, velocity
-        return self._complete(time) if not self._currents_seen else self._take_if_whole(time)
+        return self._take_if_whole(time)
 
     def motor_state(self, time: float, current: FloatArray) -> list[ShadowStep]:
         """Take a motor state (its currents); return the samples it completed."""
@@ -554,7 +585,9 @@ class SampleStream:
 
     def _take_if_whole(self, time: float) -> list[ShadowStep]:
         part = self._open[time]
-        whole = part.position is not None and part.current is not None
+        whole = (part.position is not None
+                 and (part.current is not None or not self._currents_seen)
+                 and (part.voltage is not None or not self._voltages_seen))
         return self._complete(time) if whole else []
 
     def _complete(self, time: float) -> list[ShadowStep]:
@@ -568,11 +601,16 @@ class SampleStream:
     def _close(self, time: float, whole: bool) -> ShadowStep | None:
         part = self._open.pop(time)
         self._taken.append(time)
+        if self._voltages_seen:
+            if part.voltage is None:
+                return None  # the period's voltage is unknown: the shadow sees a lost stamp
+            for joint, volts in enumerate(part.voltage.tolist()):
+                self._shadow.command(joint, volts)  # held over the period up to ``time``
         step = None
         if whole and part.position is not None:
             step = self._shadow.sample(time, part.position, part.velocity, part.current)
         else:
             self._shadow.mark(time)
-        for joint, volts in part.commands:
+        for joint, volts in part.commands:  # only from before the first applied voltages
             self._shadow.command(joint, volts)
         return step

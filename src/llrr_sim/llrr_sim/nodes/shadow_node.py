@@ -1,10 +1,11 @@
 """The shadow twin node ``llrr-shadow``: the model in lockstep beside the robot (or a bag).
 
-It only translates: ROS parameters -> one typed config, ``<joint>/voltage`` and
-``voltages`` (the three at once, :func:`~llrr_sim.analysis.twin.joint_voltages`) -> held
-commands, ``joint_states`` and ``motor_states``, each message as it comes, into a
-:class:`~llrr_sim.identify.shadow.SampleStream` (which pairs them into samples and places
-the commands by their order), the predictions -> ``shadow/joint_states`` and
+It only translates: ROS parameters -> one typed config, ``joint_states``, ``motor_states``,
+the ``voltage`` row of ``telemetry`` (what the robot applied) and the ``<joint>/voltage``
+and ``voltages`` commands (the three at once,
+:func:`~llrr_sim.analysis.twin.joint_voltages`; used only while no telemetry came), each
+message as it comes, into a :class:`~llrr_sim.identify.shadow.SampleStream` (which pairs
+them into samples), the predictions -> ``shadow/joint_states`` and
 ``shadow/residuals``, and its report (levels once a full window of valid predictions is
 in; the gaps, resets, unknown commands, lost states and unplaced losses) ->
 ``/diagnostics``. The same node runs against the live plant and a replayed bag, joined at
@@ -26,7 +27,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from llrr_msgs_py import names
-from llrr_msgs_py.conversions import MessageError, fill_joint_state, joint_arrays
+from llrr_msgs_py.conversions import (
+    MessageError,
+    fill_joint_state,
+    joint_arrays,
+    telemetry_rows,
+)
 from llrr_msgs_py.qos import COMMAND_QOS, DIAGNOSTICS_QOS, STATE_QOS
 from llrr_sim.analysis.twin import joint_voltages
 from llrr_sim.identify.shadow import (
@@ -87,7 +93,8 @@ SPECS: Final = (
 
 HELP: Final = NodeHelp(
     prog='llrr-shadow',
-    summary='The shadow twin: runs the model beside the robot (or a replayed bag) from its '
+    summary='The shadow twin: runs the model beside the robot (or a replayed bag) from the '
+            'voltages it reports applied (telemetry), or without those from its '
             '<joint>/voltage (or voltages) commands, re-synchronised to joint_states (and '
             'motor_states) every resync_period; publishes shadow/joint_states, '
             'shadow/residuals and /diagnostics (WARN, ERROR past the thresholds llrr '
@@ -172,6 +179,8 @@ class ShadowNode(Node):
                                  STATE_QOS)
         self.create_subscription(JointState, names.MOTOR_STATES, self._on_motor_states,
                                  STATE_QOS)
+        self.create_subscription(Float64MultiArray, names.TELEMETRY, self._on_telemetry,
+                                 STATE_QOS)
         for index, joint in enumerate(names.JOINT_NAMES):
             self.create_subscription(
                 Float64, names.voltage_topic(joint),
@@ -228,6 +237,14 @@ class ShadowNode(Node):
             return
         if arrays.effort is not None:
             self._publish(self._stream.motor_state(arrays.time, arrays.effort))
+
+    def _on_telemetry(self, msg: Float64MultiArray) -> None:
+        try:
+            voltage = telemetry_rows(msg)['voltage']
+        except MessageError as error:
+            self.get_logger().warning(f'{names.TELEMETRY}: {error}', throttle_duration_sec=1.0)
+            return
+        self._publish(self._stream.applied(voltage))
 
     def _command(self, joint: int, volts: float) -> None:
         self._stream.command(joint, volts)
