@@ -5,10 +5,11 @@
 On the caller's ROS_DOMAIN_ID (LOCALHOST). A nominal robot bag (``identify.synthetic``:
 closed-loop excitation, encoders, noisy currents) and thresholds from another nominal run,
 as ``llrr identify`` derives them. Case 1: the bag is replayed and the shadow is started
-10 s into it. Case 2: the same bag with 5 % of its joint_states (and their motor_states)
-removed at random is replayed into a shadow started before. Printed per case: the highest
-level the shadow's diagnostics showed, its phase and its counts of gaps, resets and unknown
-commands at the end. Expected: no alarm (level 0) in either case. Not a test.
+10 s into it. Case 2: the same bag with 5 % of its joint_states removed at random (their
+motor_states kept, so each such sample is a mark) is replayed into a shadow started before.
+Printed per case: the highest level the shadow's diagnostics showed, its phase and its
+counts of gaps, resets, unknown commands, lost states and unplaced losses at the end.
+Expected: no alarm (level 0) in either case. Not a test.
 """
 
 from __future__ import annotations
@@ -64,8 +65,6 @@ def main() -> None:
             for message in reader.messages():
                 if message.topic == '/joint_states' and rng.random() < 0.05:
                     lost.add(message.log_time)
-                    continue
-                if message.topic == '/motor_states' and message.log_time - 1000 in lost:
                     continue
                 writer.write(topics[message.topic], message.data, message.log_time)
         print(f'dropped {len(lost)} joint_states of {round(args.duration * args.rate)}')
@@ -132,6 +131,7 @@ def case(name: str, bag: Path, join_after: float | None, shadow_argv: list) -> N
     print(f'{name}: worst level {worst} in {len(seen)} statuses ({monitored} monitoring); '
           f'at the end: {last.get("phase")}, gaps {last.get("gaps")}, resets '
           f'{last.get("resets")}, unknown commands {last.get("unknown commands")}, '
+          f'lost states {last.get("lost states")}, unplaced {last.get("unplaced")}, '
           f'time {last.get("time")}', flush=True)
 
 
