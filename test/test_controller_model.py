@@ -13,7 +13,7 @@ import pytest
 from rosharness import CONFIG, Harness, fresh_domain, node_process, ros_args, script
 
 from llrr_sim import loader
-from llrr_sim.control.closed_loop import run_exercise
+from llrr_sim.control.closed_loop import TAIL, run_exercise
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.nodes.controller_node import plant_model
 
@@ -63,15 +63,24 @@ PERIOD_STEPS = 4                  # 250 Hz control on the 1 ms integration step
 CONTROL = (('controller.control_rate', 250.0), ('safety.sensor_timeout', 1000.0),
            ('exercise.repetitions', 1), ('exercise.hold_time', 0.2),
            ('safety.max_current_error', 1e6))
+# For tracking, a shorter exercise: the leg strapped in at the start posture (no approach
+# move) and the knee moving 15 deg (to 75 deg of flexion) instead of cpm_knee.yaml's 75:
+# every period is a ~/step round trip. Offline, a controller with the robot's links only is
+# 0.65 deg off on it (0.74 deg on the whole one), 2.6 times the bound of the test; 745
+# periods instead of 3323.
+START_KNEE = -1.5707963267948966  # cpm_knee.yaml's start posture, -90 deg
+SHORT = (*CONTROL, ('exercise.end_posture',
+                    [-1.0471975511965976, -1.3089969389957472, 1.5707963267948966]))
 PLANT = (('publish_rate', 250.0), ('step_count', PERIOD_STEPS), ('start_paused', True),
          ('command_timeout', 0.0))
+SHORT_PLANT = (*PLANT, ('knee.initial_position', START_KNEE))
 
 
-def _twin(tmp_path, files):
+def _twin(tmp_path, files, control, plant=PLANT):
     domain = fresh_domain()
-    plant = node_process([script('llrr-plant'), *ros_args(files, PLANT)], domain,
+    plant = node_process([script('llrr-plant'), *ros_args(files, plant)], domain,
                          log=tmp_path / 'plant.log')
-    controller = node_process([script('llrr-controller'), *ros_args(files, CONTROL)], domain,
+    controller = node_process([script('llrr-controller'), *ros_args(files, control)], domain,
                               log=tmp_path / 'controller.log')
     return plant, controller, Harness(domain)
 
@@ -141,7 +150,7 @@ def test_the_ros_controller_refuses_the_exercise_llrr_exercise_refuses(tmp_path)
     with pytest.raises(MotionRefused) as offline:
         run_exercise(settings.plant.params, settings.control, settings.plant.integration_step)
     assert '27.44 V' in str(offline.value) and '21.60 V' in str(offline.value)
-    plant, controller, harness = _twin(tmp_path, files)
+    plant, controller, harness = _twin(tmp_path, files, CONTROL)
     with plant, controller, harness:
         loop = _Loop(harness)
         loop.holding()
@@ -153,12 +162,12 @@ def test_the_ros_controller_refuses_the_exercise_llrr_exercise_refuses(tmp_path)
 @pytest.mark.ros
 def test_with_the_small_patient_the_ros_controller_tracks_as_offline(tmp_path):
     files = (LLRR, SMALL, KNEE)
-    settings = loader.load(files, CONTROL)
+    settings = loader.load(files, (*SHORT, ('knee.initial_position', START_KNEE)))
     offline = run_exercise(settings.plant.params, settings.control,
                            settings.plant.integration_step)
     assert offline.completed
     period = PERIOD_STEPS * settings.plant.integration_step
-    plant, controller, harness = _twin(tmp_path, files)
+    plant, controller, harness = _twin(tmp_path, files, SHORT, SHORT_PLANT)
     with plant, controller, harness:
         loop = _Loop(harness)
         loop.holding()
@@ -166,12 +175,13 @@ def test_with_the_small_patient_the_ros_controller_tracks_as_offline(tmp_path):
         assert answer.success, answer.message
         # The exercise starts on the controller's clock, the newest stamp plus the wall time
         # since it came: some whole periods and a fraction after t = 0 of the paused plant.
-        # Step until it has completed, then as long again as offline's tail.
+        # Step until it has completed, then offline's tail and a margin (the completion is
+        # reported the period it happens or later; the alignment below needs the tail).
         while 'holding: exercise completed' not in loop.safety:
             loop.step()
             assert len(loop.states) < 20 * len(offline.time), \
                 f'the exercise never completed: {loop.safety}'
-        for _ in range(len(offline.time)):
+        for _ in range(round(TAIL / period) + 25):
             loop.step()
     stamps = sorted(loop.states)
     ros = np.array([loop.states[s] for s in stamps])
