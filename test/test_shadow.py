@@ -320,23 +320,29 @@ def test_the_friction_fault_after_a_join_is_flagged_within_two_seconds(rate, lim
 def _overtaken(recording, overtaking, seed, telemetry=True):
     """Per sample its joint state, motor state and (``telemetry``) applied voltages, then the
     commands that answer it; a fraction ``overtaking`` of the commands comes ahead of the
-    states of the sample it answers (DDS orders each topic alone)."""
+    states of the sample it answers, and of the applied voltages ahead of the motor state or
+    of both states (DDS orders each topic alone)."""
     rng = np.random.default_rng(seed)
     messages = []
     for k in range(len(recording.time)):
         ahead = [j for j in range(3) if rng.random() < overtaking]
         messages += [('command', k, j) for j in ahead]
-        messages += [('joint', k, -1), ('motor', k, -1)] + ([('applied', k, -1)] if telemetry
-                                                            else [])
+        states = [('joint', k, -1), ('motor', k, -1)]
+        if telemetry:
+            states.insert(2 - int(rng.random() < overtaking) - int(rng.random() < overtaking),
+                          ('applied', k, -1))
+        messages += states
         messages += [('command', k, j) for j in range(3) if j not in ahead]
     return messages
 
 
-def _exact(shadow, recording, first):
-    """Each sample from ``first`` on after the voltages held up to it, in order: the
-    residuals of the truth."""
+def _exact(shadow, recording, first, lost=()):
+    """Each sample from ``first`` on (but those ``lost``) after the voltages held up to it,
+    in order: the residuals of the truth."""
     steps = []
     for k in range(first, len(recording.time)):
+        if k in lost:
+            continue
         for j in range(3):
             shadow.command(j, float(recording.voltage[max(k - 1, 0), j]))
         steps.append(shadow.sample(float(recording.time[k]), recording.position[k],
@@ -376,32 +382,41 @@ def test_with_applied_voltages_commands_that_overtake_their_sample_change_nothin
         assert report.lost == report.unplaced == report.gaps == report.resets == 0
 
 
-def test_applied_voltages_ahead_of_their_joint_state_are_dropped_and_the_sample_lost(
-        limits, nominal):
+@pytest.mark.parametrize('states_lost', [False, True])
+def test_applied_voltages_ahead_of_their_states_wait_for_their_sample(limits, nominal,
+                                                                     states_lost):
     """Telemetry has no stamp: voltages that find their sample's voltages already given came
-    ahead of their own sample; never placed a sample early, they lose that sample."""
+    ahead of their own sample and go with the next one that opens, unless a sample was lost
+    between (then whose they are is unknown: dropped, that sample lost). Never a sample
+    early."""
     changed = (nominal.voltage[1:] != nominal.voltage[:-1]).any(axis=1)  # k + 1 from k
     ahead = 300 + int(np.argmax(changed[298:]))  # voltages 300 and 299 apply differ
     r = _head(nominal, ahead + 100)
-    exact = _exact(_live(limits), r, first=1)
+    exact = _exact(_live(limits), r, first=1, lost={ahead} if states_lost else ())
     shadow = _live(limits)
     stream = SampleStream(shadow)
     taken = []
     for k in range(len(r.time)):
         time = float(r.time[k])
-        if k == ahead - 1:  # sample 300's voltages come before its states (and 299's motor)
+        if k == ahead - 1:  # sample 300's voltages come after 299's, before its motor state
             taken += stream.joint_state(time, r.position[k], r.velocity[k])
             taken += stream.applied(r.voltage[k - 1])
             taken += stream.applied(r.voltage[k])
             taken += stream.motor_state(time, r.current[k])
+            continue
+        if k == ahead and states_lost:
             continue
         taken += stream.joint_state(time, r.position[k], r.velocity[k])
         taken += stream.motor_state(time, r.current[k])
         if k != ahead:
             taken += stream.applied(r.voltage[max(k - 1, 0)])
     times = [step.time for step in taken]
-    assert r.time[ahead] not in times and len(times) == len(r.time) - 1
-    np.testing.assert_array_equal([step.position_residual for step in taken[1:ahead]],
-                                  exact[:ahead - 1])
+    residuals = [step.position_residual for step in taken[1:]]
     report = shadow.report()
-    assert report.lost == 1 and report.gaps == report.resets == 0
+    assert report.gaps == report.resets == 0
+    np.testing.assert_array_equal(residuals, exact)  # each sample with its own voltages
+    if states_lost:
+        assert r.time[ahead] not in times and len(times) == len(r.time) - 1
+        assert report.lost == 1
+    else:
+        assert len(times) == len(r.time) and report.lost == 0

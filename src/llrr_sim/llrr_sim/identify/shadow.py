@@ -502,9 +502,12 @@ class SampleStream:
     ``motor_states`` (currents) of the same stamp, taken in either order, and its applied
     voltages (:meth:`applied`) once the robot has reported any. Applied voltages have no
     stamp: the robot sends them right after the joint state, so they go with the newest
-    sample any part of which came before them. If that sample has its voltages already,
-    they came ahead of their own sample (DDS orders each topic alone, and repairs a lost
-    packet later): they are dropped, and the sample they belong to is lost.
+    sample any part of which came before them. If that sample has its voltages already (or
+    was taken), they came ahead of their own sample's states (DDS orders each topic alone:
+    measured, a node's telemetry overtook its motor state), and wait, in order, for the next
+    samples to open; unless the next sample opens more than 1.5 periods after the newest (a
+    sample was lost between, and whose voltages they are is unknown): then they are dropped,
+    and the sample they belong to is lost.
 
     Commands count only while the robot reports no applied voltage (a driver without
     telemetry). A command belongs after the newest sample any part of which came before it
@@ -526,6 +529,8 @@ class SampleStream:
         self._taken: deque[float] = deque(maxlen=OPEN_SAMPLES)
         self._currents_seen = False
         self._voltages_seen = False
+        self._ahead: deque[FloatArray] = deque(maxlen=OPEN_SAMPLES)  # voltages ahead
+        self._intervals: deque[float] = deque(maxlen=50)  # between samples opened
 
     def command(self, joint: int, volts: float) -> None:
         """Take a command on joint index ``joint`` (ignored once voltages were reported)."""
@@ -544,7 +549,8 @@ class SampleStream:
         self._voltages_seen = True
         newest = self._newest
         part = None if newest is None else self._open.get(newest)
-        if newest is None or part is None or part.voltage is not None:
+        if newest is None or part is None or part.voltage is not None or self._ahead:
+            self._ahead.append(voltage)
             return []
         part.voltage = voltage
         return self._take_if_whole(newest)
@@ -577,11 +583,23 @@ class SampleStream:
         return latest - self._shadow.max_gap <= time < latest
 
     def _part(self, time: float) -> _OpenSample:
+        part = self._open.get(time)
+        if part is None:
+            part = self._open[time] = self._opened(time)
         self._newest = time
-        part = self._open.setdefault(time, _OpenSample())
         while len(self._open) > OPEN_SAMPLES:  # never completed: lost
             self._close(next(iter(self._open)), whole=False)
         return part
+
+    def _opened(self, time: float) -> _OpenSample:
+        """Open the sample at ``time``, with the voltages that came ahead of it if they are its."""
+        interval = math.nan if self._newest is None else time - self._newest
+        period = float(np.median(self._intervals)) if self._intervals else math.nan
+        if interval > 0.0:
+            self._intervals.append(interval)
+        if not 0.0 < interval <= 1.5 * period:
+            self._ahead.clear()
+        return _OpenSample(voltage=self._ahead.popleft() if self._ahead else None)
 
     def _take_if_whole(self, time: float) -> list[ShadowStep]:
         part = self._open[time]
