@@ -4,8 +4,9 @@ The twin's parameters are moved 20-30 % from Table 2 (friction, motor circuit, m
 centres of mass); the plant runs at its default ``publish_rate`` (100 Hz), which ``excite
 --play`` raises for the recording (the README's flow). The bags are recorded once per module:
 30 s of training excitation and 20 s of another for validation, played in real time (the
-commands go out on the wall clock, so the plant is not paused). Nothing here is asserted
-about timing: the fit reads what the plant applied from its telemetry.
+commands go out on the wall clock, so the plant is not paused), and every live test reads
+them (what ``--play`` records, and the calibration). Nothing here is asserted about timing:
+the fit reads what the plant applied from its telemetry.
 """
 
 from __future__ import annotations
@@ -17,8 +18,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from bag_helpers import FLOAT64, deserialize, read_with_rosbags
 from rosharness import CONFIG, ROOT, Harness, fresh_domain, node_process, ros_env, script
 from test_plant_node import params_args, plant_argv
+
+from llrr_msgs_py.names import JOINT_NAMES
 
 pytestmark = pytest.mark.ros
 
@@ -93,6 +97,43 @@ def identified(live_bags: dict[str, Any]) -> dict[str, Any]:
     estimates = {m[1]: (float(m[2]), float(m[3])) for m in re.finditer(
         r'^((?:hip|knee|ankle)\.\w+) +(\S+) +(\S+) +\S+$', out, re.MULTILINE)}
     return {'out': out, 'estimates': estimates}
+
+
+def is_subsequence(items, sequence) -> bool:
+    """Whether ``items`` occur in ``sequence`` in their order (not necessarily adjacent)."""
+    rest = iter(sequence)
+    return all(any(item == other for other in rest) for item in items)
+
+
+def test_play_records_every_row_of_the_designed_profile_in_order(live_bags):
+    from llrr_sim.identify.recording import load_recording
+
+    folder = live_bags['folder']
+    # The profile's rows come every 10 ms: that is the rate it sends at, not --rate's 20 Hz.
+    assert re.search(r'^publishing on .* at 100 Hz', live_bags['played']['train'],
+                     re.MULTILINE), live_bags['played']['train']
+    rows = np.loadtxt(folder / 'train.csv', delimiter=',', skiprows=1)  # what --play wrote
+    assert rows[-1, 0] >= TRAINING - 0.1
+    _, messages = read_with_rosbags(folder / 'train')
+    sent = {j: [(t, deserialize(raw, FLOAT64).data)
+                for topic, t, raw in messages if topic == f'/{j}/voltage'] for j in JOINT_NAMES}
+    for j, joint in enumerate(JOINT_NAMES):
+        values = [v for _, v in sent[joint]]
+        # every row of the profile, in order (the 20 Hz re-sends fall on rows), the last
+        # row held one re-send period as llrr pub holds it, then 0 V
+        np.testing.assert_array_equal(values[:len(rows)], rows[:, 1 + j])
+        np.testing.assert_array_equal(values[len(rows):], [rows[-1, 1 + j], 0.0])
+    # The bag holds the plant's states from before the first command to after the last.
+    # (How long the play took and how densely the states cover it depend on the machine's
+    # load: bench/bench_ros_plant_node.py measures the pacing.)
+    state_times = np.array([t for topic, t, _ in messages if topic == '/joint_states'])
+    assert state_times[0] < sent['hip'][0][0] and state_times[-1] > sent['hip'][-1][0]
+    recording = load_recording(folder / 'train')  # llrr identify's reading step
+    # Each state holds a voltage that was played, in the order played, whatever the timing.
+    held = [float(v) for v in recording.voltage[:-1, 0]]
+    changes = [v for k, v in enumerate(held) if k == 0 or v != held[k - 1]]
+    assert is_subsequence([v for v in changes if v != 0.0], rows[:, 1]), changes
+    assert len(set(changes) & set(rows[:, 1])) >= 2
 
 
 def test_excite_raises_the_publish_rate_for_the_recording_and_identify_uses_telemetry(
