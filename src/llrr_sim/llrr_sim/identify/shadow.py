@@ -594,11 +594,12 @@ class SampleStream:
     def _opened(self, time: float) -> _OpenSample:
         """Open the sample at ``time``, with the voltages that came ahead of it if they are its."""
         interval = math.nan if self._newest is None else time - self._newest
-        period = float(np.median(self._intervals)) if self._intervals else math.nan
+        if self._ahead:  # the median only then: this runs for every sample
+            period = float(np.median(self._intervals)) if self._intervals else math.nan
+            if not 0.0 < interval <= 1.5 * period:
+                self._ahead.clear()
         if interval > 0.0:
             self._intervals.append(interval)
-        if not 0.0 < interval <= 1.5 * period:
-            self._ahead.clear()
         return _OpenSample(voltage=self._ahead.popleft() if self._ahead else None)
 
     def _take_if_whole(self, time: float) -> list[ShadowStep]:
