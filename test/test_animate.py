@@ -6,6 +6,7 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,8 @@ from llrr_sim.scene.leg import leg_from_values
 from llrr_sim.scene.run import Run
 
 PATIENT = {'patient.enabled': True, 'patient.height': 1.75}
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+KNEE_CPM = [str(CONFIG / 'llrr.yaml'), str(CONFIG / 'cpm_knee.yaml')]
 
 
 def foot_tip(lengths, q):
@@ -165,3 +168,34 @@ def test_llrr_exercise_refuses_an_animation_it_cannot_write_before_the_run(tmp_p
     assert main(['--animate', str(tmp_path / 'leg.png'), '--output',
                  str(tmp_path / 'run.csv')]) == 2
     assert not (tmp_path / 'run.csv').exists()
+
+
+SHORT_KNEE_CPM = [('exercise.repetitions', 1), ('exercise.hold_time', 0.2)]
+
+
+def exercise_seconds(tmp_path, overrides):
+    """The run's duration as llrr-exercise writes it: the last time of its CSV."""
+    from llrr_sim.exercise.cli import main as exercise
+
+    csv = tmp_path / 'exercise.csv'
+    words = [word for name, value in overrides for word in ('--set', f'{name}={value}')]
+    assert exercise(['--params', *KNEE_CPM, *words, '--output', str(csv)]) == 0
+    lines = csv.read_text(encoding='utf-8').splitlines()
+    return float(lines[-1].split(',')[0]) - float(lines[1].split(',')[0])
+
+
+def test_a_report_gif_plays_a_long_run_faster_to_fit_and_a_short_one_at_real_time(tmp_path):
+    from llrr_sim.scene.rerun import animate_exercise
+
+    seconds = exercise_seconds(tmp_path, SHORT_KNEE_CPM)
+    assert seconds > 4.0  # longer than the first GIF may last
+    # At most 2 s at 2 fps: the run sped up to fit, 4 intervals whatever its length.
+    fitted = animate_exercise(tmp_path / 'fitted.gif', KNEE_CPM, SHORT_KNEE_CPM, fps=2,
+                              seconds=2.0)
+    assert len(gif_frames(fitted)) == 5
+    with Image.open(fitted) as image:
+        assert image.info['duration'] == 500  # ms per frame at 2 fps
+    # A run shorter than the limit is not slowed down: one frame per run second at 1 fps.
+    real_time = animate_exercise(tmp_path / 'real.gif', KNEE_CPM, SHORT_KNEE_CPM, fps=1,
+                                 seconds=60.0)
+    assert len(gif_frames(real_time)) == math.floor(seconds) + 1

@@ -27,9 +27,12 @@ ANALYTIC_ST = (0.5576, 0.4424, 0.2437)
 BASE = 8192
 
 
-def trial_report(args):
-    """Run ``llrr trial report ARGS``; return its exit status."""
-    return llrr(['trial', 'report', *args])
+def trial_report(args, animate=0):
+    """Run ``llrr trial report ARGS``; return its exit status.
+
+    No GIFs unless asked: each reruns a run and draws it (seconds under load).
+    """
+    return llrr(['trial', 'report', *args, '--animate', str(animate)])
 
 
 def ishigami(unit):
@@ -108,10 +111,11 @@ def made_up_outcome(run):
                    400.0 + run, 3, 38.0)
 
 
-def write_study(folder, report_section, method='lhs'):
+def write_study(folder, report_section, method='lhs', fixed_set=None):
     folder.mkdir(parents=True, exist_ok=True)
     spec = {'fixed': {'params': [str(ROOT / 'config/llrr.yaml'),
-                                 str(ROOT / 'config/cpm_knee.yaml')]},
+                                 str(ROOT / 'config/cpm_knee.yaml')],
+                      **({'set': fixed_set} if fixed_set else {})},
             'varied': {'patient.sex': ['female', 'male'],
                        'patient.height': {'distribution': 'uniform', 'low': 1.5, 'high': 1.9},
                        'patient.body_mass': {'distribution': 'uniform', 'low': 50,
@@ -123,8 +127,8 @@ def write_study(folder, report_section, method='lhs'):
     return load_study(path)
 
 
-def made_up_results(tmp_path, report_section):
-    study = write_study(tmp_path / 'spec', report_section)
+def made_up_results(tmp_path, report_section, fixed_set=None):
+    study = write_study(tmp_path / 'spec', report_section, fixed_set=fixed_set)
     results = ResultStore(tmp_path / 'results', study)
     runs = np.arange(RUNS)
     inputs = {'patient.sex': np.array(['female'] * 200 + ['male'] * 200, dtype=object),
@@ -172,6 +176,24 @@ def test_report_gives_the_pass_rates_worst_runs_and_files(tmp_path, capsys):
     assert (tmp_path / 'report/outcome_map.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     text = (tmp_path / 'report/report.md').read_text()
     assert '| female | 200 | 99.0 %' in text and '| male | 200 | 96.0 %' in text
+
+
+def test_the_worst_runs_asked_for_are_rerun_as_gifs_the_report_links(tmp_path, capsys):
+    from PIL import Image
+
+    short = {'exercise.repetitions': 1, 'exercise.hold_time': 0.2}
+    folder = made_up_results(tmp_path, SECTION, fixed_set=short)
+    assert trial_report([str(folder), '-o', str(tmp_path / 'r')], animate=1) == 0
+    assert '3 plots and 1 GIFs' in capsys.readouterr().out
+    data = json.loads((tmp_path / 'r/report.json').read_text())
+    first, second = data['worst'][:2]
+    assert first['animation'] == 'worst_1_run_207.gif' and 'animation' not in second
+    assert '![run 207, animated](worst_1_run_207.gif)' in (tmp_path / 'r/report.md').read_text()
+    # At most 5 s of GIF at 10 fps: this run is longer (the knee's 75 deg out and back at
+    # 30 deg/s alone take 5 s, cpm_knee.yaml), so it is sped up to fit 50 intervals.
+    with Image.open(tmp_path / 'r' / first['animation']) as gif:
+        assert gif.n_frames == 51
+        assert gif.info['duration'] == 100  # ms per frame
 
 
 def test_rms_bar_override_moves_the_over_bar_runs_to_pass(tmp_path, capsys):

@@ -81,10 +81,19 @@ def positive(text: str) -> float:
 
 def count(text: str) -> int:
     """Return ``text`` as a whole number >= 1, or refuse it in one line."""
+    return _whole(text, 1)
+
+
+def count_or_none(text: str) -> int:
+    """Return ``text`` as a whole number >= 0 (0: none), or refuse it in one line."""
+    return _whole(text, 0)
+
+
+def _whole(text: str, minimum: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f'{text!r} is not a whole number') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'{text} must be at least 1')
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f'{text} must be at least {minimum}')
     return value

@@ -155,9 +155,10 @@ def _failures() -> tuple[type[BaseException], ...]:
     from llrr_sim.cli.children import ChildError
     from llrr_sim.cli.demo import DemoError
     from llrr_sim.cli.fleet import FleetError
+    from llrr_sim.cli.view import ViewError
     from llrr_sim.client import ClientError
 
-    return (ClientError, ChildError, DemoError, FleetError, BagError, OSError)
+    return (ClientError, ChildError, DemoError, FleetError, ViewError, BagError, OSError)
 
 
 #: The commands that run until Ctrl-C: it is their normal end (status 0).

@@ -21,12 +21,17 @@ from typing import TYPE_CHECKING, Final, TextIO
 from llrr_msgs_py import names
 from llrr_sim.argtypes import add_set_option, count, positive
 from llrr_sim.parameters import InputError
+from llrr_sim.processes import StopRequest
 
 if TYPE_CHECKING:  # the scene loads numba: every llrr command would wait for it
     from llrr_sim.scene.foxglove_sink import FoxgloveSink
     from llrr_sim.scene.leg import Leg
     from llrr_sim.scene.run import Run
 
+#: How to get what ``llrr view`` needs beyond the base install.
+INSTALL_HINT: Final = "pip install 'llrr_sim[view]'"
+#: Seconds between looks for a stop while playing (a slow --rate waits longer than this).
+STOP_POLL: Final = 0.1
 #: A trial report: its JSON file, or the folder holding it.
 TRIAL_REPORT: Final = 'report.json'
 VIEW_EPILOG: Final = """\
@@ -46,6 +51,10 @@ example:
   llrr-exercise --params config/llrr.yaml config/cpm_knee.yaml --output run.csv --report r.json
   llrr animate run.csv --params config/llrr.yaml config/cpm_knee.yaml --report r.json -o leg.gif
 """
+
+
+class ViewError(RuntimeError):
+    """``llrr view`` cannot run here (a missing optional dependency): status 1."""
 
 
 def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -132,12 +141,12 @@ def _read(args: argparse.Namespace, path: str) -> Run:
 
 
 def _trial_run(report: Path, worst: int) -> Run:
-    """Rerun the ``worst``-th worst run of a trial report with ``llrr-exercise``'s settings."""
-    from llrr_sim.control.closed_loop import run_exercise
+    """Rerun the ``worst``-th worst run of a trial report as its ``llrr-exercise`` command."""
     from llrr_sim.control.safety import MotionRefused
-    from llrr_sim.loader import LOAD_ERRORS, load, parse_assignment
-    from llrr_sim.scene.leg import load_leg
-    from llrr_sim.scene.run import RunError, from_exercise
+    from llrr_sim.exercise.cli import USER_ERRORS, build_parser, read_faults
+    from llrr_sim.loader import parse_assignment
+    from llrr_sim.scene.rerun import exercise_run
+    from llrr_sim.scene.run import RunError
 
     try:
         runs = json.loads(report.read_text(encoding='utf-8'))['worst']
@@ -146,19 +155,13 @@ def _trial_run(report: Path, worst: int) -> Run:
     if not 1 <= worst <= len(runs):
         raise RunError(f'--worst {worst}: the report lists {len(runs)} worst runs')
     entry = runs[worst - 1]
-    words = shlex.split(entry['command'])[1:]  # after 'llrr-exercise'
-    from llrr_sim.exercise.cli import build_parser
-
-    options = build_parser().parse_args(words)
-    overrides = [parse_assignment(item) for item in options.overrides]
+    options = build_parser().parse_args(shlex.split(entry['command'])[1:])  # llrr-exercise
     try:
-        settings = load(options.params, overrides)
-        run = run_exercise(settings.plant.params, settings.control,
-                           settings.plant.integration_step)
-        leg = load_leg(options.params, overrides)
-    except (*LOAD_ERRORS, MotionRefused) as error:
+        return exercise_run(options.params, [parse_assignment(item) for item in options.overrides],
+                            faults=read_faults(options.faults),
+                            title=f'trial run {entry["run"]}: {entry["outcome"]}')
+    except (*USER_ERRORS, MotionRefused) as error:
         raise RunError(f'{report}: run {entry["run"]}: {error}') from None
-    return from_exercise(run, leg, title=f'trial run {entry["run"]}: {entry["outcome"]}')
 
 
 def animate_run(args: argparse.Namespace, out: TextIO) -> None:
@@ -190,13 +193,21 @@ def open_to_network(host: str) -> bool:
         return True  # a name: it may resolve to anything
 
 
-def serve(args: argparse.Namespace, out: TextIO) -> None:
-    """``llrr view``: serve the scene until Ctrl-C."""
+def serve(args: argparse.Namespace, out: TextIO) -> int:
+    """``llrr view``: serve the scene until SIGINT (Ctrl-C, ``kill -INT``) or SIGTERM; 0.
+
+    Its own handler, as the nodes have (:class:`~llrr_sim.processes.StopRequest`): started
+    in the background by a script (``llrr view ... &``), a process inherits SIGINT ignored,
+    and Python then never raises KeyboardInterrupt.
+
+    :raises ViewError: without the ``view`` extra.
+    """
     try:
         from llrr_sim.scene.foxglove_sink import FoxgloveSink
-    except ImportError:
-        raise InputError("llrr view needs the view extra: pip install 'llrr_sim[view]'"
-                         ) from None
+    except ImportError as error:
+        raise ViewError(f'needs the view extra ({error.name} is missing): {INSTALL_HINT}'
+                        ) from None
+    stop = StopRequest()
     from llrr_sim.scene.live import LiveView, Player
 
     if open_to_network(args.host):
@@ -214,19 +225,19 @@ def serve(args: argparse.Namespace, out: TextIO) -> None:
           'connection; layout config/foxglove/llrr.json)', file=out, flush=True)
     try:
         if player is None:
-            _serve_twin(args, sink)
-        else:
-            view = LiveView(player.run.leg, sink, args.rate)
-            while True:
-                time.sleep(player.tick(time.monotonic_ns(), view) / 1e9)
-    except KeyboardInterrupt:
-        pass  # Ctrl-C is how a viewing ends: status 0
+            # The node's own StopRequest from here on (1: rcl could not start).
+            return 0 if stop() else _serve_twin(args, sink)
+        view = LiveView(player.run.leg, sink, args.rate)
+        while not stop():
+            wait_ns = player.tick(time.monotonic_ns(), view)
+            time.sleep(min(wait_ns / 1e9, STOP_POLL))
+        return 0
     finally:
         sink.stop()
 
 
-def _serve_twin(args: argparse.Namespace, sink: FoxgloveSink) -> None:
+def _serve_twin(args: argparse.Namespace, sink: FoxgloveSink) -> int:
     from llrr_sim.nodes.view_node import run_view
 
-    run_view(sink, args.rate, namespace=args.namespace, plant_node=args.node,
-             controller_node=args.controller)
+    return run_view(sink, args.rate, namespace=args.namespace, plant_node=args.node,
+                    controller_node=args.controller)

@@ -129,7 +129,7 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
     overrides = [parse_assignment(item) for item in args.overrides]
     settings = load(args.params, overrides)
     disturbance = _disturbance(args.disturbance) if args.disturbance else None
-    faults = _faults(args.faults)
+    faults = read_faults(args.faults)
     if args.animate and Path(args.animate).suffix not in animation.SUFFIXES:
         raise InputError(f'--animate {args.animate}: must end in .gif or .mp4')
     for target in (args.output, args.report, args.plot, args.animate):
@@ -157,7 +157,8 @@ def _disturbance(path: str) -> Disturbance:
     return Disturbance(np.array(profile.times), np.array(profile.volts))
 
 
-def _faults(items: Sequence[str]) -> tuple[Fault, ...]:
+def read_faults(items: Sequence[str]) -> tuple[Fault, ...]:
+    """Return the faults of ``--fault`` items: fault files (.yaml) and one-line entries."""
     faults: list[Fault] = []
     for item in items:
         if Path(item).suffix in ('.yaml', '.yml'):

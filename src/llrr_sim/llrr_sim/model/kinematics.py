@@ -50,7 +50,14 @@ def chain_frames(q: FloatArray, joints: FloatArray) -> tuple[FloatArray, FloatAr
 
 def joint_frames(params: PlantParams, q: FloatArray) -> FloatArray:
     """Return the transforms ``A_0 = I, A_1, ..., A_n`` of eq. (2), shape (n+1, 4, 4)."""
-    joints, _ = pack(params)
+    return table_frames(pack(params)[0], q)
+
+
+def table_frames(joints: FloatArray, q: FloatArray) -> FloatArray:
+    """Return :func:`joint_frames` of the packed joint table ``joints`` (``pack(params)[0]``).
+
+    For a caller that draws one plant many times: packing it costs more than the chain.
+    """
     rotations, origins, _ = chain_frames(np.asarray(q, dtype=float), joints)
     frames = np.zeros((len(origins), 4, 4))
     frames[:, :3, :3] = rotations

@@ -21,6 +21,7 @@ from matplotlib.animation import FFMpegWriter, PillowWriter
 from matplotlib.artist import Artist
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.patches import FancyArrowPatch
 
 from llrr_sim.model.kinematics import foot_tip, joint_frames
 from llrr_sim.model.params import JOINT_NAMES
@@ -46,6 +47,8 @@ SPAN_MARGIN: Final = 0.15
 TRAIL: Final = 0.75
 TRAIL_POINTS: Final = 16
 TRAIL_COLOUR: Final = (0.45, 0.3, 0.5)
+#: The trail ends in an arrowhead when the foot moved more than this (m) over it.
+TRAIL_MOVED: Final = 0.005
 FIGURE_SIZE: Final = (9.6, 4.8)
 DPI: Final = 80
 #: Where the side view and the traces sit in the figure (fractions; fixed, so that a pixel
@@ -127,6 +130,22 @@ class LegAnimation:
         self.side.set_yticks([])
         self.side.text(0.98, 0.02, 'seen from the left, +x forward', transform=self.side.transAxes,
                        ha='right', va='bottom', fontsize=7, color='0.4')
+        self.side.text(0.02, 0.02, '\n'.join(self._key()), transform=self.side.transAxes,
+                       ha='left', va='bottom', fontsize=7, color='0.3', linespacing=1.4)
+
+    def _key(self) -> list[str]:
+        """Return what the side view's colours mean, for what this run draws."""
+        run = self.run
+        lines = [f'dashed arrow: the foot\'s last {TRAIL:g} s']
+        if run.reference is not None:
+            lines.append('blue ghost: where the controller wants the leg')
+        if run.leg.plant.limits_enabled:
+            lines.append('green arcs: range of motion')
+        if run.torque is not None:
+            lines.append('purple arrow: external torque')
+        if run.monitored:
+            lines.append('red: a safety fault')
+        return lines
 
     def _draw_traces(self) -> None:
         run = self.run
@@ -172,9 +191,18 @@ class LegAnimation:
         run = self.run
         times = np.linspace(max(t - TRAIL, run.start), t, TRAIL_POINTS)
         points = np.array([foot_tip(run.leg.plant, run.position[run.index(u)]) for u in times])
-        return list(self.side.plot(points[:, 0], points[:, 1], color=TRAIL_COLOUR,
-                                   linewidth=2.0, linestyle=(0, (2, 2)),
-                                   zorder=1.5))
+        artists: list[Artist] = list(self.side.plot(points[:, 0], points[:, 1],
+                                                    color=TRAIL_COLOUR, linewidth=2.0,
+                                                    linestyle=(0, (2, 2)), zorder=1.5))
+        # The way the foot goes, in a still frame too: an arrowhead from the newest point
+        # that lies TRAIL_MOVED behind the foot (held samples repeat the same point).
+        behind = np.linalg.norm(points[:, :2] - points[-1, :2], axis=1) > TRAIL_MOVED
+        if behind.any():
+            tail = points[np.flatnonzero(behind)[-1], :2]
+            artists.append(self.side.add_patch(FancyArrowPatch(
+                tuple(tail), tuple(points[-1, :2]), arrowstyle='-|>', mutation_scale=16,
+                color=TRAIL_COLOUR, linewidth=2.0, shrinkA=0.0, shrinkB=5.0, zorder=1.6)))
+        return artists
 
     def save(self, target: str | Path) -> Path:
         """Write the animation to ``target`` (``.gif`` with Pillow, ``.mp4`` with ffmpeg).

@@ -151,8 +151,14 @@ def scene_update(entities: tuple[Entity, ...]) -> SceneUpdate:
                        entities=messages)
 
 
-def _joints(values: FloatArray) -> dict[str, float]:
-    return {'hip': float(values[0]), 'knee': float(values[1]), 'ankle': float(values[2])}
+def joints_json(values: FloatArray) -> str:
+    """Return a plot message, ``{"hip": .., "knee": .., "ankle": ..}`` (NaN as ``null``).
+
+    Formatted directly: at 60 Hz on four channels, ``json.dumps`` of a dict was a tenth of
+    the view's own time.
+    """
+    hip, knee, ankle = (repr(float(v)) if math.isfinite(v) else 'null' for v in values[:3])
+    return f'{{"hip": {hip}, "knee": {knee}, "ankle": {ankle}}}'
 
 
 class FoxgloveSink:
@@ -190,7 +196,8 @@ class FoxgloveSink:
 
     def frames(self, frames: tuple[Frame, ...], stamp_ns: int) -> None:
         """Send the frame transforms (and, when playing a run, the playback time)."""
-        self._transforms.log(frame_transforms(frames, stamp_ns), log_time=stamp_ns)
+        if self._transforms.has_sinks():  # no viewer subscribed: no message built
+            self._transforms.log(frame_transforms(frames, stamp_ns), log_time=stamp_ns)
         if self._player is not None:
             self.server.broadcast_time(stamp_ns)
 
@@ -202,8 +209,9 @@ class FoxgloveSink:
         """Send the known plot values, one JSON message per channel."""
         for topic, data in zip(PLOT_TOPICS, (values.angles, values.voltages, values.currents,
                                              values.tracking_error), strict=True):
-            if data is not None:
-                self._plots[topic].log(_joints(data), log_time=stamp_ns)
+            channel = self._plots[topic]
+            if data is not None and channel.has_sinks():
+                channel.log(joints_json(data), log_time=stamp_ns)
 
     def _state(self, request_id: str | None, did_seek: bool) -> PlaybackState:
         player = self._player

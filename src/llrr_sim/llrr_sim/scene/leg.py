@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Final
 
@@ -31,7 +32,8 @@ from numpy.typing import NDArray
 
 from llrr_sim.control.config import SafetyConfig
 from llrr_sim.loader import is_control_name, known_values, load
-from llrr_sim.model.kinematics import joint_frames
+from llrr_sim.model.kinematics import joint_frames, table_frames
+from llrr_sim.model.packing import pack
 from llrr_sim.model.params import JOINT_NAMES, PlantParams
 from llrr_sim.patient.anthropometry import Segment
 from llrr_sim.patient.params import body_segments, effective_plant
@@ -89,6 +91,11 @@ class Leg:
     plant: PlantParams
     segments: tuple[Segment, Segment, Segment] | None
     soft_range: FloatArray
+
+    @cached_property
+    def joint_table(self) -> FloatArray:
+        """The plant's packed joint table, once (a live view draws it 60 times a second)."""
+        return pack(self.plant)[0]
 
 
 def leg_from_values(values: Mapping[str, Any], safety: SafetyConfig | None = None) -> Leg:
@@ -244,9 +251,10 @@ def build_scene(leg: Leg, posture: Posture) -> Scene:
 def scene_frames(leg: Leg, posture: Posture) -> tuple[Frame, ...]:
     """Return the frames at ``posture``: world, each link's, and the ghost's if referenced."""
     frames = [Frame(BASE, WORLD, world_from_base()),
-              *_link_frames(joint_frames(leg.plant, posture.position), '')]
+              *_link_frames(table_frames(leg.joint_table, posture.position), '')]
     if posture.reference is not None:
-        frames += _link_frames(joint_frames(leg.plant, posture.reference), REFERENCE_SUFFIX)
+        frames += _link_frames(table_frames(leg.joint_table, posture.reference),
+                               REFERENCE_SUFFIX)
     return tuple(frames)
 
 

@@ -28,7 +28,7 @@ from scipy import stats  # type: ignore[import-untyped]
 
 from llrr_sim.model.params import JOINT_NAMES
 from llrr_sim.trials import plots, store
-from llrr_sim.trials.report_markdown import markdown, show
+from llrr_sim.trials.report_markdown import DEFAULT_ANIMATIONS, markdown, show
 from llrr_sim.trials.report_section import (
     INDICATORS,
     METRIC_UNITS,
@@ -355,6 +355,7 @@ class Report:
     markdown: Path
     data: Path
     plots: tuple[Path, ...]
+    animations: tuple[Path, ...]
     runs: int
     pass_rate: float
 
@@ -373,8 +374,12 @@ def _load(results: Path) -> tuple[Study, pd.DataFrame]:
     return study, frame.reset_index(drop=True)
 
 
-def write_report(results: Path, target: Path, rms_bar: Any = None) -> Report:
+def write_report(results: Path, target: Path, rms_bar: Any = None,
+                 animations: int = DEFAULT_ANIMATIONS) -> Report:
     """Write ``report.md``, ``report.json`` and the PNG plots of ``results`` under ``target``.
+
+    The first ``animations`` worst runs are rerun and written as GIFs beside them
+    (:func:`animate_worst`).
 
     :raises ReportError: for missing or empty results or a wrong ``report:`` key.
     :raises OSError: if ``target`` cannot be written.
@@ -385,6 +390,8 @@ def write_report(results: Path, target: Path, rms_bar: Any = None) -> Report:
     results_, skipped = sensitivity(study, frame, outcome, settings.metrics)
     target.mkdir(parents=True, exist_ok=True)
     written = _plots(frame, outcome, settings, results_, target)
+    worst = worst_runs(study, frame, outcome, settings.rms_bar, settings.worst)
+    gifs = animate_worst(study, worst[:animations], target)
     passes = int((outcome == 'pass').sum())
     pass_rate = passes / len(frame)
     data = {
@@ -400,7 +407,7 @@ def write_report(results: Path, target: Path, rms_bar: Any = None) -> Report:
             'one_way': {g.name: pass_rates(frame, outcome, [g]) for g in settings.groups},
             'crossed': pass_rates(frame, outcome, settings.groups[:2])},
         'started': int((frame['refused'] == '').sum()),
-        'worst': worst_runs(study, frame, outcome, settings.rms_bar, settings.worst),
+        'worst': worst,
         'refusals': refusals(study, frame, outcome, min(settings.worst, 5)),
         'sensitivity': [asdict(r) for r in results_], 'sensitivity_skipped': skipped,
         'findings': findings(study, frame, outcome, results_),
@@ -411,8 +418,27 @@ def write_report(results: Path, target: Path, rms_bar: Any = None) -> Report:
                          encoding='utf-8')
     md_path = target / 'report.md'
     md_path.write_text(markdown(data), encoding='utf-8')
-    return Report(markdown=md_path, data=json_path, plots=tuple(written), runs=len(frame),
-                  pass_rate=pass_rate)
+    return Report(markdown=md_path, data=json_path, plots=tuple(written),
+                  animations=tuple(gifs), runs=len(frame), pass_rate=pass_rate)
+
+
+def animate_worst(study: Study, entries: Sequence[dict[str, Any]], target: Path
+                  ) -> list[Path]:
+    """Rerun each worst run of ``entries`` and write its GIF into ``target``.
+
+    Each entry gets the GIF's name as ``animation`` (``report.md`` shows it beside the run);
+    the GIFs are :func:`llrr_sim.scene.rerun.animate_exercise`'s, at most a few seconds.
+    """
+    from llrr_sim.scene.rerun import animate_exercise  # numba and matplotlib: only when asked
+
+    written = []
+    for rank, entry in enumerate(entries, start=1):
+        name = f'worst_{rank}_run_{entry["run"]}.gif'
+        written.append(animate_exercise(
+            target / name, [], [*study.base, *study.assignments(entry['inputs'])],
+            faults=study.faults, title=f'run {entry["run"]}: {entry["outcome"]}'))
+        entry['animation'] = name
+    return written
 
 
 def _plots(frame: pd.DataFrame, outcome: pd.Series, settings: ReportSettings,

@@ -11,7 +11,8 @@ import sys
 from pathlib import Path
 from typing import Final, TextIO
 
-from llrr_sim.trials.report_markdown import DEFAULT_BAR_DEG
+from llrr_sim.argtypes import count_or_none
+from llrr_sim.trials.report_markdown import DEFAULT_ANIMATIONS, DEFAULT_BAR_DEG
 
 PROG: Final = 'llrr trial report'
 DESCRIPTION: Final = (
@@ -31,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='folder for the report (created if needed)')
     parser.add_argument('--rms-bar', metavar='ANGLE',
                         help='override the bar: rad, or "2 deg"')
+    parser.add_argument('--animate', type=count_or_none, default=DEFAULT_ANIMATIONS,
+                        metavar='N', help='rerun the N worst runs and write each as a GIF of '
+                        'a few seconds beside the report (default %(default)s; 0: none)')
 
 
 def register(actions: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -53,13 +57,14 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     bar = None if args.rms_bar is None else (
         float(args.rms_bar) if _is_number(args.rms_bar) else args.rms_bar)
     try:
-        report = write_report(args.results, args.output, bar)
+        report = write_report(args.results, args.output, bar, args.animate)
     except ReportError as error:
         return _fail(str(error), 2)
     except OSError as error:
         return _fail(f'{error.filename or args.output}: {error.strerror or error}', 1)
     print(f'{report.runs} runs, pass rate {percent(report.pass_rate)}; wrote '
-          f'{report.markdown}, {report.data.name} and {len(report.plots)} plots', file=out)
+          f'{report.markdown}, {report.data.name}, {len(report.plots)} plots and '
+          f'{len(report.animations)} GIFs', file=out)
     return 0
 
 

@@ -13,6 +13,8 @@ from typing import Any, Final
 
 #: A run passes when every joint's rms error is within this (deg), unless report.rms_bar says.
 DEFAULT_BAR_DEG: Final = 2.0
+#: The worst runs ``llrr trial report`` reruns and animates as GIFs (``--animate N``).
+DEFAULT_ANIMATIONS: Final = 3
 
 
 def show(value: Any) -> str:
@@ -76,6 +78,8 @@ def markdown(data: Mapping[str, Any]) -> str:
                   '']
     for entry in data['worst']:
         lines += [_entry_line(entry), '', f'    {entry["command"]}', '']
+        if entry.get('animation'):
+            lines += [f'  ![run {entry["run"]}, animated]({entry["animation"]})', '']
     refused = data['refusals']
     if refused['counts']:
         lines += ['## Refused runs', '', 'Refused before the start (the motors cannot give '
