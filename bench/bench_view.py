@@ -6,7 +6,8 @@ Starts ``llrr-plant`` (config/llrr.yaml + config/patient_median.yaml, publish_ra
 real time) and ``llrr view`` on it in a namespace of their own, on the caller's
 ROS_DOMAIN_ID (LOCALHOST), the view on a free loopback port; a WebSocket client in this
 process subscribes to every channel the view advertises (a viewer connected, so every
-message is encoded and sent). After a 5 s warm-up it reads both processes' CPU time from
+message is encoded and sent). From the first transforms it receives, after a 5 s warm-up,
+it reads both processes' CPU time from
 /proc over ``--duration`` s and prints each as a share of one core, the view's against the
 plant's, and the rate of each channel the client received (the transforms at the display
 rate, not at 1 kHz). Not a test.
@@ -31,6 +32,9 @@ from websockets.sync.client import connect
 ROOT = Path(__file__).resolve().parents[1]
 NAMESPACE = '/bench_view'
 WARMUP = 5.0
+#: Seconds the view may take to send its first transforms (a cold numba cache: minutes).
+STARTUP = 600.0
+TRANSFORMS = '/llrr/transforms'
 
 
 def script(name: str) -> str:
@@ -82,6 +86,7 @@ def main() -> None:
     with log.open('wb') as out:
         plant = subprocess.Popen(plant_argv, stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL)
+        launched = time.monotonic()
         view = subprocess.Popen([script('llrr'), 'view', '-n', NAMESPACE, '--port', '0',
                                  '--rate', str(args.rate)], stdout=out, stderr=out)
         counts: Counter[str] = Counter()
@@ -90,6 +95,12 @@ def main() -> None:
             client = threading.Thread(target=subscribe_all,
                                       args=(view_url(log, view), counts, stop), daemon=True)
             client.start()
+            # From the first transforms on (the leg's parameters arrived, the kinematics
+            # loaded: a first run compiles them, which is no cost of viewing), then warm.
+            while counts[TRANSFORMS] == 0:
+                if view.poll() is not None or time.monotonic() - launched > STARTUP:
+                    raise SystemExit(f'llrr view sent no transforms: {log.read_text()}')
+                time.sleep(0.2)
             time.sleep(WARMUP)
             start = {p.pid: cpu_seconds(p.pid) for p in (plant, view)}
             received = Counter(counts)

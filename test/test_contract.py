@@ -101,6 +101,29 @@ def test_telemetry_round_trip_and_layout():
         telemetry({'stuck': [0, 0, 0]})
 
 
+def test_telemetry_reader_reads_the_plants_bytes_and_refuses_another_layout():
+    from rclpy.serialization import serialize_message
+
+    from llrr_msgs_py.serialized import TelemetryBytes, TelemetryReader
+
+    packer, reader = TelemetryBytes(), TelemetryReader()
+    for sample in range(3):  # the first deserialized, the others read from their bytes
+        rows = {f: np.arange(3.0) / 7 + 10 * i + sample for i, f in enumerate(TELEMETRY_FIELDS)}
+        read = reader.rows(packer.pack(rows))
+        assert list(read) == list(TELEMETRY_FIELDS)
+        for field in TELEMETRY_FIELDS:
+            np.testing.assert_array_equal(read[field], rows[field])
+    # Other labels, the same size: another layout, deserialized (and read right).
+    other = telemetry({f: np.full(3, 2.0) for f in TELEMETRY_FIELDS})
+    other.layout.dim[0].label = 'fiel'  # shorter than 'field': the bytes before differ
+    other.layout.dim[1].label = 'joints'
+    assert reader.rows(serialize_message(other))['voltage'].tolist() == [2.0, 2.0, 2.0]
+    short = telemetry({f: np.zeros(3) for f in TELEMETRY_FIELDS})
+    short.data = short.data[:-1]
+    with pytest.raises(MessageError, match='layout'):
+        reader.rows(serialize_message(short))
+
+
 def _compatible(publisher: QoSProfile, subscriber: QoSProfile) -> bool:
     # WARNING only says that system-default policies (liveliness) cannot be checked.
     return qos_check_compatible(publisher, subscriber)[0] != QoSCompatibility.ERROR

@@ -33,6 +33,7 @@ from llrr_msgs_py.conversions import (
     stamp,
     stamp_fields,
     telemetry,
+    telemetry_rows,
 )
 from llrr_msgs_py.names import JOINT_NAMES
 
@@ -271,3 +272,38 @@ class JointStateReader:
         # Indexed by a (3, n) array of positions: one copy, and its rows cost no unpacking.
         rows = np.frombuffer(data, '<f8', self._span, self._arrays[0])[self._pick]
         return sec + nanosec / _NS_PER_S, rows
+
+
+class TelemetryReader:
+    """Reads the rows of ``telemetry`` messages, deserializing only when their layout changes.
+
+    Every message of one publisher has the same bytes before its values (the layout, the
+    sequence length, the padding: :class:`TelemetryBytes` patches only the values). The
+    first message is deserialized and checked, and the offset of its values found; a next
+    one of the same size whose bytes up to there are the same is read there, skipping the
+    Python message (a viewer of a 1 kHz twin spent a fifth of its time deserializing it).
+    Any other message is deserialized and becomes the reference.
+    """
+
+    def __init__(self) -> None:
+        """Know no layout yet."""
+        self._prefix: bytes | None = None
+        self._size = 0
+
+    def rows(self, data: bytes) -> dict[str, NDArray[np.float64]]:
+        """Return the rows of the message in ``data`` by field name (as ``telemetry_rows``).
+
+        :raises MessageError: if the layout is not :data:`TELEMETRY_FIELDS` x joints.
+        """
+        shape = (len(TELEMETRY_FIELDS), len(JOINT_NAMES))
+        prefix = self._prefix
+        if prefix is not None and len(data) == self._size and data.startswith(prefix):
+            table = np.frombuffer(data, '<f8', shape[0] * shape[1], len(prefix)).reshape(shape)
+        else:
+            self._prefix = None
+            rows = telemetry_rows(deserialize_message(data, Float64MultiArray))
+            table = np.array([rows[field] for field in TELEMETRY_FIELDS])
+            offset = data.find(table.astype('<f8').tobytes())
+            if offset >= 0:
+                self._prefix, self._size = bytes(data[:offset]), len(data)
+        return dict(zip(TELEMETRY_FIELDS, table, strict=True))

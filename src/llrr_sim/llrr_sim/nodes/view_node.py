@@ -24,15 +24,14 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from llrr_msgs_py import names
-from llrr_msgs_py.conversions import MessageError, telemetry_rows
+from llrr_msgs_py.conversions import MessageError
 from llrr_msgs_py.qos import DESCRIPTION_QOS, STATE_QOS
-from llrr_msgs_py.serialized import JointStateReader
+from llrr_msgs_py.serialized import JointStateReader, TelemetryReader
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import known_names as plant_names
 from llrr_sim.nodes.controller_node import PolledSubscription, read_joint_state
@@ -60,6 +59,7 @@ class ViewNode(Node):
         self._view = view
         self._values: dict[str, Any] | None = None
         self._reader = JointStateReader()
+        self._telemetry = TelemetryReader()
         self._polled = {
             'joints': PolledSubscription(self, JointState, names.JOINT_STATES, STATE_QOS),
             'motors': PolledSubscription(self, JointState, names.MOTOR_STATES, STATE_QOS),
@@ -132,7 +132,7 @@ class ViewNode(Node):
 
     def _on_telemetry(self, data: bytes) -> None:
         try:
-            rows = telemetry_rows(deserialize_message(data, Float64MultiArray))
+            rows = self._telemetry.rows(data)
         except MessageError:
             return
         self._view.voltages(rows['voltage'])
