@@ -23,12 +23,12 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch
 
-from llrr_sim.model.kinematics import foot_tip, joint_frames
+from llrr_sim.model.kinematics import foot_tip, joint_frames, table_frames
 from llrr_sim.model.params import JOINT_NAMES
 from llrr_sim.parameters import InputError
-from llrr_sim.scene.leg import FAULT, SAFETY_TEXT_POSITION, build_scene
+from llrr_sim.scene.leg import FAULT, SAFETY_TEXT_POSITION, FloatArray, build_scene
 from llrr_sim.scene.run import Run
-from llrr_sim.scene.side_view import draw_side_view
+from llrr_sim.scene.side_view import LABEL_LAYER, draw_side_view
 from llrr_sim.simulate.plot import JOINT_STYLES
 
 #: Output suffixes and what writes them.
@@ -136,15 +136,15 @@ class LegAnimation:
     def _key(self) -> list[str]:
         """Return what the side view's colours mean, for what this run draws."""
         run = self.run
-        lines = [f'dashed arrow: the foot\'s last {TRAIL:g} s']
+        lines = [f'dashes: foot, last {TRAIL:g} s']  # short: the corner is the leg's too
         if run.reference is not None:
-            lines.append('blue ghost: where the controller wants the leg')
+            lines.append('blue: reference')
         if run.leg.plant.limits_enabled:
-            lines.append('green arcs: range of motion')
+            lines.append('green: range of motion')
         if run.torque is not None:
-            lines.append('purple arrow: external torque')
+            lines.append('purple: external torque')
         if run.monitored:
-            lines.append('red: a safety fault')
+            lines.append('red: safety fault')
         return lines
 
     def _draw_traces(self) -> None:
@@ -178,6 +178,7 @@ class LegAnimation:
         posture = self.run.posture(t)
         self._artists = draw_side_view(self.side, build_scene(self.run.leg, posture))
         self._artists += self._trail(t)
+        self._artists += self._joint_names(posture.position)
         for cursor in self._cursors:
             cursor.set_xdata([t, t])
         self._clock.set_text(f't = {t:.2f} s   ({self.timing.speed:g}x)')
@@ -186,6 +187,16 @@ class LegAnimation:
             spine.set_edgecolor(FAULT if marked else 'black')
             spine.set_linewidth(5.0 if marked else 0.8)
         return [*self._artists, *self._cursors, self._clock]
+
+    def _joint_names(self, position: FloatArray) -> list[Artist]:
+        """Name each joint beside it (which dot is the hip: where the leg hangs from)."""
+        frames = table_frames(self.run.leg.joint_table, position)
+        return [self.side.annotate(joint, tuple(frame[:2, 3]), xytext=(-6, 6),
+                                   textcoords='offset points', ha='right', va='bottom',
+                                   fontsize=7, color='0.2', zorder=LABEL_LAYER,
+                                   bbox={'boxstyle': 'round,pad=0.15', 'facecolor': 'white',
+                                         'edgecolor': 'none', 'alpha': 0.75})
+                for joint, frame in zip(JOINT_NAMES, frames, strict=False)]
 
     def _trail(self, t: float) -> list[Artist]:
         run = self.run
