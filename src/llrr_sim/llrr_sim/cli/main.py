@@ -88,11 +88,13 @@ def build_parser() -> argparse.ArgumentParser:
     from llrr_sim.cli.patient import register as register_patient
     from llrr_sim.cli.view import register as register_view
     from llrr_sim.identify.cli import register as register_identify
+    from llrr_sim.trials.campaign_cli import register as register_faults
     from llrr_sim.trials.cli import register as register_trial
 
     register_patient(commands)
     register_identify(commands, player=_play_excitation)
     register_trial(commands)
+    register_faults(commands)
     register_view(commands)
     fleet.register(commands)
     for command in _PLANT_COMMANDS:

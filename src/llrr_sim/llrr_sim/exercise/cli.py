@@ -140,7 +140,7 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
     run = run_exercise(settings.plant.params, settings.control,
                        settings.plant.integration_step, disturbance, duration=args.duration,
                        faults=faults)
-    _write(args, run, settings)
+    _write(args, run, settings, faults)
     if args.animate:
         leg = load_leg(args.params, overrides)
         animation.animate(from_exercise(run, leg, disturbance, PROG), args.animate)
@@ -167,7 +167,8 @@ def _faults(items: Sequence[str]) -> tuple[Fault, ...]:
     return tuple(faults)
 
 
-def _write(args: argparse.Namespace, run: ExerciseRun, settings: ExerciseSettings) -> None:
+def _write(args: argparse.Namespace, run: ExerciseRun, settings: ExerciseSettings,
+           faults: Sequence[Fault]) -> None:
     if args.output:
         with open(args.output, 'w', encoding='utf-8', newline='') as stream:
             write_csv(run, stream)
@@ -178,8 +179,8 @@ def _write(args: argparse.Namespace, run: ExerciseRun, settings: ExerciseSetting
     if args.plot:
         title = (f'{PROG}: {" + ".join(Path(p).name for p in args.params) or "defaults"}, '
                  f'feedforward {settings.control.controller.feedforward}')
-        save_png(figure(run, title, settings.plant.params, settings.control.safety),
-                 args.plot)
+        save_png(figure(run, title, settings.plant.params, settings.control.safety,
+                        faults), args.plot)
 
 
 def _fail(message: str, code: int) -> int:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from typing import Any, Final, TextIO
 
 import numpy as np
@@ -13,10 +14,17 @@ from matplotlib.figure import Figure
 from llrr_sim.control.closed_loop import ExerciseRun
 from llrr_sim.control.config import SafetyConfig
 from llrr_sim.control.safety import soft_range
+from llrr_sim.faults.spec import Fault
 from llrr_sim.model.params import JOINT_NAMES, PlantParams
 from llrr_sim.patient.elastic import ANATOMICAL, FRAME_OFFSET, FRAME_SIGN
 from llrr_sim.simulate.output import write_csv_columns
-from llrr_sim.simulate.plot import AXIS_LABELS, JOINT_STYLES, finish_figure, pad_time_axis
+from llrr_sim.simulate.plot import (
+    AXIS_LABELS,
+    JOINT_STYLES,
+    finish_figure,
+    pad_time_axis,
+    shade_windows,
+)
 
 # Per joint, in this order; units rad, rad, rad/s, V, A.
 QUANTITIES: Final = ('reference', 'position', 'velocity', 'voltage', 'current')
@@ -55,7 +63,13 @@ def report(run: ExerciseRun, extra: dict[str, Any] | None = None) -> dict[str, A
             'duration': float(run.time[-1]), 'rejected_inputs': run.rejected, **(extra or {})}
 
 
-def figure(run: ExerciseRun, title: str, plant: PlantParams, safety: SafetyConfig) -> Figure:
+def fault_windows(faults: Sequence[Fault], end: float) -> list[tuple[float, float]]:
+    """Return each fault's window ``(onset, end)`` within a run that ends at ``end`` (s)."""
+    return [(f.onset, min(f.end, end)) for f in faults if f.onset <= end]
+
+
+def figure(run: ExerciseRun, title: str, plant: PlantParams, safety: SafetyConfig,
+           faults: Sequence[Fault] = ()) -> Figure:
     """Return the plot: per joint reference vs actual, then error, voltage, current.
 
     Each joint's angle is drawn in the paper's q (left axis) and in the anatomical
@@ -63,7 +77,8 @@ def figure(run: ExerciseRun, title: str, plant: PlantParams, safety: SafetyConfi
     = -q, ankle plantarflexion = 90 deg - q), with the hard stops and the soft range
     (``safety.rom_margin`` inside them). The reference is the wide pale line behind the
     angle; the error, voltage and current panels carry their safety limits (named in the
-    corner when far off the data's scale); safety events are red vertical lines.
+    corner when far off the data's scale); safety events are red vertical lines, the
+    windows of ``faults`` (onset to end) are shaded.
     """
     fig = Figure(figsize=(9.0, 14.0), layout='constrained')
     axes = fig.subplots(6, 1, sharex=True, height_ratios=(1.1, 1.1, 1.1, 1, 1, 1))
@@ -101,11 +116,13 @@ def figure(run: ExerciseRun, title: str, plant: PlantParams, safety: SafetyConfi
         axes[0].annotate(f' {event.kind}\n {event.joint}', (event.time, 0.98 - 0.16 * (k % 5)),
                          xycoords=('data', 'axes fraction'), color='red', fontsize=8,
                          ha='left', va='top')
+    shade_windows(axes, fault_windows(faults, float(run.time[-1])))
     pad_time_axis(axes[0], float(run.time[0]), float(run.time[-1]))
     finish_figure(fig, title, 'time t [s]')
     # One legend above the panels: the three joints, then the reference and the limits.
     joints = [ax.lines[1] for ax in axes[:3]]
-    handles = [*joints, *axes[0].lines[:1], *axes[0].lines[2:5:2]]
+    handles = [*joints, *axes[0].lines[:1], *axes[0].lines[2:5:2],
+               *[patch for patch in axes[0].patches if patch.get_label() == 'fault window']]
     axes[0].legend(handles, [h.get_label() for h in handles], loc='lower center',
                    bbox_to_anchor=(0.5, 1.0), ncols=len(handles), frameon=False,
                    fontsize='small')

@@ -100,6 +100,19 @@ def trajectory_figure(trajectory: Samples, title: str, quantities: Sequence[str]
     return figure
 
 
+def shade_windows(axes: Sequence[Axes], windows: Sequence[tuple[float, float]],
+                  label: str = 'fault window') -> None:
+    """Shade each time window ``(start, end)`` (s) on every one of ``axes``; label it once.
+
+    A fault's window runs from its onset to its end (``llrr-exercise --plot``, the fault
+    campaign's worst cases).
+    """
+    for ax in axes:
+        for n, (start, end) in enumerate(windows):
+            ax.axvspan(start, end, color='tab:red', alpha=0.12, linewidth=0,
+                       label=label if ax is axes[0] and n == 0 else None)
+
+
 def save_png(figure: Figure, target: str | Path) -> None:
     """Write ``figure`` as a PNG image (whatever the file name's extension)."""
     figure.savefig(target, format='png', dpi=110)

@@ -40,11 +40,19 @@ examples:
 """
 
 
+#: The commands whose ``run`` action may be left out: a study's and a fault campaign's.
+SHORTHAND_COMMANDS: Final = ('trial', 'faults')
+
+
 def expand_shorthand(argv: Sequence[str]) -> list[str]:
-    """Return ``argv`` with ``run`` put after ``trial`` when no action follows it."""
+    """Return ``argv`` with ``run`` put after ``trial`` (or ``faults``) when no action follows.
+
+    Only the first of those words counts: the command (``llrr trial x.yaml -o faults``).
+    """
     words = list(argv)
-    if 'trial' in words:
-        at = words.index('trial') + 1
+    found = [words.index(command) for command in SHORTHAND_COMMANDS if command in words]
+    if found:
+        at = min(found) + 1
         if at < len(words) and words[at] not in ACTIONS and not words[at].startswith('-'):
             words.insert(at, 'run')
     return words

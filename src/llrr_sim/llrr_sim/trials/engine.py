@@ -19,12 +19,13 @@ import signal
 import threading
 import time
 import uuid
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Protocol, TextIO
 
 import numpy as np
+import pyarrow as pa
 from distributed import Client, Future, LocalCluster, as_completed
 from numpy.typing import NDArray
 
@@ -38,6 +39,40 @@ from llrr_sim.trials.store import ResultStore, chunk_table
 _NOISY_LOGGERS = ('distributed', 'tornado', 'asyncio')
 # Tasks in flight per worker thread: one running, one queued so no worker waits for the next.
 _IN_FLIGHT_PER_THREAD = 2
+
+
+class Design(Protocol):
+    """What the engine needs of a study (or of a fault campaign, :mod:`.campaign`)."""
+
+    @property
+    def total_runs(self) -> int: ...  # noqa: D102
+
+    @property
+    def chunk_size(self) -> int: ...  # noqa: D102
+
+    @property
+    def chunks(self) -> int: ...  # noqa: D102
+
+    @property
+    def seed(self) -> int: ...  # noqa: D102
+
+    def unit_design(self) -> NDArray[np.float64]: ...  # noqa: D102
+
+    def inputs(self, unit: NDArray[np.float64]) -> dict[str, NDArray[Any]]: ...  # noqa: D102
+
+
+@dataclass(frozen=True)
+class Job:
+    """What each chunk of a design runs, how its rows become a table, where they go.
+
+    :data:`STUDY_JOB` runs a study's exercises (:func:`run_chunk`); a fault campaign brings
+    its own (:data:`llrr_sim.trials.campaign.CAMPAIGN_JOB`), on the same engine and store.
+    """
+
+    run: Callable[[Any, Mapping[str, NDArray[Any]]], Sequence[Any]]
+    table: Callable[[Any, NDArray[np.int64], NDArray[np.int64], Mapping[str, NDArray[Any]],
+                     Sequence[Any]], pa.Table]
+    store: Callable[[Path, Any], ResultStore]
 
 
 @dataclass(frozen=True)
@@ -70,6 +105,10 @@ def run_chunk(study: Study, inputs: Mapping[str, NDArray[Any]]) -> list[Outcome]
                                   settings.plant.integration_step, faults=study.faults))
     ran = iter(run_batch(cases))
     return [invalid[index] if index in invalid else next(ran) for index in range(count)]
+
+
+#: A study's job: its exercises, its rows, its results folder.
+STUDY_JOB = Job(run=run_chunk, table=chunk_table, store=ResultStore)
 
 
 def local_cluster(workers: int | None = None) -> LocalCluster:
@@ -149,18 +188,20 @@ def connect(scheduler: str | None, workers: int | None) -> Iterator[Client]:
         yield client
 
 
-def run_study(study: Study, folder: str | Path, *, scheduler: str | None = None,
-              workers: int | None = None, progress: TextIO | None = None) -> Summary:
+def run_study(study: Design, folder: str | Path, *, scheduler: str | None = None,
+              workers: int | None = None, progress: TextIO | None = None,
+              job: Job = STUDY_JOB) -> Summary:
     """Run every chunk of ``study`` that ``folder`` does not hold yet; return a summary.
 
     :param scheduler: ``tcp://HOST:PORT`` of an existing cluster (default: a local one of
         ``workers`` processes).
     :param progress: where to show a progress line (if it is a terminal).
+    :param job: what a chunk runs (default: a study's exercises; a campaign's faults).
     :raises llrr_sim.trials.store.StoreError: if ``folder`` holds another study, or another
         process is writing it.
     """
     started = time.monotonic()
-    store = ResultStore(folder, study)
+    store = job.store(Path(folder), study)
     with interrupted_once(), store.writing():
         finished = store.finished()
         todo = [chunk for chunk in range(study.chunks) if chunk not in finished]
@@ -169,21 +210,22 @@ def run_study(study: Study, folder: str | Path, *, scheduler: str | None = None,
             done_before = study.total_runs - sum(len(_runs(study, c)) for c in todo)
             with connect(scheduler, workers) as client:
                 line = _Progress(progress, study.total_runs, done_before)
-                _run_chunks(client, study, store, inputs, todo, line)
+                _run_chunks(client, study, store, inputs, todo, line, job)
                 line.finish()
     return Summary(runs=study.total_runs, chunks=study.chunks, skipped=len(finished),
                    ran=len(todo), wall_time=time.monotonic() - started)
 
 
-def _runs(study: Study, chunk: int) -> NDArray[np.int64]:
+def _runs(study: Design, chunk: int) -> NDArray[np.int64]:
     start = chunk * study.chunk_size
     return np.arange(start, min(start + study.chunk_size, study.total_runs), dtype=np.int64)
 
 
-def _run_chunks(client: Client, study: Study, store: ResultStore,
-                inputs: Mapping[str, NDArray[Any]], todo: list[int], line: _Progress) -> None:
+def _run_chunks(client: Client, study: Design, store: ResultStore,
+                inputs: Mapping[str, NDArray[Any]], todo: list[int], line: _Progress,
+                job: Job) -> None:
     queue = iter(todo)
-    chunk_of: dict[Future[list[Outcome]], int] = {}
+    chunk_of: dict[Future[Sequence[Any]], int] = {}
     pending = as_completed()
     tag = uuid.uuid4().hex[:8]
 
@@ -192,8 +234,8 @@ def _run_chunks(client: Client, study: Study, store: ResultStore,
         capacity = _IN_FLIGHT_PER_THREAD * max(1, sum(client.nthreads().values()))
         for chunk in itertools.islice(queue, max(0, capacity - len(chunk_of))):
             runs = _runs(study, chunk)
-            future: Future[list[Outcome]] = client.submit(
-                run_chunk, study, {name: column[runs] for name, column in inputs.items()},
+            future: Future[Sequence[Any]] = client.submit(
+                job.run, study, {name: column[runs] for name, column in inputs.items()},
                 key=f'llrr-trial-{tag}-{chunk}')
             chunk_of[future] = chunk
             pending.add(future)
@@ -203,7 +245,7 @@ def _run_chunks(client: Client, study: Study, store: ResultStore,
         chunk = chunk_of.pop(future)
         outcomes = future.result()
         runs = _runs(study, chunk)
-        store.write(chunk, chunk_table(study, runs, run_seeds(study.seed, runs),
+        store.write(chunk, job.table(study, runs, run_seeds(study.seed, runs),
                                        {name: column[runs] for name, column in inputs.items()},
                                        outcomes))
         line.advance(len(runs))

@@ -18,7 +18,7 @@ import os
 import shlex
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final
+from typing import TYPE_CHECKING, Any, Final, Protocol
 
 import numpy as np
 import pyarrow as pa
@@ -43,6 +43,24 @@ CHUNKS: Final = 'chunks'
 
 class StoreError(ValueError):
     """A results folder cannot be used for this study (one line)."""
+
+
+class Stored(Protocol):
+    """What a results folder needs of its study (a :class:`Study` or a fault campaign)."""
+
+    @property
+    def source(self) -> Path: ...  # noqa: D102
+
+    @property
+    def total_runs(self) -> int: ...  # noqa: D102
+
+    @property
+    def chunk_size(self) -> int: ...  # noqa: D102
+
+    @property
+    def chunks(self) -> int: ...  # noqa: D102
+
+    def fingerprint(self) -> str: ...  # noqa: D102
 
 
 def schema(study: Study) -> pa.Schema:
@@ -76,17 +94,27 @@ def chunk_table(study: Study, runs: NDArray[np.int64], seeds: NDArray[np.int64],
 class ResultStore:
     """The results folder of one study; :meth:`writing` keeps it to one writer at a time."""
 
-    def __init__(self, folder: str | Path, study: Study) -> None:
+    def __init__(self, folder: str | Path, study: Stored, *,
+                 columns: pa.Schema | None = None,
+                 description: Mapping[str, Any] | None = None) -> None:
         """Open ``folder`` for ``study``, creating it, or check it holds the same study.
+
+        A fault campaign (:mod:`llrr_sim.trials.campaign`) is stored so too, with its own
+        ``columns`` and ``description`` (what :data:`STUDY_FILE` holds) instead of a study's.
 
         :raises StoreError: if the folder holds another study or something else.
         :raises OSError: if it cannot be created or written.
         """
         self.folder = Path(folder)
         self.study = study
+        if columns is None or description is None:  # a study's own
+            if not isinstance(study, Study):
+                raise TypeError('a results folder of a campaign needs its columns and '
+                                'description')
+            columns, description = schema(study), to_yaml(study)
         manifest = {'fingerprint': study.fingerprint(), 'runs': study.total_runs,
                     'chunk_size': study.chunk_size, 'chunks': study.chunks,
-                    'columns': schema(study).names}
+                    'columns': columns.names}
         path = self.folder / MANIFEST_FILE
         if path.exists():
             found = json.loads(path.read_text(encoding='utf-8'))
@@ -101,7 +129,7 @@ class ResultStore:
         if not path.exists():  # first, so a folder with any file of ours has a manifest
             _write_atomic(path, (json.dumps(manifest, indent=2) + '\n').encode())
         _write_atomic(self.folder / STUDY_FILE,
-                      yaml.safe_dump(to_yaml(study), sort_keys=False).encode())
+                      yaml.safe_dump(dict(description), sort_keys=False).encode())
 
     @contextlib.contextmanager
     def writing(self) -> Iterator[None]:
@@ -140,7 +168,7 @@ def chunk_path(folder: str | Path, chunk: int) -> Path:
     return Path(folder) / CHUNKS / f'chunk-{chunk:06d}.parquet'
 
 
-def finished_chunks(folder: str | Path, study: Study) -> set[int]:
+def finished_chunks(folder: str | Path, study: Stored) -> set[int]:
     """Return the chunks of ``study`` that have their file in ``folder``."""
     return {c for c in range(study.chunks) if chunk_path(folder, c).exists()}
 

@@ -1,0 +1,92 @@
+"""Benchmark: a fault campaign's chunk against a plain study's chunk of the same exercises.
+
+Scenario: ``config/faults/checklist.yaml`` (``--campaign``), its exercises and patients, at
+its first onset; one thread, in this process (what one Dask worker does with a chunk):
+
+* plain: every (exercise, patient) pair of the campaign that starts, ``--copies`` times, as
+  a study runs them (:func:`llrr_sim.control.batch.run_batch`, no fault, no log);
+* campaign: the same pairs with each fault of the campaign in turn, as ``llrr faults`` runs
+  them (:func:`llrr_sim.trials.campaign.run_case`: the run with its log and the hazard
+  measures, and, where the monitor detected the fault, the same run again with the
+  monitor's rules opened).
+
+Both are measured in simulated exercise-seconds per wall second (every simulated second
+counts, the unguarded re-runs' too; best of ``--repeats``, the machine is shared), and the
+campaign's speed is printed as a ratio to the plain one's, by wall and by CPU time (the
+latter less disturbed by the other processes of a shared machine). Issue 23 asks that faults cost
+at most 20 % of a plain study's speed (ratio >= 0.8).
+
+Run: ``. .venv/bin/activate && python bench/bench_campaign.py [--copies N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+import numba
+from bench_exercise import best_of
+
+from llrr_sim.control.batch import ExerciseCase, run_batch
+from llrr_sim.trials.campaign import Campaign, load_campaign, run_case
+
+ROOT = Path(__file__).resolve().parents[1]
+TARGET = 0.8
+
+
+def pairs(campaign: Campaign) -> list[tuple[str, str]]:
+    """Return the (exercise, patient) pairs of ``campaign`` whose exercise starts."""
+    every = [(e.stem, p.stem) for e in campaign.exercises for p in campaign.patients]
+    cases = [_case(campaign, pair) for pair in every]
+    return [pair for pair, result in zip(every, run_batch(cases), strict=True)
+            if not result.refused]
+
+
+def _case(campaign: Campaign, pair: tuple[str, str]) -> ExerciseCase:
+    settings = campaign.settings(*pair)
+    return ExerciseCase(settings.plant.params, settings.control,
+                        settings.plant.integration_step)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     epilog='Prints simulated exercise-seconds per wall '
+                                            f'second; target: campaign / plain >= {TARGET}.')
+    parser.add_argument('--campaign', type=Path,
+                        default=ROOT / 'config/faults/checklist.yaml', help='campaign file')
+    parser.add_argument('--copies', type=int, default=3,
+                        help='copies of each plain case (default 3)')
+    parser.add_argument('--repeats', type=int, default=3, help='runs of each batch (best)')
+    args = parser.parse_args()
+    numba.set_num_threads(1)
+    campaign = load_campaign(args.campaign)
+    started = pairs(campaign)  # also compiles
+    onset = campaign.onsets[0]
+    plain = [_case(campaign, pair) for pair in started] * args.copies
+    cases = [(pair, label) for pair in started for label in campaign.labels]
+
+    def run_campaign() -> float:
+        return sum(run_case(campaign, *pair, label, onset)['simulated']
+                   for pair, label in cases)
+
+    simulated = {'plain': sum(r.duration for r in run_batch(plain)),
+                 'campaign': run_campaign()}
+    times = {'plain': best_of(args.repeats, lambda: run_batch(plain)),
+             'campaign': best_of(args.repeats, run_campaign)}
+    print(f'{len(started)} exercise-patient pairs that start; plain {len(plain)} runs, '
+          f'campaign {len(cases)} runs (one fault each, onset {onset:g} s); 1 thread; '
+          f'load {os.getloadavg()[0]:.1f}')
+    print(f'{"batch":<9} {"simulated s":>12} {"wall s":>8} {"x real time":>12} {"ratio":>6} '
+          f'{"cpu s":>7} {"cpu ratio":>9}')
+    wall_base, cpu_base = (simulated['plain'] / t for t in times['plain'])
+    for name in ('plain', 'campaign'):
+        wall, cpu = times[name]
+        speed = simulated[name] / wall
+        print(f'{name:<9} {simulated[name]:>12.1f} {wall:>8.2f} {speed:>12.0f} '
+              f'{speed / wall_base:>6.2f} {cpu:>7.2f} {simulated[name] / cpu / cpu_base:>9.2f}')
+    print(f'target: campaign / plain >= {TARGET}')
+
+
+if __name__ == '__main__':
+    main()

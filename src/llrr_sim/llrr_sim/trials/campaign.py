@@ -1,0 +1,625 @@
+"""A fault campaign: faults x onsets x exercises x patients, run on the trials engine.
+
+Layout (docs/safety.md, "Fault campaign")::
+
+    robot: [../llrr.yaml]                         # params files every run takes first
+    exercises: [../cpm_knee.yaml, ../cpm_hip_knee.yaml]
+    patients: [../patient_small.yaml, ../patient_median.yaml]
+    set: {exercise.repetitions: 1}                # flat names, as llrr-exercise --set
+    onsets: [3.0]                                 # s from the start of the run
+    faults:                                       # as fault files, without an onset;
+      - {kind: encoder_frozen, joint: knee}       # duration: s from the onset to the end
+      - {kind: power_loss, brake: 40, duration: 2.0}
+    sampling: {method: grid}                      # or lhs / sobol with runs and seed
+    chunk_size: 8
+    bars: {soft_range: 2 deg, over_cap: 0.1, drop: 5 deg, detection: 0.1}
+
+A campaign is a kind of study: its four choices are sampled as a study's variables are
+(:mod:`.sampling`; a grid takes every combination), :func:`~.engine.run_study` runs it in
+chunks on Dask with :data:`CAMPAIGN_JOB`, and its results folder is a study's (:mod:`.store`:
+Parquet chunks, resumable). Each run is one :func:`~llrr_sim.control.closed_loop.
+run_exercise` with one fault, reduced by :func:`measure` to what the hazard analysis needs;
+a run whose fault the monitor detected is run again with the monitor's rules opened
+(:func:`unguarded`), to learn whether the fault would have led to a hazard undetected.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import shlex
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+import pyarrow as pa
+import yaml
+from numba import njit
+from numpy.typing import NDArray
+
+from llrr_sim import loader
+from llrr_sim.control.closed_loop import ExerciseRun, run_exercise
+from llrr_sim.control.config import ControlConfig
+from llrr_sim.control.safety import MotionRefused, soft_range
+from llrr_sim.faults.spec import KINDS, Fault, FaultError, parse_fault
+from llrr_sim.loader import LOAD_ERRORS
+from llrr_sim.model.dynamics import gravity_torques, links
+from llrr_sim.model.packing import COULOMB, GEAR, GX, GY, GZ, KM, VISCOUS, joint_rows, pack
+from llrr_sim.model.params import PlantParams
+from llrr_sim.parameters import did_you_mean
+from llrr_sim.trials import sampling
+from llrr_sim.trials.engine import Job
+from llrr_sim.trials.sampling import Choice
+from llrr_sim.trials.store import ResultStore
+
+FloatArray = NDArray[np.float64]
+Assignment = tuple[str, Any]
+
+SECTIONS: Final = ('robot', 'exercises', 'patients', 'set', 'onsets', 'faults', 'sampling',
+                   'chunk_size', 'bars')
+#: The design's columns, in this order (each a choice).
+DESIGN: Final = ('exercise', 'patient', 'fault', 'onset')
+#: What happened to a run, worst first: the hazard matrix's columns.
+OUTCOMES: Final = ('refused', 'hazard', 'hazard, no brake', 'late detection',
+                   'safe, detected', 'safe, undetected')
+#: Final states: moving, held under power, at rest with the drivers giving nothing.
+FINAL_STATES: Final = ('moving', 'held', 'at rest')
+#: The fault kinds that take a motor's torque: without a brake the controller cannot hold
+#: the leg through them (power_loss with a brake is held by the brake).
+_UNPOWERING: Final = tuple(kind.name for kind in KINDS if kind.group == 'actuator')
+#: Seconds at the end of a run over which its final state is judged (law.REST_TIME's 0.2 s).
+_FINAL_WINDOW: Final = 0.2
+#: A joint faster than this at the end of a run is still moving (rad/s, 1 deg/s).
+_MOVING: Final = math.radians(1.0)
+#: An angle within this of a hard stop counts as the stop hit (rad).
+_AT_STOP: Final = 1e-6
+
+
+class CampaignError(ValueError):
+    """A campaign file is unreadable or wrong; the one-line message names the key."""
+
+
+@dataclass(frozen=True)
+class Bars:
+    """The single-fault safety bars of issue 23, part 4."""
+
+    soft_range: float = math.radians(2.0)   # rad a joint may pass its soft range by
+    over_cap: float = 0.1                   # share by which speed and torque may pass a cap
+    drop: float = math.radians(5.0)         # rad the leg may drop after a stop
+    detection: float = 0.1                  # s from onset to detection, if it matters
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A validated campaign; ``bases`` holds each (exercise, patient) pair's flat values."""
+
+    source: Path
+    robot: tuple[Path, ...]
+    exercises: tuple[Path, ...]
+    patients: tuple[Path, ...]
+    overrides: tuple[Assignment, ...]
+    onsets: tuple[float, ...]
+    faults: tuple[Fault, ...]          # onset 0; shifted to each run's onset
+    labels: tuple[str, ...]            # one per fault, unique
+    method: str
+    runs: int
+    seed: int
+    chunk_size: int
+    bars: Bars
+    bases: tuple[tuple[Assignment, ...], ...]   # exercise-major
+
+    @property
+    def variables(self) -> tuple[Choice, ...]:
+        """The four choices of the design, :data:`DESIGN` order."""
+        return (Choice('exercise', tuple(p.stem for p in self.exercises)),
+                Choice('patient', tuple(p.stem for p in self.patients)),
+                Choice('fault', self.labels), Choice('onset', self.onsets))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The design's column names."""
+        return DESIGN
+
+    @property
+    def total_runs(self) -> int:
+        """Rows of the design."""
+        return self.runs
+
+    @property
+    def chunks(self) -> int:
+        """Number of chunks of :attr:`chunk_size` runs."""
+        return -(-self.runs // self.chunk_size)
+
+    def unit_design(self) -> FloatArray:
+        """Return the unit-hypercube design, one row per run."""
+        levels = sampling.grid_levels(self.variables, 1)
+        return sampling.unit_design(self.method, len(DESIGN), self.runs, self.seed,
+                                    levels=levels)
+
+    def inputs(self, unit: FloatArray) -> dict[str, NDArray[Any]]:
+        """Return the design's columns at the unit rows ``unit``, by name."""
+        return {v.name: v.values(unit[:, i]) for i, v in enumerate(self.variables)}
+
+    def files(self, exercise: str, patient: str) -> list[Path]:
+        """Return the params files of a run, in the order they are read."""
+        return [*self.robot, self._exercise(exercise), self._patient(patient)]
+
+    def fault(self, label: str, onset: float) -> Fault:
+        """Return the fault ``label`` starting at ``onset``."""
+        return self.faults[self.labels.index(label)].shifted(float(onset))
+
+    def settings(self, exercise: str, patient: str) -> loader.ExerciseSettings:
+        """Return the settings of a run (no file read: the flat values kept at load)."""
+        index = (self.exercises.index(self._exercise(exercise)) * len(self.patients)
+                 + self.patients.index(self._patient(patient)))
+        return loader.load([], [*self.bases[index], *self.overrides])
+
+    def fingerprint(self) -> str:
+        """Return a hash of everything that decides the rows."""
+        identity: dict[str, Any] = to_yaml(self)
+        identity['file_hashes'] = [hashlib.sha256(path.read_bytes()).hexdigest()
+                                   for path in (*self.robot, *self.exercises, *self.patients)]
+        text = json.dumps(identity, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def _exercise(self, stem: str) -> Path:
+        return next(p for p in self.exercises if p.stem == stem)
+
+    def _patient(self, stem: str) -> Path:
+        return next(p for p in self.patients if p.stem == stem)
+
+
+def to_yaml(campaign: Campaign) -> dict[str, Any]:
+    """Return the campaign as the YAML mapping :func:`load_campaign` reads (absolute paths)."""
+    faults = []
+    for fault in campaign.faults:
+        entry = fault.describe()
+        del entry['onset']
+        if math.isfinite(fault.end):
+            entry['duration'] = entry.pop('end')
+        faults.append(entry)
+    method: dict[str, Any] = {'method': campaign.method}
+    if campaign.method != 'grid':
+        method.update(runs=campaign.runs, seed=campaign.seed)
+    bars = campaign.bars
+    return {'robot': [str(p) for p in campaign.robot],
+            'exercises': [str(p) for p in campaign.exercises],
+            'patients': [str(p) for p in campaign.patients],
+            'set': dict(campaign.overrides), 'onsets': list(campaign.onsets),
+            'faults': faults, 'sampling': method, 'chunk_size': campaign.chunk_size,
+            'bars': {'soft_range': f'{math.degrees(bars.soft_range):.12g} deg',
+                     'over_cap': bars.over_cap, 'drop': f'{math.degrees(bars.drop):.12g} deg',
+                     'detection': bars.detection}}
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Read and check the campaign file ``path``; every (exercise, patient) pair is loaded.
+
+    :raises CampaignError: one line naming the file and the key at fault.
+    """
+    source = Path(path)
+    try:
+        raw = yaml.safe_load(source.read_text(encoding='utf-8'))
+    except OSError as error:
+        raise CampaignError(f'{source}: {error.strerror or error}') from None
+    except yaml.YAMLError as error:
+        raise CampaignError(f'{source}: not valid YAML ({_one_line(error)})') from None
+    try:
+        return _parse(source, raw)
+    except CampaignError as error:
+        raise CampaignError(f'{source}: {error}') from None
+
+
+def _parse(source: Path, raw: Any) -> Campaign:
+    top = _mapping(raw, 'the campaign')
+    for key in top:
+        if key not in SECTIONS:
+            raise CampaignError(f'{key}: unknown section{did_you_mean(str(key), SECTIONS)} '
+                                f'(sections: {", ".join(SECTIONS)})')
+    robot = _files(source, top.get('robot', []), 'robot', empty=True)
+    exercises = _files(source, top.get('exercises'), 'exercises')
+    patients = _files(source, top.get('patients'), 'patients')
+    overrides = tuple(_mapping(top.get('set', {}), 'set').items())
+    for name, _ in overrides:
+        if name not in loader.known_names():
+            raise CampaignError(f'set.{name}: unknown parameter'
+                                f'{did_you_mean(str(name), loader.known_names())}')
+    onsets = tuple(_number(value, 'onsets', low=0.0) for value in _list(top.get('onsets'),
+                                                                         'onsets'))
+    if not onsets or len(set(onsets)) != len(onsets):
+        raise CampaignError(f'onsets: needs distinct onsets (s), got {top.get("onsets")!r}')
+    faults = tuple(_fault(entry, n) for n, entry in enumerate(_list(top.get('faults'),
+                                                                    'faults')))
+    if not faults:
+        raise CampaignError('faults: give at least one fault')
+    labels = _labels(faults)
+    spec = _mapping(top.get('sampling', {'method': 'grid'}), 'sampling')
+    method, runs, seed = _sampling(spec, (len(exercises), len(patients), len(faults),
+                                          len(onsets)))
+    chunk_size = _count(top.get('chunk_size', 8), 'chunk_size')
+    bars = _bars(_mapping(top.get('bars', {}), 'bars'))
+    bases = []
+    for exercise in exercises:
+        for patient in patients:
+            files = [*robot, exercise, patient]
+            try:
+                loader.load(files, overrides)
+                bases.append(loader.known_values(files))
+            except LOAD_ERRORS as error:
+                raise CampaignError(f'{exercise.name} with {patient.name}: '
+                                    f'{_one_line(error)}') from None
+    return Campaign(source=source, robot=robot, exercises=exercises, patients=patients,
+                    overrides=overrides, onsets=onsets, faults=faults, labels=labels,
+                    method=method, runs=runs, seed=seed, chunk_size=chunk_size, bars=bars,
+                    bases=tuple(bases))
+
+
+def _fault(raw: Any, n: int) -> Fault:
+    where = f'faults[{n}]'
+    entry = dict(_mapping(raw, where))
+    if 'onset' in entry or 'end' in entry:
+        raise CampaignError(f'{where}: give no onset or end; the onsets section times every '
+                            'fault (duration: s from the onset to its end)')
+    duration = entry.pop('duration', None)
+    if duration is not None:
+        entry['end'] = _number(duration, f'{where}.duration', low=0.0)
+    try:
+        return parse_fault({**entry, 'onset': 0.0}, where)
+    except FaultError as error:
+        raise CampaignError(str(error)) from None
+
+
+def _labels(faults: Sequence[Fault]) -> tuple[str, ...]:
+    """Return a unique label per fault: its kind, its joint if it has one, then a number."""
+    labels: list[str] = []
+    for fault in faults:
+        joint = fault.describe().get('joint')
+        label = f'{fault.kind} {joint}' if joint else fault.kind
+        same = sum(1 for other in labels if other.split(' #')[0] == label)
+        labels.append(f'{label} #{same + 1}' if same else label)
+    return tuple(labels)
+
+
+def _sampling(spec: Mapping[str, Any], levels: tuple[int, ...]) -> tuple[str, int, int]:
+    for key in spec:
+        if key not in ('method', 'runs', 'seed'):
+            raise CampaignError(f'sampling.{key}: unknown key (allowed: method, runs, seed)')
+    method = spec.get('method', 'grid')
+    if method not in ('grid', 'lhs', 'sobol'):
+        raise CampaignError(f'sampling.method: {method!r} is not one of grid, lhs, sobol')
+    seed = _count(spec.get('seed', 0), 'sampling.seed', minimum=0)
+    if method == 'grid':
+        size = math.prod(levels)
+        if spec.get('runs', size) != size:
+            raise CampaignError(f'sampling.runs: this grid has {size} runs, not '
+                                f'{spec["runs"]!r} (leave runs out)')
+        return method, size, seed
+    runs = _count(spec.get('runs'), 'sampling.runs')
+    if method == 'sobol' and runs & (runs - 1):
+        raise CampaignError(f"sampling.runs: a Sobol' design needs a power of 2, got {runs}")
+    return method, runs, seed
+
+
+def _bars(spec: Mapping[str, Any]) -> Bars:
+    fields = {f.name for f in dataclasses.fields(Bars)}
+    for key in spec:
+        if key not in fields:
+            raise CampaignError(f'bars.{key}: unknown bar{did_you_mean(str(key), fields)} '
+                                f'(bars: {", ".join(sorted(fields))})')
+    values: dict[str, float] = {}
+    for key, value in spec.items():
+        angle = key in ('soft_range', 'drop')
+        values[key] = _angle(value, f'bars.{key}') if angle else _number(value, f'bars.{key}',
+                                                                        low=0.0)
+    return Bars(**values)
+
+
+def _angle(value: Any, key: str) -> float:
+    """Return an angle in rad from a number (rad) or a text ``'2 deg'``."""
+    if isinstance(value, str) and value.strip().endswith('deg'):
+        return math.radians(_number(_float_text(value.strip()[:-3], key), key, low=0.0))
+    return _number(value, key, low=0.0)
+
+
+def _float_text(text: str, key: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise CampaignError(f'{key}: needs an angle (rad, or "2 deg"), got {text!r}') from None
+
+
+def _files(source: Path, value: Any, key: str, *, empty: bool = False) -> tuple[Path, ...]:
+    items = _list(value, key)
+    if not items and not empty:
+        raise CampaignError(f'{key}: give at least one params file')
+    paths = []
+    for item in items:
+        if not isinstance(item, str):
+            raise CampaignError(f'{key}: {item!r} is not a file name')
+        path = Path(item).expanduser()
+        path = (path if path.is_absolute() else source.resolve().parent / path).resolve()
+        if not path.is_file():
+            raise CampaignError(f'{key}: {item}: no such file')
+        paths.append(path)
+    if len({p.stem for p in paths}) != len(paths):
+        raise CampaignError(f'{key}: two files with the same name; rename one')
+    return tuple(paths)
+
+
+def _mapping(value: Any, key: str) -> dict[Any, Any]:
+    if not isinstance(value, dict):
+        raise CampaignError(f'{key}: needs a mapping (name: value), got {value!r}')
+    return value
+
+
+def _list(value: Any, key: str) -> list[Any]:
+    if not isinstance(value, list):
+        raise CampaignError(f'{key}: needs a list, got {value!r}')
+    return value
+
+
+def _number(value: Any, key: str, *, low: float = -math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or value < low:
+        raise CampaignError(f'{key}: needs a finite number >= {low:g}, got {value!r}')
+    return float(value)
+
+
+def _count(value: Any, key: str, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise CampaignError(f'{key}: needs a whole number >= {minimum}, got {value!r}')
+    return value
+
+
+def _one_line(error: BaseException) -> str:
+    return ' '.join(str(error).split())
+
+
+# --- one run ---------------------------------------------------------------------------
+
+#: The row of one run beside its design columns: name -> Arrow type (SI units: rad, rad/s,
+#: N m, s; ``latency`` NaN when undetected).
+ROW: Final = {
+    'kind': pa.string(), 'joint': pa.string(), 'refused': pa.string(),
+    'detected': pa.bool_(), 'latency': pa.float64(), 'detected_by': pa.string(),
+    'alarm_before_onset': pa.bool_(), 'events': pa.string(), 'stop_category': pa.int64(),
+    'beyond_soft': pa.float64(), 'beyond_hard': pa.float64(), 'hard_stop_hit': pa.bool_(),
+    'peak_speed': pa.float64(), 'speed_ratio': pa.float64(),
+    'peak_interaction': pa.float64(), 'interaction_ratio': pa.float64(),
+    'drop': pa.float64(), 'final_state': pa.string(), 'hazards': pa.string(),
+    'hazard_after': pa.float64(), 'hazard': pa.bool_(), 'no_brake': pa.bool_(),
+    'unguarded_hazards': pa.string(), 'unguarded_hazard_after': pa.float64(),
+    'needs_detection': pa.bool_(), 'outcome': pa.string(), 'duration': pa.float64(),
+    'simulated': pa.float64(),
+}
+
+
+def schema() -> pa.Schema:
+    """Return the Parquet schema of a campaign's rows."""
+    return pa.schema([('run', pa.int64()), ('seed', pa.int64()),
+                      *[(name, pa.float64() if name == 'onset' else pa.string())
+                        for name in DESIGN], *ROW.items()])
+
+
+@njit(cache=True)
+def gravity_rows(position: FloatArray, joints: FloatArray, plant: FloatArray) -> FloatArray:
+    """Return the gravity torque ``G(q)`` (N m) of each row of ``position`` (N, 3)."""
+    out = np.empty_like(position)
+    chain = links(joint_rows(joints))
+    gravity = (plant[GX], plant[GY], plant[GZ])
+    for k in range(position.shape[0]):
+        out[k] = gravity_torques((position[k, 0], position[k, 1], position[k, 2]), chain,
+                                 gravity)
+    return out
+
+
+def interaction_torques(position: FloatArray, velocity: FloatArray, current: FloatArray,
+                        joints: FloatArray, plant: FloatArray, ramp: float) -> FloatArray:
+    """Return the torque between robot and leg per row and joint (N m), quasi-static.
+
+    The motor's torque at the joint beyond what the leg's gravity and the joint's friction
+    take, ``Kg Km i - G(q) - F(qd)``: the monitor's estimate (``docs/safety.md``), here of
+    the plant's true state and its true model.
+    """
+    friction = (np.clip(velocity / ramp, -1.0, 1.0) * joints[:, COULOMB]
+                + joints[:, VISCOUS] * velocity)
+    torque: FloatArray = (joints[:, GEAR] * joints[:, KM] * current
+                          - gravity_rows(position, joints, plant) - friction)
+    return torque
+
+
+def unguarded(config: ControlConfig) -> ControlConfig:
+    """Return ``config`` with every rule of the monitor opened: nothing fires.
+
+    The controller then tracks on whatever it is given, as if the monitor were absent: the
+    run shows whether a fault, undetected, would lead to a hazard.
+    """
+    wide, far = 1e9, (1e9, 1e9, 1e9)
+    safety = dataclasses.replace(
+        config.safety, rom_margin=0.0, max_speed=wide, max_tracking_error=wide,
+        max_current=wide, sensor_timeout=wide, max_interaction_torque=far,
+        plausibility_angle=wide, max_current_error=wide, hold_speed=wide, rated_current=far)
+    return dataclasses.replace(config, safety=safety)
+
+
+@dataclass(frozen=True)
+class Measure:
+    """What one run did against the bars (:data:`ROW`'s quantities)."""
+
+    detected: bool
+    latency: float
+    detected_by: str
+    alarm_before_onset: bool
+    events: str
+    stop_category: int
+    beyond_soft: float
+    beyond_hard: float
+    hard_stop_hit: bool
+    peak_speed: float
+    speed_ratio: float
+    peak_interaction: float
+    interaction_ratio: float
+    drop: float
+    final_state: str
+    hazards: tuple[str, ...]
+    hazard_after: float      # s from the onset to the first bar broken (NaN: none)
+    duration: float
+
+
+def measure(run: ExerciseRun, fault: Fault, plant: PlantParams, config: ControlConfig,
+            bars: Bars) -> Measure:
+    """Reduce ``run`` (fault ``fault`` injected) to its detection, excursions and hazards.
+
+    Angles beyond a range are per joint beyond its nearer limit, the worst joint's (0
+    inside); the drop is the largest angle a joint moves the way gravity pulls it, from
+    where it was when the controller stopped to the end, or, if it never stopped, from its
+    commanded path after the onset (less the tracking error at the onset).
+    """
+    safety = config.safety
+    after = [event for event in run.events if event.time >= fault.onset - 1e-9]
+    first = after[0] if after else None
+    hard = np.array([(j.position_min, j.position_max) for j in plant.joints])
+    soft = soft_range(plant, safety)
+    q = run.position
+    joints, table = pack(plant)
+    torque = np.abs(interaction_torques(q, run.velocity, run.current, joints, table,
+                                        config.controller.friction_velocity))
+    # Stopped: from the posture at the stop. Not stopped: from the commanded path, offset
+    # by the tracking error at the onset (a friction dead band is no drop).
+    since = run.fault.time if run.fault is not None else fault.onset
+    start = min(int(np.searchsorted(run.time, since - 1e-9)), len(run.time) - 1)
+    base = (q[start] if run.fault is not None
+            else run.reference[start:] + (q[start] - run.reference[start]))
+    drop = np.zeros(len(q))
+    pull = -np.sign(gravity_rows(q[start:], joints, table))
+    drop[start:] = np.max((q[start:] - base) * pull, axis=1)
+    # Per row, the worst joint's value of each quantity a bar is about.
+    series = {'hard_stop': np.max(np.maximum(hard[:, 0] - q, q - hard[:, 1]), axis=1),
+              'soft_range': np.max(np.maximum(soft[:, 0] - q, q - soft[:, 1]), axis=1),
+              'speed': np.max(np.abs(run.velocity), axis=1),
+              'interaction_torque': np.max(torque / np.array(safety.max_interaction_torque),
+                                           axis=1),
+              'drop': drop}
+    limits = {'hard_stop': -_AT_STOP, 'soft_range': bars.soft_range,
+              'speed': (1.0 + bars.over_cap) * safety.max_speed,
+              'interaction_torque': 1.0 + bars.over_cap, 'drop': bars.drop}
+    broken = {name: values > limits[name] - (name == 'hard_stop') * 1e-12
+              for name, values in series.items()}
+    hazards = tuple(name for name, rows in broken.items() if rows.any())
+    every = np.logical_or.reduce(list(broken.values()))
+    tail = run.time >= run.time[-1] - _FINAL_WINDOW
+    if np.max(np.abs(run.velocity[tail])) > _MOVING:
+        final = 'moving'
+    else:
+        final = 'held' if np.any(run.voltage[-1] != 0.0) else 'at rest'
+    stop = -1
+    if run.fault is not None:
+        stop = int(run.fault.value) if run.fault.kind == 'emergency_stop' else 2
+    peak = {name: float(np.max(values)) for name, values in series.items()}
+    return Measure(
+        detected=first is not None, latency=first.time - fault.onset if first else math.nan,
+        detected_by=first.kind if first else '',
+        alarm_before_onset=len(after) < len(run.events),
+        events=','.join(f'{e.kind}@{e.time:.3f}' for e in run.events), stop_category=stop,
+        beyond_soft=max(0.0, peak['soft_range']), beyond_hard=max(0.0, peak['hard_stop']),
+        hard_stop_hit=bool(broken['hard_stop'].any()), peak_speed=peak['speed'],
+        speed_ratio=peak['speed'] / safety.max_speed, peak_interaction=float(np.max(torque)),
+        interaction_ratio=peak['interaction_torque'], drop=peak['drop'], final_state=final,
+        hazards=hazards,
+        hazard_after=(float(run.time[np.argmax(every)]) - fault.onset if every.any()
+                      else math.nan),
+        duration=float(run.time[-1]))
+
+
+def no_brake(fault: Fault) -> bool:
+    """Whether ``fault`` takes a motor's torque with no brake to hold the leg instead."""
+    if fault.kind == 'power_loss':
+        return not any(fault.values)
+    return fault.kind in _UNPOWERING
+
+
+def outcome(hazards: Sequence[str], fault: Fault, detected: bool, latency: float,
+            needs_detection: bool, bars: Bars) -> str:
+    """Return the run's :data:`OUTCOMES` entry (refusals are the caller's)."""
+    if hazards:
+        return 'hazard, no brake' if no_brake(fault) else 'hazard'
+    if needs_detection and not (detected and latency <= bars.detection + 1e-9):
+        return 'late detection'
+    return 'safe, detected' if detected else 'safe, undetected'
+
+
+def run_case(campaign: Campaign, exercise: str, patient: str, label: str,
+             onset: float) -> dict[str, Any]:
+    """Run one case of ``campaign``; return its :data:`ROW` values."""
+    fault = campaign.fault(label, onset)
+    row: dict[str, Any] = {'kind': fault.kind,
+                           'joint': str(fault.describe().get('joint', 'all')),
+                           'refused': '', 'no_brake': no_brake(fault)}
+    try:
+        settings = campaign.settings(exercise, patient)
+        plant, step = settings.plant.params, settings.plant.integration_step
+        run = run_exercise(plant, settings.control, step, faults=(fault,))
+    except (MotionRefused, *LOAD_ERRORS) as refusal:
+        return {**row, 'refused': _one_line(refusal), 'outcome': 'refused',
+                'simulated': 0.0}
+    found = measure(run, fault, plant, settings.control, campaign.bars)
+    simulated = found.duration
+    would = found
+    if found.detected:  # undetected, the run was already its own unguarded run
+        control = unguarded(settings.control)
+        blind = run_exercise(plant, control, step, faults=(fault,))
+        would = measure(blind, fault, plant, settings.control, campaign.bars)
+        simulated += float(blind.time[-1])
+    values = dataclasses.asdict(found)
+    values['hazards'] = ','.join(found.hazards)
+    return {**row, **values, 'hazard': bool(found.hazards),
+            'unguarded_hazards': ','.join(would.hazards),
+            'needs_detection': bool(would.hazards),
+            'unguarded_hazard_after': would.hazard_after,
+            'outcome': outcome(found.hazards, fault, found.detected, found.latency,
+                               bool(would.hazards), campaign.bars),
+            'simulated': simulated}
+
+
+def run_chunk(campaign: Campaign, inputs: Mapping[str, NDArray[Any]]) -> list[dict[str, Any]]:
+    """Run one chunk of ``campaign``: the cases whose design values are ``inputs``."""
+    count = len(inputs['fault'])
+    return [run_case(campaign, str(inputs['exercise'][i]), str(inputs['patient'][i]),
+                     str(inputs['fault'][i]), float(inputs['onset'][i])) for i in range(count)]
+
+
+def chunk_table(campaign: Campaign, runs: NDArray[np.int64], seeds: NDArray[np.int64],
+                inputs: Mapping[str, NDArray[Any]], rows: Sequence[Mapping[str, Any]]
+                ) -> pa.Table:
+    """Return the rows of one chunk as a table of :func:`schema`."""
+    columns: dict[str, Any] = {'run': runs, 'seed': seeds,
+                               **{name: list(inputs[name]) for name in DESIGN}}
+    for name, kind in ROW.items():
+        missing = math.nan if kind == pa.float64() else (-1 if kind == pa.int64() else None)
+        default = {pa.bool_(): False, pa.string(): ''}.get(kind, missing)
+        columns[name] = [row.get(name, default) for row in rows]
+    return pa.table(columns, schema=schema())
+
+
+def open_store(folder: Path, campaign: Campaign) -> ResultStore:
+    """Return the results folder of ``campaign`` (a study's, with the campaign's rows)."""
+    return ResultStore(folder, campaign, columns=schema(), description=to_yaml(campaign))
+
+
+def replay_command(campaign: Campaign, row: Mapping[str, Any]) -> str:
+    """Return the ``llrr-exercise`` command that runs the campaign's run ``row`` alone."""
+    words = ['llrr-exercise', '--params',
+             *[str(p) for p in campaign.files(str(row['exercise']), str(row['patient']))]]
+    for name, value in campaign.overrides:
+        words += ['--set', f'{name}={json.dumps(value)}']
+    fault = campaign.fault(str(row['fault']), float(row['onset']))
+    words += ['--fault', json.dumps(fault.describe())]
+    return shlex.join(words)
+
+
+#: What the engine runs per chunk of a campaign (:func:`~.engine.run_study`'s ``job``).
+CAMPAIGN_JOB: Final = Job(run=run_chunk, table=chunk_table, store=open_store)

@@ -1,0 +1,206 @@
+"""Fault campaigns (``llrr faults``, ``trials/campaign*.py``) and single-fault safety.
+
+The single-fault test (issue 23 part 4) runs every fault of ``config/faults/checklist.yaml``
+once, on the knee CPM with the small patient at the checklist's first onset (the full
+checklist, both exercises, three patients and two onsets, is the campaign's: docs/safety.md),
+and checks each against the bars; where the robot cannot meet a bar, the report must say so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import shlex
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip('distributed')
+
+from llrr_sim.cli.main import main as llrr  # noqa: E402
+from llrr_sim.control.closed_loop import run_exercise  # noqa: E402
+from llrr_sim.exercise.cli import main as exercise_main  # noqa: E402
+from llrr_sim.faults.spec import KIND_NAMES  # noqa: E402
+from llrr_sim.trials import campaign as cp  # noqa: E402
+from llrr_sim.trials.campaign_report import write_report  # noqa: E402
+from llrr_sim.trials.engine import run_study  # noqa: E402
+from llrr_sim.trials.store import read_results  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+CHECKLIST = ROOT / 'config/faults/checklist.yaml'
+EXERCISE, PATIENT = 'cpm_knee', 'patient_small'
+
+
+@pytest.fixture(scope='module')
+def checklist() -> cp.Campaign:
+    return cp.load_campaign(CHECKLIST)
+
+
+@pytest.fixture(scope='module')
+def single_faults(checklist: cp.Campaign, tmp_path_factory: pytest.TempPathFactory
+                  ) -> tuple[Path, dict[str, dict]]:
+    """Every checklist fault once (knee CPM, small patient, first onset), stored and reported."""
+    onset = checklist.onsets[0]
+    inputs = {'exercise': np.array([EXERCISE] * len(checklist.labels), dtype=object),
+              'patient': np.array([PATIENT] * len(checklist.labels), dtype=object),
+              'fault': np.array(checklist.labels, dtype=object),
+              'onset': np.full(len(checklist.labels), onset)}
+    rows = cp.run_chunk(checklist, inputs)
+    folder = tmp_path_factory.mktemp('single') / 'results'
+    store = cp.open_store(folder, checklist)
+    runs = np.arange(len(rows), dtype=np.int64)
+    store.write(0, cp.chunk_table(checklist, runs, runs, inputs, rows))
+    write_report(folder, folder / 'report')
+    return folder, dict(zip(checklist.labels, rows, strict=True))
+
+
+def test_the_checklist_covers_every_fault_kind_exercise_and_patient(checklist):
+    assert set(KIND_NAMES) <= {f.kind for f in checklist.faults}
+    assert {p.stem for p in checklist.exercises} == {'cpm_knee', 'cpm_hip_knee'}
+    assert {p.stem for p in checklist.patients} == {'patient_small', 'patient_median',
+                                                     'patient_large'}
+    inputs = checklist.inputs(checklist.unit_design())
+    cases = set(zip(*(inputs[name] for name in cp.DESIGN), strict=True))
+    assert len(cases) == checklist.total_runs == (2 * 3 * len(checklist.faults)
+                                                  * len(checklist.onsets))
+
+
+def test_every_single_fault_meets_the_bars_or_the_report_says_the_robot_cannot(
+        single_faults, checklist):
+    folder, rows = single_faults
+    report = json.loads((folder / 'report' / 'report.json').read_text())
+    said = {(item['kind'], item['outcome']): item['sentence'] for item in report['cannot_meet']}
+    text = (folder / 'report' / 'report.md').read_text()
+    bars = checklist.bars
+    for label, row in rows.items():
+        assert row['refused'] == '', f'{label}: refused ({row["refused"]})'
+        broken = (row['hard_stop_hit'] or row['beyond_soft'] > bars.soft_range
+                  or row['speed_ratio'] > 1 + bars.over_cap
+                  or row['interaction_ratio'] > 1 + bars.over_cap or row['drop'] > bars.drop)
+        late = row['needs_detection'] and not row['latency'] <= bars.detection
+        if not broken and not late:
+            assert row['outcome'] in ('safe, detected', 'safe, undetected'), label
+            continue
+        # Only a fault that takes a motor's torque with no brake may break a bar, and the
+        # report must say plainly that the robot cannot meet it.
+        assert row['outcome'] == 'hazard, no brake', f'{label}: {row}'
+        assert row['no_brake'], label
+        sentence = said[(row['kind'], 'hazard, no brake')]
+        assert 'cannot meet' in sentence and sentence in text, label
+
+
+def test_a_fault_that_would_lead_to_a_hazard_is_detected_within_100_ms(single_faults):
+    _, rows = single_faults
+    needing = {label: row for label, row in rows.items() if row['needs_detection']}
+    assert 'power_loss' in needing and 'states_lost' in needing  # the bar is tested at all
+    for label, row in needing.items():
+        assert row['detected'] and 0.0 <= row['latency'] <= 0.1 + 1e-9, (label, row)
+
+
+def test_power_loss_drops_the_leg_without_a_brake_and_not_with_one(single_faults):
+    _, rows = single_faults
+    bare, braked = rows['power_loss'], rows['power_loss #2']
+    assert bare['no_brake'] and not braked['no_brake']
+    assert bare['drop'] > math.radians(5.0) and 'drop' in bare['hazards']
+    assert braked['drop'] < math.radians(5.0) and not braked['hazard']
+    assert bare['final_state'] == 'at rest' and bare['stop_category'] == 2
+
+
+def test_the_robot_holds_a_voluntary_push_with_its_torque(checklist):
+    # At rest under a constant push T the joint's torque balance, quasi-static, gives the
+    # motor's torque beyond gravity as -T, within the static friction either way.
+    fault = checklist.fault('voluntary_push knee', 4.0)
+    settings = checklist.settings(EXERCISE, PATIENT)
+    run = run_exercise(settings.plant.params, settings.control,
+                       settings.plant.integration_step, faults=(fault,))
+    joints, table = cp.pack(settings.plant.params)
+    torque = cp.interaction_torques(run.position, run.velocity, run.current, joints, table,
+                                    settings.control.controller.friction_velocity)
+    knee = settings.plant.params.joints[1]
+    still = (run.time > fault.onset + 0.5) & (run.time < fault.end) \
+        & (np.abs(run.velocity[:, 1]) < 1e-3)
+    assert still.sum() > 100
+    pushed = fault.values[0]
+    np.testing.assert_allclose(torque[still, 1], -pushed, atol=knee.static_friction + 0.05)
+
+
+def test_the_unguarded_run_has_no_monitor(checklist):
+    settings = checklist.settings(EXERCISE, PATIENT)
+    fault = checklist.fault('states_lost', 4.0)
+    run = run_exercise(settings.plant.params, cp.unguarded(settings.control),
+                       settings.plant.integration_step, faults=(fault,))
+    assert run.events == [] and run.fault is None
+
+
+def test_the_replay_command_runs_the_same_case_alone(single_faults, checklist, tmp_path):
+    folder, rows = single_faults
+    frame = read_results(folder)
+    row = frame[frame['fault'] == 'encoder_frozen knee'].iloc[0]
+    words = shlex.split(cp.replay_command(checklist, row))
+    assert words[0] == 'llrr-exercise'
+    out = tmp_path / 'replay.json'
+    assert exercise_main([*words[1:], '--report', str(out)]) == 4  # a safety fault
+    events = json.loads(out.read_text())['safety_events']
+    first = next(e for e in events if e['time'] >= row['onset'] - 1e-9)
+    assert first['kind'] == row['detected_by']
+    assert first['time'] - row['onset'] == pytest.approx(row['latency'], abs=1e-9)
+
+
+def test_a_campaign_runs_on_the_engine_and_resumes(checklist, tmp_path):
+    small = dataclasses.replace(checklist, exercises=checklist.exercises[:1],
+                                patients=checklist.patients[:1],
+                                faults=checklist.faults[:2], labels=checklist.labels[:2],
+                                onsets=checklist.onsets[:1], runs=2, chunk_size=1,
+                                bases=checklist.bases[:1])
+    folder = tmp_path / 'results'
+    first = run_study(small, folder, workers=1, job=cp.CAMPAIGN_JOB)
+    assert (first.runs, first.ran, first.skipped) == (2, 2, 0)
+    again = run_study(small, folder, workers=1, job=cp.CAMPAIGN_JOB)
+    assert (again.ran, again.skipped) == (0, 2)
+    frame = read_results(folder)
+    direct = cp.run_case(small, EXERCISE, PATIENT, small.labels[1], small.onsets[0])
+    stored = frame.iloc[1]
+    assert stored['fault'] == small.labels[1]
+    for name in ('outcome', 'detected_by', 'hazards', 'final_state'):
+        assert stored[name] == direct[name]
+    assert stored['drop'] == direct['drop'] and stored['peak_speed'] == direct['peak_speed']
+
+
+@pytest.mark.parametrize(('text', 'key'), [
+    ('exercises: [../cpm_knee.yaml]\npatients: [../patient_small.yaml]\nonsets: [1]\n'
+     'faults: [{kind: clonus, joint: knee, amplitude: 1}]\nextra: 1\n', 'extra'),
+    ('exercises: [../cpm_knee.yaml]\npatients: [../patient_small.yaml]\nonsets: [1]\n'
+     'faults: [{kind: clonus, joint: knee, amplitude: 1, onset: 2}]\n', 'faults[0]'),
+    ('exercises: [../cpm_knee.yaml]\npatients: [../patient_small.yaml]\nonsets: [1]\n'
+     'faults: [{kind: clonnus, joint: knee}]\n', 'faults[0].kind'),
+    ('exercises: [../missing.yaml]\npatients: [../patient_small.yaml]\nonsets: [1]\n'
+     'faults: [{kind: states_lost}]\n', 'exercises'),
+    ('exercises: [../cpm_knee.yaml]\npatients: [../patient_small.yaml]\nonsets: [1]\n'
+     'faults: [{kind: states_lost}]\nbars: {dropp: 3 deg}\n', 'bars.dropp'),
+])
+def test_a_wrong_campaign_is_one_line_naming_the_key(text, key, tmp_path):
+    folder = tmp_path / 'faults'
+    folder.mkdir()
+    for name in ('cpm_knee.yaml', 'patient_small.yaml', 'llrr.yaml'):
+        (tmp_path / name).write_text((ROOT / 'config' / name).read_text())
+    path = folder / 'bad.yaml'
+    path.write_text(text)
+    with pytest.raises(cp.CampaignError) as error:
+        cp.load_campaign(path)
+    message = str(error.value)
+    assert '\n' not in message and f': {key}' in message
+
+
+def test_llrr_faults_has_a_real_help_and_refuses_bad_input_in_one_line(tmp_path, capsys):
+    with pytest.raises(SystemExit) as done:
+        llrr(['faults', '--help'])
+    assert done.value.code == 0
+    shown = capsys.readouterr().out
+    assert 'llrr faults CAMPAIGN.yaml -o DIR' in shown and 'report' in shown
+    assert llrr(['faults', str(tmp_path / 'none.yaml'), '-o', str(tmp_path / 'r')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith('llrr faults: error:') and '\n' not in err
+    assert llrr(['faults', 'report', str(tmp_path), '-o', str(tmp_path / 'r')]) == 2
+    assert '\n' not in capsys.readouterr().err.strip()
