@@ -302,7 +302,7 @@ def worst_figure(campaign: Campaign, worst: Mapping[str, Any]) -> Figure:
     detected = (f"detected by {worst['detected_by']} after {worst['latency_ms']:.0f} ms"
                 if worst['latency_ms'] is not None else 'not detected')
     finish_figure(figure, f"worst {worst['fault']}: {worst['exercise']}, {worst['patient']}, "
-                  f"onset {worst['onset']:g} s; {worst['outcome']}; {detected}", 'time t [s]')
+                  f"onset {worst['onset']:g} s\n{worst['outcome']}; {detected}", 'time t [s]')
     return figure
 
 
