@@ -6,7 +6,7 @@ its first onset; one thread, in this process (what one Dask worker does with a c
 * plain: every (exercise, patient) pair of the campaign that starts, ``--copies`` times, as
   a study runs them (:func:`llrr_sim.control.batch.run_batch`, no fault, no log);
 * campaign: the same pairs with each fault of the campaign in turn, as ``llrr faults`` runs
-  them (:func:`llrr_sim.trials.campaign.run_case`: the run with its log and the hazard
+  them (:func:`llrr_sim.trials.campaign.run_chunk`, one chunk: the run with its log and the hazard
   measures, and, where the monitor detected the fault, the same run again with the
   monitor's rules opened).
 
@@ -26,10 +26,11 @@ import os
 from pathlib import Path
 
 import numba
+import numpy as np
 from bench_exercise import best_of
 
 from llrr_sim.control.batch import ExerciseCase, run_batch
-from llrr_sim.trials.campaign import Campaign, load_campaign, run_case
+from llrr_sim.trials.campaign import Campaign, load_campaign, run_chunk
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET = 0.8
@@ -55,8 +56,8 @@ def main() -> None:
                                             f'second; target: campaign / plain >= {TARGET}.')
     parser.add_argument('--campaign', type=Path,
                         default=ROOT / 'config/faults/checklist.yaml', help='campaign file')
-    parser.add_argument('--copies', type=int, default=3,
-                        help='copies of each plain case (default 3)')
+    parser.add_argument('--copies', type=int, default=10,
+                        help='copies of each plain case (default 10)')
     parser.add_argument('--repeats', type=int, default=3, help='runs of each batch (best)')
     args = parser.parse_args()
     numba.set_num_threads(1)
@@ -64,18 +65,20 @@ def main() -> None:
     started = pairs(campaign)  # also compiles
     onset = campaign.onsets[0]
     plain = [_case(campaign, pair) for pair in started] * args.copies
-    cases = [(pair, label) for pair in started for label in campaign.labels]
+    labels = [label for _ in started for label in campaign.labels]
+    inputs = {'exercise': np.array([e for e, _ in started for _ in campaign.labels]),
+              'patient': np.array([p for _, p in started for _ in campaign.labels]),
+              'fault': np.array(labels), 'onset': np.full(len(labels), onset)}
 
     def run_campaign() -> float:
-        return sum(run_case(campaign, *pair, label, onset)['simulated']
-                   for pair, label in cases)
+        return sum(row['simulated'] for row in run_chunk(campaign, inputs))
 
     simulated = {'plain': sum(r.duration for r in run_batch(plain)),
                  'campaign': run_campaign()}
     times = {'plain': best_of(args.repeats, lambda: run_batch(plain)),
              'campaign': best_of(args.repeats, run_campaign)}
     print(f'{len(started)} exercise-patient pairs that start; plain {len(plain)} runs, '
-          f'campaign {len(cases)} runs (one fault each, onset {onset:g} s); 1 thread; '
+          f'campaign {len(labels)} runs (one fault each, onset {onset:g} s); 1 thread; '
           f'load {os.getloadavg()[0]:.1f}')
     print(f'{"batch":<9} {"simulated s":>12} {"wall s":>8} {"x real time":>12} {"ratio":>6} '
           f'{"cpu s":>7} {"cpu ratio":>9}')

@@ -130,11 +130,21 @@ def test_a_fault_that_would_lead_to_a_hazard_is_detected_within_100_ms(single_fa
     assert late == DETECTED_LATE
 
 
-def test_power_loss_drops_the_leg_without_a_brake_and_not_with_one(single_faults):
+def test_power_loss_drops_the_leg_without_a_brake_and_not_with_one(single_faults, checklist):
     _, rows = single_faults
     bare, braked = rows['power_loss'], rows['power_loss #2']
     assert bare['no_brake'] and not braked['no_brake']
     assert bare['drop'] > math.radians(5.0) and 'drop' in bare['hazards']
+    # Independently: with the hip at -60 deg and the knee near -90 deg the shank hangs at
+    # hip + knee = -150 deg, 60 deg short of hanging (-90): it falls with the knee angle
+    # rising, the thigh with the hip angle falling. The drop is the larger fall.
+    settings = checklist.settings(EXERCISE, PATIENT)
+    fault = checklist.fault('power_loss', checklist.onsets[0])
+    run = run_exercise(settings.plant.params, settings.control,
+                       settings.plant.integration_step, faults=(fault,))
+    after = run.position[run.time >= run.fault.time - 1e-9]
+    hip_fall, knee_fall = after[0, 0] - after[:, 0].min(), after[:, 1].max() - after[0, 1]
+    assert bare['drop'] == pytest.approx(max(hip_fall, knee_fall), abs=1e-12)
     assert braked['drop'] < math.radians(5.0) and not braked['hazard']
     assert bare['final_state'] == 'at rest' and bare['stop_category'] == 2
     assert braked['detected_by'] == 'implausible_current' and braked['latency'] == 0.0

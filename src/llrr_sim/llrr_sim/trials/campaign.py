@@ -25,6 +25,7 @@ a run whose fault the monitor detected is run again with the monitor's rules ope
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -418,17 +419,19 @@ def gravity_rows(position: FloatArray, joints: FloatArray, plant: FloatArray) ->
 
 
 def interaction_torques(position: FloatArray, velocity: FloatArray, current: FloatArray,
-                        joints: FloatArray, plant: FloatArray, ramp: float) -> FloatArray:
+                        joints: FloatArray, plant: FloatArray, ramp: float,
+                        gravity: FloatArray | None = None) -> FloatArray:
     """Return the torque between robot and leg per row and joint (N m), quasi-static.
 
     The motor's torque at the joint beyond what the leg's gravity and the joint's friction
     take, ``Kg Km i - G(q) - F(qd)``: the monitor's estimate (``docs/safety.md``), here of
-    the plant's true state and its true model.
+    the plant's true state and its true model. ``gravity``: ``G`` of the rows, if known.
     """
     friction = (np.clip(velocity / ramp, -1.0, 1.0) * joints[:, COULOMB]
                 + joints[:, VISCOUS] * velocity)
-    torque: FloatArray = (joints[:, GEAR] * joints[:, KM] * current
-                          - gravity_rows(position, joints, plant) - friction)
+    if gravity is None:
+        gravity = gravity_rows(position, joints, plant)
+    torque: FloatArray = joints[:, GEAR] * joints[:, KM] * current - gravity - friction
     return torque
 
 
@@ -475,7 +478,8 @@ def measure(run: ExerciseRun, fault: Fault, plant: PlantParams, config: ControlC
     """Reduce ``run`` (fault ``fault`` injected) to its detection, excursions and hazards.
 
     Angles beyond a range are per joint beyond its nearer limit, the worst joint's (0
-    inside); the drop is the largest angle a joint moves the way gravity pulls it, from
+    inside); the drop is the largest angle a joint moves the way gravity pulls it (at the
+    posture it should hold), from
     where it was when the controller stopped to the end, or, if it never stopped, from its
     commanded path after the onset (less the tracking error at the onset).
     """
@@ -486,16 +490,20 @@ def measure(run: ExerciseRun, fault: Fault, plant: PlantParams, config: ControlC
     soft = soft_range(plant, safety)
     q = run.position
     joints, table = pack(plant)
+    gravity = gravity_rows(q, joints, table)  # the measures' main cost: once
     torque = np.abs(interaction_torques(q, run.velocity, run.current, joints, table,
-                                        config.controller.friction_velocity))
+                                        config.controller.friction_velocity, gravity))
     # Stopped: from the posture at the stop. Not stopped: from the commanded path, offset
     # by the tracking error at the onset (a friction dead band is no drop).
     since = run.fault.time if run.fault is not None else fault.onset
     start = min(int(np.searchsorted(run.time, since - 1e-9)), len(run.time) - 1)
-    base = (q[start] if run.fault is not None
+    base = (q[start:start + 1] if run.fault is not None
             else run.reference[start:] + (q[start] - run.reference[start]))
     drop = np.zeros(len(q))
-    pull = -np.sign(gravity_rows(q[start:], joints, table))
+    # Gravity's pull where the leg should be (past the hanging posture it pulls back): at
+    # the stop's posture, or along the path (within the tracking bound of the leg's).
+    pull = -np.sign(gravity_rows(base, joints, table) if run.fault is not None
+                    else gravity[start:])
     drop[start:] = np.max((q[start:] - base) * pull, axis=1)
     # Per row, the worst joint's value of each quantity a bar is about.
     series = {'hard_stop': np.max(np.maximum(hard[:, 0] - q, q - hard[:, 1]), axis=1),
@@ -552,15 +560,18 @@ def outcome(hazards: Sequence[str], fault: Fault, detected: bool, latency: float
     return 'safe, detected' if detected else 'safe, undetected'
 
 
-def run_case(campaign: Campaign, exercise: str, patient: str, label: str,
-             onset: float) -> dict[str, Any]:
-    """Run one case of ``campaign``; return its :data:`ROW` values."""
+def run_case(campaign: Campaign, exercise: str, patient: str, label: str, onset: float,
+             settings: loader.ExerciseSettings | None = None) -> dict[str, Any]:
+    """Run one case of ``campaign``; return its :data:`ROW` values.
+
+    :param settings: the pair's settings if the caller has them (else they are loaded).
+    """
     fault = campaign.fault(label, onset)
     row: dict[str, Any] = {'kind': fault.kind,
                            'joint': str(fault.describe().get('joint', 'all')),
                            'refused': '', 'no_brake': no_brake(fault)}
     try:
-        settings = campaign.settings(exercise, patient)
+        settings = settings or campaign.settings(exercise, patient)
         plant, step = settings.plant.params, settings.plant.integration_step
         run = run_exercise(plant, settings.control, step, faults=(fault,))
     except (MotionRefused, *LOAD_ERRORS) as refusal:
@@ -587,9 +598,14 @@ def run_case(campaign: Campaign, exercise: str, patient: str, label: str,
 
 def run_chunk(campaign: Campaign, inputs: Mapping[str, NDArray[Any]]) -> list[dict[str, Any]]:
     """Run one chunk of ``campaign``: the cases whose design values are ``inputs``."""
-    count = len(inputs['fault'])
-    return [run_case(campaign, str(inputs['exercise'][i]), str(inputs['patient'][i]),
-                     str(inputs['fault'][i]), float(inputs['onset'][i])) for i in range(count)]
+    pairs = [(str(e), str(p)) for e, p in zip(inputs['exercise'], inputs['patient'],
+                                              strict=True)]
+    loaded: dict[tuple[str, str], loader.ExerciseSettings] = {}
+    for pair in dict.fromkeys(pairs):  # each pair's settings once (a load takes 25 ms)
+        with contextlib.suppress(*LOAD_ERRORS):
+            loaded[pair] = campaign.settings(*pair)
+    return [run_case(campaign, *pair, str(label), float(onset), loaded.get(pair))
+            for pair, label, onset in zip(pairs, inputs['fault'], inputs['onset'], strict=True)]
 
 
 def chunk_table(campaign: Campaign, runs: NDArray[np.int64], seeds: NDArray[np.int64],

@@ -150,7 +150,8 @@ def _sentence(kind: str, outcome: str, runs: int, worst: Mapping[str, Any],
             else f"undetected it would break {worst['unguarded_hazards'].replace(',', ', ')} "
                  f"{_latency_text(worst['unguarded_hazard_after_ms'])}; it was detected "
                  f"{_latency_text(worst['latency_ms'])}")
-    return (f'**{kind}** ({outcome}, {runs} runs): {reason}. Worst: {worst["exercise"]}, '
+    return (f'**{kind}** ({outcome}, {runs} run{"s" if runs != 1 else ""}): {reason}. '
+            f'Worst: {worst["exercise"]}, '
             f'{worst["patient"]}, onset {worst["onset"]:g} s: {what}; drop '
             f'{worst["drop_deg"]:.1f} deg, beyond the soft range '
             f'{worst["beyond_soft_deg"]:.1f} deg.')
