@@ -249,3 +249,16 @@ def test_llrr_faults_has_a_real_help_and_refuses_bad_input_in_one_line(tmp_path,
     assert err.startswith('llrr faults: error:') and '\n' not in err
     assert llrr(['faults', 'report', str(tmp_path), '-o', str(tmp_path / 'r')]) == 2
     assert '\n' not in capsys.readouterr().err.strip()
+
+
+def test_the_exercise_plot_shades_each_fault_window(checklist):
+    from llrr_sim.exercise.output import figure
+
+    settings = checklist.settings(EXERCISE, PATIENT)
+    fault = checklist.fault('voluntary_push knee', 11.0)   # 11.0 to 12.0 s
+    run = run_exercise(settings.plant.params, settings.control,
+                       settings.plant.integration_step, faults=(fault,))
+    fig = figure(run, 'shaded', settings.plant.params, settings.control.safety, (fault,))
+    for ax in fig.axes[:6]:
+        spans = [p.get_x() for p in ax.patches], [p.get_x() + p.get_width() for p in ax.patches]
+        assert spans == ([fault.onset], [fault.end])
