@@ -7,13 +7,12 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from pathlib import Path
 from typing import Final, TextIO
 
-from llrr_sim.argtypes import EXIT_INTERRUPTED, EXIT_USAGE, count
-from llrr_sim.trials.cli import INSTALL_HINT
+from llrr_sim.argtypes import EXIT_USAGE, count
+from llrr_sim.trials.cli import INSTALL_HINT, run_design
 
 EPILOG: Final = """\
 llrr faults CAMPAIGN.yaml -o DIR is short for llrr faults run CAMPAIGN.yaml -o DIR.
@@ -76,41 +75,7 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
 
 
 def _run(args: argparse.Namespace, out: TextIO) -> int:
-    if args.scheduler and args.workers:
-        return _fail('--workers is for the local cluster; a --scheduler cluster has its own',
-                     status=EXIT_USAGE)
-    try:
-        from distributed.scheduler import KilledWorker
-
-        from llrr_sim.trials.campaign import CAMPAIGN_JOB, CampaignError, load_campaign
-        from llrr_sim.trials.engine import run_study
-        from llrr_sim.trials.store import StoreError, finished_chunks
-    except ImportError as error:
-        return _fail(f'needs the trials extra ({error.name} is missing): {INSTALL_HINT}')
-    try:
-        campaign = load_campaign(args.campaign)
-    except CampaignError as error:
-        return _fail(str(error), status=EXIT_USAGE)
-    try:
-        summary = run_study(campaign, args.output, scheduler=args.scheduler,
-                            workers=args.workers, progress=sys.stderr, job=CAMPAIGN_JOB)
-    except StoreError as error:
-        return _fail(str(error))
-    except KilledWorker as error:
-        return _fail(f'a chunk killed every worker that ran it ({error}); the chunks written '
-                     'are kept, run the same command to resume')
-    except OSError as error:
-        return _fail(f'{error.filename or args.scheduler or "cluster"}: '
-                     f'{error.strerror or error}')
-    except KeyboardInterrupt:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        done = len(finished_chunks(args.output, campaign))
-        return _fail(f'interrupted with {done} of {campaign.chunks} chunks written; run the '
-                     'same command to resume', status=EXIT_INTERRUPTED)
-    print(f'llrr faults: {summary.runs} runs in {summary.chunks} chunks '
-          f'({summary.skipped} were done before) in {summary.wall_time:.1f} s; results in '
-          f'{args.output} (llrr faults report {args.output} -o {args.output}/report)', file=out)
-    return 0
+    return run_design(args, out, campaign=True)
 
 
 def _report(args: argparse.Namespace, out: TextIO) -> int:

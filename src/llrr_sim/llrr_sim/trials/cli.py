@@ -83,43 +83,56 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
 
 
 def _run(args: argparse.Namespace, out: TextIO) -> int:
+    return run_design(args, out, campaign=False)
+
+
+def run_design(args: argparse.Namespace, out: TextIO, *, campaign: bool) -> int:
+    """Run the study (or, with ``campaign``, the fault campaign) of ``args``; return the status.
+
+    ``llrr trial run`` and ``llrr faults run`` alike: one engine, one results folder, the
+    same errors in one line (2 the file, 1 the run, 130 interrupted).
+    """
+    prog = 'llrr faults' if campaign else 'llrr trial'
     if args.scheduler and args.workers:
         return _fail('--workers is for the local cluster; a --scheduler cluster has its own',
-                     status=EXIT_USAGE)
+                     status=EXIT_USAGE, prog=prog)
     try:
         from distributed.scheduler import KilledWorker
 
-        from llrr_sim.trials.engine import run_study
+        from llrr_sim.trials.campaign import CAMPAIGN_JOB, CampaignError, load_campaign
+        from llrr_sim.trials.engine import STUDY_JOB, run_study
         from llrr_sim.trials.spec import SpecError, load_study
         from llrr_sim.trials.store import StoreError, finished_chunks
     except ImportError as error:
-        return _fail(f'needs the trials extra ({error.name} is missing): {INSTALL_HINT}')
+        return _fail(f'needs the trials extra ({error.name} is missing): {INSTALL_HINT}',
+                     prog=prog)
     try:
-        study = load_study(args.study)
-    except SpecError as error:
-        return _fail(str(error), status=EXIT_USAGE)
+        design = load_campaign(args.campaign) if campaign else load_study(args.study)
+    except (SpecError, CampaignError) as error:
+        return _fail(str(error), status=EXIT_USAGE, prog=prog)
     try:
-        summary = run_study(study, args.output, scheduler=args.scheduler,
-                            workers=args.workers, progress=sys.stderr)
+        summary = run_study(design, args.output, scheduler=args.scheduler,
+                            workers=args.workers, progress=sys.stderr,
+                            job=CAMPAIGN_JOB if campaign else STUDY_JOB)
     except StoreError as error:
-        return _fail(str(error))
+        return _fail(str(error), prog=prog)
     except KilledWorker as error:
         return _fail(f'a chunk killed every worker that ran it ({error}); the chunks written '
-                     'are kept, run the same command to resume')
+                     'are kept, run the same command to resume', prog=prog)
     except OSError as error:
         return _fail(f'{error.filename or args.scheduler or "cluster"}: '
-                     f'{error.strerror or error}')
+                     f'{error.strerror or error}', prog=prog)
     except KeyboardInterrupt:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # stopping: another would kill us (-2)
-        done = len(finished_chunks(args.output, study))
-        return _fail(f'interrupted with {done} of {study.chunks} chunks written; run the '
-                     'same command to resume', status=EXIT_INTERRUPTED)
-    print(f'llrr trial: {summary.runs} runs in {summary.chunks} chunks '
+        done = len(finished_chunks(args.output, design))
+        return _fail(f'interrupted with {done} of {design.chunks} chunks written; run the '
+                     'same command to resume', status=EXIT_INTERRUPTED, prog=prog)
+    print(f'{prog}: {summary.runs} runs in {summary.chunks} chunks '
           f'({summary.skipped} were done before) in {summary.wall_time:.1f} s; results in '
-          f'{args.output} (llrr trial report {args.output} -o {args.output}/report)', file=out)
+          f'{args.output} ({prog} report {args.output} -o {args.output}/report)', file=out)
     return 0
 
 
-def _fail(message: str, status: int = 1) -> int:
-    print(f'llrr trial: error: {" ".join(message.split())}', file=sys.stderr)
+def _fail(message: str, status: int = 1, prog: str = 'llrr trial') -> int:
+    print(f'{prog}: error: {" ".join(message.split())}', file=sys.stderr)
     return status
