@@ -85,11 +85,14 @@ def test_under_load_runs_pytest_beside_a_hog_per_core_and_stops_them_whatever_it
         tmp_path, status):
     venv = fake_venv(tmp_path)
     dev(venv, 'setup')
-    calls, stderr = dev(venv, 'test', '--under-load', '-k', 'x', status=status)
+    # A Dask worker in the same test process sets OMP_NUM_THREADS=1, which nproc obeys.
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv('OMP_NUM_THREADS', '1')
+        calls, stderr = dev(venv, 'test', '--under-load', '-k', 'x', status=status)
     assert calls == ['python -m pytest -n 2 --dist loadfile -k x']
     hogs = [int(pid) for pid in re.search(r'CPU hogs at nice 19 \(pids ([\d ]+)\)',
                                           stderr)[1].split()]
-    assert len(hogs) == os.cpu_count()
+    assert len(hogs) == len(os.sched_getaffinity(0))
     assert not [pid for pid in hogs if os.path.exists(f'/proc/{pid}')]
 
 

@@ -79,6 +79,8 @@ from llrr_sim.schema import ParameterSpec
 REFERENCE_TOPIC: Final = '~/reference'
 ERROR_TOPIC: Final = '~/error'
 _DIAGNOSTICS_PERIOD: Final = 1.0
+#: Seconds of samples without their own motor state before the node warns.
+UNPAIRED_WARNING = 1.0
 #: ~/reference and ~/error go out every this many control periods (100 Hz at 1 kHz).
 _MONITOR_DIVIDER: Final = 10
 _ZEROS: Final = np.zeros(3)
@@ -158,6 +160,9 @@ class ControllerNode(Node):
         self._position = np.full(3, math.nan)
         self._velocity = np.full(3, math.nan)
         self._current: np.ndarray | None = None
+        self._current_stamp = -math.inf
+        self._unpaired = 0  # periods whose newest current was not of their sample
+        self._paired_at = math.inf  # stamp of the last sample controlled with its current
         self._timing = PeriodClock(time.monotonic)
         self._safety_text = ''
         self._safety_key = b''
@@ -259,12 +264,34 @@ class ControllerNode(Node):
         # The plant's motor_states carry the currents in effort.
         read = self._reader.rows(data)
         if read is not None:
-            self._current = read[1][2]
+            self._current_stamp, self._current = read[0], read[1][2]
             return
         try:
-            self._current = read_joint_state(self._reader, data).effort
+            arrays = read_joint_state(self._reader, data)
         except MessageError:
             return
+        self._current_stamp, self._current = arrays.time, arrays.effort
+
+    def _paired_current(self) -> np.ndarray | None:
+        """Return the newest current if it is of the sample being controlled, else None.
+
+        ``motor_states`` comes on a topic of its own, which DDS does not order with
+        ``joint_states``: a period that runs before its sample's motor state has come would
+        take the last sample's current for this one's, and the current rules would see a
+        driver fault. Such a period runs without a current (its current rules rest once).
+        """
+        self._take_motor_states()
+        stamp = self._timing.sample_time
+        if self._current is None or self._current_stamp == stamp:
+            self._paired_at = stamp
+            return self._current
+        self._unpaired += 1
+        if stamp - self._paired_at > UNPAIRED_WARNING:
+            self.get_logger().warning(
+                f'no motor_states stamped as its joint_states for {UNPAIRED_WARNING:g} s: '
+                'the current rules rest (a driver must stamp both alike)',
+                throttle_duration_sec=10.0)
+        return None
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         now = self._timing.now()
@@ -383,8 +410,7 @@ class ControllerNode(Node):
 
     def _control(self, now: float) -> None:
         controller = self._controller
-        self._take_motor_states()
-        volts = controller.step(now, self._position, self._velocity, self._current,
+        volts = controller.step(now, self._position, self._velocity, self._paired_current(),
                                 stamp=self._timing.sample_time)
         if controller.mode == 'waiting':
             return  # nothing measured yet: command nothing
@@ -432,6 +458,7 @@ class ControllerNode(Node):
         values = [KeyValue(key='mode', value=controller.mode),
                   KeyValue(key='command topics', value=self._command_topics()),
                   KeyValue(key='rejected non-finite', value=str(controller.rejected)),
+                  KeyValue(key='periods without their current', value=str(self._unpaired)),
                   KeyValue(key='safety events', value=str(len(controller.events)))]
         values += [KeyValue(key=f'{joint} error [rad]', value=f'{error:.6f}')
                    for joint, error in zip(names.JOINT_NAMES, controller.error, strict=True)]
