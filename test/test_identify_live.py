@@ -2,9 +2,10 @@
 
 The twin's parameters are moved 20-30 % from Table 2 (friction, motor circuit, masses,
 centres of mass); the plant runs at its default ``publish_rate`` (100 Hz), which ``excite
---play`` raises for the recording (the README's flow). The bags are recorded once per module:
-30 s of training excitation and 20 s of another for validation, played in real time (the
-commands go out on the wall clock, so the plant is not paused). Nothing here is asserted
+--play`` raises to 1 kHz for the recording (the README's flow), so this one recording is
+also the 1 kHz one. The bags are recorded once per module and shared by the tests: 60 s of
+training excitation and 20 s of another for validation, played in real time (the commands
+go out on the wall clock, so the plant is not paused). Nothing here is asserted
 about timing: the fit reads what the plant applied from its telemetry.
 """
 
@@ -22,7 +23,7 @@ from test_plant_node import params_args, plant_argv
 
 pytestmark = pytest.mark.ros
 
-TRAINING = 30.0  # s of excitation, bag time (the README's flow records 60 s)
+TRAINING = 60.0  # s of excitation, bag time (as the README's flow records)
 VALIDATION = 20.0
 MOVED = ('coulomb_friction', 'viscous_friction', 'resistance', 'back_emf_constant', 'mass',
          'com_distance')
@@ -108,15 +109,6 @@ def test_excite_raises_the_publish_rate_for_the_recording_and_identify_uses_tele
     assert f'voltages: {APPLIED}' in identified['out']
 
 
-#: Seen to fail: the fit can stop 0.2 % off along the mass-centre valley with sigmas of 0.01 %
-#: (two runs with the coarse fit at 25 evaluations: knee mass at 17 sigma once, validation
-#: 0.005-0.025 rad twice; with 60 the live run passed and the synthetic coverage test
-#: failed, hip mass 0.19 % at 6 sigma). Open: the sigmas miss the distance to the optimum.
-UNFINISHED = pytest.mark.xfail(reason='the fit may stop in the mass-centre valley with sigmas '
-                               'that miss it (docs/identification.md, live test)', strict=False)
-
-
-@UNFINISHED
 def test_live_calibration_is_within_5_percent_and_3_sigma_with_honest_sigmas(
         live_bags, identified):
     truth = live_bags['truth']
@@ -130,14 +122,11 @@ def test_live_calibration_is_within_5_percent_and_3_sigma_with_honest_sigmas(
         assert abs(error) <= 0.05 * abs(truth[name]), (name, value, truth[name])
         assert abs(error) <= 3.0 * sigma, (name, value, sigma, truth[name])
         ratios.append(error / sigma)
-    # Not confidently wrong: the errors are no larger than the sigmas say. (Not asserted:
-    # a mean square of at least 0.1. The twin's bags are exact, so the fit lands within
-    # 1e-6 of the truth, while the sigmas keep a robot's model-error terms, the
-    # discretization and the start-state steps: 0.009-0.95 on three recordings.)
-    assert float(np.mean(np.square(ratios))) <= 4.0, ratios
+    # Honest: the errors are as large as the sigmas say, neither larger (confidently wrong)
+    # nor far smaller (sigmas inflated by a model error the recording does not have).
+    assert 0.1 <= float(np.mean(np.square(ratios))) <= 4.0, ratios
 
 
-@UNFINISHED
 def test_live_validation_is_within_1_5_times_the_noise_floor_of_a_robot(identified):
     """The validation bag (another excitation) is predicted within 1.5x a robot's noise floor.
 

@@ -717,10 +717,8 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
         end = 'nothing left to fit: every free parameter ran to its bound'
     if names:
         solution = _solve(problem, relative, options.final_evaluations)
-        relative = solution.x
-        residuals = problem.residuals(relative)
-        jac = solution.jac if np.array_equal(solution.x, relative) else \
-            problem.jacobian(relative)
+        relative, residuals, jac, steps, contraction = finish(
+            problem, solution.x, solution.jac, problem.residuals(solution.x), FINISH_STEPS)
         if commanded:
             cov, delay_sigma = _with_delay(problem, relative, jac, residuals, recordings,
                                            options, use_current)
@@ -732,12 +730,19 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
         bias = discretization_bias(problem, relative, jac, residuals, options, recordings,
                                    use_current)
         spread = segmentation_spread(problem, relative, options, recordings, use_current)
+        statistical = np.diag(cov).copy()
         cov = cov + np.diag(bias ** 2 + spread ** 2)
         remaining, *_ = np.linalg.lstsq(jac, -residuals, rcond=None)
-        end, unfinished = fit_end(solution.status, solution.nfev, names,
-                                  remaining / np.sqrt(np.abs(np.diag(cov))))
-        if unfinished:  # the values are still on their way: as far off as the next step
-            cov = cov + np.diag(remaining ** 2)
+        end = fit_end(solution.nfev + steps, names, remaining / np.sqrt(np.abs(np.diag(cov))))
+        # The values are as far from the optimum as the steps still to come would move
+        # them: the next one, and after it as many as the last steps' contraction says
+        # (a geometric series; the forward-difference Jacobian across stick-slip events
+        # makes the steps shrink by a factor, not quadratically).
+        remaining = remaining / (1.0 - min(contraction, MAX_CONTRACTION))
+        cov = cov + np.diag(remaining ** 2)
+        log(widening(statistical, {'the start states (segments shifted by half)': spread,
+                                   'the discretization (half the step)': bias,
+                                   'the steps still to come': remaining.astype(np.float64)}))
     else:
         relative = np.zeros(0)
         cov = np.zeros((0, 0))
@@ -834,24 +839,83 @@ def _with_delay(problem: Problem, relative: FloatArray, jac: FloatArray,
 #: The fit counts as converged when one more Gauss-Newton step would move every value by
 #: less than this many of its standard uncertainties.
 CONVERGED_STEP: Final = 0.1
+#: Gauss-Newton steps at most after trf on all segments. In the curved valley of the masses
+#: and centres of mass trf's steps shrink until scipy's tolerances hold 0.2 % short of the
+#: optimum (sigmas of 0.01 %: the knee mass at 17 sigma on a live bag); a full step, kept
+#: only when it lowers the cost, crosses the valley.
+FINISH_STEPS: Final = 4
+#: The steps' contraction counted at most (the steps to come at most 10 times the next).
+MAX_CONTRACTION: Final = 0.9
 
 
-def fit_end(status: int, evaluations: int, names: Sequence[str],
-            remaining: FloatArray) -> tuple[str, bool]:
-    """Say how the fit on all segments ended; return ``(sentence, unfinished)``.
+def finish(problem: Problem, relative: FloatArray, jac: FloatArray, residuals: FloatArray,
+           steps: int) -> tuple[FloatArray, FloatArray, FloatArray, int, float]:
+    """Take up to ``steps`` Gauss-Newton steps from ``relative``.
 
-    :param status: scipy's ``least_squares`` status (0: the evaluation limit).
+    Each step is kept when it lowers the cost (inside the bounds), and the steps end once
+    the next one would move every value by less than :data:`CONVERGED_STEP` sigma.
+
+    :return: the variables, their residuals and Jacobian, the evaluations made, and the
+        contraction: the next step's length over the last step's (0 without a step taken).
+    """
+    lower, upper = _bounds(problem)
+    evaluations = 0
+    taken = 0.0
+    step, *_ = np.linalg.lstsq(jac, -residuals, rcond=None)
+    for _ in range(steps):
+        sigma = np.sqrt(np.abs(np.diag(covariance(problem, jac, residuals))))
+        if np.all(np.abs(step) < CONVERGED_STEP * sigma):
+            break
+        trial = np.clip(relative + step, lower, upper)
+        trial_residuals = problem.residuals(trial)
+        evaluations += 1
+        if float(trial_residuals @ trial_residuals) >= float(residuals @ residuals):
+            break
+        relative, residuals, taken = trial, trial_residuals, float(np.linalg.norm(step))
+        jac = problem.jacobian(relative)
+        step, *_ = np.linalg.lstsq(jac, -residuals, rcond=None)
+    contraction = float(np.linalg.norm(step)) / taken if taken > 0.0 else 0.0
+    return relative, residuals, jac, evaluations, contraction
+
+
+#: A model-error term is named in the output when it widens some sigma by more than this.
+NOTABLE_WIDENING: Final = 1.1
+
+
+def widening(statistical: FloatArray, terms: dict[str, FloatArray]) -> str:
+    """Say in one line which measured model-error terms widened the statistical sigmas.
+
+    :param statistical: per parameter the residuals' variance (relative values).
+    :param terms: per term its standard deviation per parameter, added in quadrature.
+    """
+    base = np.sqrt(np.maximum(statistical, 1e-300))
+    parts = []
+    for name, term in terms.items():
+        ratio = np.sqrt(statistical + term ** 2) / base
+        largest = int(np.argmax(ratio))
+        if ratio[largest] > NOTABLE_WIDENING:
+            parts.append(f'{name} up to {ratio[largest]:.3g}x')
+    if not parts:
+        return 'sigmas: from the residuals\' statistics (no model-error term adds 10 %)'
+    return ('sigmas: from the residuals\' statistics, widened by measured model errors: '
+            + ', '.join(parts))
+
+
+def fit_end(evaluations: int, names: Sequence[str], remaining: FloatArray) -> str:
+    """Say in one line how the fit on all segments ended.
+
+    :param evaluations: runs of every segment the fit on all segments took.
     :param remaining: the next Gauss-Newton step, in standard uncertainties per parameter.
     """
     largest = int(np.argmax(np.abs(remaining)))
     moving = float(abs(remaining[largest]))
-    if status > 0 or moving < CONVERGED_STEP:
+    if moving < CONVERGED_STEP:
         return (f'fit converged after {evaluations} evaluations on all segments (one more step '
-                f'would move every value by less than {max(moving, 0.01):.2g} sigma)', False)
+                f'would move every value by less than {max(moving, 0.01):.2g} sigma)')
     return (f'fit stopped at its evaluation limit ({evaluations} on all segments) before '
             f'converging: one more step would move {names[largest]} by {moving:.2g} sigma, so '
-            'each value\'s uncertainty includes its next step; give --evaluations more (each '
-            'costs one run of every segment) for values that are final', True)
+            'each sigma includes that step (the values may be off by as much); give '
+            '--evaluations more (each costs one run of every segment) for final values')
 
 
 def segmentation_spread(problem: Problem, relative: FloatArray, options: FitOptions,
@@ -883,16 +947,29 @@ def discretization_bias(problem: Problem, relative: FloatArray, jac: FloatArray,
 
     One Gauss-Newton step from the optimum on the residuals of the finer integration: the
     model's own discretization error, added to the statistical uncertainty (RK4's error at
-    ``h`` is 16/15 of the difference between ``h`` and ``h / 2``).
+    ``h`` is 16/15 of the difference between ``h`` and ``h / 2``). Measured against the
+    recording: a recording made by this very integration (the twin at the same step,
+    residuals of 1e-13 rad at the truth) holds no such error, and there the finer model is
+    the one that is off. The term is dropped when the finer model, each moved by its own
+    Gauss-Newton step, fits the recording worse by more than noise can make it (3 standard
+    deviations of the cross term of the noise with the difference); a robot (continuous
+    time) is fitted better by the finer model.
     """
     finer = Segments(recordings, dataclasses.replace(
         options, integration_step=problem.segments.step / 2), use_current)
     fine = Problem(problem.base, problem.names, finer, problem.noise_position,
                    problem.noise_current)
-    shift, *_ = np.linalg.lstsq(jac, residuals - fine.residuals(relative), rcond=None)
+    difference = residuals - fine.residuals(relative)
+    shift, *_ = np.linalg.lstsq(jac, difference, rcond=None)
     problem.evaluations += fine.evaluations
     problem.simulated_seconds += fine.simulated_seconds
-    bias: FloatArray = np.abs(shift) * 16.0 / 15.0
+    # Both residuals after their own step, projected off the Jacobian's columns.
+    unexplained = difference - jac @ shift
+    rest, *_ = np.linalg.lstsq(jac, residuals, rcond=None)
+    projected = residuals - jac @ rest
+    norm = float(np.linalg.norm(unexplained))
+    worse = norm ** 2 - 2.0 * float(projected @ unexplained)  # finer misfit minus this one's
+    bias: FloatArray = np.abs(shift) * 16.0 / 15.0 * float(worse <= 6.0 * norm)
     return bias
 
 
