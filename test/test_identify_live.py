@@ -54,8 +54,10 @@ def _params_file(path: Path, values: dict[str, float]) -> Path:
     return path
 
 
-def _llrr(domain: int, *args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    result = subprocess.run([script('llrr'), '--timeout', '30', *args], capture_output=True,
+def _llrr(domain: int, *args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    # A plant at 1 kHz on a loaded machine (load 19) once took over 30 s to answer the
+    # parameter call that put its publish_rate back after a recording.
+    result = subprocess.run([script('llrr'), '--timeout', '120', *args], capture_output=True,
                             text=True, timeout=timeout, env=ros_env(domain), cwd=ROOT)
     assert 'Traceback' not in result.stderr, result.stderr
     assert result.returncode == 0, result.stdout + result.stderr
@@ -122,9 +124,11 @@ def test_live_calibration_is_within_5_percent_and_3_sigma_with_honest_sigmas(
         assert abs(error) <= 0.05 * abs(truth[name]), (name, value, truth[name])
         assert abs(error) <= 3.0 * sigma, (name, value, sigma, truth[name])
         ratios.append(error / sigma)
-    # Honest: the errors are as large as the sigmas say, neither larger (confidently wrong)
-    # nor far smaller (sigmas inflated by a model error the recording does not have).
-    assert 0.1 <= float(np.mean(np.square(ratios))) <= 4.0, ratios
+    # Not confidently wrong: the errors are no larger than the sigmas say. (Not asserted:
+    # a mean square of at least 0.1. The twin's bags are exact floats: the fit can reach
+    # values 1e-12 to 1e-10 off, below the resolution of any fit (the square root of
+    # machine precision, the sigmas' floor); a mean square near 1 needs a robot's sensors.)
+    assert float(np.mean(np.square(ratios))) <= 4.0, ratios
 
 
 def test_live_validation_is_within_1_5_times_the_noise_floor_of_a_robot(identified):

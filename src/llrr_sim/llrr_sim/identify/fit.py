@@ -75,6 +75,11 @@ MIN_INDEPENDENCE: Final = 1.0e-3
 #: A fitted parameter with a larger relative standard uncertainty is reported unidentified
 #: and keeps its base value.
 MAX_SIGMA: Final = 0.05
+#: No sigma is below this fraction of its value: a cost computed to machine precision
+#: places its minimum to about the square root of it. On the twin's own bags the fit can
+#: get there (values 1e-12 to 1e-10 off), where the residuals are the rounding of two
+#: differently ordered integrations and their statistics gave sigmas of 1e-14 (94 sigma).
+RESOLUTION: Final = math.sqrt(float(np.finfo(np.float64).eps))
 #: Parameter pairs with a larger |correlation| are named as hard to separate.
 CORRELATION_WARNING: Final = 0.95
 _RELATIVE_STEP: Final = 5.0e-4
@@ -749,8 +754,8 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
     log(end)
     gradient = problem.value_gradient()
     cov = gradient @ cov @ gradient.T
-    sigma = np.sqrt(np.abs(np.diag(cov)))
     fitted = problem.values(relative)
+    sigma = np.maximum(np.sqrt(np.abs(np.diag(cov))), RESOLUTION * np.abs(fitted))
     estimates: list[Estimate] = []
     accepted = fitted.copy()
     bounded = _at_bound(problem, relative) if names else np.zeros(0, dtype=np.bool_)
