@@ -738,7 +738,7 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
         statistical = np.diag(cov).copy()
         cov = cov + np.diag(bias ** 2 + spread ** 2)
         remaining, *_ = np.linalg.lstsq(jac, -residuals, rcond=None)
-        end = fit_end(solution.nfev + steps, names, remaining / np.sqrt(np.abs(np.diag(cov))))
+        end = fit_end(solution.nfev + steps, names, remaining / _sigmas(relative, cov))
         # The values are as far from the optimum as the steps still to come would move
         # them: the next one, and after it as many as the last steps' contraction says
         # (a geometric series; the forward-difference Jacobian across stick-slip events
@@ -868,7 +868,7 @@ def finish(problem: Problem, relative: FloatArray, jac: FloatArray, residuals: F
     taken = 0.0
     step, *_ = np.linalg.lstsq(jac, -residuals, rcond=None)
     for _ in range(steps):
-        sigma = np.sqrt(np.abs(np.diag(covariance(problem, jac, residuals))))
+        sigma = _sigmas(relative, covariance(problem, jac, residuals))
         if np.all(np.abs(step) < CONVERGED_STEP * sigma):
             break
         trial = np.clip(relative + step, lower, upper)
@@ -904,6 +904,13 @@ def widening(statistical: FloatArray, terms: dict[str, FloatArray]) -> str:
         return 'sigmas: from the residuals\' statistics (no model-error term adds 10 %)'
     return ('sigmas: from the residuals\' statistics, widened by measured model errors: '
             + ', '.join(parts))
+
+
+def _sigmas(relative: FloatArray, cov: FloatArray) -> FloatArray:
+    """Return the variables' standard uncertainties, none below the fit's :data:`RESOLUTION`."""
+    floor = RESOLUTION * np.maximum(np.abs(relative), 1.0)
+    sigmas: FloatArray = np.maximum(np.sqrt(np.abs(np.diag(cov))), floor)
+    return sigmas
 
 
 def fit_end(evaluations: int, names: Sequence[str], remaining: FloatArray) -> str:
