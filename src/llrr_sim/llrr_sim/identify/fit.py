@@ -77,8 +77,9 @@ MIN_INDEPENDENCE: Final = 1.0e-3
 MAX_SIGMA: Final = 0.05
 #: No sigma is below this fraction of its value: a cost computed to machine precision
 #: places its minimum to about the square root of it. On the twin's own bags the fit can
-#: get there (values 1e-12 to 1e-10 off), where the residuals are the rounding of two
-#: differently ordered integrations and their statistics gave sigmas of 1e-14 (94 sigma).
+#: get there (values 1e-11 to 6e-9 of themselves off), where the residuals are the rounding
+#: of two differently ordered integrations and their statistics gave sigmas of 1e-14 (the
+#: ankle's back-EMF constant at 94 sigma).
 RESOLUTION: Final = math.sqrt(float(np.finfo(np.float64).eps))
 #: Parameter pairs with a larger |correlation| are named as hard to separate.
 CORRELATION_WARNING: Final = 0.95
