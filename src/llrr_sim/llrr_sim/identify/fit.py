@@ -723,7 +723,7 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
         end = 'nothing left to fit: every free parameter ran to its bound'
     if names:
         solution = _solve(problem, relative, options.final_evaluations)
-        relative, residuals, jac, steps, contraction = finish(
+        relative, residuals, jac, steps, contraction, stalled = finish(
             problem, solution.x, solution.jac, problem.residuals(solution.x), FINISH_STEPS)
         if commanded:
             cov, delay_sigma = _with_delay(problem, relative, jac, residuals, recordings,
@@ -739,7 +739,8 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
         statistical = np.diag(cov).copy()
         cov = cov + np.diag(bias ** 2 + spread ** 2)
         remaining, *_ = np.linalg.lstsq(jac, -residuals, rcond=None)
-        end = fit_end(solution.nfev + steps, names, remaining / _sigmas(relative, cov))
+        end = fit_end(solution.nfev + steps, names, remaining / _sigmas(relative, cov),
+                      stalled)
         # The values are as far from the optimum as the steps still to come would move
         # them: the next one, and after it as many as the last steps' contraction says
         # (a geometric series; the forward-difference Jacobian across stick-slip events
@@ -855,18 +856,21 @@ MAX_CONTRACTION: Final = 0.9
 
 
 def finish(problem: Problem, relative: FloatArray, jac: FloatArray, residuals: FloatArray,
-           steps: int) -> tuple[FloatArray, FloatArray, FloatArray, int, float]:
+           steps: int) -> tuple[FloatArray, FloatArray, FloatArray, int, float, bool]:
     """Take up to ``steps`` Gauss-Newton steps from ``relative``.
 
     Each step is kept when it lowers the cost (inside the bounds), and the steps end once
     the next one would move every value by less than :data:`CONVERGED_STEP` sigma.
 
-    :return: the variables, their residuals and Jacobian, the evaluations made, and the
-        contraction: the next step's length over the last step's (0 without a step taken).
+    :return: the variables, their residuals and Jacobian, the evaluations made, the
+        contraction (the next step's length over the last step's, 0 without a step taken),
+        and whether a step no longer lowered the cost (the data and the arithmetic allow
+        no closer values).
     """
     lower, upper = _bounds(problem)
     evaluations = 0
     taken = 0.0
+    stalled = False
     step, *_ = np.linalg.lstsq(jac, -residuals, rcond=None)
     for _ in range(steps):
         sigma = _sigmas(relative, covariance(problem, jac, residuals))
@@ -876,12 +880,13 @@ def finish(problem: Problem, relative: FloatArray, jac: FloatArray, residuals: F
         trial_residuals = problem.residuals(trial)
         evaluations += 1
         if float(trial_residuals @ trial_residuals) >= float(residuals @ residuals):
+            stalled = True
             break
         relative, residuals, taken = trial, trial_residuals, float(np.linalg.norm(step))
         jac = problem.jacobian(relative)
         step, *_ = np.linalg.lstsq(jac, -residuals, rcond=None)
     contraction = float(np.linalg.norm(step)) / taken if taken > 0.0 else 0.0
-    return relative, residuals, jac, evaluations, contraction
+    return relative, residuals, jac, evaluations, contraction, stalled
 
 
 #: A model-error term is named in the output when it widens some sigma by more than this.
@@ -914,17 +919,23 @@ def _sigmas(relative: FloatArray, cov: FloatArray) -> FloatArray:
     return sigmas
 
 
-def fit_end(evaluations: int, names: Sequence[str], remaining: FloatArray) -> str:
+def fit_end(evaluations: int, names: Sequence[str], remaining: FloatArray,
+            stalled: bool) -> str:
     """Say in one line how the fit on all segments ended.
 
     :param evaluations: runs of every segment the fit on all segments took.
     :param remaining: the next Gauss-Newton step, in standard uncertainties per parameter.
+    :param stalled: a Gauss-Newton step no longer lowered the cost.
     """
     largest = int(np.argmax(np.abs(remaining)))
     moving = float(abs(remaining[largest]))
     if moving < CONVERGED_STEP:
         return (f'fit converged after {evaluations} evaluations on all segments (one more step '
                 f'would move every value by less than {max(moving, 0.01):.2g} sigma)')
+    if stalled:
+        return (f'fit ended after {evaluations} evaluations on all segments where a full '
+                'Gauss-Newton step no longer lowers the cost: the values are final within '
+                f'their sigmas, which include that step ({names[largest]} {moving:.2g} sigma)')
     return (f'fit stopped at its evaluation limit ({evaluations} on all segments) before '
             f'converging: one more step would move {names[largest]} by {moving:.2g} sigma, so '
             'each sigma includes that step (the values may be off by as much); give '
