@@ -17,8 +17,9 @@ narrow valley that trf stops in), then on all. Uncertainty (:func:`covariance`):
 Gauss-Newton covariance ``s^2 (J^T J)^-1`` at the optimum, ``s^2`` the residual variance,
 inflated by the residuals' integrated autocorrelation time (their samples are not
 independent), or the segment-clustered sandwich if larger, plus the model's discretization
-error (:func:`discretization_bias`) and the start-state error
-(:func:`segmentation_spread`).
+error (:func:`discretization_bias`, when the recording shows it) and the start-state error
+(:func:`segmentation_spread`), and the Gauss-Newton steps still to come (:func:`finish`
+ends the fit with such steps); no sigma below :data:`RESOLUTION` of its value.
 The default free set is chosen from the central-difference Jacobian at the start:
 candidates in the order of :data:`CANDIDATE_FIELDS`, each kept when its column is not
 (within :data:`MIN_INDEPENDENCE`) a combination of the columns kept before it; the others
