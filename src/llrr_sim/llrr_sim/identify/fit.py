@@ -725,7 +725,8 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
     if names:
         solution = _solve(problem, relative, options.final_evaluations)
         relative, residuals, jac, steps, contraction, stalled = finish(
-            problem, solution.x, solution.jac, problem.residuals(solution.x), FINISH_STEPS)
+            problem, solution.x, solution.jac, problem.residuals(solution.x),
+            max(FINISH_STEPS, options.final_evaluations - solution.nfev))
         if commanded:
             cov, delay_sigma = _with_delay(problem, relative, jac, residuals, recordings,
                                            options, use_current)
@@ -847,7 +848,8 @@ def _with_delay(problem: Problem, relative: FloatArray, jac: FloatArray,
 #: The fit counts as converged when one more Gauss-Newton step would move every value by
 #: less than this many of its standard uncertainties.
 CONVERGED_STEP: Final = 0.1
-#: Gauss-Newton steps at most after trf on all segments. In the curved valley of the masses
+#: Gauss-Newton steps after trf on all segments, at least (more when trf left some of its
+#: evaluations, ``--evaluations``, unused). In the curved valley of the masses
 #: and centres of mass trf's steps shrink until scipy's tolerances hold 0.2 % short of the
 #: optimum (sigmas of 0.01 %: the knee mass at 17 sigma on a live bag); a full step, kept
 #: only when it lowers the cost, crosses the valley.
