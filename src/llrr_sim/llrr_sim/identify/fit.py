@@ -82,6 +82,11 @@ MAX_SIGMA: Final = 0.05
 #: of two differently ordered integrations and their statistics gave sigmas of 1e-14 (the
 #: ankle's back-EMF constant at 94 sigma).
 RESOLUTION: Final = math.sqrt(float(np.finfo(np.float64).eps))
+#: Weighted residuals (in noise floors) whose rms is larger at the end of the fit mean the
+#: model does not explain the recording: the sigmas are widened by that rms. A robot's bag
+#: ends near 1, the twin's own below 0.2; one live bag ended at 300-1500 in a local
+#: minimum (hip static friction 36 % off at 5.6 sigma before this widening).
+MAX_MISFIT: Final = 10.0
 #: Parameter pairs with a larger |correlation| are named as hard to separate.
 CORRELATION_WARNING: Final = 0.95
 _RELATIVE_STEP: Final = 5.0e-4
@@ -749,6 +754,12 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
         # makes the steps shrink by a factor, not quadratically).
         remaining = remaining / (1.0 - min(contraction, MAX_CONTRACTION))
         cov = cov + np.diag(remaining ** 2)
+        misfit = math.sqrt(float(residuals @ residuals) / residuals.size)
+        if misfit > MAX_MISFIT:  # the model at these values does not explain the bags
+            cov = cov * misfit ** 2
+            log(f'the twin does not reproduce the training bags: residuals {misfit:.3g} times '
+                'their noise floor (a local minimum of the fit or a model error); every '
+                'sigma widened as much')
         log(widening(statistical, {'the start states (segments shifted by half)': spread,
                                    'the discretization (half the step)': bias,
                                    'the steps still to come': remaining.astype(np.float64)}))
