@@ -128,9 +128,9 @@ def test_live_calibration_is_within_5_percent_and_3_sigma_with_honest_sigmas(
         ratios.append(error / sigma)
     # Not confidently wrong: the errors are no larger than the sigmas say. (Not asserted:
     # a mean square of at least 0.1. The twin's bags are exact floats: the fit can reach
-    # values 1e-11 to 6e-9 of themselves off, below the resolution of any fit (the square
-    # root of machine precision, the sigmas' floor); a mean square near 1 needs a robot's
-    # sensors. On a bag where the fit stops at its limit it was 1.4-2.1.)
+    # values 1e-11 to 1.2e-7 of themselves off, below the fit's resolution (1e-6 of each
+    # value, the sigmas' floor); a mean square near 1 needs a robot's sensors. On a bag
+    # where the fit stops at its limit it was 1.4-2.1.)
     assert float(np.mean(np.square(ratios))) <= 4.0, ratios
 
 

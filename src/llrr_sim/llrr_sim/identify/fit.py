@@ -76,12 +76,13 @@ MIN_INDEPENDENCE: Final = 1.0e-3
 #: A fitted parameter with a larger relative standard uncertainty is reported unidentified
 #: and keeps its base value.
 MAX_SIGMA: Final = 0.05
-#: No sigma is below this fraction of its value: a cost computed to machine precision
-#: places its minimum to about the square root of it. On the twin's own bags the fit can
-#: get there (values 1e-11 to 6e-9 of themselves off), where the residuals are the rounding
-#: of two differently ordered integrations and their statistics gave sigmas of 1e-14 (the
-#: ankle's back-EMF constant at 94 sigma).
-RESOLUTION: Final = math.sqrt(float(np.finfo(np.float64).eps))
+#: No sigma is below this fraction of its value: the fit's numerical resolution (forward
+#: differences across stick-slip events, located to a tolerance; a cost computed to machine
+#: precision places its minimum no closer than its square root, 1.5e-8). Measured on the
+#: twin's own bags, where the fit gets there: values 1e-11 to 1.2e-7 of themselves off,
+#: with residual statistics giving sigmas down to 1e-14 (the ankle's back-EMF constant at
+#: 94 sigma; with the floor at 1.5e-8 the ankle's viscous friction at 3.4 sigma).
+RESOLUTION: Final = 1.0e-6
 #: Weighted residuals (in noise floors) whose rms is larger at the end of the fit mean the
 #: model does not explain the recording: the sigmas are widened by that rms. A robot's bag
 #: ends near 1, the twin's own below 0.2; one live bag ended at 300-1500 in a local
