@@ -348,10 +348,9 @@ def _monitor(state: FloatArray, events: FloatArray, now: float, settings: Settin
         elif abs(error) <= settings[MAX_ERROR]:
             state[_flag(TRACKING_ERROR, j)] = 0.0
         current = state[MOTOR_CURRENT + j]
-        if state[HAS_CURRENT] == 1.0 and abs(current) > settings[MAX_CURRENT]:
-            _record(state, events, now, CURRENT, j, current)
-        else:
-            state[_flag(CURRENT, j)] = 0.0
+        if state[HAS_CURRENT] == 1.0:  # a period without a current leaves its flag as it was
+            _check(state, events, now, CURRENT, j, abs(current) > settings[MAX_CURRENT],
+                   current)
         if state[MODE] == HOLDING and abs(qd) > settings[HOLD_SPEED]:
             _record(state, events, now, UNCOMMANDED, j, qd)
         else:
