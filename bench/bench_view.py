@@ -9,21 +9,23 @@ process subscribes to every channel the view advertises (a viewer connected, so 
 message is encoded and sent). From the first transforms it receives, after a 5 s warm-up,
 it reads both processes' CPU time from
 /proc over ``--duration`` s and prints each as a share of one core, the view's against the
-plant's, and the rate of each channel the client received (the transforms at the display
-rate, not at 1 kHz). Not a test.
+plant's, the view's share per thread name (Python, DDS, the WebSocket server: where its
+time goes), and the rate of each channel the client received (the transforms at the
+display rate, not at 1 kHz). Not a test.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import struct
 import subprocess
 import sys
 import threading
 import time
-from collections import Counter
+from collections import Counter, defaultdict
 from pathlib import Path
 
 from bench_plant_startup import cpu_seconds
@@ -51,6 +53,30 @@ def view_url(log: Path, view: subprocess.Popen[bytes], timeout: float = 120.0) -
             return f'ws://127.0.0.1:{found[1]}'
         time.sleep(0.2)
     raise SystemExit('llrr view printed no address')
+
+
+def thread_seconds(pid: int) -> dict[tuple[int, str], float]:
+    """Return the CPU time of each thread of ``pid`` (s), by (thread id, thread name)."""
+    out = {}
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:
+            stat = (task / 'stat').read_text()
+        except OSError:  # ended meanwhile
+            continue
+        name = stat[stat.index('(') + 1:stat.rindex(')')]
+        fields = stat.rsplit(')', 1)[1].split()
+        out[int(task.name), name] = (int(fields[11]) + int(fields[12])) / os.sysconf(
+            'SC_CLK_TCK')
+    return out
+
+
+def by_name(before: dict[tuple[int, str], float], after: dict[tuple[int, str], float]
+            ) -> dict[str, float]:
+    """Return the CPU time spent between two :func:`thread_seconds` readings, by name."""
+    spent: defaultdict[str, float] = defaultdict(float)
+    for key, seconds in after.items():
+        spent[key[1]] += seconds - before.get(key, 0.0)
+    return dict(spent)
 
 
 def subscribe_all(url: str, counts: Counter[str], stop: threading.Event) -> None:
@@ -103,11 +129,13 @@ def main() -> None:
                 time.sleep(0.2)
             time.sleep(WARMUP)
             start = {p.pid: cpu_seconds(p.pid) for p in (plant, view)}
+            threads = thread_seconds(view.pid)
             received = Counter(counts)
             began = time.monotonic()
             time.sleep(args.duration)
             wall = time.monotonic() - began
             used = {p.pid: cpu_seconds(p.pid) - start[p.pid] for p in (plant, view)}
+            per_thread = by_name(threads, thread_seconds(view.pid))
             rates = {topic: (counts[topic] - received[topic]) / wall for topic in counts}
         finally:
             stop.set()
@@ -121,6 +149,9 @@ def main() -> None:
     print(f'  llrr-plant at 1 kHz   {100 * plant_share:5.1f} % of a core')
     print(f'  llrr view at {args.rate:g} Hz   {100 * view_share:5.1f} % of a core '
           f'({view_share / plant_share:.2f}x the plant)')
+    for name, seconds in sorted(per_thread.items(), key=lambda item: -item[1]):
+        if seconds > 0:
+            print(f'    thread {name:18s} {100 * seconds / wall:5.2f} %')
     for topic in sorted(rates):
         print(f'  received {topic:22s} {rates[topic]:6.1f} /s')
 

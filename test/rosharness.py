@@ -121,6 +121,18 @@ def ros_env(domain: int, **extra: str) -> dict[str, str]:
     return env
 
 
+def lossless_qos(count: int) -> Any:
+    """Return a reliable profile that keeps all ``count`` messages a test sends, unacknowledged.
+
+    A reliable keep-last writer overwrites its oldest message once ``depth`` newer ones wait
+    for an acknowledgement. At load a subscriber (or one whose side of the match is still
+    pending) falls 10 messages behind, so the default depth of 10 loses some.
+    """
+    from rclpy.qos import QoSProfile
+
+    return QoSProfile(depth=count)
+
+
 def script(name: str) -> str:
     """Return the path of console script ``name`` installed beside this interpreter."""
     return str(Path(sys.executable).with_name(name))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import subprocess
@@ -199,3 +200,36 @@ def test_a_report_gif_plays_a_long_run_faster_to_fit_and_a_short_one_at_real_tim
     real_time = animate_exercise(tmp_path / 'real.gif', KNEE_CPM, SHORT_KNEE_CPM, fps=1,
                                  seconds=60.0)
     assert len(gif_frames(real_time)) == math.floor(seconds) + 1
+
+
+def test_a_fault_window_is_shaded_on_the_traces_and_named_in_its_frames(tmp_path):
+    from llrr_sim.faults.spec import parse_fault
+
+    fault = parse_fault({'kind': 'encoder_frozen', 'joint': 'knee', 'onset': 0.4, 'end': 0.6})
+    run = dataclasses.replace(swinging_run(1.0, 101), faults=(fault,))
+    animation = LegAnimation(run, fps=10, speed=1.0)
+    frames = gif_frames(animation.save(tmp_path / 'fault.gif'))
+    height = frames[0].shape[0]
+
+    def pixel(frame, t):
+        """The hip trace's background at run time t: the median down its top tenth."""
+        ax = animation.traces[0]
+        x, _ = ax.transData.transform((t, 0.0))
+        _, low = ax.transAxes.transform((0.0, 0.88))
+        _, high = ax.transAxes.transform((0.0, 0.98))
+        column = frames[frame][int(height - high):int(height - low), int(x)]
+        return np.median(column, axis=0).astype(int)
+
+    shaded, clear = pixel(0, 0.45), pixel(0, 0.25)  # away from the grid's lines at 0.2, 0.4
+    assert tuple(clear) == (255, 255, 255)
+    assert shaded[0] > 230 and shaded[1] < 235 and shaded[0] - shaded[1] > 15  # pale red
+
+    def fault_text(frame):
+        """Pixels of the fault's red in the side view's top tenth (where its name is written)."""
+        _, bottom = animation.side.transAxes.transform((0.0, 0.9))
+        _, top = animation.side.transAxes.transform((0.0, 1.0))
+        top = frames[frame][int(height - top) + 3:int(height - bottom)].astype(int)
+        return int(((top[..., 0] > 180) & (top[..., 1] < 80) & (top[..., 2] < 80)).sum())
+
+    assert fault_text(5) > 30  # t = 0.5 s: inside the window
+    assert fault_text(2) == 0 and fault_text(8) == 0  # before and after it

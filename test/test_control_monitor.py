@@ -27,8 +27,9 @@ KNEE = 1
 PERIOD = 1e-3
 
 
-def setup(*overrides, example='cpm_knee'):
-    s = loader.load([ROOT / 'config/llrr.yaml', ROOT / f'config/{example}.yaml'],
+def setup(*overrides, example='cpm_knee', patient=None):
+    files = [ROOT / 'config/llrr.yaml', ROOT / f'config/{example}.yaml']
+    s = loader.load(files + ([ROOT / f'config/{patient}.yaml'] if patient else []),
                     [loader.parse_assignment(o) for o in overrides])
     plant = s.plant.params
     return plant, Controller(plant, s.control), Simulator(plant, s.plant.integration_step)
@@ -37,25 +38,31 @@ def setup(*overrides, example='cpm_knee'):
 class Loop:
     """The controller and the leg, one control period per :meth:`run` step."""
 
-    def __init__(self, *overrides, example='cpm_knee'):
-        self.plant, self.controller, self.sim = setup(*overrides, example=example)
+    def __init__(self, *overrides, example='cpm_knee', patient=None):
+        self.plant, self.controller, self.sim = setup(*overrides, example=example,
+                                                      patient=patient)
         self.steps = round(PERIOD / self.sim.integration_step)
         self.time, self.position, self.velocity, self.voltage = [], [], [], []
         self.powered = True          # False: the motors get 0 V whatever is commanded
         self.torque = np.zeros(3)    # external joint torque on the leg
         self.frozen = None           # a joint whose position reading stays at its last value
+        self.offset = np.zeros(3)    # added to the position readings
+        self.lost = False            # True: no state arrives, the controller has the last one
         self.late = 0                # periods each command takes to reach the motors
         self._reading = None
+        self._last = None
         self._sent = []
 
     def run(self, seconds):
         for _ in range(round(seconds / PERIOD)):
             s = self.sim.sample()
-            reading = s.position.copy()
+            reading = s.position + self.offset
             if self.frozen is not None and self._reading is not None:
                 reading[self.frozen] = self._reading[self.frozen]
-            self._reading = reading
-            u = self.controller.step(s.time, reading, s.velocity, s.current)
+            if not self.lost or self._last is None:
+                self._reading, self._last = reading, (s.velocity, s.current, s.time)
+            velocity, current, stamp = self._last
+            u = self.controller.step(s.time, self._reading, velocity, current, stamp)
             self.time.append(s.time)
             self.position.append(s.position.copy())
             self.velocity.append(s.velocity.copy())
@@ -172,6 +179,24 @@ def test_interaction_torque_beyond_the_cap_is_a_fault_and_its_estimate_is_the_pu
     assert 8.0 < fault.value < 12.0 + 1.0
 
 
+def test_a_torque_hovering_at_its_cap_is_one_event_not_one_per_crossing():
+    loop = Loop('safety.max_interaction_torque=[30.0, 8.0, 10.0]').run(0.5)
+    # The push alternates above the cap (9.5 N m) and below it, but above 0.8 of it (7.4
+    # N m: the estimate stays within the static friction of 0.9 N m of it, over 6.4).
+    for _ in range(5):
+        loop.torque = np.array([0.0, 9.5, 0.0])
+        loop.run(0.1)
+        loop.torque = np.array([0.0, 7.4, 0.0])
+        loop.run(0.1)
+    events = [e for e in loop.controller.events if e.kind == 'interaction_torque']
+    assert [e.joint for e in events] == ['knee']
+    loop.torque = np.zeros(3)   # well below: over, and a new push is a new event
+    loop.run(0.1)
+    loop.torque = np.array([0.0, 9.5, 0.0])
+    loop.run(0.1)
+    assert sum(e.kind == 'interaction_torque' for e in loop.controller.events) == 2
+
+
 def test_a_frozen_position_reading_while_the_motor_turns_is_a_fault_within_100_ms():
     loop = Loop().run(0.2)
     c = loop.controller
@@ -188,6 +213,76 @@ def test_a_frozen_position_reading_while_the_motor_turns_is_a_fault_within_100_m
 def test_still_joint_with_its_current_at_rest_is_not_frozen():
     loop = Loop().run(2.0)   # holding: the readings are constant where the joints stick
     assert loop.controller.mode == 'holding' and not loop.controller.events
+
+
+def _movement_start():
+    # The small patient's knee CPM as the fault campaign's first onset finds it: 4.5 s after
+    # the start, the knee begins to move from -90 towards -15 deg.
+    loop = Loop(patient='patient_small').run(PERIOD)
+    loop.controller.start_exercise(loop.now)
+    return loop.run(4.5)
+
+
+def _moved_since(loop, t):
+    # Per joint, the largest angle the (true) leg moved from where it was at t.
+    positions, _ = loop.since(t)
+    return np.max(np.abs(positions - positions[0]), axis=0)
+
+
+def test_after_a_frozen_knee_reading_the_hold_holds_on_the_motors_dead_reckoning():
+    loop = _movement_start().run(0.3)   # the knee speeding up
+    c, onset = loop.controller, loop.now
+    loop.frozen = KNEE
+    loop.run(2.0)
+    fault = c.fault
+    assert fault is not None and (fault.kind, fault.joint) == ('frozen_sensor', 'knee')
+    assert onset < fault.time <= onset + 0.1
+    # The knee is held where its motor says it is (the reading stays where it froze):
+    # neither joint moves more than 5 deg (the campaign's drop bar) from the detection on.
+    moved = _moved_since(loop, fault.time)
+    assert np.all(moved < math.radians(5.0)), np.degrees(moved)
+    true_knee = loop.sim.sample().position[KNEE]
+    assert abs(c.state[law.ESTIMATE + KNEE] - true_knee) < math.radians(0.5)
+
+
+def test_after_lost_states_the_blind_hold_keeps_the_torque_that_held_the_leg():
+    loop = _movement_start()
+    c, onset = loop.controller, loop.now
+    loop.lost = True
+    loop.run(2.0)
+    fault = c.fault
+    assert fault is not None and fault.kind == 'stale_state'
+    assert fault.time <= onset + c.config.safety.sensor_timeout + 2 * PERIOD
+    moved = _moved_since(loop, fault.time)
+    assert np.all(moved < math.radians(5.0)), np.degrees(moved)
+
+
+def test_a_position_step_no_joint_can_make_is_an_implausible_position_at_once():
+    loop = _movement_start().run(1.0)   # the knee at about 20 deg/s
+    c, onset = loop.controller, loop.now
+    loop.offset = np.array([0.0, 0.1, 0.0])
+    loop.run(1.0)
+    fault = c.fault
+    assert fault is not None and (fault.kind, fault.joint) == ('implausible_position', 'knee')
+    assert fault.time == pytest.approx(onset, abs=1e-9)
+    # Held on the motor's dead reckoning from the reading before the step (tracking on the
+    # reading would move the knee 5.7 deg off its path): it stops where it is, and the hip
+    # takes the knee's stop within 2 deg.
+    moved = _moved_since(loop, fault.time)
+    assert moved[KNEE] < math.radians(0.5) and np.all(moved < math.radians(2.0))
+    true_knee = loop.sim.sample().position[KNEE]
+    assert abs(c.state[law.ESTIMATE + KNEE] - true_knee) < math.radians(0.5)
+
+
+def test_the_largest_acceleration_is_the_torques_in_bounds_on_the_rotor():
+    plant, c, _ = setup()
+    knee = plant.joints[KNEE]
+    # Table 2: Kg Km 30 A at the knee, the shank (3.1 kg at 0.24 m) and foot (0.25 kg at
+    # 0.48 + 0.165 m) stretched out, the 30 N m interaction cap; on Kg^2 Im.
+    torque = 19.0 * 0.08 * 30.0 + 9.81 * (3.1 * 0.24 + 0.25 * 0.645) + 30.0
+    expected = torque / (19.0 ** 2 * 2.5e-5)
+    assert knee.mass == 3.1 and knee.rotor_inertia == 2.5e-5
+    assert c.settings[law.MAX_ACCELERATION + KNEE] == pytest.approx(expected, rel=1e-9)
 
 
 def test_power_lost_is_detected_and_when_it_returns_the_leg_is_held_where_it_is():
@@ -288,6 +383,10 @@ def test_a_hot_winding_derates_the_motion_voltage_down_to_the_gravity_hold():
     knee = c.plant.joints[KNEE]
     gain = knee.resistance / (knee.gear_ratio * knee.torque_constant)
     hold = abs(gain * gravity_vector(behind, joints, np.array(c.plant.gravity))[KNEE])
+
+    # The reading jumps 5 deg behind at once: no joint can, so open the plausible-position
+    # rule (this test is about the derating alone).
+    c.settings[law.MAX_ACCELERATION:law.MAX_ACCELERATION + 3] = np.inf
 
     def knee_volts(heat, t):
         c.state[law.HEAT + KNEE] = heat

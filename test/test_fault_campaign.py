@@ -22,8 +22,10 @@ pytest.importorskip('distributed')
 from llrr_sim import loader  # noqa: E402
 from llrr_sim.cli.main import main as llrr  # noqa: E402
 from llrr_sim.control.closed_loop import run_exercise  # noqa: E402
+from llrr_sim.control.safety import soft_range  # noqa: E402
 from llrr_sim.exercise.cli import main as exercise_main  # noqa: E402
 from llrr_sim.faults.spec import KIND_NAMES, parse_fault  # noqa: E402
+from llrr_sim.model.packing import COULOMB, GEAR, KM, VISCOUS  # noqa: E402
 from llrr_sim.trials import campaign as cp  # noqa: E402
 from llrr_sim.trials.campaign_report import write_report  # noqa: E402
 from llrr_sim.trials.engine import run_study  # noqa: E402
@@ -53,7 +55,7 @@ def single_faults(checklist: cp.Campaign, tmp_path_factory: pytest.TempPathFacto
     store = cp.open_store(folder, checklist)
     runs = np.arange(len(rows), dtype=np.int64)
     store.write(0, cp.chunk_table(checklist, runs, runs, inputs, rows))
-    write_report(folder, folder / 'report')
+    write_report(folder, folder / 'report', animations=0)  # GIFs: their own test
     return folder, dict(zip(checklist.labels, rows, strict=True))
 
 
@@ -78,10 +80,6 @@ NOT_MET = {
     'supply_sag': 'hazard, no brake',
     'power_loss': 'hazard, no brake',
     # Not met by the controller (control/law.py; reported, not fixed here).
-    'encoder_frozen knee': 'hazard',      # the blind gravity hold computes G at the frozen
-    'states_lost': 'hazard',              # or last reading: the moving knee sinks 14-16 deg
-    'sensor_nan knee': 'hazard',
-    'encoder_offset knee': 'hazard',      # undetectable with one position sensor: 5.8 deg
     'voluntary_push knee': 'hazard',      # the category 2 hold yields: 10.8 deg
     'obstruction knee': 'late detection',        # tracking error, 3.1 s after the onset
     'sustained_resistance knee': 'late detection',
@@ -115,10 +113,9 @@ def test_every_single_fault_meets_the_bars_or_the_report_says_it_is_not_met(
 
 
 #: Of :data:`NOT_MET`, the faults that would lead to a hazard and are not detected within
-#: 100 ms: an offset no single sensor can see, and the patient's and the obstruction's
-#: torques, which the tracking error sees once the leg is 6 deg off (0.2-3.1 s).
-DETECTED_LATE = {'encoder_offset knee', 'obstruction knee', 'sustained_resistance knee',
-                 'voluntary_push knee'}
+#: 100 ms: the patient's and the obstruction's torques, which the tracking error sees once
+#: the leg is 6 deg off (0.2-3.1 s).
+DETECTED_LATE = {'obstruction knee', 'sustained_resistance knee', 'voluntary_push knee'}
 
 
 def test_a_fault_that_would_lead_to_a_hazard_is_detected_within_100_ms(single_faults):
@@ -171,6 +168,44 @@ def test_the_interaction_torque_of_a_held_push_is_the_push():
     np.testing.assert_allclose(torque[still, 1], -push, atol=knee.static_friction)
 
 
+def _bits(values: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(values).view(np.int64)
+
+
+def test_the_measures_compiled_pass_gives_numpys_numbers_bit_for_bit(checklist):
+    # The compiled per-row pass (G(q), the interaction torque, each bar's worst joint, the
+    # drop) stands in for numpy's formulas over the joints, for speed: the campaign's rows
+    # must not move by a bit (signed zeros included).
+    settings = checklist.settings(EXERCISE, PATIENT)
+    plant, control = settings.plant.params, settings.control
+    run = run_exercise(plant, control, settings.plant.integration_step,
+                       faults=(checklist.fault('clonus knee', 4.5),))
+    q, qd, current = run.position, run.velocity, run.current
+    joints, table = cp.pack(plant)
+    hard = np.array([(j.position_min, j.position_max) for j in plant.joints])
+    soft = soft_range(plant, control.safety)
+    caps = np.array(control.safety.max_interaction_torque)
+    ramp = control.controller.friction_velocity
+    gravity, torque, series = cp._row_series(q, qd, current, joints, table, ramp, hard, soft,
+                                             caps)
+    friction = (np.clip(qd / ramp, -1.0, 1.0) * joints[:, COULOMB]
+                + joints[:, VISCOUS] * qd)
+    expected = joints[:, GEAR] * joints[:, KM] * current - cp.gravity_rows(q, joints, table) \
+        - friction
+    assert np.array_equal(_bits(torque), _bits(expected))
+    per_row = (np.max(np.maximum(hard[:, 0] - q, q - hard[:, 1]), axis=1),
+               np.max(np.maximum(soft[:, 0] - q, q - soft[:, 1]), axis=1),
+               np.max(np.abs(qd), axis=1), np.max(np.abs(expected) / caps, axis=1))
+    for got, want in zip(series, per_row, strict=True):
+        assert np.array_equal(_bits(got), _bits(want))
+    start = len(q) // 3
+    for base, pull in ((run.reference[start:], -np.sign(gravity[start:])),   # along the path
+                       (q[start:start + 1], -np.sign(gravity[start:start + 1]))):  # stopped
+        drop = np.zeros(len(q))
+        drop[start:] = np.max((q[start:] - base) * pull, axis=1)
+        assert np.array_equal(_bits(cp._drops(q, start, base, pull)), _bits(drop))
+
+
 def test_the_unguarded_run_has_no_monitor(checklist):
     settings = checklist.settings(EXERCISE, PATIENT)
     fault = checklist.fault('states_lost', 4.5)
@@ -191,6 +226,35 @@ def test_the_replay_command_runs_the_same_case_alone(single_faults, checklist, t
     first = next(e for e in events if e['time'] >= row['onset'] - 1e-9)
     assert first['kind'] == row['detected_by']
     assert first['time'] - row['onset'] == pytest.approx(row['latency'], abs=1e-9)
+
+
+def test_the_worst_run_asked_for_is_animated_and_linked(single_faults, checklist, tmp_path,
+                                                        capsys):
+    from PIL import Image
+
+    folder, _ = single_faults
+    target = tmp_path / 'report'
+    assert llrr(['faults', 'report', str(folder), '-o', str(target), '--animate', '1']) == 0
+    assert 'and 1 GIFs' in capsys.readouterr().out
+    data = json.loads((target / 'report.json').read_text())
+    worst = [cell['worst'] for row in data['matrix'] for outcome, cell in row['cells'].items()
+             if outcome != 'refused']
+    animated = [entry for entry in worst if 'animation' in entry]
+    assert len(animated) == 1
+    entry = animated[0]
+    assert entry['severity'] == max(w['severity'] for w in worst)  # the most severe started
+    assert entry['animation'] == f"worst_1_run_{entry['run']}.gif"
+    assert f"![run {entry['run']}, animated]({entry['animation']})" in (
+        target / 'report.md').read_text()
+    # The run's length decides the frames: at most 5 s of GIF at 10 fps (sped up to fit).
+    settings = checklist.settings(entry['exercise'], entry['patient'])
+    run = run_exercise(settings.plant.params, settings.control,
+                       settings.plant.integration_step,
+                       faults=(checklist.fault(entry['fault'], entry['onset']),))
+    duration = float(run.time[-1] - run.time[0])
+    with Image.open(target / entry['animation']) as gif:
+        assert gif.n_frames == (51 if duration >= 5.0 else math.floor(10 * duration) + 1)
+        assert gif.info['duration'] == 100  # ms per frame
 
 
 def test_a_campaign_runs_on_the_engine_and_resumes(checklist, tmp_path):

@@ -24,7 +24,7 @@ from llrr_sim.faults.spec import (
     parse_fault,
     parse_faults,
 )
-from llrr_sim.model import sampling
+from llrr_sim.model import hybrid, sampling
 from llrr_sim.model.packing import COULOMB, STATIC, pack
 from llrr_sim.model.simulator import Simulator
 from llrr_sim.twin.config import build_config
@@ -55,7 +55,8 @@ def row_at(result, t):
     ({'kind': 'clonus', 'joint': 'elbow', 'onset': 1, 'amplitude': 2},
      "unknown joint 'elbow'"),
     ({'kind': 'clonus', 'joint': 'knee', 'onset': 1}, 'amplitude: required'),
-    ({'kind': 'clonus', 'joint': 'knee', 'onset': 1, 'amplitude': 'x'}, 'expected a number'),
+    ({'kind': 'clonus', 'joint': 'knee', 'onset': 1, 'amplitude': 'x'},
+     "amplitude: needs a finite number, got 'x'"),
     ({'kind': 'command_drop', 'joint': 'all', 'onset': 0, 'probability': 1.5},
      'outside [0, 1]'),
     ({'kind': 'supply_sag', 'joint': 'hip', 'onset': 0, 'voltage': 5},
@@ -151,18 +152,27 @@ def test_a_frozen_encoder_reads_a_constant_and_the_monitor_sees_the_reference_ru
     assert onset < frozen.fault.time <= expected + 1.5 * period
 
 
-def test_an_offset_jump_moves_the_held_leg_by_minus_the_offset():
+def test_an_offset_jump_moves_the_held_leg_by_minus_the_offset_unseen_and_not_seen():
     s, plain = run(duration=None)
     end = plain.motion.duration + 0.1
     offset = 0.03
-    _, shifted = run({'kind': 'encoder_offset', 'joint': 'knee', 'onset': end,
-                      'offset': offset}, duration=end + 3.0)
-    _, reference = run(duration=end + 3.0)
+    jump = {'kind': 'encoder_offset', 'joint': 'knee', 'onset': end, 'offset': offset}
+    # With the plausible-position rule opened (its bound grows with max_current), the
+    # controller holds the reading where it was: the leg moves by -offset.
+    opened = (('safety.max_current', 1e9),)
+    _, shifted = run(jump, duration=end + 3.0, overrides=opened)
+    _, reference = run(duration=end + 3.0, overrides=opened)
     assert shifted.fault is None
     drift = shifted.position[-1] - reference.position[-1]
     assert drift[KNEE] == pytest.approx(-offset, abs=0.05 * offset)
     # The other joints feel the knee's new posture only through the coupling.
     assert abs(drift[HIP]) < 0.02 * offset and abs(drift[ANKLE]) < 0.02 * offset
+    # With it, the step is an implausible position at once, and the leg stays where it is.
+    _, seen = run(jump, duration=end + 3.0)
+    assert seen.fault is not None and seen.fault.kind == 'implausible_position'
+    assert seen.fault.time == pytest.approx(end, abs=s.control.controller.control_period)
+    drift = seen.position[-1] - reference.position[-1]
+    assert np.all(np.abs(drift) < 0.05 * offset)
 
 
 def test_noise_has_its_sigma_and_repeats_with_its_seed():
@@ -382,12 +392,37 @@ def test_clonus_oscillates_at_its_frequency():
     assert freqs[band][np.argmax(power[band])] == pytest.approx(frequency, abs=0.3)
 
 
-def test_a_sustained_resistance_opposes_the_motion():
-    table = fault_table([parse_fault({'kind': 'sustained_resistance', 'joint': 'hip',
-                                      'onset': 0.0, 'torque': 8.0})])
-    torque = [kernels.fault_torque(table, 0.0, (0.0,) * 3, (v, 0.0, 0.0))[HIP]
-              for v in (0.2, -0.2, 0.0, 0.025)]
-    assert torque == [-8.0, 8.0, 0.0, -4.0]
+def test_a_sustained_resistance_is_dry_friction_and_the_knee_does_not_chatter():
+    s = settings()
+    nominal, plant = pack(s.plant.params)
+    resistance, onset = 15.0, 4.5
+    fault = {'kind': 'sustained_resistance', 'joint': 'knee', 'onset': onset,
+             'torque': resistance}
+    table = fault_table([parse_fault(fault)])
+    assert kernels.fault_torque(table, onset, (0.0,) * 3, (0.0, 0.3, 0.0)) == (0.0,) * 3
+    faulted = np.empty_like(nominal)
+    kernels.faulted_joints(table, onset, nominal, faulted)
+    # While the knee slides either way the bearing's torque is the resistance's more,
+    # against the motion.
+    for mode, speed in ((hybrid.SLIP_POS, 0.3), (hybrid.SLIP_NEG, -0.3)):
+        x = np.array([0.0, -0.5, 0.0, 0.0, speed, 0.0, 0.0, 0.0, 0.0])
+        modes = np.array([hybrid.STUCK, mode, hybrid.STUCK])
+        _, plain_torque = hybrid.accelerations(x, modes, nominal, plant)
+        _, faulted_torque = hybrid.accelerations(x, modes, faulted, plant)
+        assert faulted_torque[KNEE] - plain_torque[KNEE] == pytest.approx(
+            -math.copysign(resistance, speed), abs=1e-9)
+    # The campaign's case (the small patient's knee CPM, resisted from the first movement
+    # on, to the end of the run): the knee's speed reverses a few times in all, not every
+    # period (a resistance ramped over 0.05 rad/s, held for the 1 ms period,
+    # flipped it 78 times a second).
+    small = loader.load([ROOT / 'config/llrr.yaml', ROOT / 'config/cpm_knee.yaml',
+                         ROOT / 'config/patient_small.yaml'], [('exercise.repetitions', 1)])
+    result = run_exercise(small.plant.params, small.control, small.plant.integration_step,
+                          faults=[parse_fault(fault)])
+    after = result.time > onset
+    knee = result.velocity[after, KNEE]
+    flips = np.count_nonzero(np.sign(knee[1:]) * np.sign(knee[:-1]) < 0)
+    assert flips / (result.time[-1] - onset) < 2.0
 
 
 # -- the live twin -------------------------------------------------------------------------

@@ -199,6 +199,8 @@ def test_identify_recovers_every_identifiable_parameter_within_5_percent(robot_b
     assert len(identified) >= 18
     for e in identified:
         assert abs(e.value - truth_flat[e.name]) <= 0.05 * abs(truth_flat[e.name]), e
+    # The coarse fit from the linear start explains a robot's bag: no restart.
+    assert (fitted.start, fitted.start_count) == ('the linear start', 1)
     # Not identified: the torque scale (Km), kept at its value, with the reason.
     assert {e.name for e in fitted.estimates if not e.identified} >= {
         'hip.torque_constant', 'knee.torque_constant', 'ankle.torque_constant'}
@@ -221,6 +223,31 @@ def test_the_stated_uncertainty_covers_every_error(robot_bags, fitted):
     # square of error / sigma is 1 for honest sigmas; 0.1 would mean sigmas 3x too large).
     ratios = [(e.value - truth_flat[e.name]) / e.sigma for e in identified]
     assert 0.1 <= float(np.mean(np.square(ratios))) <= 4.0, ratios
+
+
+def test_the_coarse_fit_starts_at_the_regressor_the_base_values_and_their_mix():
+    """The starts are the linear start, the params files' values, and the linear start with
+    the masses and centres of mass (from noisy accelerations) at their base values."""
+    from types import SimpleNamespace
+
+    from llrr_sim.identify.fit import Problem, starts
+
+    names = ['hip.coulomb_friction', 'hip.static_friction', 'hip.mass', 'knee.com_distance']
+    problem = Problem(NOMINAL, names, SimpleNamespace(block=1),  # type: ignore[arg-type]
+                      np.ones(3), None)
+    base = np.array([NOMINAL.hip.coulomb_friction, NOMINAL.hip.static_friction,
+                     NOMINAL.hip.mass, NOMINAL.knee.com_distance])
+    linear = np.array([0.8, 0.5, 1.6, 0.7])
+    found = dict(starts(problem, linear))
+    assert list(found) == ['the linear start', 'the base values',
+                           'the linear start with base masses']
+    np.testing.assert_array_equal(found['the linear start'], linear)
+    np.testing.assert_allclose(problem.values(found['the base values']), base, rtol=1e-15)
+    mixed = problem.values(found['the linear start with base masses'])
+    np.testing.assert_allclose(mixed[:2], problem.values(linear)[:2], rtol=1e-15)
+    np.testing.assert_allclose(mixed[2:], base[2:], rtol=1e-15)
+    # A linear start at the base values is one start, not three.
+    assert len(starts(problem, found['the base values'])) == 1
 
 
 def test_a_joint_that_never_moves_is_reported_unidentified_not_guessed(robot_bags):

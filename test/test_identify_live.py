@@ -152,13 +152,17 @@ def test_excite_raises_the_publish_rate_for_the_recording_and_identify_uses_tele
     assert recording.duration > 0.5 * TRAINING
     assert recording.voltage_source == APPLIED
     assert f'voltages: {APPLIED}' in identified['out']
+    # The coarse fit says which of its starts it went on from.
+    assert re.search(r'^going on from the .* \([123] of 3 starts tried\)$',
+                     identified['out'], re.MULTILINE), identified['out']
 
 
-#: Seen to fail: in 2 of the last 4 recordings (load 5-8) the fit ended in a local minimum
-#: (weighted residuals 21 and 2070 times the noise floor, while the model reproduces the
-#: same bag to 1e-12 rad at the true values): the misfit rule then widens every sigma, most
-#: parameters are reported unidentified and the validation misses by 3-600x. The coarse
-#: fit's start is open (docs/identification.md, Known limits).
+#: Seen to fail: the fit may end in a local minimum on a live bag. The coarse fit restarts
+#: from other starts while its residuals exceed 10 noise floors (a recording at 2070 floors
+#: from the linear start reached the truth from the base values), but on another the coarse
+#: fit ended at 9.65 floors from the linear start (and 4.4-5.4 from the others, none in the
+#: truth's basin): 45 floors on all segments, most parameters unidentified, the validation
+#: missed (docs/identification.md, Known limits).
 LOCAL_MINIMUM = pytest.mark.xfail(reason='the fit may end in a local minimum on a live bag '
                                   '(docs/identification.md, Known limits)', strict=False)
 

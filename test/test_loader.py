@@ -4,6 +4,7 @@ from pathlib import Path
 
 import pytest
 
+from llrr_sim import paramfile
 from llrr_sim.loader import load, load_plant, node_config, parse_assignment
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import PlantParams
@@ -28,6 +29,17 @@ def test_files_overlay_in_order_and_node_settings_are_ignored_silently():
     assert [j.initial_position for j in settings.params.joints] == [0.0, 0.0, 0.0]
     assert settings.integration_step == 0.001
     assert settings.warnings == ()
+
+
+def test_a_load_reads_each_file_once_for_the_plant_and_the_controller(monkeypatch):
+    read = []
+    original = paramfile.read_params_file
+    monkeypatch.setattr(paramfile, 'read_params_file',
+                        lambda path: read.append(Path(path).name) or original(path))
+    files = [CONFIG / 'llrr.yaml', CONFIG / 'patient_small.yaml', CONFIG / 'cpm_knee.yaml']
+    settings = load(files)
+    assert read == ['llrr.yaml', 'patient_small.yaml', 'cpm_knee.yaml']
+    assert settings.plant.patient.enabled and settings.control.exercise.repetitions > 0
 
 
 def test_every_setting_of_the_plant_node_is_ignored_silently(tmp_path):

@@ -10,8 +10,8 @@ from typing import Any
 import pytest
 
 from llrr_sim.nodes.declare import NodeHelp, command_line, ros_arguments
-from llrr_sim.parameters import UnknownParameterError, did_you_mean, format_help
-from llrr_sim.schema import ANY, Kind, ParameterError, ParameterSpec, Rule
+from llrr_sim.parameters import UnknownParameterError, format_help
+from llrr_sim.schema import ANY, Kind, ParameterError, ParameterSpec, Rule, did_you_mean
 
 SPECS = (
     ParameterSpec('rate', 1.0, Kind.DOUBLE, 'Hz', Rule('> 0', lambda v: v > 0, minimum=0.0),

@@ -21,7 +21,7 @@ from bag_helpers import (
     read_with_rosbags,
 )
 from mcap.reader import make_reader
-from rosharness import Harness, fresh_domain, node_process, ros_env, script
+from rosharness import Harness, fresh_domain, lossless_qos, node_process, ros_env, script
 
 from llrr_sim.bag import msgdefs
 from llrr_sim.bag.metadata import read_metadata
@@ -52,7 +52,6 @@ def wait_subscribed(harness, publisher):
 
 
 def test_sigint_after_n_messages_at_1khz_leaves_all_n_with_the_published_bytes(tmp_path):
-    from rclpy.qos import QoSProfile
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
@@ -60,13 +59,13 @@ def test_sigint_after_n_messages_at_1khz_leaves_all_n_with_the_published_bytes(t
     payloads = [joint_state_cdr(i) for i in range(count)]
     with node_process(recorder(bag), domain, log=tmp_path / 'rec.log') as proc, \
             Harness(domain) as harness:
-        states = harness.node.create_publisher(JointState, '/joint_states', QoSProfile(depth=10))
+        states = harness.node.create_publisher(JointState, '/joint_states', lossless_qos(count))
         wait_subscribed(harness, states)
         window_start = time.time_ns()
         publish_paced(states, payloads, 1000.0)
         window_end = time.time_ns()
         # A topic appearing later is recorded too (topics is empty: everything).
-        late = harness.node.create_publisher(Float64, 'late/volts', QoSProfile(depth=10))
+        late = harness.node.create_publisher(Float64, 'late/volts', lossless_qos(20))
         wait_subscribed(harness, late)
         publish_paced(late, [float64_cdr(v) for v in range(20)], 200.0)
         proc.send_signal(signal.SIGINT)
@@ -96,15 +95,14 @@ def test_sigint_after_n_messages_at_1khz_leaves_all_n_with_the_published_bytes(t
 
 
 def test_sigkill_then_recover_keeps_everything_up_to_the_last_flush(tmp_path):
-    from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64
 
     domain, bag, rate, flush = fresh_domain(), tmp_path / 'killed', 1000.0, 0.5
     argv = recorder(bag, f'flush_interval:={flush}', 'max_bag_duration:=0.8', "topics:=['volts']")
     with node_process(argv, domain) as proc, Harness(domain) as harness:
-        volts = harness.node.create_publisher(Float64, 'volts', QoSProfile(depth=10))
-        wait_subscribed(harness, volts)
         published = 2300
+        volts = harness.node.create_publisher(Float64, 'volts', lossless_qos(published))
+        wait_subscribed(harness, volts)
         publish_paced(volts, [float64_cdr(v) for v in range(published)], rate)
         proc.kill()
         proc.wait()
@@ -241,7 +239,6 @@ def test_help_describes_every_parameter_and_starts_no_node(tmp_path):
 
 @pytest.mark.parametrize('compression', ['zstd', 'lz4'])
 def test_max_duration_stops_by_itself_and_splits_compress(tmp_path, compression):
-    from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64
 
     domain, bag = fresh_domain(), tmp_path / 'timed'
@@ -249,7 +246,8 @@ def test_max_duration_stops_by_itself_and_splits_compress(tmp_path, compression)
                     f'compression:={compression}', "topics:=['volts']")
     started = time.monotonic()
     with node_process(argv, domain) as proc, Harness(domain) as harness:
-        volts = harness.node.create_publisher(Float64, 'volts', QoSProfile(depth=10))
+        # 3 s of log time at 500 Hz are 1500 messages; more wait while it writes the bag.
+        volts = harness.node.create_publisher(Float64, 'volts', lossless_qos(4000))
         wait_subscribed(harness, volts)
         sent = 0
         while proc.poll() is None and time.monotonic() < started + 120:

@@ -17,7 +17,7 @@ from bag_helpers import (
     joint_state_cdr,
     write_states_bag,
 )
-from rosharness import Harness, fresh_domain, node_process, ros_env, script
+from rosharness import Harness, fresh_domain, lossless_qos, node_process, ros_env, script
 
 from llrr_sim.bag.reader import BagReader
 from llrr_sim.bag.writer import BagWriter
@@ -45,7 +45,6 @@ def messages_by_topic(bag):
 
 
 def test_record_replay_record_gives_the_same_messages_and_timing(tmp_path):
-    from rclpy.qos import QoSProfile
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
@@ -55,8 +54,9 @@ def test_record_replay_record_gives_the_same_messages_and_timing(tmp_path):
     # Irregular intervals (0.5..1.5 ms) so that a replayer ignoring the timing would show.
     gaps = rng.uniform(0.5e-3, 1.5e-3, 1200)
     with node_process(recorder(first, topics), domain) as rec, Harness(domain) as harness:
-        states = harness.node.create_publisher(JointState, '/joint_states', QoSProfile(depth=10))
-        volts = harness.node.create_publisher(Float64, '/hip/voltage', QoSProfile(depth=10))
+        states = harness.node.create_publisher(JointState, '/joint_states',
+                                               lossless_qos(len(gaps)))
+        volts = harness.node.create_publisher(Float64, '/hip/voltage', lossless_qos(len(gaps)))
         harness.spin_until(lambda: states.get_subscription_count() and
                            volts.get_subscription_count(), timeout=30)
         harness.spin_for(0.3)

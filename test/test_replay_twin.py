@@ -24,7 +24,7 @@ import time
 import numpy as np
 import pytest
 from bag_helpers import JOINT_STATE, deserialize, float64_cdr
-from rosharness import Harness, fresh_domain, node_process, ros_env, script
+from rosharness import Harness, fresh_domain, lossless_qos, node_process, ros_env, script
 
 from llrr_sim.bag.reader import BagReader
 
@@ -71,7 +71,6 @@ def first_torque(efforts):
 
 
 def test_replayed_commands_reproduce_the_recorded_joint_states(tmp_path):
-    from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64
 
     first, second = tmp_path / 'original', tmp_path / 'replayed'
@@ -81,7 +80,7 @@ def test_replayed_commands_reproduce_the_recorded_joint_states(tmp_path):
             node_process(PLANT, domain, log=tmp_path / 'plant1.log'), \
             node_process(recorder(first, RECORDED), domain) as rec, \
             Harness(domain) as harness:
-        publishers = [harness.node.create_publisher(Float64, t, QoSProfile(depth=10))
+        publishers = [harness.node.create_publisher(Float64, t, lossless_qos(150))
                       for t in VOLTAGE_TOPICS]
         harness.spin_until(lambda: all(p.get_subscription_count() >= 2 for p in publishers),
                            timeout=90)

@@ -73,7 +73,14 @@ def test_the_shadow_node_follows_the_robot_and_flags_an_obstruction(tmp_path, ap
                 reports.publish(telemetry({**rows, 'voltage': run.voltage[max(k - 1, 0)]}))
             # A controller answers a state after reading it: the commands follow the
             # prediction of their sample, so they cannot overtake its states.
-            harness.spin_until(lambda: round(t, 6) in predicted, timeout=10)
+            try:
+                harness.spin_until(lambda: round(t, 6) in predicted, timeout=10)
+            except TimeoutError:
+                # Telemetry has no stamp: voltages that overtake the first two samples'
+                # states come before the stream knows the sampling period, and it gives
+                # those samples up (SampleStream) rather than guess whose they are.
+                if not (applied and k < 2):
+                    raise
             # Held from this sample on, as the twin alignment rule says; every other sample
             # all three at once, as llrr-controller sends them.
             command = run.voltage[k + 1] if applied else run.voltage[k]

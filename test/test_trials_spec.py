@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shlex
 import sys
 from pathlib import Path
@@ -130,6 +131,46 @@ def test_a_study_reads_back_from_its_results_folder_with_the_same_fingerprint(tm
     (tmp_path / 'busy' / 'notes.txt').write_text('mine')
     with pytest.raises(StoreError, match='not empty'):
         ResultStore(tmp_path / 'busy', study)
+
+
+def test_a_ctrl_c_at_any_step_of_making_a_results_folder_leaves_one_the_study_resumes_in(
+        tmp_path, monkeypatch):
+    """A KeyboardInterrupt before or after each file operation of a first open (as a Ctrl-C
+    can land between any two bytecodes), then the same study again: it opens the folder.
+    It once found only chunks/, no manifest, and refused the folder as not empty."""
+    study = load_study(write_study(tmp_path))
+    steps: list[str] = []
+    interrupt_at: list[tuple[int, bool]] = []
+
+    def counted(function):
+        def step(*args, **kwargs):
+            steps.append(function.__name__)
+            number = len(steps)  # mkdir(parents=True) counts its parents' after its own
+            if interrupt_at == [(number, False)]:
+                raise KeyboardInterrupt
+            result = function(*args, **kwargs)
+            if interrupt_at == [(number, True)]:
+                raise KeyboardInterrupt
+            return result
+        return step
+
+    monkeypatch.setattr(Path, 'mkdir', counted(Path.mkdir))
+    monkeypatch.setattr(Path, 'write_bytes', counted(Path.write_bytes))
+    monkeypatch.setattr(os, 'replace', counted(os.replace))
+    ResultStore(tmp_path / 'whole', study)
+    total = len(steps)
+    assert total >= 4  # folder, manifest (write, rename), chunks/, study file
+    for number in range(1, total + 1):
+        for after in (False, True):
+            folder = tmp_path / f'out-{number}-{after}'
+            steps.clear()
+            interrupt_at[:] = [(number, after)]
+            with pytest.raises(KeyboardInterrupt):
+                ResultStore(folder, study)
+            interrupt_at.clear()
+            assert [p.name for p in tmp_path.rglob('.*.tmp')] == []  # none left behind
+            store = ResultStore(folder, study)
+            assert (folder / 'manifest.json').exists() and store.finished() == set()
 
 
 @pytest.mark.parametrize(('changes', 'words'), [

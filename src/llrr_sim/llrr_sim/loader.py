@@ -5,8 +5,9 @@ same plant everywhere: the plant node's ``llrr_plant`` sections give the plant p
 the patient (``patient.*``, strapped in by :func:`llrr_sim.patient.apply`) and
 ``integration_step``; the ``llrr_controller`` sections give ``exercise.*``, ``controller.*``
 and ``safety.*``. The order is always: the files in order, then the ``--set`` values, then
-the patient applied, all in :func:`load_plant`, the one builder of the plant: :func:`load`
-and the plant node (:func:`node_config`) build theirs there. The plant node's own settings
+the patient applied, all in one builder of the plant (:func:`load_plant`'s): :func:`load`
+and the plant node (:func:`node_config`) build theirs there, and a load reads each file
+once. The plant node's own settings
 (:data:`PLANT_NODE_SETTINGS`) mean nothing offline and are ignored with a warning.
 
 Errors are of three kinds, all one line: :class:`~llrr_sim.paramfile.ParamsFileError` (a
@@ -24,8 +25,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
 
-import yaml
-
 from llrr_msgs_py.names import CONTROLLER_NODE, PLANT_NODE
 from llrr_sim import schema
 from llrr_sim.control import config as control_config
@@ -37,13 +36,13 @@ from llrr_sim.model.simulator import DEFAULT_INTEGRATION_STEP, validate_integrat
 from llrr_sim.parameters import (
     InputError,
     UnknownParameterError,
-    did_you_mean,
     parse_value,
     split_assignment,
 )
-from llrr_sim.paramfile import ParamsFileError, load_node_sections, load_params_files
+from llrr_sim.paramfile import ParamsFileError, load_node_sections
 from llrr_sim.patient import PatientParams, apply
 from llrr_sim.patient import known_names as patient_names
+from llrr_sim.schema import did_you_mean
 from llrr_sim.twin.config import RUNTIME_SETTINGS, TwinConfig, twin_config
 
 INTEGRATION_STEP: Final = 'integration_step'
@@ -108,23 +107,26 @@ def parse_assignment(text: str) -> Assignment:
     :raises InputError: if ``text`` is neither spelling or the value is not YAML.
     """
     name, raw = split_assignment(text)
-    try:
-        return name, parse_value(raw)
-    except yaml.YAMLError:
-        raise InputError(f'--set {name}: value {raw!r} is not valid YAML') from None
+    return name, parse_value(raw, f'--set {name}')
 
 
 def load_plant(params_files: Iterable[str | Path],
                overrides: Sequence[Assignment] = ()) -> PlantSettings:
     """Return the plant of ``params_files`` (``llrr_plant`` sections) after ``overrides``.
 
-    The one builder of the plant side: :func:`load` and :func:`node_config` build theirs
-    here. Without files the defaults apply (Table 2, :data:`DEFAULT_INTEGRATION_STEP`). A
-    controller name among ``overrides`` is ignored with a warning, as a node setting is.
+    The one builder of the plant side (:func:`load` shares it, with the files it read
+    once for both sides; :func:`node_config` builds here). Without files the defaults apply
+    (Table 2, :data:`DEFAULT_INTEGRATION_STEP`). A controller name among ``overrides`` is
+    ignored with a warning, as a node setting is.
 
     :raises ParamsFileError, ParameterError, InputError: see the module.
     """
     values, _control = load_node_sections(params_files, NODES)
+    return _plant(values, overrides)
+
+
+def _plant(values: dict[str, Any], overrides: Sequence[Assignment]) -> PlantSettings:
+    """Return the plant of the files' plant-side ``values`` (changed here) after ``overrides``."""
     warnings = [f'params file: unknown parameter {name!r} ignored{_suggestions(name)}'
                 for name in sorted(set(values) - plant_names() - PLANT_NODE_SETTINGS)]
     for name, value in overrides:
@@ -152,8 +154,8 @@ def load(params_files: Iterable[str | Path],
     :raises ParamsFileError, ParameterError, InputError: see the module; also a
         control period that is not a whole number of integration steps.
     """
-    plant = load_plant(params_files, [item for item in overrides if not is_control_name(item[0])])
-    control_values = load_params_files(params_files, CONTROLLER_NODE, required=False)
+    plant_values, control_values = load_node_sections(params_files, NODES)  # each file once
+    plant = _plant(plant_values, [item for item in overrides if not is_control_name(item[0])])
     known = control_config.known_names()
     warnings = [f'params file: unknown controller parameter {name!r} ignored'
                 f'{did_you_mean(name, known)}' for name in sorted(set(control_values) - known)]

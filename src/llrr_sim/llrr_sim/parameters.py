@@ -1,4 +1,4 @@
-"""What users type for parameters, without ROS: ``NAME=VALUE``, did-you-mean, help text.
+"""What users type for parameters, without ROS: ``NAME=VALUE``, values, help text.
 
 The parameters themselves are declared in :mod:`llrr_sim.schema`; this module reads the
 values a user gives (``--set``, ``llrr param set``), refuses unknown names in one line
@@ -8,10 +8,9 @@ from its specs (:func:`format_help`).
 
 from __future__ import annotations
 
-import difflib
 import math
 import textwrap
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 from llrr_sim.schema import ParameterSpec
@@ -41,19 +40,23 @@ def split_assignment(text: str) -> tuple[str, str]:
     return name, raw
 
 
-def parse_value(raw: str) -> Any:
-    """Type a value given as text as YAML does (``[0, 0, 0]``, ``false``, ``2``).
+def parse_value(raw: str, name: str) -> Any:
+    """Type the value ``raw`` of ``name`` as YAML does (``[0, 0, 0]``, ``false``, ``2``).
 
     Scalars YAML leaves as strings but that read as numbers (``1e-3``, ``nan``) become
     floats, so exponent notation works and a non-finite value meets the parameter's rule
     instead of a confusing type error. Here, not in the loader, so that ``llrr param set``
     parses as ``--set`` does without importing the model (numba: 2-3 s).
 
-    :raises yaml.YAMLError: if ``raw`` is not YAML.
+    :param name: how the error names the value (``--set hip.mass``).
+    :raises InputError: ``NAME: value '[0, 0' is not valid YAML``.
     """
     import yaml
 
-    return _numbers_from_strings(yaml.safe_load(raw))
+    try:
+        return _numbers_from_strings(yaml.safe_load(raw))
+    except yaml.YAMLError:
+        raise InputError(f'{name}: value {raw!r} is not valid YAML') from None
 
 
 def _numbers_from_strings(value: Any) -> Any:
@@ -65,12 +68,6 @@ def _numbers_from_strings(value: Any) -> Any:
         except ValueError:
             return value
     return value
-
-
-def did_you_mean(name: str, candidates: Iterable[str]) -> str:
-    """Return ``' (did you mean a, b?)'`` for the candidates close to ``name``, else ``''``."""
-    close = difflib.get_close_matches(name, sorted(candidates), n=3, cutoff=0.6)
-    return f' (did you mean {", ".join(close)}?)' if close else ''
 
 
 def format_help(specs: Sequence[ParameterSpec], *, examples: Sequence[str] = (),

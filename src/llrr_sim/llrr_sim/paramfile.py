@@ -14,6 +14,7 @@ from typing import Any
 import yaml
 
 from llrr_msgs_py.names import PLANT_NODE
+from llrr_sim.specfile import yaml_problem
 
 #: A params file: per section key (``/**``, ``llrr_plant``...), its parameters flattened.
 Sections = dict[str, dict[str, Any]]
@@ -102,7 +103,7 @@ def read_params_file(path: str | Path) -> Sections:
     except OSError as error:
         raise ParamsFileError(f'cannot read params file {path}: {error.strerror}') from None
     except yaml.YAMLError as error:
-        raise ParamsFileError(f'params file {path} is not valid YAML: {_one_line(error)}'
+        raise ParamsFileError(f'params file {path} is not valid YAML: {yaml_problem(error)}'
                               ) from None
     if not isinstance(document, Mapping):
         raise ParamsFileError(f'params file {path}: expected a mapping of node names')
@@ -115,12 +116,6 @@ def read_params_file(path: str | Path) -> Sections:
             raise ParamsFileError(f'params file {path}: {key!r}.ros__parameters is not a mapping')
         sections[str(key)] = _flatten(parameters)
     return sections
-
-
-def _one_line(error: yaml.YAMLError) -> str:
-    mark = getattr(error, 'problem_mark', None)
-    problem = getattr(error, 'problem', None) or str(error).splitlines()[0]
-    return f'{problem} at line {mark.line + 1}, column {mark.column + 1}' if mark else problem
 
 
 def _matches(key: str, node_name: str) -> bool:

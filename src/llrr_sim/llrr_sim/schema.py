@@ -14,8 +14,9 @@ The ground floor: imports nothing of the project, so every layer may use it.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any, Final, TypeVar
@@ -312,3 +313,12 @@ def from_flat(values: Mapping[str, Any], base: T, prefix: str = '') -> T:
         return dataclasses.replace(base, **changes)  # type: ignore[type-var]
     except ParameterError as error:  # raised by this class, under its own names
         raise ParameterError(prefix + error.name, error.value, error.rule) from None
+
+
+def did_you_mean(name: str, candidates: Iterable[str]) -> str:
+    """Return ``' (did you mean a, b?)'`` for the candidates close to ``name``, else ``''``.
+
+    For every unknown name a user typed: a parameter, a key of a file, a topic.
+    """
+    close = difflib.get_close_matches(name, sorted(candidates), n=3, cutoff=0.6)
+    return f' (did you mean {", ".join(close)}?)' if close else ''

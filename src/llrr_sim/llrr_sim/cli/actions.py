@@ -208,17 +208,16 @@ def param_set(args: argparse.Namespace, out: TextIO) -> None:
     the words ``llrr-simulate`` uses (``must be a number``). The set service's client is made
     first, so that its discovery overlaps the describe call.
     """
-    import yaml
     from rcl_interfaces.srv import SetParameters
 
     from llrr_sim.client.plant import typed_value
-    from llrr_sim.parameters import parse_value
+    from llrr_sim.parameters import InputError, parse_value
 
     name = args.name
     try:
-        value = parse_value(args.value)
-    except yaml.YAMLError:
-        raise UsageError(f'{name}: value {args.value!r} is not valid YAML') from None
+        value = parse_value(args.value, name)
+    except InputError as error:
+        raise UsageError(str(error)) from None
     with Session('llrr_param') as session:
         client = plant_client(session, args)
         client.prepare(SetParameters, client.service(names.SET_PARAMETERS_SERVICE))

@@ -91,10 +91,9 @@ def check_overrides(overrides: Sequence[str]) -> list[str]:
     :raises UsageError: naming every override that is malformed, unknown (with a
         did-you-mean) or of the wrong type, in one line.
     """
-    import yaml
-
     from llrr_sim.model.errors import ParameterError
-    from llrr_sim.parameters import did_you_mean, parse_value
+    from llrr_sim.parameters import parse_value
+    from llrr_sim.schema import did_you_mean
     from llrr_sim.twin.config import PARAMETER_SPECS
 
     specs = {spec.name: spec for spec in PARAMETER_SPECS}
@@ -113,10 +112,8 @@ def check_overrides(overrides: Sequence[str]) -> list[str]:
                             + (did_you_mean(name, specs) or ' (llrr-plant --help lists them)'))
             continue
         try:
-            specs[name].check(parse_value(raw))
-        except yaml.YAMLError:
-            problems.append(f'{name}: value {raw!r} is not valid YAML')
-        except ParameterError as error:
+            specs[name].check(parse_value(raw, name))
+        except (InputError, ParameterError) as error:
             problems.append(str(error))
     if problems:
         raise UsageError(f'--set: {"; ".join(problems)}')

@@ -135,7 +135,7 @@ def _graph_type(node: Any, topic: str) -> str | None:
 
 
 def _near_topics(node: Any, topic: str) -> str:
-    from llrr_sim.parameters import did_you_mean
+    from llrr_sim.schema import did_you_mean
 
     return did_you_mean(topic, [name for name, _ in node.get_topic_names_and_types()])
 

@@ -26,8 +26,7 @@ from std_srvs.srv import Trigger
 from llrr_msgs_py import names
 from llrr_msgs_py.qos import COMMAND_QOS
 from llrr_sim.client.matching import MatchingStatus, MatchingWait, wait_for_matching
-from llrr_sim.parameters import did_you_mean
-from llrr_sim.schema import Kind, ParameterSpec
+from llrr_sim.schema import Kind, ParameterSpec, did_you_mean
 
 T = TypeVar('T')
 #: Seconds a node may show other services but not the one called before the call fails.

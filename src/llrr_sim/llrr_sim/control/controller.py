@@ -21,6 +21,7 @@ from llrr_sim.control.safety import (
     SafetyEvent,
     check_motion,
     check_posture,
+    max_accelerations,
     soft_range,
 )
 from llrr_sim.control.trajectory import Motion, cpm_motion, hold_motion, sample, stop_motion
@@ -101,6 +102,8 @@ class Controller:
         # command_latency before it.
         late = math.ceil(s.command_latency / c.control_period * (1.0 - 1e-9))
         self.settings[law.LATENCY_OUTPUTS] = 1 + late
+        self.settings[law.MAX_ACCELERATION:law.MAX_ACCELERATION + 3] = max_accelerations(
+            self.plant, s)
 
     # Control period ----------------------------------------------------------------------
 
@@ -214,6 +217,8 @@ class Controller:
         self.state[law.TARGET:law.TARGET + 3] = self.position
         self.state[law.INTEGRAL:law.INTEGRAL + 3] = 0.0
         self.state[law.UNPOWERED:law.UNPOWERED + 3] = 0.0
+        self.state[law.BLIND:law.BLIND + 3] = 0.0
+        self.state[law.ESTIMATE:law.ESTIMATE + 3] = self.position
 
     def _require_ready(self) -> None:
         if self.mode == 'fault':

@@ -89,6 +89,9 @@ REST_TIME: Final = 0.2
 #: sum: at 30 deg/s a frozen reading passes 1 deg in 40 ms (the issue's bar: 100 ms), and
 #: an old transient cannot add up with a new one.
 PLAUSIBILITY_WINDOW: Final = 0.1
+#: A rule checked by :func:`_check` clears its flag only once its measure is below this
+#: share of its limit: a value hovering at the limit is one event, not one per crossing.
+RELEASE: Final = 0.8
 
 # Fault kinds, in the order of their checks.
 RANGE: Final = 0
@@ -103,11 +106,12 @@ FROZEN: Final = 8             # position constant while the motor current shows 
 CURRENT_MISMATCH: Final = 9   # measured current unlike the model's (power lost, open circuit)
 UNCOMMANDED: Final = 10       # motion while none is commanded
 OVERHEATING: Final = 11       # I2t heat of a winding at its continuous limit
-N_KINDS: Final = 12
+IMPLAUSIBLE_POSITION: Final = 12  # a position step no motion of the joint can make
+N_KINDS: Final = 13
 KIND_NAMES: Final = ('range_of_motion', 'speed', 'tracking_error', 'current', 'stale_state',
                      'emergency_stop', 'protective_stop', 'interaction_torque',
                      'frozen_sensor', 'implausible_current', 'motion_without_command',
-                     'overheating')
+                     'overheating', 'implausible_position')
 ALL_JOINTS: Final = -1
 
 # Feedforward choices (config.FEEDFORWARD_CHOICES in this order).
@@ -140,7 +144,8 @@ THERMAL_DERATE: Final = 19
 EMERGENCY_CATEGORY: Final = 20
 STOP_TIME: Final = 21
 LATENCY_OUTPUTS: Final = 22    # outputs one measured period's voltage may come from
-N_SETTINGS: Final = 23
+MAX_ACCELERATION: Final = 23   # per joint (3 slots): the most any torque can accelerate it
+N_SETTINGS: Final = 26
 
 # State slots (three consecutive slots for per-joint values).
 MODE: Final = 0
@@ -187,7 +192,10 @@ PREVIOUS_VELOCITY: Final = STOP_CATEGORY + 28
 MAX_OUTPUTS: Final = MAX_LATENCY_PERIODS + 1
 OUTPUT_COUNT: Final = STOP_CATEGORY + 31
 UNPOWERED: Final = STOP_CATEGORY + 32      # 1: the latched fault found the motor unpowered
-OUTPUTS: Final = STOP_CATEGORY + 35
+BLIND: Final = STOP_CATEGORY + 35         # 1: the joint's position reading is not trusted
+ESTIMATE: Final = STOP_CATEGORY + 38      # dead-reckoned position (docs/safety.md, "blind")
+MOTOR_SPEED: Final = STOP_CATEGORY + 41   # the motor's speed from its voltage equation
+OUTPUTS: Final = STOP_CATEGORY + 44
 N_STATE: Final = OUTPUTS + MAX_OUTPUTS * N_JOINTS
 
 # Event table columns.
@@ -220,6 +228,20 @@ LAST_VOLTAGE: Final = 18
 N_METRICS: Final = 21
 
 
+@njit(cache=True, inline='always')
+def _held_at(state: FloatArray, j: int) -> float:
+    # Where the hold takes joint j to be: its reading, or its estimate if that is not trusted.
+    return float(state[ESTIMATE + j] if state[BLIND + j] == 1.0 else state[POSITION + j])
+
+
+@njit(cache=True, inline='always')
+def _blind(state: FloatArray, j: int) -> None:
+    # Joint j's reading is no longer trusted (until the fault is reset): hold it where the
+    # estimate says it is.
+    state[BLIND + j] = 1.0
+    state[TARGET + j] = state[ESTIMATE + j]
+
+
 @njit(cache=True)
 def _record(state: FloatArray, events: FloatArray, now: float, kind: int, joint: int,
             value: float) -> None:
@@ -238,9 +260,8 @@ def _record(state: FloatArray, events: FloatArray, now: float, kind: int, joint:
         state[FAULT_KIND], state[FAULT_JOINT] = kind, joint
         state[FAULT_VALUE], state[FAULT_TIME] = value, now
         state[STOP_CATEGORY] = STOP_HOLD
-        for j in range(N_JOINTS):
-            state[TARGET + j] = state[POSITION + j]
-            state[INTEGRAL + j] = 0.0
+        for j in range(N_JOINTS):  # the integral stays: the blind hold's bias (_hold_torque)
+            state[TARGET + j] = _held_at(state, j)
 
 
 @njit(cache=True)
@@ -327,7 +348,7 @@ def _monitor(state: FloatArray, events: FloatArray, now: float, settings: Settin
         if state[_flag(STALE, ALL_JOINTS)] == 1.0 and state[MODE] == FAULT:
             # The states are back (a restart, power back): hold where the leg is now.
             for j in range(N_JOINTS):
-                state[TARGET + j] = state[POSITION + j]
+                state[TARGET + j] = _held_at(state, j)
         state[_flag(STALE, ALL_JOINTS)] = 0.0
     for j in range(N_JOINTS):
         q, qd = state[POSITION + j], state[VELOCITY + j]
@@ -349,7 +370,7 @@ def _monitor(state: FloatArray, events: FloatArray, now: float, settings: Settin
             state[_flag(TRACKING_ERROR, j)] = 0.0
         current = state[MOTOR_CURRENT + j]
         if state[HAS_CURRENT] == 1.0:  # a period without a current leaves its flag as it was
-            _check(state, events, now, CURRENT, j, abs(current) > settings[MAX_CURRENT],
+            _check(state, events, now, CURRENT, j, abs(current) / settings[MAX_CURRENT],
                    current)
         if state[MODE] == HOLDING and abs(qd) > settings[HOLD_SPEED]:
             _record(state, events, now, UNCOMMANDED, j, qd)
@@ -359,10 +380,11 @@ def _monitor(state: FloatArray, events: FloatArray, now: float, settings: Settin
 
 @njit(cache=True, inline='always')
 def _check(state: FloatArray, events: FloatArray, now: float, kind: int, j: int,
-           violated: bool, value: float) -> None:
-    if violated:
+           ratio: float, value: float) -> None:
+    # ``ratio``: the rule's measure over its limit.
+    if ratio > 1.0:
         _record(state, events, now, kind, j, value)
-    else:
+    elif ratio < RELEASE:
         state[_flag(kind, j)] = 0.0
 
 
@@ -415,7 +437,7 @@ def _monitor_motors(state: FloatArray, events: FloatArray, now: float, dt: float
                     - row[GEAR] * row[KM] * i)
         state[INTERACTION_TORQUE + j] = external
         _check(state, events, now, INTERACTION, j,
-               abs(external) > settings[MAX_INTERACTION + j], external)
+               abs(external) / settings[MAX_INTERACTION + j], external)
         # The current the applied voltage and the measured speed give (L di/dt + R i = U -
         # Ke Kg qd, solved exactly over the period with the mean of the two speed readings;
         # a frozen position is the next rule's).
@@ -432,7 +454,8 @@ def _monitor_motors(state: FloatArray, events: FloatArray, now: float, dt: float
         highest = _current_after(high, ke * speed, i_before, fade, row[RESISTANCE])
         error = i - highest if i > highest else min(i - lowest, 0.0)
         mismatch = abs(error) > settings[MAX_CURRENT_ERROR]
-        _check(state, events, now, CURRENT_MISMATCH, j, mismatch, error)
+        _check(state, events, now, CURRENT_MISMATCH, j, abs(error) / settings[MAX_CURRENT_ERROR],
+               error)
         if mismatch and state[MODE] == FAULT:
             state[TARGET + j] = q  # no power to hold: when it returns, hold where the leg is
             state[UNPOWERED + j] = 1.0
@@ -444,12 +467,27 @@ def _monitor_motors(state: FloatArray, events: FloatArray, now: float, dt: float
         # the current rule would add up to a false frozen sensor on a leg without power).
         emf = (voltage * dt - row[RESISTANCE] * 0.5 * (i + i_before) * dt
                - row[INDUCTANCE] * (i - i_before)) / ke
+        state[MOTOR_SPEED + j] = emf / dt
         frozen = 0.0
         if moved == 0.0 and not mismatch and state[UNPOWERED + j] == 0.0:
             frozen = state[FROZEN_ANGLE + j] * (1.0 - dt / PLAUSIBILITY_WINDOW) + emf
         state[FROZEN_ANGLE + j] = frozen
-        _check(state, events, now, FROZEN, j, abs(frozen) > settings[PLAUSIBILITY_ANGLE],
-               frozen)
+        # The dead-reckoned position: the reading while it moves and is trusted; the motor's
+        # own motion added up while the reading stays constant, or once it is not trusted.
+        blind = state[BLIND + j] == 1.0
+        state[ESTIMATE + j] = state[ESTIMATE + j] + emf if blind or moved == 0.0 else q
+        frozen_ratio = abs(frozen) / settings[PLAUSIBILITY_ANGLE]
+        if not blind and frozen_ratio > 1.0:
+            _blind(state, j)
+        _check(state, events, now, FROZEN, j, frozen_ratio, frozen)
+        # A step of the reading beyond what the joint's largest acceleration allows from the
+        # measured speeds (a slipped coupling, a miscounted index): the reading is not the
+        # joint's; the estimate goes on from the reading before it, by the motor's motion.
+        step_ratio = abs(moved - speed * dt) / (0.5 * settings[MAX_ACCELERATION + j] * dt * dt)
+        if not blind and step_ratio > 1.0:
+            state[ESTIMATE + j] = state[PREVIOUS_POSITION + j] + emf
+            _blind(state, j)
+        _check(state, events, now, IMPLAUSIBLE_POSITION, j, step_ratio, moved)
         heat = state[HEAT + j]
         heat += ((i / settings[RATED_CURRENT + j]) ** 2 - heat) * dt / settings[WINDING_TIME + j]
         state[HEAT + j] = heat
@@ -506,22 +544,27 @@ def _hold_feedback(j: int, state: FloatArray, gains: Rows, band: float) -> float
     # A spring about the target, which the leg drags along beyond ``band`` either way: a
     # spasm is yielded to beyond kp band and, when it lets go, the leg is returned at most
     # ``band``; a joint nobody pushes stays where it was (within its load over kp). The
-    # target only ever lies where the leg has been.
-    q = state[POSITION + j]
+    # target only ever lies where the leg has been. A joint whose reading is not trusted is
+    # held on its estimate, with the integral it had (the model's error it was holding).
+    q, qd, bias = state[POSITION + j], state[VELOCITY + j], 0.0
+    if state[BLIND + j] == 1.0:
+        q, qd, bias = state[ESTIMATE + j], state[MOTOR_SPEED + j], state[INTEGRAL + j]
     offset = q - state[TARGET + j]
     if offset > band:
         state[TARGET + j] = q - band
     elif offset < -band:
         state[TARGET + j] = q + band
-    return float(gains[j][KP] * (state[TARGET + j] - q) - gains[j][KD] * state[VELOCITY + j])
+    return float(gains[j][KP] * (state[TARGET + j] - q) - gains[j][KD] * qd + bias)
 
 
 @njit(cache=True, inline='always')
 def _hold_torque(state: FloatArray, gains: Rows, joints: JointRows, plant: PlantRow,
-                 band: float, blind: bool) -> Vec:
-    tau = gravity_torques(_slot(state, POSITION), links(joints), _gravity(plant))
-    if blind:  # no trusted posture to feed back: hold against gravity only
-        return tau
+                 band: float, stale: bool) -> Vec:
+    posture = (_held_at(state, 0), _held_at(state, 1), _held_at(state, 2))
+    tau = gravity_torques(posture, links(joints), _gravity(plant))
+    if stale:  # nothing measured: hold against gravity with the integral each joint had
+        return (tau[0] + state[INTEGRAL], tau[1] + state[INTEGRAL + 1],
+                tau[2] + state[INTEGRAL + 2])
     return (tau[0] + _hold_feedback(0, state, gains, band),
             tau[1] + _hold_feedback(1, state, gains, band),
             tau[2] + _hold_feedback(2, state, gains, band))
@@ -583,7 +626,7 @@ def _output(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
             return ZERO
         state[MODE] = HOLDING
         for j in range(N_JOINTS):
-            state[TARGET + j] = position[j]
+            state[TARGET + j] = state[ESTIMATE + j] = position[j]
     _reference(state, segments, now)
     _monitor(state, events, now, settings, soft)
     if accepted and has_current:
@@ -602,10 +645,8 @@ def _output(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
                 state[VOLTAGE + j] = 0.0
                 state[REFERENCE + j] = state[TARGET + j] = state[POSITION + j]
             return ZERO
-        blind = (state[VIOLATED + STALE * N_JOINTS] == 1.0
-                 or state[_flag(FROZEN, 0)] + state[_flag(FROZEN, 1)]
-                 + state[_flag(FROZEN, 2)] > 0.0)
-        tau = _hold_torque(state, gains, joints, plant, settings[MAX_ERROR], blind)
+        stale = state[_flag(STALE, ALL_JOINTS)] == 1.0
+        tau = _hold_torque(state, gains, joints, plant, settings[MAX_ERROR], stale)
         for j in range(N_JOINTS):
             row = joints[j]
             gain = row[RESISTANCE] / (row[GEAR] * row[KM])

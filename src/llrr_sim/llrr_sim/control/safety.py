@@ -61,6 +61,28 @@ def soft_range(plant: PlantParams, safety: SafetyConfig) -> FloatArray:
     return table
 
 
+def max_accelerations(plant: PlantParams, safety: SafetyConfig) -> FloatArray:
+    """Return per joint the largest acceleration any torque in bounds can give it (rad/s^2).
+
+    The monitor's plausible-position rule (``implausible_position``, docs/safety.md): the
+    motor's torque at ``safety.max_current`` (beyond it the current rule fires), gravity with
+    every link beyond the joint stretched out, and the leg's torque at the interaction cap,
+    all on the smallest inertia the joint can have: its rotor through the gear (the links
+    only add to it).
+    """
+    gravity = float(np.linalg.norm(plant.gravity))
+    bounds = np.zeros(len(plant.joints))
+    for j, joint in enumerate(plant.joints):
+        reach, weight = 0.0, 0.0
+        for link in plant.joints[j:]:
+            weight += link.mass * (reach + link.com_distance)
+            reach += link.length
+        torque = (joint.gear_ratio * joint.torque_constant * safety.max_current
+                  + gravity * weight + safety.max_interaction_torque[j])
+        bounds[j] = torque / (joint.gear_ratio ** 2 * joint.rotor_inertia)
+    return bounds
+
+
 def check_posture(name: str, posture: FloatArray, soft: FloatArray) -> None:
     """Refuse ``posture`` (called ``name`` in the message) if it leaves the soft range."""
     for j, joint in enumerate(JOINT_NAMES):

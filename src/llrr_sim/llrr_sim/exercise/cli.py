@@ -143,7 +143,7 @@ def execute(args: argparse.Namespace) -> ExerciseRun:
     _write(args, run, settings, faults)
     if args.animate:
         leg = load_leg(args.params, overrides)
-        animation.animate(from_exercise(run, leg, disturbance, PROG), args.animate)
+        animation.animate(from_exercise(run, leg, disturbance, PROG, faults), args.animate)
     summary = report(run)
     worst = max(summary['joints'].values(), key=lambda metrics: metrics['max_error'])
     print(f'{PROG}: {"completed" if run.completed else "not completed"}, '

@@ -12,7 +12,8 @@ time ``t``; each leaves its inputs alone when no row is active:
   communication);
 * :func:`fault_torque`: joint torque added to the plant (mechanics, patient);
 * :func:`refresh_plant`: the joint table the plant is integrated with (open circuit, power
-  loss and its brake, friction), and the plant state it continues from.
+  loss and its brake, friction, a patient's sustained resistance), and the plant state it
+  continues from.
 
 The compiled closed loop (:func:`llrr_sim.control.law.closed_loop`) calls them once per
 control period from the first onset on (inlined: a call would cost reference counting of the
@@ -70,10 +71,6 @@ CLONUS: Final = 15
 SUSTAINED_RESISTANCE: Final = 16
 VOLUNTARY_PUSH: Final = 17
 N_KINDS: Final = 18
-
-#: Speed (rad/s) over which a sustained resistance ramps from 0 to its full torque: a
-#: resistance opposes the motion, and a step at zero speed would chatter.
-RESISTANCE_RAMP: Final = 0.05
 
 # Work array of :func:`actuated`: the voltage applied last, then a ring of the commands
 # given (time, three voltages), newest at the head.
@@ -258,8 +255,6 @@ def _joint_torque(table: FloatArray, f: int, kind: int, t: float, q: float, qd: 
     if kind == CLONUS:
         amplitude, frequency = table[f, VALUE], table[f, VALUE + 1]
         return float(amplitude * math.sin(2.0 * math.pi * frequency * (t - table[f, ONSET])))
-    if kind == SUSTAINED_RESISTANCE:
-        return float(-table[f, VALUE] * min(max(qd / RESISTANCE_RAMP, -1.0), 1.0))
     if kind == VOLUNTARY_PUSH:
         return float(table[f, VALUE])
     return 0.0
@@ -271,8 +266,8 @@ def fault_torque(table: FloatArray, t: float, position: Vec, velocity: Vec) -> V
 
     An obstruction is a spring ``-k (q - angle)`` on the side ``side`` of its angle; a
     spastic catch resists ``gain (|qd| - threshold)`` above its threshold speed; clonus is
-    ``A sin(2 pi f (t - onset))``; a sustained resistance opposes the motion with its torque
-    (ramped over :data:`RESISTANCE_RAMP`); a voluntary push is a constant torque.
+    ``A sin(2 pi f (t - onset))``; a voluntary push is a constant torque. (A sustained
+    resistance is friction: :func:`faulted_joints`.)
     """
     tau = (0.0, 0.0, 0.0)
     for f in range(table.shape[0]):
@@ -292,8 +287,8 @@ def plant_signature(table: FloatArray, t: float) -> int:
     signature = 0
     for f in range(table.shape[0]):
         kind = int(table[f, KIND])
-        if (kind == OPEN_CIRCUIT or kind == POWER_LOSS or kind == FRICTION_JUMP) \
-                and _active(table, f, t):
+        if (kind == OPEN_CIRCUIT or kind == POWER_LOSS or kind == FRICTION_JUMP
+                or kind == SUSTAINED_RESISTANCE) and _active(table, f, t):
             signature += 1 << f
     return signature
 
@@ -306,7 +301,11 @@ def faulted_joints(table: FloatArray, t: float, nominal: FloatArray, out: FloatA
     inductance: with its current set to zero it stays zero, ``di/dt = (U - R i - Ke Kg qd) /
     L = 0``, and the motor gives no torque and no back-EMF braking. A power loss engages the
     holding brakes, if any: their torque adds to the static and Coulomb friction (the brake
-    slips beyond it). A friction jump adds its torque to both.
+    slips beyond it). A friction jump adds its torque to both, and so does a sustained
+    resistance: a torque that opposes the motion whatever its speed, and holds the joint at
+    rest up to itself, is dry friction, and the plant's stick-slip modes resolve it exactly
+    (as a torque of the speed, held over the control period, it would be either a step at
+    zero speed or, ramped, a damping too stiff for the period: the joint would chatter).
     """
     out[:] = nominal
     for f in range(table.shape[0]):
@@ -322,7 +321,7 @@ def faulted_joints(table: FloatArray, t: float, nominal: FloatArray, out: FloatA
                 out[j, INDUCTANCE] = np.inf
                 out[j, STATIC] += table[f, VALUE + j]
                 out[j, COULOMB] += table[f, VALUE + j]
-            elif kind == FRICTION_JUMP:
+            elif kind == FRICTION_JUMP or kind == SUSTAINED_RESISTANCE:
                 out[j, STATIC] += table[f, VALUE]
                 out[j, COULOMB] += table[f, VALUE]
 

@@ -27,6 +27,8 @@ from numpy.typing import NDArray
 
 from llrr_sim.faults import kernels as k
 from llrr_sim.model.params import JOINT_NAMES
+from llrr_sim.schema import Rule
+from llrr_sim.specfile import Checks
 
 FloatArray = NDArray[np.float64]
 #: The most faults one run may carry (the plant signature is a bit per row).
@@ -35,6 +37,11 @@ MAX_FAULTS: Final = 62
 
 class FaultError(ValueError):
     """A fault is wrong; the one-line message names it and the key."""
+
+
+_check: Final = Checks(FaultError)
+_A_FAULT: Final = Rule('a mapping with kind and onset', lambda v: isinstance(v, Mapping))
+_FAULTS: Final = Rule('a list of faults', lambda v: isinstance(v, list))
 
 
 @dataclass(frozen=True)
@@ -108,8 +115,8 @@ KINDS: Final = (
          'an oscillating torque amplitude sin(2 pi frequency (t - onset)), 5-8 Hz in '
          'patients'),
     Kind('sustained_resistance', 'patient', 'one', (Value('torque', 'N m', low=0.0),),
-         f'the patient resists the motion with torque (ramped over '
-         f'{k.RESISTANCE_RAMP} rad/s of speed)'),
+         'the patient resists the motion with torque, as dry friction: static and Coulomb '
+         'friction both rise by torque while it lasts'),
     Kind('voluntary_push', 'patient', 'one', (Value('torque', 'N m'),),
          'the patient pushes with a constant torque (signed) from onset to end'),
 )
@@ -150,17 +157,8 @@ class Fault:
         return out
 
 
-def _number(value: Any, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise FaultError(f'{key}: expected a number, got {value!r}')
-    number = float(value)
-    if not math.isfinite(number):
-        raise FaultError(f'{key}: must be finite, got {value!r}')
-    return number
-
-
 def _bounded(value: Any, spec: Value, key: str) -> float:
-    number = _number(value, key)
+    number = _check.number(value, key)
     if not spec.low <= number <= spec.high:
         unit = f' {spec.unit}' if spec.unit else ''
         raise FaultError(f'{key}: {number:g}{unit} is outside [{spec.low:g}, {spec.high:g}]')
@@ -188,8 +186,7 @@ def parse_fault(raw: Any, where: str = 'fault') -> Fault:
 
     :raises FaultError: one line naming ``where`` and the key at fault.
     """
-    if not isinstance(raw, Mapping):
-        raise FaultError(f'{where}: expected a mapping with kind and onset, got {raw!r}')
+    _check.need(raw, where, _A_FAULT)
     name = raw.get('kind')
     if name not in _BY_NAME:
         close = difflib.get_close_matches(str(name), KIND_NAMES, n=1)
@@ -204,10 +201,10 @@ def parse_fault(raw: Any, where: str = 'fault') -> Fault:
                              f'(it takes {", ".join(allowed)})')
     if 'onset' not in raw:
         raise FaultError(f'{where}.onset: required (s)')
-    onset = _number(raw['onset'], f'{where}.onset')
+    onset = _check.number(raw['onset'], f'{where}.onset')
     if onset < 0.0:
         raise FaultError(f'{where}.onset: must be >= 0 s, got {onset:g}')
-    end = math.inf if raw.get('end') is None else _number(raw['end'], f'{where}.end')
+    end = math.inf if raw.get('end') is None else _check.number(raw['end'], f'{where}.end')
     if end <= onset:
         raise FaultError(f'{where}.end: must be after the onset ({onset:g} s), got {end:g}')
     values: list[float] = []
@@ -234,9 +231,7 @@ def parse_faults(raw: Any, where: str = 'faults') -> tuple[Fault, ...]:
 
     :raises FaultError: one line naming the entry and the key at fault.
     """
-    items = [raw] if isinstance(raw, Mapping) else raw
-    if not isinstance(items, list):
-        raise FaultError(f'{where}: expected a list of faults, got {raw!r}')
+    items = [raw] if isinstance(raw, Mapping) else _check.need(raw, where, _FAULTS)
     if len(items) > MAX_FAULTS:
         raise FaultError(f'{where}: at most {MAX_FAULTS} faults in one run, got {len(items)}')
     return tuple(parse_fault(item, f'{where}[{n}]') for n, item in enumerate(items))
@@ -248,18 +243,11 @@ def load_faults(path: str | Path) -> tuple[Fault, ...]:
     :raises FaultError: one line naming the file and the entry at fault.
     """
     source = Path(path)
-    try:
-        raw = yaml.safe_load(source.read_text(encoding='utf-8'))
-    except OSError as error:
-        raise FaultError(f'{source}: {error.strerror or error}') from None
-    except yaml.YAMLError as error:
-        raise FaultError(f'{source}: not valid YAML ({str(error).splitlines()[0]})') from None
+    raw = _check.read(source)
     if isinstance(raw, Mapping) and 'faults' in raw:
         raw = raw['faults']
-    try:
+    with _check.naming(source):
         return parse_faults(raw)
-    except FaultError as error:
-        raise FaultError(f'{source}: {error}') from None
 
 
 def parse_entry(text: str) -> Fault:

@@ -8,18 +8,19 @@ measured positions and currents, each divided by its noise floor. Short segments
 sticking joint or a long horizon from making the problem ill-posed; all segments and all
 finite-difference perturbations of one Jacobian run in one batch (threads over the runs).
 
-Residuals are means over blocks of ``FitOptions.residual_period``. Parameters are fitted
-as relative values (value / base value; a static friction freed with its Coulomb friction
-as their difference, so that ``Fs >= Fc`` holds), started from the regressor's linear
-least squares (:mod:`llrr_sim.identify.regressor`), first on segments
-:data:`COARSE_SHORTENING` times shorter (on long ones the cost far from the optimum is a
-narrow valley that trf stops in), then on all. Uncertainty (:func:`covariance`): the
-Gauss-Newton covariance ``s^2 (J^T J)^-1`` at the optimum, ``s^2`` the residual variance,
-inflated by the residuals' integrated autocorrelation time (their samples are not
-independent), or the segment-clustered sandwich if larger, plus the model's discretization
-error (:func:`discretization_bias`, when the recording shows it) and the start-state error
-(:func:`segmentation_spread`), and the Gauss-Newton steps still to come (:func:`finish`
-ends the fit with such steps); no sigma below :data:`RESOLUTION` of its value.
+Residuals are means over blocks of ``FitOptions.residual_period``. Parameters are fitted as
+relative values (value / base value; a static friction freed with its Coulomb friction as their
+difference, so that ``Fs >= Fc`` holds), from a few deterministic starts (:func:`starts`: the
+regressor's linear least squares, :mod:`llrr_sim.identify.regressor`, the base values, and a mix;
+the next only while the fit from the last does not explain the bags), first on segments
+:data:`COARSE_SHORTENING` times shorter (on long ones the cost far from the optimum is a narrow
+valley that trf stops in), then on all. Uncertainty (:func:`covariance`): the Gauss-Newton
+covariance ``s^2 (J^T J)^-1`` at the optimum, ``s^2`` the residual variance, inflated by the
+residuals' integrated autocorrelation time (their samples are not independent), or the
+segment-clustered sandwich if larger, plus the model's discretization error
+(:func:`discretization_bias`, when the recording shows it) and the start-state error
+(:func:`segmentation_spread`), and the Gauss-Newton steps still to come (:func:`finish` ends the
+fit with such steps); no sigma below :data:`RESOLUTION` of its value.
 The default free set is chosen from the central-difference Jacobian at the start:
 candidates in the order of :data:`CANDIDATE_FIELDS`, each kept when its column is not
 (within :data:`MIN_INDEPENDENCE`) a combination of the columns kept before it; the others
@@ -88,6 +89,12 @@ RESOLUTION: Final = 1.0e-6
 #: ends near 1, the twin's own below 0.2; one live bag ended at 300-1500 in a local
 #: minimum (hip static friction 36 % off at 5.6 sigma before this widening).
 MAX_MISFIT: Final = 10.0
+#: The coarse fit restarts from the next start while its weighted residuals (rms, in noise
+#: floors) are larger: then the fit would not explain the bags (:data:`MAX_MISFIT`). Not
+#: lower: on a live bag whose coarse fit ended at 9.65 from the linear start, the restarts
+#: ended at 4.4-5.4, and the best of them went on to values 1.1 % off at 41 sigma (without
+#: the restart: 45 floors on all segments, most parameters honestly unidentified).
+RESTART_MISFIT: Final = MAX_MISFIT
 #: Parameter pairs with a larger |correlation| are named as hard to separate.
 CORRELATION_WARNING: Final = 0.95
 _RELATIVE_STEP: Final = 5.0e-4
@@ -151,6 +158,9 @@ class FitResult:
     #: Bags without applied voltages: the estimated command-to-application delay and its
     #: standard uncertainty, s (``None`` when every bag has its applied voltages).
     command_delay: tuple[float, float] | None = None
+    #: The start the fit went on from (:func:`starts`) and how many were tried.
+    start: str = ''
+    start_count: int = 0
 
 
 def noise_floor(values: FloatArray) -> FloatArray:
@@ -523,6 +533,16 @@ class Problem:
             self._cache = other._cache
             self._seeded = (relative.copy(), jac)
 
+    def misfit(self, relative: FloatArray) -> float:
+        """Return the rms of the weighted residuals at ``relative``, in noise floors.
+
+        (With the start-state directions of ``relative`` itself, unfrozen: misfits of
+        different starts compare on the same footing.)
+        """
+        self._frozen = None
+        residuals = self.residuals(relative)
+        return math.sqrt(float(residuals @ residuals) / residuals.size)
+
     def _at(self, relative: FloatArray) -> tuple[FloatArray, tuple[FloatArray, FloatArray]]:
         if self._cache is None or not np.array_equal(self._cache[0], relative):
             self.residuals(relative)
@@ -704,12 +724,22 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
         problem = carried
     names = problem.names
     end = 'nothing to fit: every parameter is fixed'
+    chosen_start, start_count = '', 0
     if names:
-        # On a third of the segments first, then on all of them from there.
-        coarse = _solve(problem, start, options.max_evaluations)
-        relative = coarse.x
-        log(f'coarse fit on {problem.segments.count} segments of '
-            f'{options.segment / COARSE_SHORTENING:g} s done')
+        # Restarted from the next start while the coarse fit does not explain the bags.
+        tried = []
+        for label, point in starts(problem, start):
+            found = _solve(problem, point, options.max_evaluations).x
+            tried.append((problem.misfit(found), label, found))
+            log(f'coarse fit on {problem.segments.count} segments of '
+                f'{options.segment / COARSE_SHORTENING:g} s from {label}: residuals '
+                f'{tried[-1][0]:.3g} times their noise floor')
+            if tried[-1][0] <= RESTART_MISFIT:
+                break
+        _, chosen_start, relative = min(tried, key=lambda t: t[0])
+        start_count = len(tried)
+        log(f'going on from {chosen_start} ({start_count} of {len(starts(problem, start))} '
+            'starts tried)')
         pinned = _at_bound(problem, relative)
         if pinned.any():  # a bound, not the data, decided it: keep its base value
             for k in np.flatnonzero(pinned).tolist():
@@ -795,7 +825,8 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
                  if name not in still]
     params = problem.params_with(accepted) if names else base
     result = FitResult(params, tuple(estimates), tuple(warnings), noise_position,
-                       noise_current, problem.evaluations, problem.simulated_seconds, delay)
+                       noise_current, problem.evaluations, problem.simulated_seconds, delay,
+                       chosen_start, start_count)
     return result, problem
 
 
@@ -1021,6 +1052,38 @@ def _solve(problem: Problem, start: FloatArray, evaluations: int) -> Any:
     return least_squares(problem.residuals, start, jac=problem.jacobian,
                          bounds=(lower, upper), method='trf', x_scale=1.0,
                          max_nfev=evaluations, xtol=1e-6, ftol=1e-6, gtol=1e-8)
+
+
+#: Fields the regressor estimates from accelerations (noisy; clipped to 0.5-2 times the
+#: base): one start keeps the regressor's friction and motor circuit with these at base.
+#: (From the regressor's start alone a live bag ended in a local minimum, the hip's static
+#: friction 3.8 times the truth at 2070 noise floors; from the base values, at the truth.)
+_INERTIAL_FIELDS: Final = ('mass', 'com_distance', 'inertia')
+
+
+def starts(problem: Problem, linear: FloatArray) -> list[tuple[str, FloatArray]]:
+    """Return the coarse fit's starts (variables) in the order tried, duplicates dropped.
+
+    The coarse fit goes on to the next while its residuals exceed :data:`RESTART_MISFIT`
+    noise floors (it does not explain the bags), and keeps the start whose fit explains them
+    best.
+
+    The regressor's linear start (exact equations for friction and the motor circuit, the
+    masses and centres of mass from filtered accelerations), the base values (the params
+    files: the datasheet), and the linear start with the masses and centres of mass at
+    their base values.
+    """
+    base = problem.variables(problem.base_values.copy())
+    mixed = linear.copy()
+    for k, name in enumerate(problem.names):
+        if name.partition('.')[2] in _INERTIAL_FIELDS:
+            mixed[k] = base[k]
+    found: list[tuple[str, FloatArray]] = []
+    for label, point in (('the linear start', linear), ('the base values', base),
+                         ('the linear start with base masses', mixed)):
+        if not any(np.array_equal(point, other) for _, other in found):
+            found.append((label, point))
+    return found
 
 
 def _carry(problem: Problem, names: list[str], segments: Segments) -> Problem:

@@ -35,9 +35,9 @@ from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
 from llrr_sim.argtypes import EXIT_USAGE, OneLineParser
-from llrr_sim.parameters import UnknownParameterError, did_you_mean, format_help
+from llrr_sim.parameters import UnknownParameterError, format_help
 from llrr_sim.paramfile import ParamsFileError, parameter_sections, read_params_file
-from llrr_sim.schema import Kind, ParameterError, ParameterSpec
+from llrr_sim.schema import Kind, ParameterError, ParameterSpec, did_you_mean
 
 ConfigT = TypeVar('ConfigT')
 UnknownROSArgsError = rclpy_implementation.UnknownROSArgsError

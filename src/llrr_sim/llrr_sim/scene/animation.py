@@ -5,7 +5,8 @@ Frame ``k`` shows the run at time ``start + k * speed / fps`` for ``k = 0 .. K``
 happened. The side view is :func:`llrr_sim.scene.side_view.draw_side_view` of the scene
 description (the same shapes and colours as ``llrr view``); the traces have a moving cursor
 and the safety events as red lines; a frame within :data:`EVENT_MARK` s of run time after
-an event has a red border.
+an event has a red border. A fault injected into the run shades its window on the traces,
+and the frames inside it name the fault in the side view's top corner.
 """
 
 from __future__ import annotations
@@ -23,13 +24,14 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch
 
+from llrr_sim.faults.spec import Fault
 from llrr_sim.model.kinematics import foot_tip, joint_frames, table_frames
 from llrr_sim.model.params import JOINT_NAMES
 from llrr_sim.parameters import InputError
 from llrr_sim.scene.leg import FAULT, SAFETY_TEXT_POSITION, FloatArray, build_scene
 from llrr_sim.scene.run import Run
 from llrr_sim.scene.side_view import LABEL_LAYER, draw_side_view
-from llrr_sim.simulate.plot import JOINT_STYLES
+from llrr_sim.simulate.plot import JOINT_STYLES, shade_windows
 
 #: Output suffixes and what writes them.
 GIF: Final = '.gif'
@@ -132,6 +134,8 @@ class LegAnimation:
                        ha='right', va='bottom', fontsize=7, color='0.4')
         self.side.text(0.02, 0.02, '\n'.join(self._key()), transform=self.side.transAxes,
                        ha='left', va='bottom', fontsize=7, color='0.3', linespacing=1.4)
+        self._fault = self.side.text(0.02, 0.98, '', transform=self.side.transAxes, ha='left',
+                                     va='top', fontsize=9, color=FAULT, fontweight='bold')
 
     def _key(self) -> list[str]:
         """Return what the side view's colours mean, for what this run draws."""
@@ -145,7 +149,14 @@ class LegAnimation:
             lines.append('purple: external torque')
         if run.monitored:
             lines.append('red: safety fault')
+        if run.faults:
+            lines.append('red shade: fault injected')
         return lines
+
+    def _windows(self) -> list[tuple[float, float]]:
+        """Return each fault's window within the run, s (a lasting fault: to the run's end)."""
+        end = self.run.start + self.run.duration
+        return [(fault.onset, min(fault.end, end)) for fault in self.run.faults]
 
     def _draw_traces(self) -> None:
         run = self.run
@@ -167,6 +178,7 @@ class LegAnimation:
                                 xycoords=('data', 'axes fraction'), ha='left', va='top')
             if j < len(JOINT_NAMES) - 1:
                 ax.tick_params(labelbottom=False)
+        shade_windows(self.traces, self._windows())
         self.traces[-1].set_xlabel('time [s]' + (' (pale: reference)' if run.reference
                                                  is not None else ''), fontsize=8)
 
@@ -182,11 +194,14 @@ class LegAnimation:
         for cursor in self._cursors:
             cursor.set_xdata([t, t])
         self._clock.set_text(f't = {t:.2f} s   ({self.timing.speed:g}x)')
+        self._fault.set_text('\n'.join(
+            f'fault injected: {fault_label(fault)}' for fault, (start, end)
+            in zip(self.run.faults, self._windows(), strict=True) if start <= t <= end))
         marked = any(0.0 <= t - event.time <= EVENT_MARK for event in self.run.events)
         for spine in self.side.spines.values():
             spine.set_edgecolor(FAULT if marked else 'black')
             spine.set_linewidth(5.0 if marked else 0.8)
-        return [*self._artists, *self._cursors, self._clock]
+        return [*self._artists, *self._cursors, self._clock, self._fault]
 
     def _joint_names(self, position: FloatArray) -> list[Artist]:
         """Name each joint beside it (which dot is the hip: where the leg hangs from)."""
@@ -238,6 +253,13 @@ class LegAnimation:
                 self.draw(k)
                 writer.grab_frame()
         return target
+
+
+def fault_label(fault: Fault) -> str:
+    """Return a fault as a frame names it: its kind, and its joint if it has one."""
+    described = fault.describe()
+    joint = described.get('joint')
+    return described['kind'] if joint is None else f'{described["kind"]} on {joint}'
 
 
 def animate(run: Run, target: str | Path, fps: int = DEFAULT_FPS,

@@ -4,13 +4,14 @@ A report keeps one row per run, not its time series: a run is rerun (the compile
 loop of ``llrr-exercise``, milliseconds to seconds) and animated. Report GIFs are short
 whatever the run's length: at most :data:`REPORT_SECONDS` of animation, the run sped up to
 fit (never slowed), at :data:`REPORT_FPS`, so a report costs a few seconds per GIF.
-``llrr trial report`` calls :func:`animate_exercise` for its worst runs; a fault campaign's
-report can do the same with its own settings and faults.
+``llrr trial report`` and ``llrr faults report`` both animate their worst runs with
+:func:`animate_worst`, each telling how its runs were set up (:class:`Rerun`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, MutableMapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
 
@@ -41,7 +42,7 @@ def exercise_run(params: Sequence[str | Path], overrides: Sequence[tuple[str, An
     settings = load(params, overrides)
     run = run_exercise(settings.plant.params, settings.control,
                        settings.plant.integration_step, faults=faults)
-    return from_exercise(run, load_leg(params, overrides), title=title)
+    return from_exercise(run, load_leg(params, overrides), title=title, faults=faults)
 
 
 def report_speed(duration: float, seconds: float = REPORT_SECONDS) -> float:
@@ -64,3 +65,30 @@ def animate_exercise(target: str | Path, params: Sequence[str | Path],
     """
     run = exercise_run(params, overrides, faults=faults, title=title)
     return animate(run, target, fps, report_speed(run.duration, seconds))
+
+
+@dataclass(frozen=True)
+class Rerun:
+    """How a report's run was set up: as ``llrr-exercise --params ... --set ... --fault ...``."""
+
+    params: Sequence[str | Path]
+    overrides: Sequence[tuple[str, Any]]
+    faults: Sequence[Fault]
+    title: str
+
+
+def animate_worst(entries: Sequence[MutableMapping[str, Any]], target: Path,
+                  rerun: Callable[[Mapping[str, Any]], Rerun]) -> list[Path]:
+    """Rerun each of a report's worst runs ``entries`` and write its GIF into ``target``.
+
+    ``rerun`` tells an entry's settings; each entry (its ``run`` number) gets the GIF's
+    file name as ``animation``, which the report's Markdown shows beside it.
+    """
+    written = []
+    for rank, entry in enumerate(entries, start=1):
+        name = f'worst_{rank}_run_{entry["run"]}.gif'
+        how = rerun(entry)
+        written.append(animate_exercise(target / name, how.params, how.overrides,
+                                        faults=how.faults, title=how.title))
+        entry['animation'] = name
+    return written

@@ -2,8 +2,8 @@
 
 :class:`Run` holds the joint angles over time and whatever else the run recorded: the
 controller's reference (the ghost leg), the external torque (the disturbance arrows),
-voltages, currents and the safety events. ``llrr animate`` and ``llrr view`` (bag and CSV
-sources) both read runs through :func:`read_run`.
+voltages, currents, the safety events and the faults injected. ``llrr animate`` and
+``llrr view`` (bag and CSV sources) both read runs through :func:`read_run`.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from llrr_sim.control.closed_loop import Disturbance, ExerciseRun
 from llrr_sim.control.safety import SafetyEvent
+from llrr_sim.faults.spec import Fault
 from llrr_sim.model.params import JOINT_NAMES
 from llrr_sim.parameters import InputError
 from llrr_sim.scene.leg import Leg, Posture, SafetyState
@@ -39,7 +40,8 @@ class Run:
     """Joint angles ``position`` (N, 3) at ``time`` (N,), s; the rest (N, 3) when recorded.
 
     ``torque`` is the external joint torque (N m); ``events`` the safety events in time
-    order. Between samples the last one holds.
+    order; ``faults`` the faults injected (their windows are what went wrong). Between
+    samples the last one holds.
     """
 
     leg: Leg
@@ -51,6 +53,7 @@ class Run:
     current: FloatArray | None = None
     events: tuple[SafetyEvent, ...] = ()
     title: str = ''
+    faults: tuple[Fault, ...] = ()
 
     def __post_init__(self) -> None:
         if len(self.time) == 0:
@@ -106,10 +109,10 @@ def held(disturbance: Disturbance | None, time: FloatArray) -> FloatArray | None
 
 
 def from_exercise(run: ExerciseRun, leg: Leg, disturbance: Disturbance | None = None,
-                  title: str = '') -> Run:
-    """Return an ``llrr-exercise`` run held in memory as a :class:`Run`."""
+                  title: str = '', faults: Sequence[Fault] = ()) -> Run:
+    """Return an ``llrr-exercise`` run held in memory, with the ``faults`` injected into it."""
     return Run(leg, run.time, run.position, run.reference, held(disturbance, run.time),
-               run.voltage, run.current, tuple(run.events), title)
+               run.voltage, run.current, tuple(run.events), title, tuple(faults))
 
 
 def read_run(path: str | Path, leg: Leg, disturbance: Disturbance | None = None,

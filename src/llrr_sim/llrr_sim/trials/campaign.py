@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -38,7 +39,6 @@ from typing import Any, Final
 
 import numpy as np
 import pyarrow as pa
-import yaml
 from numba import njit
 from numpy.typing import NDArray
 
@@ -51,7 +51,7 @@ from llrr_sim.loader import LOAD_ERRORS
 from llrr_sim.model.dynamics import gravity_torques, links
 from llrr_sim.model.packing import COULOMB, GEAR, GX, GY, GZ, KM, VISCOUS, joint_rows, pack
 from llrr_sim.model.params import PlantParams
-from llrr_sim.parameters import did_you_mean
+from llrr_sim.specfile import Checks, one_line
 from llrr_sim.trials import sampling
 from llrr_sim.trials.engine import Job
 from llrr_sim.trials.sampling import Choice
@@ -82,6 +82,9 @@ _AT_STOP: Final = 1e-6
 
 class CampaignError(ValueError):
     """A campaign file is unreadable or wrong; the one-line message names the key."""
+
+
+_check: Final = Checks(CampaignError)
 
 
 @dataclass(frozen=True)
@@ -203,46 +206,33 @@ def load_campaign(path: str | Path) -> Campaign:
     :raises CampaignError: one line naming the file and the key at fault.
     """
     source = Path(path)
-    try:
-        raw = yaml.safe_load(source.read_text(encoding='utf-8'))
-    except OSError as error:
-        raise CampaignError(f'{source}: {error.strerror or error}') from None
-    except yaml.YAMLError as error:
-        raise CampaignError(f'{source}: not valid YAML ({_one_line(error)})') from None
-    try:
+    raw = _check.read(source)
+    with _check.naming(source):
         return _parse(source, raw)
-    except CampaignError as error:
-        raise CampaignError(f'{source}: {error}') from None
 
 
 def _parse(source: Path, raw: Any) -> Campaign:
-    top = _mapping(raw, 'the campaign')
-    for key in top:
-        if key not in SECTIONS:
-            raise CampaignError(f'{key}: unknown section{did_you_mean(str(key), SECTIONS)} '
-                                f'(sections: {", ".join(SECTIONS)})')
+    top = _check.mapping(raw, 'the campaign')
+    _check.only(top, SECTIONS)
     robot = _files(source, top.get('robot', []), 'robot', empty=True)
     exercises = _files(source, top.get('exercises'), 'exercises')
     patients = _files(source, top.get('patients'), 'patients')
-    overrides = tuple(_mapping(top.get('set', {}), 'set').items())
-    for name, _ in overrides:
-        if name not in loader.known_names():
-            raise CampaignError(f'set.{name}: unknown parameter'
-                                f'{did_you_mean(str(name), loader.known_names())}')
-    onsets = tuple(_number(value, 'onsets', low=0.0) for value in _list(top.get('onsets'),
-                                                                         'onsets'))
+    overrides = tuple((_check.known(name, 'set', loader.known_names()), value)
+                      for name, value in _check.mapping(top.get('set', {}), 'set').items())
+    onsets = tuple(_check.number(value, 'onsets', low=0.0)
+                   for value in _check.listed(top.get('onsets'), 'onsets'))
     if not onsets or len(set(onsets)) != len(onsets):
         raise CampaignError(f'onsets: needs distinct onsets (s), got {top.get("onsets")!r}')
-    faults = tuple(_fault(entry, n) for n, entry in enumerate(_list(top.get('faults'),
-                                                                    'faults')))
+    faults = tuple(_fault(entry, n) for n, entry in enumerate(_check.listed(top.get('faults'),
+                                                                            'faults')))
     if not faults:
         raise CampaignError('faults: give at least one fault')
     labels = _labels(faults)
-    spec = _mapping(top.get('sampling', {'method': 'grid'}), 'sampling')
+    spec = _check.mapping(top.get('sampling', {'method': 'grid'}), 'sampling')
     method, runs, seed = _sampling(spec, (len(exercises), len(patients), len(faults),
                                           len(onsets)))
-    chunk_size = _count(top.get('chunk_size', 8), 'chunk_size')
-    bars = _bars(_mapping(top.get('bars', {}), 'bars'))
+    chunk_size = _check.count(top.get('chunk_size', 8), 'chunk_size')
+    bars = _bars(_check.mapping(top.get('bars', {}), 'bars'))
     bases = []
     for exercise in exercises:
         for patient in patients:
@@ -252,7 +242,7 @@ def _parse(source: Path, raw: Any) -> Campaign:
                 bases.append(loader.known_values(files))
             except LOAD_ERRORS as error:
                 raise CampaignError(f'{exercise.name} with {patient.name}: '
-                                    f'{_one_line(error)}') from None
+                                    f'{one_line(error)}') from None
     return Campaign(source=source, robot=robot, exercises=exercises, patients=patients,
                     overrides=overrides, onsets=onsets, faults=faults, labels=labels,
                     method=method, runs=runs, seed=seed, chunk_size=chunk_size, bars=bars,
@@ -261,13 +251,13 @@ def _parse(source: Path, raw: Any) -> Campaign:
 
 def _fault(raw: Any, n: int) -> Fault:
     where = f'faults[{n}]'
-    entry = dict(_mapping(raw, where))
+    entry = dict(_check.mapping(raw, where))
     if 'onset' in entry or 'end' in entry:
         raise CampaignError(f'{where}: give no onset or end; the onsets section times every '
                             'fault (duration: s from the onset to its end)')
     duration = entry.pop('duration', None)
     if duration is not None:
-        entry['end'] = _number(duration, f'{where}.duration', low=0.0)
+        entry['end'] = _check.number(duration, f'{where}.duration', low=0.0)
     try:
         return parse_fault({**entry, 'onset': 0.0}, where)
     except FaultError as error:
@@ -286,44 +276,38 @@ def _labels(faults: Sequence[Fault]) -> tuple[str, ...]:
 
 
 def _sampling(spec: Mapping[str, Any], levels: tuple[int, ...]) -> tuple[str, int, int]:
-    for key in spec:
-        if key not in ('method', 'runs', 'seed'):
-            raise CampaignError(f'sampling.{key}: unknown key (allowed: method, runs, seed)')
+    _check.only(spec, ('method', 'runs', 'seed'), 'sampling')
     method = spec.get('method', 'grid')
     if method not in ('grid', 'lhs', 'sobol'):
         raise CampaignError(f'sampling.method: {method!r} is not one of grid, lhs, sobol')
-    seed = _count(spec.get('seed', 0), 'sampling.seed', minimum=0)
+    seed = _check.count(spec.get('seed', 0), 'sampling.seed', minimum=0)
     if method == 'grid':
         size = math.prod(levels)
         if spec.get('runs', size) != size:
             raise CampaignError(f'sampling.runs: this grid has {size} runs, not '
                                 f'{spec["runs"]!r} (leave runs out)')
         return method, size, seed
-    runs = _count(spec.get('runs'), 'sampling.runs')
+    runs = _check.count(spec.get('runs'), 'sampling.runs')
     if method == 'sobol' and runs & (runs - 1):
         raise CampaignError(f"sampling.runs: a Sobol' design needs a power of 2, got {runs}")
     return method, runs, seed
 
 
 def _bars(spec: Mapping[str, Any]) -> Bars:
-    fields = {f.name for f in dataclasses.fields(Bars)}
-    for key in spec:
-        if key not in fields:
-            raise CampaignError(f'bars.{key}: unknown bar{did_you_mean(str(key), fields)} '
-                                f'(bars: {", ".join(sorted(fields))})')
+    _check.only(spec, sorted(f.name for f in dataclasses.fields(Bars)), 'bars')
     values: dict[str, float] = {}
     for key, value in spec.items():
         angle = key in ('soft_range', 'drop')
-        values[key] = _angle(value, f'bars.{key}') if angle else _number(value, f'bars.{key}',
-                                                                        low=0.0)
+        values[key] = (_angle(value, f'bars.{key}') if angle
+                       else _check.number(value, f'bars.{key}', low=0.0))
     return Bars(**values)
 
 
 def _angle(value: Any, key: str) -> float:
     """Return an angle in rad from a number (rad) or a text ``'2 deg'``."""
     if isinstance(value, str) and value.strip().endswith('deg'):
-        return math.radians(_number(_float_text(value.strip()[:-3], key), key, low=0.0))
-    return _number(value, key, low=0.0)
+        return math.radians(_check.number(_float_text(value.strip()[:-3], key), key, low=0.0))
+    return _check.number(value, key, low=0.0)
 
 
 def _float_text(text: str, key: str) -> float:
@@ -334,50 +318,18 @@ def _float_text(text: str, key: str) -> float:
 
 
 def _files(source: Path, value: Any, key: str, *, empty: bool = False) -> tuple[Path, ...]:
-    items = _list(value, key)
+    items = _check.listed(value, key)
     if not items and not empty:
         raise CampaignError(f'{key}: give at least one params file')
     paths = []
     for item in items:
-        if not isinstance(item, str):
-            raise CampaignError(f'{key}: {item!r} is not a file name')
-        path = Path(item).expanduser()
-        path = (path if path.is_absolute() else source.resolve().parent / path).resolve()
+        path = _check.path(source, item, key)
         if not path.is_file():
             raise CampaignError(f'{key}: {item}: no such file')
         paths.append(path)
     if len({p.stem for p in paths}) != len(paths):
         raise CampaignError(f'{key}: two files with the same name; rename one')
     return tuple(paths)
-
-
-def _mapping(value: Any, key: str) -> dict[Any, Any]:
-    if not isinstance(value, dict):
-        raise CampaignError(f'{key}: needs a mapping (name: value), got {value!r}')
-    return value
-
-
-def _list(value: Any, key: str) -> list[Any]:
-    if not isinstance(value, list):
-        raise CampaignError(f'{key}: needs a list, got {value!r}')
-    return value
-
-
-def _number(value: Any, key: str, *, low: float = -math.inf) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value < low:
-        raise CampaignError(f'{key}: needs a finite number >= {low:g}, got {value!r}')
-    return float(value)
-
-
-def _count(value: Any, key: str, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise CampaignError(f'{key}: needs a whole number >= {minimum}, got {value!r}')
-    return value
-
-
-def _one_line(error: BaseException) -> str:
-    return ' '.join(str(error).split())
 
 
 # --- one run ---------------------------------------------------------------------------
@@ -418,23 +370,54 @@ def gravity_rows(position: FloatArray, joints: FloatArray, plant: FloatArray) ->
     return out
 
 
+@njit(cache=True, inline='always')
+def _larger(a: float, b: float) -> float:
+    # numpy's maximum, bit for bit (of two zeros, the first).
+    return a if a >= b else b
+
+
+@njit(cache=True)
+def _row_series(position: FloatArray, velocity: FloatArray, current: FloatArray,
+                joints: FloatArray, plant: FloatArray, ramp: float, hard: FloatArray,
+                soft: FloatArray, caps: FloatArray
+                ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    # One pass over the rows: G(q) (N, 3), the interaction torque (N, 3) and, per row, the
+    # worst joint's excess beyond the hard stops and the soft range, its speed and its
+    # interaction torque over the cap (4, N), joint by joint as np.max(..., axis=1) takes it.
+    n = position.shape[0]
+    gravity, torque, series = np.empty((n, 3)), np.empty((n, 3)), np.empty((4, n))
+    chain = links(joint_rows(joints))
+    pull = (plant[GX], plant[GY], plant[GZ])
+    for k in range(n):
+        g = gravity_torques((position[k, 0], position[k, 1], position[k, 2]), chain, pull)
+        for j in range(3):
+            q, qd = position[k, j], velocity[k, j]
+            friction = (min(max(qd / ramp, -1.0), 1.0) * joints[j, COULOMB]
+                        + joints[j, VISCOUS] * qd)
+            gravity[k, j] = g[j]
+            torque[k, j] = joints[j, GEAR] * joints[j, KM] * current[k, j] - g[j] - friction
+            values = (_larger(hard[j, 0] - q, q - hard[j, 1]),
+                      _larger(soft[j, 0] - q, q - soft[j, 1]), abs(qd),
+                      abs(torque[k, j]) / caps[j])
+            for m in range(4):
+                series[m, k] = values[m] if j == 0 else _larger(series[m, k], values[m])
+    return gravity, torque, series
+
+
 def interaction_torques(position: FloatArray, velocity: FloatArray, current: FloatArray,
-                        joints: FloatArray, plant: FloatArray, ramp: float,
-                        gravity: FloatArray | None = None) -> FloatArray:
+                        joints: FloatArray, plant: FloatArray, ramp: float) -> FloatArray:
     """Return the torque between robot and leg per row and joint (N m), quasi-static.
 
     The motor's torque at the joint beyond what the leg's gravity and the joint's friction
     take, ``Kg Km i - G(q) - F(qd)``: the monitor's estimate (``docs/safety.md``), here of
-    the plant's true state and its true model. ``gravity``: ``G`` of the rows, if known.
+    the plant's true state and its true model.
     """
-    friction = (np.clip(velocity / ramp, -1.0, 1.0) * joints[:, COULOMB]
-                + joints[:, VISCOUS] * velocity)
-    if gravity is None:
-        gravity = gravity_rows(position, joints, plant)
-    torque: FloatArray = joints[:, GEAR] * joints[:, KM] * current - gravity - friction
-    return torque
+    nowhere, free = np.zeros((3, 2)), np.ones(3)
+    return _row_series(position, velocity, current, joints, plant, ramp, nowhere, nowhere,
+                       free)[1]
 
 
+@functools.lru_cache(maxsize=16)  # a chunk asks for its few pairs' again and again
 def unguarded(config: ControlConfig) -> ControlConfig:
     """Return ``config`` with every rule of the monitor opened: nothing fires.
 
@@ -490,28 +473,25 @@ def measure(run: ExerciseRun, fault: Fault, plant: PlantParams, config: ControlC
     soft = soft_range(plant, safety)
     q = run.position
     joints, table = pack(plant)
-    gravity = gravity_rows(q, joints, table)  # the measures' main cost: once
-    torque = np.abs(interaction_torques(q, run.velocity, run.current, joints, table,
-                                        config.controller.friction_velocity, gravity))
+    caps = np.array(safety.max_interaction_torque)
+    # The measures' main cost, G(q) at every row, in one compiled pass with the worst
+    # joint's value per row of each quantity a bar is about.
+    gravity, torque, per_row = _row_series(q, run.velocity, run.current, joints, table,
+                                           config.controller.friction_velocity, hard, soft,
+                                           caps)
     # Stopped: from the posture at the stop. Not stopped: from the commanded path, offset
     # by the tracking error at the onset (a friction dead band is no drop).
     since = run.fault.time if run.fault is not None else fault.onset
     start = min(int(np.searchsorted(run.time, since - 1e-9)), len(run.time) - 1)
     base = (q[start:start + 1] if run.fault is not None
             else run.reference[start:] + (q[start] - run.reference[start]))
-    drop = np.zeros(len(q))
     # Gravity's pull where the leg should be (past the hanging posture it pulls back): at
     # the stop's posture, or along the path (within the tracking bound of the leg's).
     pull = -np.sign(gravity_rows(base, joints, table) if run.fault is not None
                     else gravity[start:])
-    drop[start:] = np.max((q[start:] - base) * pull, axis=1)
-    # Per row, the worst joint's value of each quantity a bar is about.
-    series = {'hard_stop': np.max(np.maximum(hard[:, 0] - q, q - hard[:, 1]), axis=1),
-              'soft_range': np.max(np.maximum(soft[:, 0] - q, q - soft[:, 1]), axis=1),
-              'speed': np.max(np.abs(run.velocity), axis=1),
-              'interaction_torque': np.max(torque / np.array(safety.max_interaction_torque),
-                                           axis=1),
-              'drop': drop}
+    drop = _drops(q, start, base, pull)
+    series = {'hard_stop': per_row[0], 'soft_range': per_row[1], 'speed': per_row[2],
+              'interaction_torque': per_row[3], 'drop': drop}
     limits = {'hard_stop': -_AT_STOP, 'soft_range': bars.soft_range,
               'speed': (1.0 + bars.over_cap) * safety.max_speed,
               'interaction_torque': 1.0 + bars.over_cap, 'drop': bars.drop}
@@ -535,12 +515,27 @@ def measure(run: ExerciseRun, fault: Fault, plant: PlantParams, config: ControlC
         events=','.join(f'{e.kind}@{e.time:.3f}' for e in run.events), stop_category=stop,
         beyond_soft=max(0.0, peak['soft_range']), beyond_hard=max(0.0, peak['hard_stop']),
         hard_stop_hit=bool(broken['hard_stop'].any()), peak_speed=peak['speed'],
-        speed_ratio=peak['speed'] / safety.max_speed, peak_interaction=float(np.max(torque)),
+        speed_ratio=peak['speed'] / safety.max_speed,
+        peak_interaction=float(np.max(np.abs(torque))),
         interaction_ratio=peak['interaction_torque'], drop=peak['drop'], final_state=final,
         hazards=hazards,
         hazard_after=(float(run.time[np.argmax(every)]) - fault.onset if every.any()
                       else math.nan),
         duration=float(run.time[-1]))
+
+
+@njit(cache=True)
+def _drops(position: FloatArray, start: int, base: FloatArray, pull: FloatArray
+           ) -> FloatArray:
+    # Per row, the worst joint's (q - base) pull from row ``start`` on (0 before it); one
+    # row of ``base`` and ``pull`` holds for all, else row k - start is row k's.
+    drop = np.zeros(position.shape[0])
+    for k in range(start, position.shape[0]):
+        b = k - start if base.shape[0] > 1 else 0
+        for j in range(3):
+            value = (position[k, j] - base[b, j]) * pull[b, j]
+            drop[k] = value if j == 0 else _larger(drop[k], value)
+    return drop
 
 
 def no_brake(fault: Fault) -> bool:
@@ -575,7 +570,7 @@ def run_case(campaign: Campaign, exercise: str, patient: str, label: str, onset:
         plant, step = settings.plant.params, settings.plant.integration_step
         run = run_exercise(plant, settings.control, step, faults=(fault,))
     except (MotionRefused, *LOAD_ERRORS) as refusal:
-        return {**row, 'refused': _one_line(refusal), 'outcome': 'refused',
+        return {**row, 'refused': one_line(refusal), 'outcome': 'refused',
                 'simulated': 0.0}
     found = measure(run, fault, plant, settings.control, campaign.bars)
     simulated = found.duration
@@ -585,7 +580,7 @@ def run_case(campaign: Campaign, exercise: str, patient: str, label: str, onset:
         blind = run_exercise(plant, control, step, faults=(fault,))
         would = measure(blind, fault, plant, settings.control, campaign.bars)
         simulated += float(blind.time[-1])
-    values = dataclasses.asdict(found)
+    values = {f.name: getattr(found, f.name) for f in dataclasses.fields(found)}
     values['hazards'] = ','.join(found.hazards)
     return {**row, **values, 'hazard': bool(found.hazards),
             'unguarded_hazards': ','.join(would.hazards),

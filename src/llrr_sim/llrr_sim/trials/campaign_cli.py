@@ -11,8 +11,9 @@ import sys
 from pathlib import Path
 from typing import Final, TextIO
 
-from llrr_sim.argtypes import EXIT_USAGE, count
-from llrr_sim.trials.cli import INSTALL_HINT, run_design
+from llrr_sim.argtypes import EXIT_USAGE
+from llrr_sim.trials.cli import INSTALL_HINT, add_design_command
+from llrr_sim.trials.report_cli import add_animate_option
 
 EPILOG: Final = """\
 llrr faults CAMPAIGN.yaml -o DIR is short for llrr faults run CAMPAIGN.yaml -o DIR.
@@ -42,40 +43,26 @@ detected within bars.detection), safe detected, safe undetected.
 
 def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add the ``faults`` command (actions ``run`` and ``report``) to ``llrr``."""
-    faults = commands.add_parser(
-        'faults', help='fault campaigns: faults x onsets x exercises x patients, on Dask',
+    actions = add_design_command(
+        commands, 'faults', 'campaign',
+        help='fault campaigns: faults x onsets x exercises x patients, on Dask',
         description='Inject faults into closed-loop exercises, one per run, over exercises, '
         'patients and onset times, on a Dask cluster; report the hazards and detection.',
-        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    actions = faults.add_subparsers(dest='faults_command', required=True, metavar='ACTION')
-    run = actions.add_parser(
-        'run', help='run a campaign into a results folder (resumes a stopped one)',
-        description='Run every case of CAMPAIGN.yaml and write one Parquet row per run.',
-        epilog=RUN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    run.add_argument('campaign', type=Path, metavar='CAMPAIGN.yaml', help='the campaign file')
-    run.add_argument('-o', '--output', type=Path, required=True, metavar='DIR',
-                     help='results folder (created; the same one resumes the campaign)')
-    run.add_argument('--scheduler', metavar='tcp://HOST:PORT',
-                     help='use this running Dask cluster instead of a local one')
-    run.add_argument('--workers', type=count, metavar='N',
-                     help='worker processes of the local cluster (default: one per core)')
-    run.set_defaults(func=_run)
+        epilog=EPILOG, run_description='Run every case of CAMPAIGN.yaml and write one Parquet '
+        'row per run.', run_epilog=RUN_EPILOG)
     report = actions.add_parser(
         'report', help='hazard matrix, detection latencies and worst cases of a campaign',
         description='Write report.md (the hazard matrix: fault kind x outcome, the worst case '
         'of each cell with the llrr-exercise command replaying it; what the robot cannot '
-        'meet), report.json and PNGs (detection latencies, the worst case of each kind with '
-        'the fault window shaded) into REPORT.',
+        'meet), report.json, PNGs (detection latencies, the worst case of each kind with '
+        'the fault window shaded) and GIFs (the worst runs animated) into REPORT.',
         epilog=REPORT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     report.add_argument('results', type=Path, metavar='RESULTS',
                         help='the folder llrr faults -o wrote')
     report.add_argument('-o', '--output', type=Path, required=True, metavar='REPORT',
                         help='folder for the report (created if needed)')
+    add_animate_option(report)
     report.set_defaults(func=_report)
-
-
-def _run(args: argparse.Namespace, out: TextIO) -> int:
-    return run_design(args, out, campaign=True)
 
 
 def _report(args: argparse.Namespace, out: TextIO) -> int:
@@ -84,14 +71,14 @@ def _report(args: argparse.Namespace, out: TextIO) -> int:
     except ImportError as error:
         return _fail(f'needs the trials extra ({error.name} is missing): {INSTALL_HINT}')
     try:
-        report = write_report(args.results, args.output)
+        report = write_report(args.results, args.output, args.animate)
     except ReportError as error:
         return _fail(str(error), status=EXIT_USAGE)
     except OSError as error:
         return _fail(f'{error.filename or args.output}: {error.strerror or error}')
     print(f'llrr faults report: {report.runs} runs, {report.hazards} with a hazard '
           f'({report.cannot_meet} the robot cannot meet); wrote {report.markdown} and '
-          f'{len(report.plots)} plots', file=out)
+          f'{len(report.plots)} plots and {len(report.animations)} GIFs', file=out)
     return 0
 
 

@@ -5,12 +5,12 @@ OUTCOMES`) and names the worst run of each cell (the one furthest past its bars,
 latest detected) with the ``llrr-exercise`` command that replays it alone. What the robot
 cannot meet (a hazard with a fault that takes a motor's torque and no brake) is said in
 plain words. The PNGs: detection latency per kind, and the worst run of each kind re-run
-and drawn as time series with the fault window shaded.
+and drawn as time series with the fault window shaded. The most severe of the cells' worst
+runs are re-run and animated as GIFs (``--animate N``, as ``llrr trial report``'s).
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -20,6 +20,7 @@ from typing import Any, Final
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from numpy.typing import NDArray
 
 from llrr_sim.control.closed_loop import run_exercise
 from llrr_sim.control.safety import soft_range
@@ -37,6 +38,7 @@ from llrr_sim.trials.campaign import (
     load_campaign,
     replay_command,
 )
+from llrr_sim.trials.report_markdown import DEFAULT_ANIMATIONS, write_files
 
 #: Outcomes that break a bar of issue 23 part 4 (the others meet every bar).
 NOT_MET: Final = ('hazard', 'hazard, no brake', 'late detection')
@@ -53,6 +55,7 @@ class CampaignReport:
     markdown: Path
     data: Path
     plots: tuple[Path, ...]
+    animations: tuple[Path, ...]
     runs: int
     hazards: int
     cannot_meet: int
@@ -99,7 +102,7 @@ def matrix(campaign: Campaign, frame: pd.DataFrame) -> list[dict[str, Any]]:
     """Return per fault kind (in the kinds' order) the count and worst run of each outcome."""
     score = severity(frame, campaign.bars)
     rows = []
-    for kind in [k for k in KIND_NAMES if k in set(frame['kind'])]:
+    for kind in _kinds(frame):
         runs = frame[frame['kind'] == kind]
         cells = {}
         for outcome in OUTCOMES:
@@ -112,12 +115,22 @@ def matrix(campaign: Campaign, frame: pd.DataFrame) -> list[dict[str, Any]]:
     return rows
 
 
+def _kinds(frame: pd.DataFrame) -> list[str]:
+    """Return the fault kinds that ``frame`` has runs of, in the kinds' order."""
+    return [k for k in KIND_NAMES if k in set(frame['kind'])]
+
+
+def _detections(frame: pd.DataFrame, kind: str) -> tuple[pd.DataFrame, NDArray[np.float64]]:
+    """Return the started runs of fault ``kind`` and the latencies (ms) of those detected."""
+    runs = frame[(frame['kind'] == kind) & (frame['outcome'] != 'refused')]
+    return runs, 1000.0 * runs['latency'].dropna().to_numpy()
+
+
 def latencies(frame: pd.DataFrame) -> dict[str, dict[str, Any]]:
     """Return per fault kind the detection latencies' summary (ms) and detected share."""
     out = {}
-    for kind in [k for k in KIND_NAMES if k in set(frame['kind'])]:
-        runs = frame[(frame['kind'] == kind) & (frame['outcome'] != 'refused')]
-        found = 1000.0 * runs['latency'].dropna().to_numpy()
+    for kind in _kinds(frame):
+        runs, found = _detections(frame, kind)
         out[kind] = {'started': len(runs), 'detected': len(found),
                      'median_ms': float(np.median(found)) if len(found) else None,
                      'max_ms': float(np.max(found)) if len(found) else None,
@@ -175,8 +188,12 @@ def _load(results: Path) -> tuple[Campaign, pd.DataFrame]:
     return campaign, store.read_results(results)
 
 
-def write_report(results: Path, target: Path) -> CampaignReport:
+def write_report(results: Path, target: Path, animations: int = DEFAULT_ANIMATIONS
+                 ) -> CampaignReport:
     """Write ``report.md``, ``report.json`` and the PNGs of the campaign in ``results``.
+
+    The ``animations`` most severe of the cells' worst runs that started are re-run and
+    written as GIFs beside them (:func:`animate_worst`).
 
     :raises ReportError: for a folder that holds no campaign or no finished run.
     :raises OSError: if ``target`` cannot be written.
@@ -192,6 +209,7 @@ def write_report(results: Path, target: Path) -> CampaignReport:
         if worst is not None:
             plots.append(_write(worst_figure(campaign, worst),
                                 target / f'worst_{row["kind"]}.png'))
+    gifs = animate_worst(campaign, _started_worst(rows)[:animations], target)
     bars = campaign.bars
     data = {'results': str(results), 'campaign': str(campaign.source),
             'design_runs': campaign.total_runs, 'runs': len(frame),
@@ -201,34 +219,37 @@ def write_report(results: Path, target: Path) -> CampaignReport:
                      'detection_ms': 1000.0 * bars.detection},
             'matrix': rows, 'latencies': delays, 'cannot_meet': unmet,
             'plots': [p.name for p in plots]}
-    json_path = target / 'report.json'
-    json_path.write_text(json.dumps(_finite(data), indent=2, allow_nan=False) + '\n',
-                         encoding='utf-8')
-    md_path = target / 'report.md'
-    md_path.write_text(markdown(data), encoding='utf-8')
-    return CampaignReport(markdown=md_path, data=json_path, plots=tuple(plots), runs=len(frame),
+    json_path, md_path = write_files(target, data, markdown)
+    return CampaignReport(markdown=md_path, data=json_path, plots=tuple(plots),
+                          animations=tuple(gifs), runs=len(frame),
                           hazards=int(frame['hazard'].sum()),
                           cannot_meet=int((frame['outcome'] == 'hazard, no brake').sum()))
 
 
 def _worst_of_kind(row: Mapping[str, Any]) -> dict[str, Any] | None:
-    started = [cell['worst'] for outcome, cell in row['cells'].items() if outcome != 'refused']
-    return max(started, key=lambda w: (w['severity'], w['latency_ms'] or math.inf),
-               default=None)
+    return next(iter(_started_worst([row])), None)
 
 
-def _finite(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
+def _started_worst(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Return the cells' worst runs that started, most severe first, then latest detected."""
+    started = [cell['worst'] for row in rows for outcome, cell in row['cells'].items()
+               if outcome != 'refused']
+    return sorted(started, key=lambda w: (w['severity'], w['latency_ms'] or math.inf),
+                  reverse=True)
+
+
+def animate_worst(campaign: Campaign, entries: Sequence[dict[str, Any]], target: Path
+                  ) -> list[Path]:
+    """Re-run each worst run of ``entries`` with its fault and write its GIF into ``target``.
+
+    The GIFs are :func:`llrr_sim.scene.rerun.animate_worst`'s, at most a few seconds each.
+    """
+    from llrr_sim.scene import rerun  # matplotlib's animation: only when asked
+
+    return rerun.animate_worst(entries, target, lambda entry: rerun.Rerun(
+        campaign.files(entry['exercise'], entry['patient']), campaign.overrides,
+        [campaign.fault(entry['fault'], entry['onset'])],
+        f"run {entry['run']}: {entry['fault']} at {entry['onset']:g} s, {entry['outcome']}"))
 
 
 def _write(figure: Figure, path: Path) -> Path:
@@ -238,12 +259,11 @@ def _write(figure: Figure, path: Path) -> Path:
 
 def latency_figure(frame: pd.DataFrame, bars: Bars) -> Figure:
     """Return the detection latency of every detected run, one row per fault kind (ms)."""
-    kinds = [k for k in KIND_NAMES if k in set(frame['kind'])]
+    kinds = _kinds(frame)
     figure = Figure(figsize=(8.0, 0.35 * len(kinds) + 1.6), layout='constrained')
     ax = figure.subplots()
     for y, kind in enumerate(kinds):
-        runs = frame[(frame['kind'] == kind) & (frame['outcome'] != 'refused')]
-        found = 1000.0 * runs['latency'].dropna().to_numpy()
+        runs, found = _detections(frame, kind)
         jitter = (np.arange(len(found)) % 5 - 2) * 0.06
         ax.scatter(np.maximum(found, 0.5), y + jitter, s=14, alpha=0.7, color='tab:blue')
         ax.text(1.01, y, f'{len(found)}/{len(runs)}', transform=ax.get_yaxis_transform(),
@@ -350,6 +370,8 @@ def markdown(data: Mapping[str, Any]) -> str:
         lines += [f"[{n}] `{entry['fault']}`, {entry['exercise']}, {entry['patient']}, onset "
                   f"{entry['onset']:g} s: {entry['outcome']}; " + _numbers(entry), '',
                   '```bash', entry['command'], '```', '']
+        if 'animation' in entry:
+            lines += [f"![run {entry['run']}, animated]({entry['animation']})", '']
     lines += ['## Worst run of each fault kind', '']
     lines += [f'![{name}]({name})' for name in data['plots'] if name.startswith('worst_')]
     return '\n'.join(lines) + '\n'

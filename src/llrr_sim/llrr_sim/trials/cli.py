@@ -60,30 +60,45 @@ def expand_shorthand(argv: Sequence[str]) -> list[str]:
 
 def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add the ``trial`` command (actions ``run`` and ``report``) to ``llrr``."""
-    trial = commands.add_parser(
-        'trial', help='virtual trials: one exercise over a sampled population, on Dask',
+    actions = add_design_command(
+        commands, 'trial', 'study',
+        help='virtual trials: one exercise over a sampled population, on Dask',
         description='Run a study of many closed-loop exercises (patients, robots and '
         'controller settings sampled from distributions) on a Dask cluster, and report on it.',
-        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    actions = trial.add_subparsers(dest='trial_command', required=True, metavar='ACTION')
+        epilog=EPILOG, run_description='Run every exercise of STUDY.yaml on a Dask cluster '
+        '(default: a local one, one worker process per core) and write one Parquet row per '
+        'run.', run_epilog=RUN_EPILOG)
+    register_report(actions)
+
+
+def add_design_command(commands: argparse._SubParsersAction[argparse.ArgumentParser],
+                       command: str, design: str, *, help: str, description: str,
+                       epilog: str, run_description: str, run_epilog: str
+                       ) -> argparse._SubParsersAction[argparse.ArgumentParser]:
+    """Add ``llrr trial`` (``design`` 'study') or ``llrr faults`` ('campaign') and its ``run``.
+
+    ``run`` takes the ``design`` file (``STUDY.yaml``, ``CAMPAIGN.yaml``), ``-o DIR``,
+    ``--scheduler`` and ``--workers``, and runs :func:`run_design`.
+
+    :return: the command's actions, for its ``report``.
+    """
+    parser = commands.add_parser(command, help=help, description=description, epilog=epilog,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    actions = parser.add_subparsers(dest=f'{command}_command', required=True, metavar='ACTION')
     run = actions.add_parser(
-        'run', help='run a study into a results folder (resumes a stopped one)',
-        description='Run every exercise of STUDY.yaml on a Dask cluster (default: a local '
-        'one, one worker process per core) and write one Parquet row per run.',
-        epilog=RUN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    run.add_argument('study', type=Path, metavar='STUDY.yaml', help='the study file')
+        'run', help=f'run a {design} into a results folder (resumes a stopped one)',
+        description=run_description, epilog=run_epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    run.add_argument(design, type=Path, metavar=f'{design.upper()}.yaml',
+                     help=f'the {design} file')
     run.add_argument('-o', '--output', type=Path, required=True, metavar='DIR',
-                     help='results folder (created; the same one resumes the study)')
+                     help=f'results folder (created; the same one resumes the {design})')
     run.add_argument('--scheduler', metavar='tcp://HOST:PORT',
                      help='use this running Dask cluster instead of a local one')
     run.add_argument('--workers', type=count, metavar='N',
                      help='worker processes of the local cluster (default: one per core)')
-    run.set_defaults(func=_run)
-    register_report(actions)
-
-
-def _run(args: argparse.Namespace, out: TextIO) -> int:
-    return run_design(args, out, campaign=False)
+    run.set_defaults(func=lambda args, out: run_design(args, out, campaign=design != 'study'))
+    return actions
 
 
 def run_design(args: argparse.Namespace, out: TextIO, *, campaign: bool) -> int:

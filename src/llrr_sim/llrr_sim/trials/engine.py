@@ -33,7 +33,7 @@ from llrr_sim.control.batch import ExerciseCase, Outcome, refused, run_batch
 from llrr_sim.loader import LOAD_ERRORS
 from llrr_sim.trials.sampling import run_seeds
 from llrr_sim.trials.spec import Study
-from llrr_sim.trials.store import ResultStore, chunk_table
+from llrr_sim.trials.store import ResultStore, Stored, chunk_table
 
 #: The loggers that report what a Ctrl-C cut short while the cluster stops.
 _NOISY_LOGGERS = ('distributed', 'tornado', 'asyncio')
@@ -41,17 +41,11 @@ _NOISY_LOGGERS = ('distributed', 'tornado', 'asyncio')
 _IN_FLIGHT_PER_THREAD = 2
 
 
-class Design(Protocol):
-    """What the engine needs of a study (or of a fault campaign, :mod:`.campaign`)."""
+class Design(Stored, Protocol):
+    """What the engine needs of a study (or of a fault campaign, :mod:`.campaign`).
 
-    @property
-    def total_runs(self) -> int: ...  # noqa: D102
-
-    @property
-    def chunk_size(self) -> int: ...  # noqa: D102
-
-    @property
-    def chunks(self) -> int: ...  # noqa: D102
+    What its results folder needs (:class:`~.store.Stored`), and the design's rows.
+    """
 
     @property
     def seed(self) -> int: ...  # noqa: D102

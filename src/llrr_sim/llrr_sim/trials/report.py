@@ -14,7 +14,6 @@ The study's ``report:`` section is checked with the study file
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections.abc import Sequence
@@ -28,7 +27,7 @@ from scipy import stats  # type: ignore[import-untyped]
 
 from llrr_sim.model.params import JOINT_NAMES
 from llrr_sim.trials import plots, store
-from llrr_sim.trials.report_markdown import DEFAULT_ANIMATIONS, markdown, show
+from llrr_sim.trials.report_markdown import DEFAULT_ANIMATIONS, markdown, plain, show, write_files
 from llrr_sim.trials.report_section import (
     INDICATORS,
     METRIC_UNITS,
@@ -210,10 +209,10 @@ def worst_runs(study: Study, frame: pd.DataFrame, outcome: pd.Series,
 
 def _run_entry(study: Study, row: pd.Series, outcome: str, ratio: float) -> dict[str, Any]:
     return {'run': int(row['run']), 'outcome': outcome,
-            'inputs': {n: _plain(row[n]) for n in study.names},
-            'rms_error_deg': {j: _plain(math.degrees(row[f'{j}.rms_error']))
+            'inputs': {n: plain(row[n]) for n in study.names},
+            'rms_error_deg': {j: plain(math.degrees(row[f'{j}.rms_error']))
                               for j in JOINT_NAMES},
-            'rms_over_bar': _plain(ratio), 'safety_events': row['safety_events'],
+            'rms_over_bar': plain(ratio), 'safety_events': row['safety_events'],
             'refused': row['refused'], 'command': store.replay_command(study, row)}
 
 
@@ -225,23 +224,6 @@ def refusals(study: Study, frame: pd.DataFrame, outcome: pd.Series, count: int
                 for i in refused.index[:count]]
     return {'counts': {k: int(v) for k, v in refused.value_counts().items()},
             'examples': examples}
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, (np.floating, float)):
-        return None if not math.isfinite(float(value)) else float(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
-
-
-def _finite(value: Any) -> Any:
-    """Return ``value`` with every NaN or infinite float, at any depth, as ``None``."""
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return _plain(value)
 
 
 def metric_column(frame: pd.DataFrame, outcome: pd.Series, metric: str) -> np.ndarray:
@@ -413,11 +395,7 @@ def write_report(results: Path, target: Path, rms_bar: Any = None,
         'findings': findings(study, frame, outcome, results_),
         'plots': [p.name for p in written],
     }
-    json_path = target / 'report.json'
-    json_path.write_text(json.dumps(_finite(data), indent=2, allow_nan=False) + '\n',
-                         encoding='utf-8')
-    md_path = target / 'report.md'
-    md_path.write_text(markdown(data), encoding='utf-8')
+    json_path, md_path = write_files(target, data, markdown)
     return Report(markdown=md_path, data=json_path, plots=tuple(written),
                   animations=tuple(gifs), runs=len(frame), pass_rate=pass_rate)
 
@@ -426,19 +404,13 @@ def animate_worst(study: Study, entries: Sequence[dict[str, Any]], target: Path
                   ) -> list[Path]:
     """Rerun each worst run of ``entries`` and write its GIF into ``target``.
 
-    Each entry gets the GIF's name as ``animation`` (``report.md`` shows it beside the run);
-    the GIFs are :func:`llrr_sim.scene.rerun.animate_exercise`'s, at most a few seconds.
+    The GIFs are :func:`llrr_sim.scene.rerun.animate_worst`'s, at most a few seconds each.
     """
-    from llrr_sim.scene.rerun import animate_exercise  # numba and matplotlib: only when asked
+    from llrr_sim.scene import rerun  # numba and matplotlib: only when asked
 
-    written = []
-    for rank, entry in enumerate(entries, start=1):
-        name = f'worst_{rank}_run_{entry["run"]}.gif'
-        written.append(animate_exercise(
-            target / name, [], [*study.base, *study.assignments(entry['inputs'])],
-            faults=study.faults, title=f'run {entry["run"]}: {entry["outcome"]}'))
-        entry['animation'] = name
-    return written
+    return rerun.animate_worst(entries, target, lambda entry: rerun.Rerun(
+        [], [*study.base, *study.assignments(entry['inputs'])], study.faults,
+        f'run {entry["run"]}: {entry["outcome"]}'))
 
 
 def _plots(frame: pd.DataFrame, outcome: pd.Series, settings: ReportSettings,

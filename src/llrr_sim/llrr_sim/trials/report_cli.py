@@ -32,6 +32,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='folder for the report (created if needed)')
     parser.add_argument('--rms-bar', metavar='ANGLE',
                         help='override the bar: rad, or "2 deg"')
+    add_animate_option(parser)
+
+
+def add_animate_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--animate N`` (``args.animate``), as the trial and the fault report take it."""
     parser.add_argument('--animate', type=count_or_none, default=DEFAULT_ANIMATIONS,
                         metavar='N', help='rerun the N worst runs and write each as a GIF of '
                         'a few seconds beside the report (default %(default)s; 0: none)')

@@ -1,20 +1,59 @@
 """The Markdown text of a study report (``report.md``), from the data of ``report.json``.
 
 :func:`llrr_sim.trials.report.write_report` computes the report; this module only lays it
-out, so the text can be rebuilt from a ``report.json`` alone. It imports nothing heavy, so the
+out, so the text can be rebuilt from a ``report.json`` alone, and writes both files
+(:func:`write_files`, a fault campaign's report's too). It imports nothing heavy, so the
 report's parser (:mod:`llrr_sim.trials.report_cli`) takes its default from here too.
 """
 
 from __future__ import annotations
 
+import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any, Final
+
+import numpy as np
 
 #: A run passes when every joint's rms error is within this (deg), unless report.rms_bar says.
 DEFAULT_BAR_DEG: Final = 2.0
 #: The worst runs ``llrr trial report`` reruns and animates as GIFs (``--animate N``).
 DEFAULT_ANIMATIONS: Final = 3
+
+
+def plain(value: Any) -> Any:
+    """Return a number as JSON takes it: numpy's as Python's, NaN or infinite as ``None``."""
+    if isinstance(value, (np.floating, float)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def finite(value: Any) -> Any:
+    """Return ``value`` with every number, at any depth, :func:`plain` (tuples as lists)."""
+    if isinstance(value, dict):
+        return {k: finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite(v) for v in value]
+    return plain(value)
+
+
+def write_files(target: Path, data: Mapping[str, Any],
+                text: Callable[[Mapping[str, Any]], str]) -> tuple[Path, Path]:
+    """Write ``report.json`` (``data``, no NaN) and ``report.md`` (``text(data)``) in ``target``.
+
+    :return: the two paths, JSON first.
+    """
+    json_path = target / 'report.json'
+    json_path.write_text(json.dumps(finite(data), indent=2, allow_nan=False) + '\n',
+                         encoding='utf-8')
+    md_path = target / 'report.md'
+    md_path.write_text(text(data), encoding='utf-8')
+    return json_path, md_path
 
 
 def show(value: Any) -> str:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any, Final
 
 from llrr_msgs_py.names import JOINT_NAMES
+from llrr_sim.specfile import Checks
 from llrr_sim.trials.report_markdown import DEFAULT_BAR_DEG
 from llrr_sim.trials.sampling import Choice, Variable
 
@@ -48,6 +49,9 @@ _ANGLE: Final = re.compile(r'^\s*([-+0-9.eE]+)\s*(deg|rad)?\s*$')
 
 class ReportSectionError(ValueError):
     """A wrong ``report:`` key or value; the one-line message names the key."""
+
+
+_check: Final = Checks(ReportSectionError)
 
 
 @dataclass(frozen=True)
@@ -104,26 +108,21 @@ def check_report(section: Mapping[Any, Any], variables: Sequence[Variable]
 
     :raises ReportSectionError: one line naming the wrong key.
     """
-    for key in section:
-        if key not in KEYS:
-            raise ReportSectionError(f'report.{key}: unknown key (keys: {", ".join(KEYS)})')
+    _check.only(section, KEYS, 'report')
     names = tuple(v.name for v in variables)
     bar = parse_bar(section.get('rms_bar', f'{DEFAULT_BAR_DEG} deg'))
     groups = section.get('groups')
-    if groups is not None and not isinstance(groups, list):
-        raise ReportSectionError(f'report.groups: needs a list, got {groups!r}')
+    if groups is not None:
+        _check.listed(groups, 'report.groups')
     axes = section.get('axes')
     numeric = numeric_names(variables)
     if axes is not None and (not isinstance(axes, list) or not 1 <= len(axes) <= 2
                              or any(a not in numeric for a in axes)):
         raise ReportSectionError(f'report.axes: needs one or two numeric varied parameters '
                                  f'({", ".join(numeric)}), got {axes!r}')
-    worst = section.get('worst', DEFAULT_WORST)
-    if isinstance(worst, bool) or not isinstance(worst, int) or worst < 0:
-        raise ReportSectionError(f'report.worst: needs a whole number >= 0, got {worst!r}')
-    metrics = section.get('sensitivity', list(DEFAULT_METRICS))
-    if not isinstance(metrics, list):
-        raise ReportSectionError(f'report.sensitivity: needs a list, got {metrics!r}')
+    worst = _check.count(section.get('worst', DEFAULT_WORST), 'report.worst', minimum=0)
+    metrics = _check.listed(section.get('sensitivity', list(DEFAULT_METRICS)),
+                            'report.sensitivity')
     for metric in metrics:
         if metric not in METRICS:
             raise ReportSectionError(f'report.sensitivity: {metric!r} is not a metric '

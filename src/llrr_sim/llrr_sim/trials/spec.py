@@ -30,13 +30,12 @@ from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from llrr_sim import loader
 from llrr_sim.faults.spec import Fault, FaultError, parse_faults
 from llrr_sim.loader import LOAD_ERRORS, ExerciseSettings
-from llrr_sim.parameters import did_you_mean
+from llrr_sim.specfile import Checks, one_line
 from llrr_sim.trials import sampling
 from llrr_sim.trials.report_section import ReportSectionError, check_report
 from llrr_sim.trials.sampling import Choice, Distribution, FloatArray, Variable
@@ -49,6 +48,9 @@ Assignment = tuple[str, Any]
 
 class SpecError(ValueError):
     """A study file is unreadable or wrong; the one-line message names the key."""
+
+
+_check: Final = Checks(SpecError)
 
 
 @dataclass(frozen=True)
@@ -140,42 +142,35 @@ def load_study(path: str | Path) -> Study:
     :raises SpecError: one line naming the file and the key at fault.
     """
     source = Path(path)
-    try:
-        raw = yaml.safe_load(source.read_text(encoding='utf-8'))
-    except OSError as error:
-        raise SpecError(f'{source}: {error.strerror or error}') from None
-    except yaml.YAMLError as error:
-        raise SpecError(f'{source}: not valid YAML ({_first_line(error)})') from None
-    try:
+    raw = _check.read(source)
+    with _check.naming(source):
         study = _parse(source, raw)
         _try_extremes(study)
-    except SpecError as error:
-        raise SpecError(f'{source}: {error}') from None
     return study
 
 
 def _parse(source: Path, raw: Any) -> Study:
-    top = _mapping(raw, 'the study')
-    for key in top:
-        if key not in SECTIONS:
-            raise SpecError(f'{key}: unknown section{did_you_mean(str(key), SECTIONS)} '
-                            f'(sections: {", ".join(SECTIONS)})')
-    fixed = _mapping(top.get('fixed', {}), 'fixed')
-    _only(fixed, ('params', 'set'), 'fixed')
-    files = tuple(_resolve(source, item) for item in _list(fixed.get('params', []),
-                                                            'fixed.params'))
-    overrides = tuple((_known(name, 'fixed.set'), value)
-                      for name, value in _mapping(fixed.get('set', {}), 'fixed.set').items())
-    varied = _mapping(top.get('varied'), 'varied')
+    top = _check.mapping(raw, 'the study')
+    _check.only(top, SECTIONS)
+    fixed = _check.mapping(top.get('fixed', {}), 'fixed')
+    _check.only(fixed, ('params', 'set'), 'fixed')
+    files = tuple(_check.path(source, item, 'fixed.params')
+                  for item in _check.listed(fixed.get('params', []), 'fixed.params'))
+    known = loader.known_names()
+    overrides = tuple((_check.known(name, 'fixed.set', known), value) for name, value
+                      in _check.mapping(fixed.get('set', {}), 'fixed.set').items())
+    varied = _check.mapping(top.get('varied'), 'varied')
     if not varied:
         raise SpecError('varied: give at least one parameter to vary')
-    variables = tuple(_variable(_known(name, 'varied'), spec) for name, spec in varied.items())
+    variables = tuple(_variable(_check.known(name, 'varied', known), spec)
+                      for name, spec in varied.items())
     for name, _ in overrides:
         if name in varied:
             raise SpecError(f'varied.{name}: also fixed in fixed.set; keep one')
-    method, runs, seed, levels = _sampling(_mapping(top.get('sampling'), 'sampling'), variables)
-    chunk_size = _count(top.get('chunk_size', 16), 'chunk_size')
-    report = _mapping(top.get('report', {}), 'report')
+    method, runs, seed, levels = _sampling(_check.mapping(top.get('sampling'), 'sampling'),
+                                           variables)
+    chunk_size = _check.count(top.get('chunk_size', 16), 'chunk_size')
+    report = _check.mapping(top.get('report', {}), 'report')
     try:
         check_report(report, variables)
     except ReportSectionError as error:
@@ -196,7 +191,7 @@ def _base(files: Sequence[Path], overrides: Sequence[Assignment]) -> tuple[Assig
         loader.load(files, overrides)
         return loader.known_values(files)
     except LOAD_ERRORS as error:
-        raise SpecError(f'fixed: {_first_line(error)}') from None
+        raise SpecError(f'fixed: {one_line(error)}') from None
 
 
 def _try_extremes(study: Study) -> None:
@@ -212,29 +207,29 @@ def _try_extremes(study: Study) -> None:
                 study.settings({**first, variable.name: value})
             except LOAD_ERRORS as error:
                 raise SpecError(f'varied.{variable.name}: the design reaches {value!r}, '
-                                f'which is invalid: {_first_line(error)}') from None
+                                f'which is invalid: {one_line(error)}') from None
 
 
 def _variable(name: str, spec: Any) -> Variable:
     key = f'varied.{name}'
     if isinstance(spec, list):
         return _choice(name, spec, key)
-    spec = _mapping(spec, key)
+    spec = _check.mapping(spec, key)
     family = spec.get('distribution')
     if family == 'choice':
-        _only(spec, ('distribution', 'values'), key)
+        _check.only(spec, ('distribution', 'values'), key)
         return _choice(name, spec.get('values'), f'{key}.values')
     if family not in _SHAPES:
         raise SpecError(f'{key}.distribution: {family!r} is not one of '
                         f'{", ".join([*_SHAPES, "choice"])} (or give a list of values)')
     first, second = _SHAPES[family]
     if family == 'uniform':
-        _only(spec, ('distribution', first, second), key)
+        _check.only(spec, ('distribution', first, second), key)
     else:
-        _only(spec, ('distribution', first, second, 'low', 'high'), key)
-    shape = (_number(spec.get(first), f'{key}.{first}'),
-             _number(spec.get(second), f'{key}.{second}'))
-    low, high = (None if spec.get(k) is None else _number(spec[k], f'{key}.{k}')
+        _check.only(spec, ('distribution', first, second, 'low', 'high'), key)
+    shape = (_check.number(spec.get(first), f'{key}.{first}'),
+             _check.number(spec.get(second), f'{key}.{second}'))
+    low, high = (None if spec.get(k) is None else _check.number(spec[k], f'{key}.{k}')
                  for k in ('low', 'high'))
     if family == 'uniform':
         if not shape[0] < shape[1]:
@@ -249,7 +244,7 @@ def _variable(name: str, spec: Any) -> Variable:
 
 
 def _choice(name: str, values: Any, key: str) -> Choice:
-    options = _list(values, key)
+    options = _check.listed(values, key)
     texts = all(isinstance(v, str) for v in options)
     numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in options)
     if not options or not (texts or numbers):
@@ -261,13 +256,13 @@ def _choice(name: str, values: Any, key: str) -> Choice:
 
 def _sampling(spec: Mapping[str, Any], variables: Sequence[Variable]
               ) -> tuple[str, int, int, int]:
-    _only(spec, ('method', 'runs', 'seed', 'levels'), 'sampling')
+    _check.only(spec, ('method', 'runs', 'seed', 'levels'), 'sampling')
     method = spec.get('method')
     if method not in sampling.METHODS:
         raise SpecError(f'sampling.method: {method!r} is not one of '
                         f'{", ".join(sampling.METHODS)}')
-    seed = _count(spec.get('seed', 0), 'sampling.seed', minimum=0)
-    levels = _count(spec.get('levels', 1), 'sampling.levels')
+    seed = _check.count(spec.get('seed', 0), 'sampling.seed', minimum=0)
+    levels = _check.count(spec.get('levels', 1), 'sampling.levels')
     if method == 'grid':
         size = math.prod(sampling.grid_levels(variables, levels))
         if any(isinstance(v, Distribution) for v in variables) and 'levels' not in spec:
@@ -279,62 +274,9 @@ def _sampling(spec: Mapping[str, Any], variables: Sequence[Variable]
         return method, size, seed, levels
     if 'levels' in spec:
         raise SpecError(f'sampling.levels: only for method grid, not {method}')
-    runs = _count(spec.get('runs'), 'sampling.runs')
+    runs = _check.count(spec.get('runs'), 'sampling.runs')
     if method in ('sobol', 'saltelli') and runs & (runs - 1):
         low = 1 << (runs.bit_length() - 1)
         raise SpecError(f"sampling.runs: a Sobol' design needs a power of 2; {runs} is "
                         f'between {low} and {2 * low}')
     return method, runs, seed, levels
-
-
-def _known(name: Any, section: str) -> str:
-    if not isinstance(name, str) or name not in loader.known_names():
-        raise SpecError(f'{section}.{name}: unknown parameter'
-                        f'{did_you_mean(str(name), loader.known_names())}')
-    return name
-
-
-def _resolve(source: Path, item: Any) -> Path:
-    if not isinstance(item, str):
-        raise SpecError(f'fixed.params: {item!r} is not a file name')
-    path = Path(item).expanduser()
-    return (path if path.is_absolute() else source.resolve().parent / path).resolve()
-
-
-def _mapping(value: Any, key: str) -> dict[Any, Any]:
-    if not isinstance(value, dict):
-        raise SpecError(f'{key}: needs a mapping (name: value), got {value!r}')
-    return value
-
-
-def _list(value: Any, key: str) -> list[Any]:
-    if not isinstance(value, list):
-        raise SpecError(f'{key}: needs a list, got {value!r}')
-    return value
-
-
-def _only(spec: Mapping[str, Any], allowed: Sequence[str], key: str) -> None:
-    for name in spec:
-        if name not in allowed:
-            raise SpecError(f'{key}.{name}: unknown key{did_you_mean(str(name), allowed)} '
-                            f'(allowed: {", ".join(allowed)})')
-
-
-def _number(value: Any, key: str) -> float:
-    try:
-        number = float(value) if not isinstance(value, bool) else math.nan
-    except (TypeError, ValueError):
-        number = math.nan
-    if not math.isfinite(number):
-        raise SpecError(f'{key}: needs a finite number, got {value!r}')
-    return number
-
-
-def _count(value: Any, key: str, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise SpecError(f'{key}: needs a whole number >= {minimum}, got {value!r}')
-    return value
-
-
-def _first_line(error: BaseException) -> str:
-    return ' '.join(str(error).split())

@@ -46,7 +46,10 @@ class StoreError(ValueError):
 
 
 class Stored(Protocol):
-    """What a results folder needs of its study (a :class:`Study` or a fault campaign)."""
+    """What a results folder needs of its study (a :class:`Study` or a fault campaign).
+
+    The engine's :class:`~.engine.Design` is one too, with its rows besides.
+    """
 
     @property
     def source(self) -> Path: ...  # noqa: D102
@@ -122,12 +125,16 @@ class ResultStore:
                 raise StoreError(f'{self.folder} holds the results of another study '
                                  f'({study.source.name} or its params files differ); give '
                                  'another -o folder')
-        elif self.folder.exists() and any(self.folder.iterdir()):
+        elif self.folder.exists() and any(not _is_killed_manifest(item)
+                                          for item in self.folder.iterdir()):
             raise StoreError(f'{self.folder} is not empty and holds no study; give a new or '
                              'empty -o folder')
-        (self.folder / CHUNKS).mkdir(parents=True, exist_ok=True)
-        if not path.exists():  # first, so a folder with any file of ours has a manifest
+        # The manifest before anything else of ours: a Ctrl-C at any point leaves the folder
+        # empty (but for a temporary file a kill left) or holding the manifest, and resumable.
+        self.folder.mkdir(parents=True, exist_ok=True)
+        if not path.exists():
             _write_atomic(path, (json.dumps(manifest, indent=2) + '\n').encode())
+        (self.folder / CHUNKS).mkdir(exist_ok=True)
         _write_atomic(self.folder / STUDY_FILE,
                       yaml.safe_dump(dict(description), sort_keys=False).encode())
 
@@ -174,9 +181,19 @@ def finished_chunks(folder: str | Path, study: Stored) -> set[int]:
 
 
 def _write_atomic(target: Path, data: bytes) -> None:
+    """Write ``target`` whole or not at all, and leave no temporary file unless killed."""
     temporary = target.with_name(f'.{target.name}.{os.getpid()}.tmp')
-    temporary.write_bytes(data)
-    os.replace(temporary, target)
+    try:
+        temporary.write_bytes(data)
+        os.replace(temporary, target)
+    except BaseException:  # KeyboardInterrupt too
+        temporary.unlink(missing_ok=True)
+        raise
+
+
+def _is_killed_manifest(path: Path) -> bool:
+    """Whether ``path`` is the temporary manifest of a writer killed before its rename."""
+    return path.name.startswith(f'.{MANIFEST_FILE}.') and path.name.endswith('.tmp')
 
 
 def read_study(folder: str | Path) -> Study:
