@@ -307,6 +307,37 @@ def test_power_lost_is_detected_and_when_it_returns_the_leg_is_held_where_it_is(
     assert np.max(np.abs(np.array(loop.position[-500:]) - positions[0])) < math.radians(0.5)
 
 
+def test_a_fault_is_reset_only_after_a_sample_the_current_rules_judged():
+    """The node pairs a joint state with the motor currents of its stamp; a period whose
+    currents have not come leaves the current rules' flags as they were. After a stale
+    stretch (in which no period could be judged) a reset must wait for a judged sample, or it
+    clears a fault that the current rules then find present."""
+    plant, c, sim = setup('safety.max_current=1e-3')
+    steps = round(PERIOD / sim.integration_step)
+    paused = sim.sample()
+    now = paused.time
+    for _ in range(200):       # a paused plant repeats one sample: stale, never judged
+        now += PERIOD
+        u = c.step(now, paused.position, paused.velocity, paused.current, paused.time)
+    assert c.fault is not None and c.fault.kind == 'stale_state'
+    late = now - paused.time   # the plant runs again from where it paused
+
+    def fresh(with_current):
+        sim.advance(u, steps)
+        s = sim.sample()
+        return c.step(s.time + late, s.position, s.velocity,
+                      s.current if with_current else None, s.time + late)
+
+    u = fresh(with_current=False)
+    with pytest.raises(MotionRefused, match='have not come yet'):
+        c.reset_fault()
+    for _ in range(2):         # the current rules judge a period whose previous one had its current
+        u = fresh(with_current=True)
+    assert abs(sim.sample().current[KNEE]) > 1e-3   # holding the knee takes current
+    with pytest.raises(MotionRefused, match='fault still present: current'):
+        c.reset_fault()
+
+
 @pytest.mark.parametrize('late', [1, 5, 19])
 def test_commands_reaching_the_motors_up_to_command_latency_late_are_no_fault(late):
     # The exercise's start: the voltages change fastest while the knee accelerates from the

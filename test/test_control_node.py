@@ -174,7 +174,8 @@ def test_motor_currents_reach_the_current_check(tmp_path):
         assert _call(harness, '/llrr_plant/resume').success
         # Holding the leg against gravity takes current: once the states are fresh, the
         # current is the violation still present.
-        answer = _reset_fault(harness, lambda answer: 'stale_state' not in answer.message)
+        answer = _reset_fault(harness, lambda answer: not any(
+            waiting in answer.message for waiting in ('stale_state', 'have not come yet')))
         assert not answer.success and 'current' in answer.message, answer.message
 
 

@@ -73,6 +73,10 @@ class Controller:
         self.events_table = np.zeros((law.MAX_EVENTS, law.N_EVENT_COLUMNS))
         self.segments = hold_motion(np.zeros(3)).segments
         self.motion: Motion | None = None
+        # The current rules judge only a period that has its current; these say whether the
+        # latest one had, once currents are reported at all (a reset waits for such a period).
+        self._currents_reported = False
+        self._latest_had_current = False
 
     def configure(self, config: ControlConfig) -> None:
         """Use ``config`` from the next period on; the state (and any fault) is kept."""
@@ -116,6 +120,8 @@ class Controller:
         A measurement with a non-finite value is rejected (:attr:`rejected`).
         """
         has_current = current is not None
+        self._currents_reported |= has_current
+        self._latest_had_current = has_current
         return law.control_step(
             self.state, self.events_table, self.segments, float(now),
             _vector(position, 'position'), _vector(velocity, 'velocity'),
@@ -198,12 +204,17 @@ class Controller:
     def reset_fault(self) -> None:
         """Leave a latched fault or stop and hold the current posture; nothing moves until a start.
 
-        :raises MotionRefused: if not in a fault, or a violation is still present.
+        :raises MotionRefused: if not in a fault, or a violation is still present (or, with
+            currents reported, the latest sample came without its current: the current rules
+            keep their last verdict then, which may predate the fault's end or its return).
         """
         if self.mode != 'fault':
             raise MotionRefused('no fault to reset')
         if self.state[law.ENGAGED]:
             raise MotionRefused('the emergency stop is engaged; release it first')
+        if self._currents_reported and not self._latest_had_current:
+            raise MotionRefused('the motor currents of the latest sample have not come yet, so '
+                                'the current rules have not judged it; ask again')
         present = self.state[law.VIOLATED:law.VIOLATED + law.N_KINDS * 3]
         if np.any(present):
             kinds = sorted({law.KIND_NAMES[int(k) // 3] for k in np.flatnonzero(present)})
