@@ -408,11 +408,13 @@ def test_paced_run_watchdog_per_joint_pause_resume_and_real_time_factor(tmp_path
 
         with pytest.raises(ClientError, match='not paused'):
             probe.client.step(10)
-        probe.client.trigger('~/pause')
-        probe.spin(0.1)
-        frozen = probe.latest().time
-        probe.spin(0.3)
-        assert probe.latest().time == frozen
+        answer = probe.client.trigger('~/pause')
+        paused_at = float(answer.split('t = ')[1].split()[0])
+        # States stamped up to the pause may still be on their way (at load, for longer than
+        # any fixed wait); none stamped after it may come. A running plant would pass it
+        # within these 0.5 s at any speed.
+        probe.spin(0.5)
+        assert probe.latest().time <= paused_at + 1e-9, (probe.latest().time, answer)
         probe.client.trigger('~/resume')
         probe.client.set_parameters({'real_time_factor': 0.5})
         assert probe.sim_rate(2.0) < 0.525
