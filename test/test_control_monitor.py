@@ -179,6 +179,34 @@ def test_interaction_torque_beyond_the_cap_is_a_fault_and_its_estimate_is_the_pu
     assert 8.0 < fault.value < 12.0 + 1.0
 
 
+def test_the_momentum_observer_follows_a_known_torque_on_the_accelerating_leg():
+    # The small patient's knee 1 s into its first movement (speeding up, its passive
+    # moments acting), pushed with a known 5 N m from one period on. Before the push the
+    # estimate is zero (the model is the plant; a quasi-static one misses M qdd); then it
+    # is the push low-passed at K: 1 - exp(-K t) of it (the implicit step's 1 - (1 + K
+    # dt)^-n lies within 0.1 N m of that), the other joints unmoved by it (the coupling
+    # through M is the model's). The joints that stick (hip, ankle) read their friction's reaction,
+    # which no model knows: within their static friction.
+    loop = _movement_start().run(1.0)
+    c = loop.controller
+    assert c.mode == 'tracking' and abs(loop.sim.sample().velocity[KNEE]) > 0.2
+    sticking = [j.static_friction for j in loop.plant.joints]
+    assert abs(c.residual_torque[KNEE]) < 0.02
+    assert np.all(np.abs(c.residual_torque) <= sticking)
+    push, gain = 5.0, c.config.safety.interaction_observer_gain
+    loop.torque = np.array([0.0, push, 0.0])
+    seen = []
+    for _ in range(100):
+        loop.run(PERIOD)
+        seen.append(c.residual_torque.copy())
+    seen = np.array(seen)
+    t = PERIOD * np.arange(100)   # the torque acts from the first period's measurement on
+    np.testing.assert_allclose(seen[:, KNEE], push * (1.0 - np.exp(-gain * t)), atol=0.1)
+    assert abs(seen[-1, KNEE] - push) < 0.02
+    assert np.all(np.abs(seen[-1]) <= np.array(sticking) + [0.0, push, 0.0])
+    assert c.mode == 'tracking' and not c.events
+
+
 def test_a_torque_hovering_at_its_cap_is_one_event_not_one_per_crossing():
     loop = Loop('safety.max_interaction_torque=[30.0, 8.0, 10.0]').run(0.5)
     # The push alternates above the cap (9.5 N m) and below it, but above 0.8 of it (7.4

@@ -113,7 +113,17 @@ class SafetyConfig:
         '(hold until at rest, at most controller.stop_time), then drivers off')
     max_interaction_torque: Triple = _spec(
         (30.0, 30.0, 10.0), 'N m', POSITIVE, 'largest joint torque between robot and leg '
-        'beyond the model (estimated from the motor current; set per patient)')
+        '(the torque beyond the leg\'s weight and the friction, passive moments included: '
+        'estimated from the motor currents and the model; set per patient)')
+    interaction_observer_gain: float = _spec(
+        100.0, '1/s', POSITIVE, 'gain K of the momentum observer that estimates the '
+        'interaction torque from the motor currents and the model: it follows a torque '
+        'step with the time constant 1/K')
+    max_unexpected_torque: Triple = _spec(
+        (6.0, 6.0, 3.0), 'N m', POSITIVE, 'largest torque on each joint beyond the model '
+        '(the observer\'s residual; the model holds the patient\'s passive moments): beyond '
+        'it the leg is pushed or held (an obstruction, the patient\'s push or resistance); '
+        'set per patient')
     plausibility_angle: float = _spec(
         math.radians(1.0), 'rad', POSITIVE, 'motion the motor current shows (back-EMF) '
         'while the position reading stays constant, before a frozen-sensor fault')

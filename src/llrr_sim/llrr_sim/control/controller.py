@@ -90,6 +90,8 @@ class Controller:
         self.settings[law.SENSOR_TIMEOUT] = s.sensor_timeout
         self.settings[law.PERIOD] = c.control_period
         self.settings[law.MAX_INTERACTION:law.MAX_INTERACTION + 3] = s.max_interaction_torque
+        self.settings[law.OBSERVER_GAIN] = s.interaction_observer_gain
+        self.settings[law.MAX_UNEXPECTED:law.MAX_UNEXPECTED + 3] = s.max_unexpected_torque
         self.settings[law.PLAUSIBILITY_ANGLE] = s.plausibility_angle
         self.settings[law.MAX_CURRENT_ERROR] = s.max_current_error
         self.settings[law.HOLD_SPEED] = s.hold_speed
@@ -313,8 +315,13 @@ class Controller:
 
     @property
     def interaction_torque(self) -> FloatArray:
-        """The estimated joint torque of the leg beyond the model (N m; with currents)."""
+        """The leg's estimated torque on each joint: residual and passive moments (N m)."""
         return self.state[law.INTERACTION_TORQUE:law.INTERACTION_TORQUE + 3].copy()
+
+    @property
+    def residual_torque(self) -> FloatArray:
+        """The momentum observer's torque on each joint beyond the model (N m; with currents)."""
+        return self.state[law.RESIDUAL:law.RESIDUAL + 3].copy()
 
     @property
     def completed(self) -> bool:

@@ -38,7 +38,7 @@ from llrr_sim.control.config import MAX_LATENCY_PERIODS
 from llrr_sim.control.trajectory import DURATION, START, sample_vec
 from llrr_sim.faults import kernels as faulting
 from llrr_sim.model import hybrid, integrator
-from llrr_sim.model.dynamics import gravity_torques, joint_torques, links
+from llrr_sim.model.dynamics import Links, gravity_torques, joint_torques, links
 from llrr_sim.model.hybrid import State
 from llrr_sim.model.packing import (
     COULOMB,
@@ -61,7 +61,7 @@ from llrr_sim.model.packing import (
     joint_rows,
     plant_row,
 )
-from llrr_sim.model.vec3 import Vec, add
+from llrr_sim.model.vec3 import Vec, add, sub
 
 FloatArray = NDArray[np.float64]
 #: A read-only table of three joint rows as tuples (the gains, the soft range) and the
@@ -107,11 +107,12 @@ CURRENT_MISMATCH: Final = 9   # measured current unlike the model's (power lost,
 UNCOMMANDED: Final = 10       # motion while none is commanded
 OVERHEATING: Final = 11       # I2t heat of a winding at its continuous limit
 IMPLAUSIBLE_POSITION: Final = 12  # a position step no motion of the joint can make
-N_KINDS: Final = 13
+UNEXPECTED_TORQUE: Final = 13  # a torque on the leg beyond the model (push, obstruction)
+N_KINDS: Final = 14
 KIND_NAMES: Final = ('range_of_motion', 'speed', 'tracking_error', 'current', 'stale_state',
                      'emergency_stop', 'protective_stop', 'interaction_torque',
                      'frozen_sensor', 'implausible_current', 'motion_without_command',
-                     'overheating', 'implausible_position')
+                     'overheating', 'implausible_position', 'unexpected_torque')
 ALL_JOINTS: Final = -1
 
 # Feedforward choices (config.FEEDFORWARD_CHOICES in this order).
@@ -145,7 +146,9 @@ EMERGENCY_CATEGORY: Final = 20
 STOP_TIME: Final = 21
 LATENCY_OUTPUTS: Final = 22    # outputs one measured period's voltage may come from
 MAX_ACCELERATION: Final = 23   # per joint (3 slots): the most any torque can accelerate it
-N_SETTINGS: Final = 26
+OBSERVER_GAIN: Final = 26      # K of the interaction torque's momentum observer (1/s)
+MAX_UNEXPECTED: Final = 27     # per joint (3 slots): the largest residual torque allowed
+N_SETTINGS: Final = 30
 
 # State slots (three consecutive slots for per-joint values).
 MODE: Final = 0
@@ -195,7 +198,9 @@ UNPOWERED: Final = STOP_CATEGORY + 32      # 1: the latched fault found the moto
 BLIND: Final = STOP_CATEGORY + 35         # 1: the joint's position reading is not trusted
 ESTIMATE: Final = STOP_CATEGORY + 38      # dead-reckoned position (docs/safety.md, "blind")
 MOTOR_SPEED: Final = STOP_CATEGORY + 41   # the motor's speed from its voltage equation
-OUTPUTS: Final = STOP_CATEGORY + 44
+OBSERVED: Final = STOP_CATEGORY + 44      # the momentum observer's integral
+RESIDUAL: Final = STOP_CATEGORY + 47      # its residual: the torque beyond the model
+OUTPUTS: Final = STOP_CATEGORY + 50
 N_STATE: Final = OUTPUTS + MAX_OUTPUTS * N_JOINTS
 
 # Event table columns.
@@ -418,23 +423,88 @@ def _remember(state: FloatArray, voltage: Vec) -> Vec:
     return voltage
 
 
+#: Seconds of the central difference along qd that gives dM/dt qd: its truncation error
+#: grows with (h qd)^2, its rounding with eps |M qd| / h, both below 1e-9 N m here.
+MOMENTUM_STEP: Final = 1e-5
+
+
+@njit(cache=True, inline='always')
+def _momentum(q: Vec, qd: Vec, chain: Links, joints: JointRows) -> Vec:
+    # The generalized momentum p = (M(q) + diag(Kg^2 Im)) qd (links and rotors).
+    p = joint_torques(q, ZERO, qd, chain, ZERO)
+    return (p[0] + joints[0][GEAR] ** 2 * joints[0][ROTOR] * qd[0],
+            p[1] + joints[1][GEAR] ** 2 * joints[1][ROTOR] * qd[1],
+            p[2] + joints[2][GEAR] ** 2 * joints[2][ROTOR] * qd[2])
+
+
+@njit(cache=True, inline='always')
+def _momentum_rate(state: FloatArray, settings: Settings, chain: Links, joints: JointRows,
+                   plant: PlantRow) -> tuple[Vec, Vec]:
+    # dp/dt = Kg Km i + tau_p - F(qd) + C(q, qd)^T qd - G(q) + tau_ext, less the motors' and
+    # the leg's unknown torques: C^T qd = dM/dt qd - V(q, qd) (M's rate along qd by a central
+    # difference), the patient's passive moments tau_p as the model has them (returned too).
+    q, qd = _slot(state, POSITION), _slot(state, VELOCITY)
+    step = (MOMENTUM_STEP * qd[0], MOMENTUM_STEP * qd[1], MOMENTUM_STEP * qd[2])
+    ahead = joint_torques(add(q, step), ZERO, qd, chain, ZERO)
+    behind = joint_torques(sub(q, step), ZERO, qd, chain, ZERO)
+    bias = joint_torques(q, qd, ZERO, chain, _gravity(plant))
+    passive = hybrid.passive_moments((q[0], q[1], q[2], qd[0], qd[1], qd[2], 0.0, 0.0, 0.0),
+                                     joints, plant)
+    mass_rate = sub(ahead, behind)
+    return ((_joint_rate(0, qd[0], mass_rate[0], bias[0], passive[0], settings, joints),
+             _joint_rate(1, qd[1], mass_rate[1], bias[1], passive[1], settings, joints),
+             _joint_rate(2, qd[2], mass_rate[2], bias[2], passive[2], settings, joints)),
+            passive)
+
+
+@njit(cache=True, inline='always')
+def _joint_rate(j: int, qd: float, mass_rate: float, bias: float, passive: float,
+                settings: Settings, joints: JointRows) -> float:
+    # Joint j's term of :func:`_momentum_rate` (``mass_rate``: twice the step of M qd).
+    row = joints[j]
+    ramp = min(max(qd / settings[FRICTION_VELOCITY], -1.0), 1.0)
+    friction = ramp * row[COULOMB] + row[VISCOUS] * qd
+    return float(passive - friction + mass_rate / (2.0 * MOMENTUM_STEP) - bias)
+
+
+@njit(cache=True, inline='always')
+def _start_observer(state: FloatArray, joints: JointRows) -> None:
+    # The momentum observer from the measurement just accepted (the first with a current,
+    # or the first after periods without one): no interaction torque seen yet.
+    momentum = _momentum(_slot(state, POSITION), _slot(state, VELOCITY), links(joints), joints)
+    for j in range(N_JOINTS):
+        state[OBSERVED + j] = momentum[j]
+        state[RESIDUAL + j] = 0.0
+
+
 @njit(cache=True, inline='always')
 def _monitor_motors(state: FloatArray, events: FloatArray, now: float, dt: float,
                     settings: Settings, joints: JointRows, plant: PlantRow) -> None:
     # The checks on the measured motor currents, once per new measurement (``dt`` seconds
     # after the one before): interaction torque, frozen position, current against the
     # model's, I2t heat (docs/safety.md).
-    gravity = gravity_torques(_slot(state, POSITION), links(joints), _gravity(plant))
+    chain = links(joints)
+    momentum = _momentum(_slot(state, POSITION), _slot(state, VELOCITY), chain, joints)
+    rate, passive = _momentum_rate(state, settings, chain, joints, plant)
+    gain = settings[OBSERVER_GAIN]
     for j in range(N_JOINTS):
         row = joints[j]
         q, qd, i = state[POSITION + j], state[VELOCITY + j], state[MOTOR_CURRENT + j]
         i_before, voltage = state[PREVIOUS_CURRENT + j], state[VOLTAGE + j]
-        # The leg's torque on the joint beyond gravity and friction (quasi-static: the
-        # inertial terms are left out, small at CPM speeds): J qdd + V + G = Kg Km i +
-        # friction + external, solved for the external torque with qdd = 0.
-        ramp = min(max(qd / settings[FRICTION_VELOCITY], -1.0), 1.0)
-        external = (gravity[j] + ramp * row[COULOMB] + row[VISCOUS] * qd
-                    - row[GEAR] * row[KM] * i)
+        # The torque on the joint beyond the model, by De Luca's momentum observer: the
+        # residual r = K (p - integral of (dp/dt without it + r)) follows it with the lag
+        # 1/K, without the acceleration (the motor torque from the period's mean current; an
+        # implicit step, stable at any measurement period). Beyond its limit something the
+        # exercise does not expect pushes or holds the leg. The leg's torque on the robot,
+        # capped per patient, is that plus the passive moments the model gives the joint.
+        drive = row[GEAR] * row[KM] * 0.5 * (i + i_before)
+        base = state[OBSERVED + j] + (drive + rate[j]) * dt
+        residual = gain * (momentum[j] - base) / (1.0 + gain * dt)
+        state[OBSERVED + j] = base + residual * dt
+        state[RESIDUAL + j] = residual
+        _check(state, events, now, UNEXPECTED_TORQUE, j,
+               abs(residual) / settings[MAX_UNEXPECTED + j], residual)
+        external = residual + passive[j]
         state[INTERACTION_TORQUE + j] = external
         _check(state, events, now, INTERACTION, j,
                abs(external) / settings[MAX_INTERACTION + j], external)
@@ -540,13 +610,16 @@ def _feedforward(state: FloatArray, settings: Settings, joints: JointRows,
 
 
 @njit(cache=True, inline='always')
-def _hold_feedback(j: int, state: FloatArray, gains: Rows, band: float) -> float:
+def _hold_feedback(j: int, state: FloatArray, gains: Rows, band: float, elastic: float
+                   ) -> float:
     # A spring about the target, which the leg drags along beyond ``band`` either way: a
     # spasm is yielded to beyond kp band and, when it lets go, the leg is returned at most
     # ``band``; a joint nobody pushes stays where it was (within its load over kp). The
-    # target only ever lies where the leg has been. A joint whose reading is not trusted is
-    # held on its estimate, with the integral it had (the model's error it was holding).
-    q, qd, bias = state[POSITION + j], state[VELOCITY + j], 0.0
+    # target only ever lies where the leg has been. The patient's elastic moment
+    # ``elastic`` of the model is held too (else the spring would carry it). A joint whose
+    # reading is not trusted is held on its estimate, with the integral it had instead (the
+    # model's error it was holding, the passive moments among it).
+    q, qd, bias = state[POSITION + j], state[VELOCITY + j], -elastic
     if state[BLIND + j] == 1.0:
         q, qd, bias = state[ESTIMATE + j], state[MOTOR_SPEED + j], state[INTEGRAL + j]
     offset = q - state[TARGET + j]
@@ -565,9 +638,11 @@ def _hold_torque(state: FloatArray, gains: Rows, joints: JointRows, plant: Plant
     if stale:  # nothing measured: hold against gravity with the integral each joint had
         return (tau[0] + state[INTEGRAL], tau[1] + state[INTEGRAL + 1],
                 tau[2] + state[INTEGRAL + 2])
-    return (tau[0] + _hold_feedback(0, state, gains, band),
-            tau[1] + _hold_feedback(1, state, gains, band),
-            tau[2] + _hold_feedback(2, state, gains, band))
+    still = (posture[0], posture[1], posture[2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    elastic = hybrid.passive_moments(still, joints, plant)
+    return (tau[0] + _hold_feedback(0, state, gains, band, elastic[0]),
+            tau[1] + _hold_feedback(1, state, gains, band, elastic[1]),
+            tau[2] + _hold_feedback(2, state, gains, band, elastic[2]))
 
 
 @njit(cache=True, inline='always')
@@ -633,6 +708,8 @@ def _output(state: FloatArray, events: FloatArray, segments: FloatArray, now: fl
         dt = stamp - state[PREVIOUS_TIME]
         if measured_before and dt > 0.0:
             _monitor_motors(state, events, now, dt, settings, joints, plant)
+        elif not measured_before:
+            _start_observer(state, joints)
         state[PREVIOUS_TIME] = stamp
         for j in range(N_JOINTS):
             state[PREVIOUS_POSITION + j] = position[j]
