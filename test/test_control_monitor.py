@@ -164,8 +164,12 @@ def test_protective_stop_holds_the_leg_under_power():
 
 # Hazard rules ----------------------------------------------------------------------------
 
+#: The unexpected-torque rule out of the way, for the interaction cap's tests.
+NO_RESIDUAL_RULE = ('safety.max_unexpected_torque=[1000.0, 1000.0, 1000.0]',)
+
+
 def test_interaction_torque_beyond_the_cap_is_a_fault_and_its_estimate_is_the_push():
-    loop = Loop('safety.max_interaction_torque=[30.0, 8.0, 10.0]').run(0.5)
+    loop = Loop('safety.max_interaction_torque=[30.0, 8.0, 10.0]', *NO_RESIDUAL_RULE).run(0.5)
     loop.torque = np.array([0.0, 6.0, 0.0])   # below the cap: no fault
     loop.run(0.5)
     assert loop.controller.mode == 'holding'
@@ -207,8 +211,30 @@ def test_the_momentum_observer_follows_a_known_torque_on_the_accelerating_leg():
     assert c.mode == 'tracking' and not c.events
 
 
+def test_a_torque_beyond_the_model_is_an_unexpected_torque_fault_as_the_observer_sees_it():
+    # The moving knee pushed below the limit (6 N m) is no fault; pushed with 8 N m, the
+    # residual 8 (1 - exp(-K t)) passes 6 at t = ln(4) / K (13.9 ms at K = 100/s), give or
+    # take the implicit step's lag (a period) and the measurement's period.
+    loop = _movement_start().run(1.0)
+    c = loop.controller
+    limit = c.config.safety.max_unexpected_torque[KNEE]
+    loop.torque = np.array([0.0, 0.7 * limit, 0.0])
+    loop.run(0.2)
+    assert c.mode == 'tracking' and not c.events
+    loop.torque = np.zeros(3)
+    loop.run(0.1)
+    push, onset = 8.0, loop.now
+    loop.torque = np.array([0.0, push, 0.0])
+    loop.run(0.1)
+    fault = c.fault
+    assert fault is not None and (fault.kind, fault.joint) == ('unexpected_torque', 'knee')
+    expected = math.log(push / (push - limit)) / c.config.safety.interaction_observer_gain
+    assert expected - PERIOD <= fault.time - onset <= expected + 2 * PERIOD
+    assert limit < fault.value < limit + 0.5
+
+
 def test_a_torque_hovering_at_its_cap_is_one_event_not_one_per_crossing():
-    loop = Loop('safety.max_interaction_torque=[30.0, 8.0, 10.0]').run(0.5)
+    loop = Loop('safety.max_interaction_torque=[30.0, 8.0, 10.0]', *NO_RESIDUAL_RULE).run(0.5)
     # The push alternates above the cap (9.5 N m) and below it, but above 0.8 of it (7.4
     # N m: the estimate stays within the static friction of 0.9 N m of it, over 6.4).
     for _ in range(5):
@@ -378,7 +404,8 @@ def _heated(time_constant, current, *overrides):
     plant, c, _ = setup(f'safety.winding_time_constant=[{time_constant}, {time_constant}, '
                         f'{time_constant}]', 'safety.rated_current=[10.0, 10.0, 10.0]',
                         'safety.max_current_error=1000.0', 'safety.plausibility_angle=100.0',
-                        'safety.max_interaction_torque=[1000.0, 1000.0, 1000.0]', *overrides)
+                        'safety.max_interaction_torque=[1000.0, 1000.0, 1000.0]',
+                        'safety.max_unexpected_torque=[1000.0, 1000.0, 1000.0]', *overrides)
     q = np.array([j.initial_position for j in plant.joints])
     return c, q, np.array([0.0, current, 0.0])
 

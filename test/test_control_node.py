@@ -25,7 +25,8 @@ PLANT = (('publish_rate', 1000.0), ('real_time_factor', 0.25), ('start_paused', 
 FILES = (CONFIG / 'llrr.yaml', CONFIG / 'cpm_knee.yaml')
 MODEL_CURRENT_RULES_OFF = (('safety.max_current_error', 1000.0),
                            ('safety.plausibility_angle', 100.0),
-                           ('safety.max_interaction_torque', [1000.0, 1000.0, 1000.0]))
+                           ('safety.max_interaction_torque', [1000.0, 1000.0, 1000.0]),
+                           ('safety.max_unexpected_torque', [1000.0, 1000.0, 1000.0]))
 
 
 def _ros_args(*pairs):

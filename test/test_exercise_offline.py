@@ -79,15 +79,17 @@ def test_feedforward_of_the_model_buys_accuracy():
     assert np.all(rms[0][:2] * 5.0 < rms[1][:2])
 
 
-#: The interaction-torque cap out of the way, for the tracking-error path (a 40 N m spasm
-#: passes the default 30 N m knee cap first: test_control_monitor.py has that rule).
-NO_TORQUE_CAP = ('safety.max_interaction_torque', [1000.0, 1000.0, 1000.0])
+#: The torque rules out of the way, for the tracking-error path (a 40 N m spasm passes the
+#: default 6 N m unexpected torque and 30 N m knee cap first: test_control_monitor.py has
+#: those rules).
+NO_TORQUE_RULES = (('safety.max_interaction_torque', [1000.0, 1000.0, 1000.0]),
+                   ('safety.max_unexpected_torque', [1000.0, 1000.0, 1000.0]))
 
 
 @pytest.mark.parametrize('torque', [-40.0, 40.0])
 def test_strong_knee_spasm_latches_a_tracking_fault_and_the_leg_is_held_safely(torque):
     onset = 7.0  # mid-movement of the first cycle
-    s, result = run('cpm_knee', spasm(KNEE, torque, onset, 0.5), NO_TORQUE_CAP)
+    s, result = run('cpm_knee', spasm(KNEE, torque, onset, 0.5), *NO_TORQUE_RULES)
     fault = result.fault
     assert fault is not None and not result.completed
     assert (fault.kind, fault.joint) == ('tracking_error', 'knee')
@@ -219,7 +221,8 @@ def test_exercise_cli_reports_a_fault(tmp_path, capsys):
     report = tmp_path / 'report.json'
     code = cli.main(['--params', *KNEE_FILES, '--disturbance', str(torques),
                      '--report', str(report), '--set',
-                     'safety.max_interaction_torque=[1000.0, 1000.0, 1000.0]'])
+                     'safety.max_interaction_torque=[1000.0, 1000.0, 1000.0]',
+                     'safety.max_unexpected_torque=[1000.0, 1000.0, 1000.0]'])
     assert code == cli.EXIT_FAULT
     assert 'safety fault: tracking_error on knee' in capsys.readouterr().err
     events = json.loads(report.read_text())['safety_events']

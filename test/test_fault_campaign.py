@@ -79,10 +79,13 @@ NOT_MET = {
     'driver_stuck knee': 'hazard, no brake',
     'supply_sag': 'hazard, no brake',
     'power_loss': 'hazard, no brake',
-    # Not met by the controller (control/law.py; reported, not fixed here).
-    'voluntary_push knee': 'hazard',      # the category 2 hold yields: 10.8 deg
-    'obstruction knee': 'late detection',        # tracking error, 3.1 s after the onset
-    'sustained_resistance knee': 'late detection',
+    # Seen 4 ms after its onset (unexpected_torque), but beyond the knee motor's reach: the
+    # hold needs 36 N m (gravity 10.7, the passive moment 5.3, the push 20) of its 30.4 N m
+    # at stall, saturates, and the push takes the knee 18 deg.
+    'voluntary_push knee': 'hazard',
+    # Seen 25 ms after the knee meets it (unexpected_torque), but that is 2.7 s after the
+    # onset the bar counts from.
+    'obstruction knee': 'late detection',
 }
 
 
@@ -113,9 +116,8 @@ def test_every_single_fault_meets_the_bars_or_the_report_says_it_is_not_met(
 
 
 #: Of :data:`NOT_MET`, the faults that would lead to a hazard and are not detected within
-#: 100 ms: the patient's and the obstruction's torques, which the tracking error sees once
-#: the leg is 6 deg off (0.2-3.1 s).
-DETECTED_LATE = {'obstruction knee', 'sustained_resistance knee', 'voluntary_push knee'}
+#: 100 ms of their onset: the obstruction, which the knee reaches 2.7 s after it.
+DETECTED_LATE = {'obstruction knee'}
 
 
 def test_a_fault_that_would_lead_to_a_hazard_is_detected_within_100_ms(single_faults):
@@ -150,9 +152,11 @@ def test_power_loss_drops_the_leg_without_a_brake_and_not_with_one(single_faults
 def test_the_interaction_torque_of_a_held_push_is_the_push():
     # The bare robot (no patient, hence no passive moments) at rest in the knee CPM's end
     # hold, pushed with T: the joint's torque balance at rest makes the motor's torque
-    # beyond gravity -T, within the static friction either way.
+    # beyond gravity -T, within the static friction either way (the push held, not stopped:
+    # the unexpected-torque rule out of the way).
     settings = loader.load([ROOT / 'config/llrr.yaml', ROOT / 'config/cpm_knee.yaml'],
-                           [('exercise.repetitions', 1)])
+                           [('exercise.repetitions', 1),
+                            ('safety.max_unexpected_torque', [1000.0, 1000.0, 1000.0])])
     push = 10.0
     fault = parse_fault({'kind': 'voluntary_push', 'joint': 'knee', 'onset': 8.6, 'end': 9.4,
                          'torque': push})

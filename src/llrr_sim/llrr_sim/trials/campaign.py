@@ -428,6 +428,7 @@ def unguarded(config: ControlConfig) -> ControlConfig:
     safety = dataclasses.replace(
         config.safety, rom_margin=0.0, max_speed=wide, max_tracking_error=wide,
         max_current=wide, sensor_timeout=wide, max_interaction_torque=far,
+        max_unexpected_torque=far,
         plausibility_angle=wide, max_current_error=wide, hold_speed=wide, rated_current=far)
     return dataclasses.replace(config, safety=safety)
 
