@@ -221,7 +221,7 @@ def test_exercise_cli_reports_a_fault(tmp_path, capsys):
     report = tmp_path / 'report.json'
     code = cli.main(['--params', *KNEE_FILES, '--disturbance', str(torques),
                      '--report', str(report), '--set',
-                     'safety.max_interaction_torque=[1000.0, 1000.0, 1000.0]',
+                     'safety.max_interaction_torque=[1000.0, 1000.0, 1000.0]', '--set',
                      'safety.max_unexpected_torque=[1000.0, 1000.0, 1000.0]'])
     assert code == cli.EXIT_FAULT
     assert 'safety fault: tracking_error on knee' in capsys.readouterr().err
