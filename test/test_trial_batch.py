@@ -80,9 +80,9 @@ def test_the_cases_cover_what_a_study_meets(cases, batch):
     assert steps == {0.0005, 0.001}
     spastic = cases['spastic small patient 0.5 ms'].plant.passive
     assert spastic.enabled and np.max(spastic.spastic_gain) > 0.0
-    # A 40 N m spasm passes the knee's 30 N m interaction-torque cap first (9 ms after its
-    # onset; the tracking error follows).
-    assert batch['spasm fault'].event_kinds[0] == 'interaction_torque'
+    # A 40 N m spasm passes the knee's 6 N m unexpected-torque limit first (2 ms after its
+    # onset), then its 30 N m interaction-torque cap (15 ms).
+    assert batch['spasm fault'].event_kinds[:2] == ('unexpected_torque', 'interaction_torque')
     assert batch['tight tracking bar'].event_kinds == ('tracking_error',)
     assert 'hip would need' in batch['refused (median patient, hip overloaded)'].refused
     completed = [name for name, result in batch.items() if result.completed]
@@ -124,7 +124,7 @@ def test_online_metrics_equal_numpy_over_the_single_runs_log(batch, alone):
 
 def test_the_fault_ends_the_run_three_seconds_later_and_no_cycle_is_counted(batch, alone):
     result, run = batch['spasm fault'], alone['spasm fault']
-    assert run.fault is not None and run.fault.kind == 'interaction_torque'
+    assert run.fault is not None and run.fault.kind == 'unexpected_torque'
     assert not result.completed and result.repetitions == 0
     assert result.duration == pytest.approx(run.fault.time + 3.0, abs=1e-3)
 
