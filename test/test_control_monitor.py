@@ -385,7 +385,8 @@ def test_a_fault_is_reset_only_after_a_sample_the_current_rules_judged():
     u = fresh(with_current=False)
     with pytest.raises(MotionRefused, match='have not come yet'):
         c.reset_fault()
-    for _ in range(2):         # the current rules judge a period whose previous one had its current
+    # The current rules judge a period whose previous one had its current.
+    for _ in range(2):
         u = fresh(with_current=True)
     assert abs(sim.sample().current[KNEE]) > 1e-3   # holding the knee takes current
     with pytest.raises(MotionRefused, match='fault still present: current'):
