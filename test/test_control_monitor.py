@@ -17,6 +17,7 @@ from llrr_sim import loader
 from llrr_sim.control import law
 from llrr_sim.control.controller import Controller
 from llrr_sim.control.safety import MotionRefused
+from llrr_sim.model.hybrid import passive_series
 from llrr_sim.model.lagrange import gravity_vector
 from llrr_sim.model.packing import pack
 from llrr_sim.model.simulator import Simulator
@@ -162,6 +163,8 @@ def test_protective_stop_holds_the_leg_under_power():
     assert c.mode == 'holding'
 
 
+
+
 # Hazard rules ----------------------------------------------------------------------------
 
 #: The unexpected-torque rule out of the way, for the interaction cap's tests.
@@ -281,6 +284,24 @@ def _moved_since(loop, t):
     # Per joint, the largest angle the (true) leg moved from where it was at t.
     positions, _ = loop.since(t)
     return np.max(np.abs(positions - positions[0]), axis=0)
+
+
+def test_the_hold_carries_the_patients_passive_moments():
+    # The small patient's knee at the start of its first movement, strapped in at -88 deg:
+    # its passive moment there (the model's) is over 5 N m, more than a degree of the hold's
+    # spring (tau_p / kp). A protective stop holds it with that moment compensated, so the
+    # knee moves a small part of that degree.
+    loop = _movement_start()
+    c, onset = loop.controller, loop.now
+    state = np.concatenate([loop.sim.sample().position, np.zeros(6)])
+    joints, table = pack(loop.plant)
+    passive = passive_series(state[None, :], joints, table)[0]
+    spring = c.config.controller.kp[KNEE]
+    assert abs(passive[KNEE]) / spring > math.radians(1.0)
+    c.protective_stop(onset)
+    loop.run(1.5)
+    assert c.fault.kind == 'protective_stop'
+    assert _moved_since(loop, onset)[KNEE] < 0.25 * abs(passive[KNEE]) / spring
 
 
 def test_after_a_frozen_knee_reading_the_hold_holds_on_the_motors_dead_reckoning():
