@@ -17,6 +17,7 @@ from llrr_sim import loader
 from llrr_sim.control import law
 from llrr_sim.control.controller import Controller
 from llrr_sim.control.safety import MotionRefused
+from llrr_sim.model.hybrid import passive_series
 from llrr_sim.model.lagrange import gravity_vector
 from llrr_sim.model.packing import pack
 from llrr_sim.model.simulator import Simulator
@@ -162,10 +163,16 @@ def test_protective_stop_holds_the_leg_under_power():
     assert c.mode == 'holding'
 
 
+
+
 # Hazard rules ----------------------------------------------------------------------------
 
+#: The unexpected-torque rule out of the way, for the interaction cap's tests.
+NO_RESIDUAL_RULE = ('safety.max_unexpected_torque=[1000.0, 1000.0, 1000.0]',)
+
+
 def test_interaction_torque_beyond_the_cap_is_a_fault_and_its_estimate_is_the_push():
-    loop = Loop('safety.max_interaction_torque=[30.0, 8.0, 10.0]').run(0.5)
+    loop = Loop('safety.max_interaction_torque=[30.0, 8.0, 10.0]', *NO_RESIDUAL_RULE).run(0.5)
     loop.torque = np.array([0.0, 6.0, 0.0])   # below the cap: no fault
     loop.run(0.5)
     assert loop.controller.mode == 'holding'
@@ -179,8 +186,58 @@ def test_interaction_torque_beyond_the_cap_is_a_fault_and_its_estimate_is_the_pu
     assert 8.0 < fault.value < 12.0 + 1.0
 
 
+def test_the_momentum_observer_follows_a_known_torque_on_the_accelerating_leg():
+    # The small patient's knee 1 s into its first movement (speeding up, its passive
+    # moments acting), pushed with a known 5 N m from one period on. Before the push the
+    # estimate is zero (the model is the plant; a quasi-static one misses M qdd); then it
+    # is the push low-passed at K: 1 - exp(-K t) of it (the implicit step's 1 - (1 + K
+    # dt)^-n lies within 0.1 N m of that), the other joints unmoved by it (the coupling
+    # through M is the model's). The joints that stick (hip, ankle) read their friction's reaction,
+    # which no model knows: within their static friction.
+    loop = _movement_start().run(1.0)
+    c = loop.controller
+    assert c.mode == 'tracking' and abs(loop.sim.sample().velocity[KNEE]) > 0.2
+    sticking = [j.static_friction for j in loop.plant.joints]
+    assert abs(c.residual_torque[KNEE]) < 0.02
+    assert np.all(np.abs(c.residual_torque) <= sticking)
+    push, gain = 5.0, c.config.safety.interaction_observer_gain
+    loop.torque = np.array([0.0, push, 0.0])
+    seen = []
+    for _ in range(100):
+        loop.run(PERIOD)
+        seen.append(c.residual_torque.copy())
+    seen = np.array(seen)
+    t = PERIOD * np.arange(100)   # the torque acts from the first period's measurement on
+    np.testing.assert_allclose(seen[:, KNEE], push * (1.0 - np.exp(-gain * t)), atol=0.1)
+    assert abs(seen[-1, KNEE] - push) < 0.02
+    assert np.all(np.abs(seen[-1]) <= np.array(sticking) + [0.0, push, 0.0])
+    assert c.mode == 'tracking' and not c.events
+
+
+def test_a_torque_beyond_the_model_is_an_unexpected_torque_fault_as_the_observer_sees_it():
+    # The moving knee pushed below the limit (6 N m) is no fault; pushed with 8 N m, the
+    # residual 8 (1 - exp(-K t)) passes 6 at t = ln(4) / K (13.9 ms at K = 100/s), give or
+    # take the implicit step's lag (a period) and the measurement's period.
+    loop = _movement_start().run(1.0)
+    c = loop.controller
+    limit = c.config.safety.max_unexpected_torque[KNEE]
+    loop.torque = np.array([0.0, 0.7 * limit, 0.0])
+    loop.run(0.2)
+    assert c.mode == 'tracking' and not c.events
+    loop.torque = np.zeros(3)
+    loop.run(0.1)
+    push, onset = 8.0, loop.now
+    loop.torque = np.array([0.0, push, 0.0])
+    loop.run(0.1)
+    fault = c.fault
+    assert fault is not None and (fault.kind, fault.joint) == ('unexpected_torque', 'knee')
+    expected = math.log(push / (push - limit)) / c.config.safety.interaction_observer_gain
+    assert expected - PERIOD <= fault.time - onset <= expected + 2 * PERIOD
+    assert limit < fault.value < limit + 0.5
+
+
 def test_a_torque_hovering_at_its_cap_is_one_event_not_one_per_crossing():
-    loop = Loop('safety.max_interaction_torque=[30.0, 8.0, 10.0]').run(0.5)
+    loop = Loop('safety.max_interaction_torque=[30.0, 8.0, 10.0]', *NO_RESIDUAL_RULE).run(0.5)
     # The push alternates above the cap (9.5 N m) and below it, but above 0.8 of it (7.4
     # N m: the estimate stays within the static friction of 0.9 N m of it, over 6.4).
     for _ in range(5):
@@ -227,6 +284,24 @@ def _moved_since(loop, t):
     # Per joint, the largest angle the (true) leg moved from where it was at t.
     positions, _ = loop.since(t)
     return np.max(np.abs(positions - positions[0]), axis=0)
+
+
+def test_the_hold_carries_the_patients_passive_moments():
+    # The small patient's knee at the start of its first movement, strapped in at -88 deg:
+    # its passive moment there (the model's) is over 5 N m, more than a degree of the hold's
+    # spring (tau_p / kp). A protective stop holds it with that moment compensated, so the
+    # knee moves a small part of that degree.
+    loop = _movement_start()
+    c, onset = loop.controller, loop.now
+    state = np.concatenate([loop.sim.sample().position, np.zeros(6)])
+    joints, table = pack(loop.plant)
+    passive = passive_series(state[None, :], joints, table)[0]
+    spring = c.config.controller.kp[KNEE]
+    assert abs(passive[KNEE]) / spring > math.radians(1.0)
+    c.protective_stop(onset)
+    loop.run(1.5)
+    assert c.fault.kind == 'protective_stop'
+    assert _moved_since(loop, onset)[KNEE] < 0.25 * abs(passive[KNEE]) / spring
 
 
 def test_after_a_frozen_knee_reading_the_hold_holds_on_the_motors_dead_reckoning():
@@ -381,7 +456,8 @@ def _heated(time_constant, current, *overrides):
     plant, c, _ = setup(f'safety.winding_time_constant=[{time_constant}, {time_constant}, '
                         f'{time_constant}]', 'safety.rated_current=[10.0, 10.0, 10.0]',
                         'safety.max_current_error=1000.0', 'safety.plausibility_angle=100.0',
-                        'safety.max_interaction_torque=[1000.0, 1000.0, 1000.0]', *overrides)
+                        'safety.max_interaction_torque=[1000.0, 1000.0, 1000.0]',
+                        'safety.max_unexpected_torque=[1000.0, 1000.0, 1000.0]', *overrides)
     q = np.array([j.initial_position for j in plant.joints])
     return c, q, np.array([0.0, current, 0.0])
 
