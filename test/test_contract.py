@@ -109,7 +109,7 @@ def test_telemetry_reader_reads_the_plants_bytes_and_refuses_another_layout():
     packer, reader = TelemetryBytes(), TelemetryReader()
     for sample in range(3):  # the first deserialized, the others read from their bytes
         rows = {f: np.arange(3.0) / 7 + 10 * i + sample for i, f in enumerate(TELEMETRY_FIELDS)}
-        read = reader.rows(packer.pack(rows))
+        read = reader.floats(packer.pack(rows))
         assert list(read) == list(TELEMETRY_FIELDS)
         for field in TELEMETRY_FIELDS:
             np.testing.assert_array_equal(read[field], rows[field])
@@ -117,11 +117,11 @@ def test_telemetry_reader_reads_the_plants_bytes_and_refuses_another_layout():
     other = telemetry({f: np.full(3, 2.0) for f in TELEMETRY_FIELDS})
     other.layout.dim[0].label = 'fiel'  # shorter than 'field': the bytes before differ
     other.layout.dim[1].label = 'joints'
-    assert reader.rows(serialize_message(other))['voltage'].tolist() == [2.0, 2.0, 2.0]
+    assert reader.floats(serialize_message(other))['voltage'] == (2.0, 2.0, 2.0)
     short = telemetry({f: np.zeros(3) for f in TELEMETRY_FIELDS})
     short.data = short.data[:-1]
     with pytest.raises(MessageError, match='layout'):
-        reader.rows(serialize_message(short))
+        reader.floats(serialize_message(short))
 
 
 def _compatible(publisher: QoSProfile, subscriber: QoSProfile) -> bool:

@@ -37,6 +37,8 @@ from llrr_msgs_py.conversions import (
 )
 from llrr_msgs_py.names import JOINT_NAMES
 
+#: Values of one message's array, one per joint, as Python floats.
+Floats = tuple[float, ...]
 #: Marker stamp: its 8 bytes occur nowhere else in the templates.
 _MARKER_STAMP: Final = (1_234_567_891, 987_654_321)
 _CHECK_TIME: Final = 12.345678901
@@ -245,6 +247,8 @@ class JointStateReader:
         self._span = (self._arrays[-1] - first) // 8 + n
         self._pick = np.array([[(offset - first) // 8 + k for k in range(n)]
                                for offset in self._arrays])
+        self._doubles = struct.Struct(f'<{self._span}d')
+        self._starts = [(offset - first) // 8 for offset in self._arrays]
         read = self.read(data)
         if read is None or read.time != seconds(message.header.stamp) or not np.array_equal(
                 np.array((read.position, read.velocity, read.effort)), values):
@@ -265,13 +269,31 @@ class JointStateReader:
         The rows of one new array: what :meth:`read` returns, without building its
         :class:`~llrr_msgs_py.conversions.JointArrays` (a 1 kHz reader's cheapest way).
         """
-        if len(data) != self._size or \
-                int.from_bytes(data, 'little') & self._mask != self._expected:
+        if not self._matches(data):
             return None
         sec, nanosec = STAMP.unpack_from(data, STAMP_OFFSET)
         # Indexed by a (3, n) array of positions: one copy, and its rows cost no unpacking.
         rows = np.frombuffer(data, '<f8', self._span, self._arrays[0])[self._pick]
         return sec + nanosec / _NS_PER_S, rows
+
+    def floats(self, data: bytes) -> tuple[float, Floats, Floats, Floats] | None:
+        """Return the stamp (s), position, velocity and effort as Python floats, or None.
+
+        None as :meth:`read`. One unpacking and no arrays: for a reader that only formats a
+        few values now and then (a viewer at the display rate), where each numpy call on a
+        cold cache cost tens of microseconds.
+        """
+        if not self._matches(data):
+            return None
+        sec, nanosec = STAMP.unpack_from(data, STAMP_OFFSET)
+        values = self._doubles.unpack_from(data, self._arrays[0])
+        n = len(JOINT_NAMES)
+        position, velocity, effort = (values[start:start + n] for start in self._starts)
+        return sec + nanosec / _NS_PER_S, position, velocity, effort
+
+    def _matches(self, data: bytes) -> bool:
+        return len(data) == self._size and \
+            int.from_bytes(data, 'little') & self._mask == self._expected
 
 
 class TelemetryReader:
@@ -289,16 +311,20 @@ class TelemetryReader:
         """Know no layout yet."""
         self._prefix: bytes | None = None
         self._size = 0
+        self._values = struct.Struct(f'<{len(TELEMETRY_FIELDS) * len(JOINT_NAMES)}d')
 
-    def rows(self, data: bytes) -> dict[str, NDArray[np.float64]]:
-        """Return the rows of the message in ``data`` by field name (as ``telemetry_rows``).
+    def floats(self, data: bytes) -> dict[str, Floats]:
+        """Return the rows of the message in ``data`` by field name, as Python floats.
+
+        The rows of ``telemetry_rows``, unpacked in one go (no arrays: a viewer at the
+        display rate formats a few of them).
 
         :raises MessageError: if the layout is not :data:`TELEMETRY_FIELDS` x joints.
         """
-        shape = (len(TELEMETRY_FIELDS), len(JOINT_NAMES))
+        n = len(JOINT_NAMES)
         prefix = self._prefix
         if prefix is not None and len(data) == self._size and data.startswith(prefix):
-            table = np.frombuffer(data, '<f8', shape[0] * shape[1], len(prefix)).reshape(shape)
+            values = self._values.unpack_from(data, len(prefix))
         else:
             self._prefix = None
             rows = telemetry_rows(deserialize_message(data, Float64MultiArray))
@@ -306,4 +332,5 @@ class TelemetryReader:
             offset = data.find(table.astype('<f8').tobytes())
             if offset >= 0:
                 self._prefix, self._size = bytes(data[:offset]), len(data)
-        return dict(zip(TELEMETRY_FIELDS, table, strict=True))
+            values = tuple(table.ravel().tolist())
+        return {field: values[n * i:n * (i + 1)] for i, field in enumerate(TELEMETRY_FIELDS)}

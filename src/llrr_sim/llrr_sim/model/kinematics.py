@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from llrr_sim.model.packing import ALPHA, COM, LENGTH, THETA_OFFSET, D, pack
 from llrr_sim.model.params import PlantParams
@@ -53,7 +53,7 @@ def joint_frames(params: PlantParams, q: FloatArray) -> FloatArray:
     return table_frames(pack(params)[0], q)
 
 
-def table_frames(joints: FloatArray, q: FloatArray) -> FloatArray:
+def table_frames(joints: FloatArray, q: ArrayLike) -> FloatArray:
     """Return :func:`joint_frames` of the packed joint table ``joints`` (``pack(params)[0]``).
 
     For a caller that draws one plant many times: packing it costs more than the chain.

@@ -31,7 +31,7 @@ from std_msgs.msg import Float64MultiArray, String
 from llrr_msgs_py import names
 from llrr_msgs_py.conversions import MessageError
 from llrr_msgs_py.qos import DESCRIPTION_QOS, STATE_QOS
-from llrr_msgs_py.serialized import JointStateReader, TelemetryReader
+from llrr_msgs_py.serialized import Floats, JointStateReader, TelemetryReader
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import known_names as plant_names
 from llrr_sim.nodes.controller_node import PolledSubscription, read_joint_state
@@ -109,30 +109,38 @@ class ViewNode(Node):
         if data is not None:
             use(data)
 
-    def _arrays(self, data: bytes) -> tuple[float, np.ndarray | None, np.ndarray | None] | None:
-        try:
+    def _joint_state(self, data: bytes) -> tuple[float, Floats | None, Floats | None] | None:
+        """Return the stamp, positions and efforts of a ``JointState`` (None: unusable).
+
+        As Python floats, read straight from the plant's bytes (nothing on the way to the
+        viewer needs an array).
+        """
+        read = self._reader.floats(data)
+        if read is not None:
+            return read[0], read[1], read[3]
+        try:  # another layout (a driver's names or order): deserialized
             arrays = read_joint_state(self._reader, data)
         except MessageError as error:
             self.get_logger().warning(f'joint state ignored: {error}', throttle_duration_sec=5)
             return None
-        return arrays.time, arrays.position, arrays.effort
+        return arrays.time, _floats(arrays.position), _floats(arrays.effort)
 
     def _on_joint_state(self, data: bytes) -> None:
-        arrays = self._arrays(data)
-        if arrays is not None and arrays[1] is not None:
-            self._view.state(round(arrays[0] * 1e9), arrays[1])
+        state = self._joint_state(data)
+        if state is not None and state[1] is not None:
+            self._view.state(round(state[0] * 1e9), state[1])
 
-    def _effort(self, data: bytes) -> np.ndarray | None:
-        arrays = self._arrays(data)
-        return None if arrays is None else arrays[2]
+    def _effort(self, data: bytes) -> Floats | None:
+        state = self._joint_state(data)
+        return None if state is None else state[2]
 
-    def _positions(self, data: bytes) -> np.ndarray | None:
-        arrays = self._arrays(data)
-        return None if arrays is None else arrays[1]
+    def _positions(self, data: bytes) -> Floats | None:
+        state = self._joint_state(data)
+        return None if state is None else state[1]
 
     def _on_telemetry(self, data: bytes) -> None:
         try:
-            rows = self._telemetry.rows(data)
+            rows = self._telemetry.floats(data)
         except MessageError:
             return
         self._view.voltages(rows['voltage'])
@@ -176,6 +184,10 @@ class ViewNode(Node):
             return
         self._values = values
         self._view.set_leg(leg)
+
+
+def _floats(values: np.ndarray | None) -> Floats | None:
+    return None if values is None else tuple(values.tolist())
 
 
 def run_view(sink: Sink, display_rate: float, *, namespace: str = '/',

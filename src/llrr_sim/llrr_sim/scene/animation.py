@@ -28,7 +28,7 @@ from llrr_sim.faults.spec import Fault
 from llrr_sim.model.kinematics import foot_tip, joint_frames, table_frames
 from llrr_sim.model.params import JOINT_NAMES
 from llrr_sim.parameters import InputError
-from llrr_sim.scene.leg import FAULT, SAFETY_TEXT_POSITION, FloatArray, build_scene
+from llrr_sim.scene.leg import FAULT, SAFETY_TEXT_POSITION, Values, build_scene
 from llrr_sim.scene.run import Run
 from llrr_sim.scene.side_view import LABEL_LAYER, draw_side_view
 from llrr_sim.simulate.plot import JOINT_STYLES, shade_windows
@@ -203,7 +203,7 @@ class LegAnimation:
             spine.set_linewidth(5.0 if marked else 0.8)
         return [*self._artists, *self._cursors, self._clock, self._fault]
 
-    def _joint_names(self, position: FloatArray) -> list[Artist]:
+    def _joint_names(self, position: Values) -> list[Artist]:
         """Name each joint beside it (which dot is the hip: where the leg hangs from)."""
         frames = table_frames(self.run.leg.joint_table, position)
         return [self.side.annotate(joint, tuple(frame[:2, 3]), xytext=(-6, 6),

@@ -44,7 +44,17 @@ from foxglove.websocket import (
     WebSocketServer,
 )
 
-from llrr_sim.scene.leg import RGBA, Ball, Capsule, Entity, FloatArray, Frame, Label, Polyline
+from llrr_sim.scene.leg import (
+    RGBA,
+    Ball,
+    Capsule,
+    Entity,
+    FloatArray,
+    Frame,
+    Label,
+    Polyline,
+    Values,
+)
 from llrr_sim.scene.live import NS_PER_S, Player, PlotValues
 
 TRANSFORMS_TOPIC: Final = '/llrr/transforms'
@@ -60,20 +70,28 @@ _JOINT_SCHEMA: Final = {'type': 'object', 'properties': {
 
 def quaternion(rotation: FloatArray) -> tuple[float, float, float, float]:
     """Return the unit quaternion ``(x, y, z, w)`` of a rotation matrix (3, 3)."""
-    m = rotation
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    return _quaternion(np.asarray(rotation, dtype=float).tolist())
+
+
+def _quaternion(m: list[list[float]]) -> tuple[float, float, float, float]:
+    """Return :func:`quaternion` of the rows ``m`` (only the upper-left 3 x 3 is read).
+
+    On Python floats: reading single elements of an array cost more than the arithmetic,
+    and the live view computes this for every frame of every update.
+    """
+    trace = m[0][0] + m[1][1] + m[2][2]
     if trace > 0.0:
         s = 2.0 * math.sqrt(1.0 + trace)
-        return ((m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s,
+        return ((m[2][1] - m[1][2]) / s, (m[0][2] - m[2][0]) / s, (m[1][0] - m[0][1]) / s,
                 0.25 * s)
-    i = int(np.argmax(np.diag(m)))
+    i = max(range(3), key=lambda k: m[k][k])
     j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * math.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
+    s = 2.0 * math.sqrt(1.0 + m[i][i] - m[j][j] - m[k][k])
     q = [0.0, 0.0, 0.0, 0.0]
     q[i] = 0.25 * s
-    q[j] = (m[j, i] + m[i, j]) / s
-    q[k] = (m[k, i] + m[i, k]) / s
-    q[3] = (m[k, j] - m[j, k]) / s
+    q[j] = (m[j][i] + m[i][j]) / s
+    q[k] = (m[k][i] + m[i][k]) / s
+    q[3] = (m[k][j] - m[j][k]) / s
     return q[0], q[1], q[2], q[3]
 
 
@@ -95,10 +113,11 @@ def frame_transforms(frames: tuple[Frame, ...], stamp_ns: int) -> FrameTransform
     stamp = Timestamp(stamp_ns // NS_PER_S, stamp_ns % NS_PER_S)
     transforms = []
     for frame in frames:
-        x, y, z, w = quaternion(frame.matrix[:3, :3])
+        rows = frame.matrix.tolist()  # one conversion; the elements are read as floats
+        x, y, z, w = _quaternion(rows)
         transforms.append(FrameTransform(
             timestamp=stamp, parent_frame_id=frame.parent, child_frame_id=frame.name,
-            translation=_vector(frame.matrix[:3, 3]),
+            translation=Vector3(x=rows[0][3], y=rows[1][3], z=rows[2][3]),
             rotation=Quaternion(x=x, y=y, z=z, w=w)))
     return FrameTransforms(transforms=transforms)
 
@@ -151,13 +170,17 @@ def scene_update(entities: tuple[Entity, ...]) -> SceneUpdate:
                        entities=messages)
 
 
-def joints_json(values: FloatArray) -> str:
+def joints_json(values: Values) -> str:
     """Return a plot message, ``{"hip": .., "knee": .., "ankle": ..}`` (NaN as ``null``).
 
-    Formatted directly: at 60 Hz on four channels, ``json.dumps`` of a dict was a tenth of
-    the view's own time.
+    Formatted directly from Python floats: at 60 Hz on four channels, ``json.dumps`` of a
+    dict was a tenth of the view's own time, and a check per value much of the rest.
     """
-    hip, knee, ankle = (repr(float(v)) if math.isfinite(v) else 'null' for v in values[:3])
+    numbers = [float(value) for value in values[:3]]
+    if math.isfinite(sum(numbers)):  # one check: a NaN or an infinity would make it so
+        hip, knee, ankle = map(repr, numbers)
+    else:
+        hip, knee, ankle = (repr(v) if math.isfinite(v) else 'null' for v in numbers)
     return f'{{"hip": {hip}, "knee": {knee}, "ankle": {ankle}}}'
 
 

@@ -40,6 +40,8 @@ from llrr_sim.patient.params import body_segments, effective_plant
 from llrr_sim.patient.params import from_flat as patient_from_flat
 
 FloatArray = NDArray[np.float64]
+#: Values per joint: an array, or Python floats (what a live source reads, no arrays).
+Values = FloatArray | tuple[float, ...]
 RGBA = tuple[float, float, float, float]
 
 WORLD: Final = 'world'
@@ -151,9 +153,9 @@ class Posture:
     ``safety`` is ``None`` where no safety monitor runs (a plant driven open loop): no text.
     """
 
-    position: FloatArray
-    reference: FloatArray | None = None
-    torque: FloatArray | None = None
+    position: Values
+    reference: Values | None = None
+    torque: Values | None = None
     safety: SafetyState | None = None
 
 
@@ -232,10 +234,22 @@ class Scene:
 
 
 def world_from_base() -> FloatArray:
-    """Return the fixed transform paper frame (y up) -> ROS world (z up): Rx(pi/2)."""
+    """Return the fixed transform paper frame (y up) -> ROS world (z up): Rx(pi/2).
+
+    One read-only array: a live view sends it with every update, and building it anew cost
+    as much as the chain's frames.
+    """
+    return _WORLD_FROM_BASE
+
+
+def _rotation_about_x() -> FloatArray:
     matrix = np.eye(4)
     matrix[1:3, 1:3] = ((0.0, -1.0), (1.0, 0.0))
+    matrix.setflags(write=False)
     return matrix
+
+
+_WORLD_FROM_BASE: Final = _rotation_about_x()
 
 
 def segment_radius(segment: Segment) -> float:
@@ -361,7 +375,7 @@ def _range_entities(leg: Leg) -> list[Entity]:
     return entities
 
 
-def _torque_entities(leg: Leg, torque: FloatArray) -> list[Entity]:
+def _torque_entities(leg: Leg, torque: Values) -> list[Entity]:
     """Return a curved arrow about each joint pushed by an external torque: sense, size.
 
     Drawn in the link's frame around its joint, from the link's direction: it sweeps

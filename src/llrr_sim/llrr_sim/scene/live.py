@@ -19,15 +19,13 @@ import re
 from dataclasses import dataclass
 from typing import Any, Final, Protocol
 
-import numpy as np
-
 from llrr_sim.scene.leg import (
     Entity,
-    FloatArray,
     Frame,
     Leg,
     Posture,
     SafetyState,
+    Values,
     entities_key,
     scene_entities,
     scene_frames,
@@ -44,10 +42,10 @@ ENTITY_REFRESH: Final = NS_PER_S
 class PlotValues:
     """The plot channels' values of one update (degrees, V, A; ``None``: not known)."""
 
-    angles: FloatArray
-    voltages: FloatArray | None
-    currents: FloatArray | None
-    tracking_error: FloatArray | None
+    angles: Values
+    voltages: Values | None
+    currents: Values | None
+    tracking_error: Values | None
 
 
 class Sink(Protocol):
@@ -79,11 +77,11 @@ class LiveView:
         self._sink = sink
         self._stamp_ns: int | None = None   # stamp of the newest state
         self._sent_stamp_ns: int | None = None
-        self._position = np.zeros(3)
-        self._reference: FloatArray | None = None
-        self._torque: FloatArray | None = None
-        self._voltages: FloatArray | None = None
-        self._currents: FloatArray | None = None
+        self._position: Values = (0.0, 0.0, 0.0)
+        self._reference: Values | None = None
+        self._torque: Values | None = None
+        self._voltages: Values | None = None
+        self._currents: Values | None = None
         self._safety: SafetyState | None = None  # until a controller tells it
         self._next_ns: float | None = None  # clock reading when the next update may go out
         self._entities_sent: tuple[Any, ...] | None = None
@@ -100,23 +98,23 @@ class LiveView:
         self._entities_sent = None
         self._sent_stamp_ns = None  # its frames changed even if the angles did not
 
-    def state(self, stamp_ns: int, position: FloatArray) -> None:
+    def state(self, stamp_ns: int, position: Values) -> None:
         """Take the newest joint angles (rad) and their stamp."""
         self._stamp_ns, self._position = stamp_ns, position
 
-    def currents(self, values: FloatArray | None) -> None:
+    def currents(self, values: Values | None) -> None:
         """Take the newest motor currents (A)."""
         self._currents = values
 
-    def voltages(self, values: FloatArray | None) -> None:
+    def voltages(self, values: Values | None) -> None:
         """Take the newest motor voltages (V)."""
         self._voltages = values
 
-    def reference(self, values: FloatArray | None) -> None:
+    def reference(self, values: Values | None) -> None:
         """Take the controller's newest reference posture (rad); ``None`` hides the ghost."""
         self._reference = values
 
-    def torque(self, values: FloatArray | None) -> None:
+    def torque(self, values: Values | None) -> None:
         """Take the newest external joint torques (N m)."""
         self._torque = values
 
@@ -154,8 +152,13 @@ class LiveView:
         return self._next_ns - now_ns
 
     def _plot_values(self) -> PlotValues:
-        error = None if self._reference is None else np.degrees(self._reference - self._position)
-        return PlotValues(np.degrees(self._position), self._voltages, self._currents, error)
+        # On Python floats: a live source gives them, and on a cold cache each numpy call
+        # cost tens of microseconds.
+        position = self._position
+        error = None if self._reference is None else tuple(
+            math.degrees(r - p) for r, p in zip(self._reference, position, strict=True))
+        return PlotValues(tuple(math.degrees(p) for p in position), self._voltages,
+                          self._currents, error)
 
 
 class Player:
