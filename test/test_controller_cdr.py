@@ -44,6 +44,23 @@ def test_reader_reads_what_rclpy_serialized_and_what_the_plant_publishes(time_s)
                                         arrays.effort)), msg)
 
 
+@pytest.mark.parametrize('time_s', [0.0, 1.9999999995, 86400.123456789])
+def test_reader_floats_are_rclpys_values_and_step_aside_for_other_layouts(time_s):
+    """The viewer's reading (Python floats, no arrays) against rclpy's deserialization."""
+    reader = JointStateReader()
+    msg = _random_state(time_s)
+    arrays = joint_arrays(msg)
+    for data in (serialize_message(msg), JointStateBytes().pack(
+            time_s, arrays.position, arrays.velocity, arrays.effort)):
+        stamp, *values = reader.floats(data)
+        assert stamp == arrays.time
+        assert values == [tuple(msg.position), tuple(msg.velocity), tuple(msg.effort)]
+        assert all(type(v) is float for row in values for v in row)
+    for what, other in _variants().items():
+        if what != 'plain':
+            assert reader.floats(serialize_message(other)) is None, what
+
+
 def test_reader_ignores_the_padding_bytes():
     """CDR leaves alignment padding unwritten: whatever is there, the message is the same."""
     reader = JointStateReader()

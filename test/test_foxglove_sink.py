@@ -1,0 +1,54 @@
+"""The Foxglove messages' numbers (llrr_sim.scene.foxglove_sink), without a server or ROS:
+quaternions against the rotation matrices they came from, plot messages against json."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip('foxglove')
+from llrr_sim.scene.foxglove_sink import joints_json, quaternion  # noqa: E402
+
+
+def rotation_of(x, y, z, w):
+    """The rotation matrix of a unit quaternion (the textbook formula, not the inverse)."""
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def axis_angle(axis, angle):
+    """Rodrigues' formula: the rotation by ``angle`` about the unit ``axis``."""
+    k = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    cross = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(angle) * cross + (1 - math.cos(angle)) * cross @ cross
+
+
+@pytest.mark.parametrize('axis, angle', [
+    ((0, 0, 1), 0.3),        # trace > 0
+    ((1, 0, 0), 3.0),        # near a half turn: the largest diagonal element is x's
+    ((0, 1, 0), -2.9),       # ... y's
+    ((0, 0, 1), math.pi),    # ... z's
+    ((1, 2, -3), 2.5),
+])
+def test_quaternion_turns_back_into_its_rotation(axis, angle):
+    matrix = axis_angle(axis, angle)
+    q = quaternion(matrix)
+    assert math.isclose(sum(v * v for v in q), 1.0, rel_tol=1e-12)
+    np.testing.assert_allclose(rotation_of(*q), matrix, atol=1e-12)
+    assert all(type(v) is float for v in q)
+
+
+@pytest.mark.parametrize('values', [(0.1, -2.5e-7, 1e300), np.array([1 / 3, 0.0, -7.25])])
+def test_plot_message_is_json_of_the_values(values):
+    assert json.loads(joints_json(values)) == dict(
+        zip(('hip', 'knee', 'ankle'), (float(v) for v in values), strict=True))
+
+
+def test_plot_message_writes_non_finite_values_as_null():
+    for values in ((math.nan, 1.0, 2.0), (1.0, math.inf, -math.inf), (1e308, 1e308, 0.5)):
+        expected = [v if math.isfinite(v) else None for v in values]
+        assert list(json.loads(joints_json(values)).values()) == expected
