@@ -226,8 +226,9 @@ def test_the_stated_uncertainty_covers_every_error(robot_bags, fitted):
 
 
 def test_the_coarse_fit_starts_at_the_regressor_the_base_values_and_their_mix():
-    """The starts are the linear start, the params files' values, and the linear start with
-    the masses and centres of mass (from noisy accelerations) at their base values."""
+    """The starts are the linear start (inertia first), the params files' values, and the
+    linear start with the masses and centres of mass (from noisy accelerations) at their base
+    values."""
     from types import SimpleNamespace
 
     from llrr_sim.identify.fit import Problem, starts
@@ -238,16 +239,59 @@ def test_the_coarse_fit_starts_at_the_regressor_the_base_values_and_their_mix():
     base = np.array([NOMINAL.hip.coulomb_friction, NOMINAL.hip.static_friction,
                      NOMINAL.hip.mass, NOMINAL.knee.com_distance])
     linear = np.array([0.8, 0.5, 1.6, 0.7])
-    found = dict(starts(problem, linear))
+    found = {start.label: start for start in starts(problem, linear)}
     assert list(found) == ['the linear start', 'the base values',
                            'the linear start with base masses']
-    np.testing.assert_array_equal(found['the linear start'], linear)
-    np.testing.assert_allclose(problem.values(found['the base values']), base, rtol=1e-15)
-    mixed = problem.values(found['the linear start with base masses'])
+    # Only the regressor's friction and motor circuit are good enough to hold while the
+    # inertias are fitted alone.
+    assert [start.inertia_first for start in found.values()] == [True, False, False]
+    np.testing.assert_array_equal(found['the linear start'].point, linear)
+    np.testing.assert_allclose(problem.values(found['the base values'].point), base,
+                               rtol=1e-15)
+    mixed = problem.values(found['the linear start with base masses'].point)
     np.testing.assert_allclose(mixed[:2], problem.values(linear)[:2], rtol=1e-15)
     np.testing.assert_allclose(mixed[2:], base[2:], rtol=1e-15)
     # A linear start at the base values is one start, not three.
-    assert len(starts(problem, found['the base values'])) == 1
+    assert len(starts(problem, found['the base values'].point)) == 1
+
+
+#: The masses and centres of mass of a live bag's linear start over the truth (hip, knee,
+#: ankle; the twin moved 20-30 %, recorded at 1 kHz): the regressor's accelerations are
+#: filtered, its inertias far off (the ankle's centre of mass at the link's end).
+LIVE_INERTIA_ERRORS: dict[str, tuple[float, float, float]] = {
+    'mass': (0.414, 1.301, 0.393), 'com_distance': (1.570, 1.622, 2.752)}
+
+
+def test_the_coarse_fit_from_good_friction_and_far_inertias_fits_the_inertias_first(robot_bags):
+    """With the friction and motor circuit as the regressor gives them (here the truth) and
+    the inertias as far off as on a live bag, the coarse fit reaches the truth's basin."""
+    from llrr_sim.identify.fit import (
+        COARSE_SHORTENING,
+        Problem,
+        Segments,
+        Start,
+        candidates,
+        coarse_fit,
+        noise_floor,
+    )
+
+    truth, (train, _) = robot_bags
+    recording = load_recording(train)
+    options = FitOptions()
+    short = Segments([recording], dataclasses.replace(
+        options, segment=options.segment / COARSE_SHORTENING), True).thinned(4)
+    assert recording.current is not None
+    problem = Problem(NOMINAL, candidates(NOMINAL, recording.moving()), short,
+                      noise_floor(recording.position), noise_floor(recording.current))
+    flat = to_flat(truth)
+    exact = np.array([flat[name] for name in problem.names])
+    factors = np.array([LIVE_INERTIA_ERRORS.get(name.partition('.')[2], (1.0,) * 3)[
+        ('hip', 'knee', 'ankle').index(name.partition('.')[0])] for name in problem.names])
+    start = Start('far inertias', problem.variables(exact * factors), inertia_first=True)
+    found = coarse_fit(problem, start, options.max_evaluations)
+    # A robot's bag (encoder, current noise) ends near 1 noise floor at the truth.
+    assert problem.misfit(found) <= 2.0
+    np.testing.assert_allclose(problem.values(found), exact, rtol=0.05)
 
 
 def test_a_joint_that_never_moves_is_reported_unidentified_not_guessed(robot_bags):

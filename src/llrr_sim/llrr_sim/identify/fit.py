@@ -728,11 +728,12 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
     if names:
         # Restarted from the next start while the coarse fit does not explain the bags.
         tried = []
-        for label, point in starts(problem, start):
-            found = _solve(problem, point, options.max_evaluations).x
-            tried.append((problem.misfit(found), label, found))
+        for tried_start in starts(problem, start):
+            found = coarse_fit(problem, tried_start, options.max_evaluations)
+            tried.append((problem.misfit(found), tried_start.label, found))
             log(f'coarse fit on {problem.segments.count} segments of '
-                f'{options.segment / COARSE_SHORTENING:g} s from {label}: residuals '
+                f'{options.segment / COARSE_SHORTENING:g} s from {tried_start.label}'
+                f'{" (inertia first)" if tried_start.inertia_first else ""}: residuals '
                 f'{tried[-1][0]:.3g} times their noise floor')
             if tried[-1][0] <= RESTART_MISFIT:
                 break
@@ -1055,35 +1056,71 @@ def _solve(problem: Problem, start: FloatArray, evaluations: int) -> Any:
 
 
 #: Fields the regressor estimates from accelerations (noisy; clipped to 0.5-2 times the
-#: base): one start keeps the regressor's friction and motor circuit with these at base.
-#: (From the regressor's start alone a live bag ended in a local minimum, the hip's static
-#: friction 3.8 times the truth at 2070 noise floors; from the base values, at the truth.)
+#: base). On five live bags of the twin moved 20-30 % its friction came out within 5 %, its
+#: resistances and back-EMF constants within 1 %, its masses and centres of mass 4-175 % off.
 _INERTIAL_FIELDS: Final = ('mass', 'com_distance', 'inertia')
 
 
-def starts(problem: Problem, linear: FloatArray) -> list[tuple[str, FloatArray]]:
-    """Return the coarse fit's starts (variables) in the order tried, duplicates dropped.
+@dataclass(frozen=True)
+class Start:
+    """A start of the coarse fit: its name in the output, its variables, and how it goes on."""
+
+    label: str
+    point: FloatArray
+    #: Fit the link inertias first with the rest held at the start (:func:`coarse_fit`).
+    inertia_first: bool
+
+
+def starts(problem: Problem, linear: FloatArray) -> list[Start]:
+    """Return the coarse fit's starts in the order tried, duplicates dropped.
 
     The coarse fit goes on to the next while its residuals exceed :data:`RESTART_MISFIT`
     noise floors (it does not explain the bags), and keeps the start whose fit explains them
     best.
 
     The regressor's linear start (exact equations for friction and the motor circuit, the
-    masses and centres of mass from filtered accelerations), the base values (the params
-    files: the datasheet), and the linear start with the masses and centres of mass at
-    their base values.
+    masses and centres of mass from filtered accelerations), fitted inertia first; the base
+    values (the params files: the datasheet); and the linear start with the masses and
+    centres of mass at their base values.
     """
     base = problem.variables(problem.base_values.copy())
     mixed = linear.copy()
     for k, name in enumerate(problem.names):
         if name.partition('.')[2] in _INERTIAL_FIELDS:
             mixed[k] = base[k]
-    found: list[tuple[str, FloatArray]] = []
-    for label, point in (('the linear start', linear), ('the base values', base),
-                         ('the linear start with base masses', mixed)):
-        if not any(np.array_equal(point, other) for _, other in found):
-            found.append((label, point))
+    found: list[Start] = []
+    for start in (Start('the linear start', linear, True), Start('the base values', base, False),
+                  Start('the linear start with base masses', mixed, False)):
+        if not any(np.array_equal(start.point, other.point) for other in found):
+            found.append(start)
     return found
+
+
+def coarse_fit(problem: Problem, start: Start, evaluations: int) -> FloatArray:
+    """Return the variables the coarse fit reaches from ``start``.
+
+    Inertia first: the masses, centres of mass and link inertias alone, the friction and
+    the motor circuit held at the start's values, then every free parameter from there.
+    From the regressor's values all at once, trf ended in a local minimum on each of five
+    live bags (25-6630 noise floors: the inertial guesses far off, the friction and
+    motor terms pulled away to make up for them); in two stages it reached the truth's
+    basin on each (below 1e-3 floors). Not for the base values, whose friction and motor
+    circuit are 20-30 % off there: the inertias fitted to them end far away.
+    """
+    point = start.point
+    inertial = [k for k, name in enumerate(problem.names)
+                if name.partition('.')[2] in _INERTIAL_FIELDS]
+    if start.inertia_first and 0 < len(inertial) < len(problem.names):
+        held = Problem(problem.params_at(point), [problem.names[k] for k in inertial],
+                       problem.segments, problem.noise_position, problem.noise_current)
+        found = _solve(held, np.ones(len(inertial)), evaluations).x
+        problem.evaluations += held.evaluations
+        problem.simulated_seconds += held.simulated_seconds
+        values = problem.values(point)
+        values[inertial] = held.values(found)
+        point = problem.variables(values)
+    solution: FloatArray = _solve(problem, point, evaluations).x
+    return solution
 
 
 def _carry(problem: Problem, names: list[str], segments: Segments) -> Problem:
