@@ -157,17 +157,6 @@ def test_excite_raises_the_publish_rate_for_the_recording_and_identify_uses_tele
                      identified['out'], re.MULTILINE), identified['out']
 
 
-#: Seen to fail: the fit may end in a local minimum on a live bag. The coarse fit restarts
-#: from other starts while its residuals exceed 10 noise floors (a recording at 2070 floors
-#: from the linear start reached the truth from the base values), but on another the coarse
-#: fit ended at 9.65 floors from the linear start (and 4.4-5.4 from the others, none in the
-#: truth's basin): 45 floors on all segments, most parameters unidentified, the validation
-#: missed (docs/identification.md, Known limits).
-LOCAL_MINIMUM = pytest.mark.xfail(reason='the fit may end in a local minimum on a live bag '
-                                  '(docs/identification.md, Known limits)', strict=False)
-
-
-@LOCAL_MINIMUM
 def test_live_calibration_is_within_5_percent_and_3_sigma_with_honest_sigmas(
         live_bags, identified):
     truth = live_bags['truth']
@@ -189,7 +178,6 @@ def test_live_calibration_is_within_5_percent_and_3_sigma_with_honest_sigmas(
     assert float(np.mean(np.square(ratios))) <= 4.0, ratios
 
 
-@LOCAL_MINIMUM
 def test_live_validation_is_within_1_5_times_the_noise_floor_of_a_robot(identified):
     """The validation bag (another excitation) is predicted within 1.5x a robot's noise floor.
 

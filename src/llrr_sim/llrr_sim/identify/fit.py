@@ -11,8 +11,9 @@ finite-difference perturbations of one Jacobian run in one batch (threads over t
 Residuals are means over blocks of ``FitOptions.residual_period``. Parameters are fitted as
 relative values (value / base value; a static friction freed with its Coulomb friction as their
 difference, so that ``Fs >= Fc`` holds), from a few deterministic starts (:func:`starts`: the
-regressor's linear least squares, :mod:`llrr_sim.identify.regressor`, the base values, and a mix;
-the next only while the fit from the last does not explain the bags), first on segments
+regressor's linear least squares, :mod:`llrr_sim.identify.regressor`, fitted inertia first
+(:func:`coarse_fit`), the base values, and a mix; the next only while the fit from the last does
+not explain the bags), first on segments
 :data:`COARSE_SHORTENING` times shorter (on long ones the cost far from the optimum is a narrow
 valley that trf stops in), then on all. Uncertainty (:func:`covariance`): the Gauss-Newton
 covariance ``s^2 (J^T J)^-1`` at the optimum, ``s^2`` the residual variance, inflated by the
