@@ -124,6 +124,25 @@ def test_a_bag_of_another_robot_and_one_without_commands(tmp_path):
         load_recording(bag)
 
 
+def test_motor_states_recorded_from_later_on_keep_the_currents_and_lose_those_samples():
+    """A recorder that begins the motor states late (discovery on a loaded machine: 0.55 s
+    of a live bag, 2.2 % of it) loses those samples, not every current of the bag."""
+    from llrr_sim.identify.recording import _matched
+
+    stamps = np.arange(1000, dtype=np.int64) * 1_000_000
+    effort = np.arange(3000.0).reshape(1000, 3)
+    current, matched = _matched(stamps[30:], effort[30:], stamps)  # 3 % without
+    assert current is not None
+    np.testing.assert_array_equal(matched, np.arange(1000) >= 30)
+    np.testing.assert_array_equal(current[30:], effort[30:])
+    # While both were recorded, 99 % must match: 2.5 % lost between them is another rate.
+    kept = np.arange(1000) % 40 != 0
+    assert _matched(stamps[kept], effort[kept], stamps)[0] is None
+    # Motor states between the joint states' stamps: not sampled with them.
+    current, matched = _matched(stamps + 500_000, effort, stamps)
+    assert current is None and matched.all()
+
+
 def test_commands_on_voltages_give_the_recording_of_the_per_joint_topics(tmp_path):
     from llrr_sim.identify.shadow import replay
 

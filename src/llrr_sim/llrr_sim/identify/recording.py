@@ -409,11 +409,15 @@ def _matched(motor_stamps: NDArray[np.int64], effort: FloatArray | None,
     """Motor currents at the joint states' stamps, if both are sampled together.
 
     Second, per joint state, whether its motor state was recorded (a lost one is filled
-    with its neighbour's current).
+    with its neighbour's current). Sampled together: at least 99 % of the joint states
+    while motor states were recorded have one of their stamp. The recorder may begin them
+    later (on a loaded machine one live bag had its first 0.55 s of joint states without
+    motor states, 2.2 % of it): those samples are lost, not the currents of the bag.
     """
     index = np.clip(np.searchsorted(motor_stamps, stamps), 0, len(motor_stamps) - 1)
     matched: NDArray[np.bool_] = motor_stamps[index] == stamps
-    if effort is None or np.mean(matched) < 0.99:
+    recorded = (stamps >= motor_stamps[0]) & (stamps <= motor_stamps[-1])
+    if effort is None or not recorded.any() or np.mean(matched[recorded]) < 0.99:
         return None, np.ones(len(stamps), dtype=np.bool_)  # not sampled with the states
     current: FloatArray = effort[index]
     return current, matched
