@@ -1057,8 +1057,8 @@ def _solve(problem: Problem, start: FloatArray, evaluations: int) -> Any:
 
 
 #: Fields the regressor estimates from accelerations (noisy; clipped to 0.5-2 times the
-#: base). On five live bags of the twin moved 20-30 % its friction came out within 5 %, its
-#: resistances and back-EMF constants within 1 %, its masses and centres of mass 4-175 % off.
+#: base). On two live bags of the twin moved 20-30 % its Coulomb and static friction came out
+#: within 12 %, its motor circuit within 7 %, its masses and centres of mass 4-175 % off.
 _INERTIAL_FIELDS: Final = ('mass', 'com_distance', 'inertia')
 
 
@@ -1103,8 +1103,9 @@ def coarse_fit(problem: Problem, start: Start, evaluations: int) -> FloatArray:
     Inertia first: the masses, centres of mass and link inertias alone, the friction and
     the motor circuit held at the start's values, then every free parameter from there.
     From the regressor's values all at once, trf ended in a local minimum on each of five
-    live bags (25-6630 noise floors: the inertial guesses far off, the friction and
-    motor terms pulled away to make up for them); in two stages it reached the truth's
+    live bags (25-6630 noise floors: the inertial guesses far off, the friction pulled away
+    to make up for them, on one the knee's static friction to 2.37 times the truth, every
+    other parameter within 6.3 %); in two stages it reached the truth's
     basin on each (below 1e-3 floors). Not for the base values, whose friction and motor
     circuit are 20-30 % off there: the inertias fitted to them end far away.
     """
