@@ -24,7 +24,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from llrr_msgs_py import names
-from llrr_msgs_py.qos import COMMAND_QOS
+from llrr_msgs_py.qos import COMMAND_WRITER_QOS
 from llrr_sim.client.matching import MatchingStatus, MatchingWait, wait_for_matching
 from llrr_sim.schema import Kind, ParameterSpec, did_you_mean
 
@@ -63,7 +63,7 @@ class PlantClient:
         if self._publishers is None:
             self._publishers = {
                 j: self.node.create_publisher(Float64, self.topic(names.voltage_topic(j)),
-                                              COMMAND_QOS) for j in names.JOINT_NAMES}
+                                              COMMAND_WRITER_QOS) for j in names.JOINT_NAMES}
         return self._publishers
 
     def topic(self, relative: str) -> str:

@@ -54,7 +54,13 @@ from trajectory_msgs.msg import JointTrajectory
 
 from llrr_msgs_py import names
 from llrr_msgs_py.conversions import JointArrays, MessageError, joint_arrays, seconds
-from llrr_msgs_py.qos import COMMAND_QOS, DESCRIPTION_QOS, DIAGNOSTICS_QOS, STATE_QOS
+from llrr_msgs_py.qos import (
+    COMMAND_QOS,
+    COMMAND_WRITER_QOS,
+    DESCRIPTION_QOS,
+    DIAGNOSTICS_QOS,
+    STATE_QOS,
+)
 from llrr_msgs_py.serialized import (
     Float64Bytes,
     JointStateBytes,
@@ -177,9 +183,9 @@ class ControllerNode(Node):
         # else one per joint; chosen again whenever a command topic's subscriptions change.
         matched = PublisherEventCallbacks(matched=self._on_command_matched)
         self._pub_voltages = self.create_publisher(
-            Float64MultiArray, names.VOLTAGES, COMMAND_QOS, event_callbacks=matched)
-        self._pub_voltage = [self.create_publisher(Float64, names.voltage_topic(j), COMMAND_QOS,
-                                                   event_callbacks=matched)
+            Float64MultiArray, names.VOLTAGES, COMMAND_WRITER_QOS, event_callbacks=matched)
+        self._pub_voltage = [self.create_publisher(Float64, names.voltage_topic(j),
+                                                   COMMAND_WRITER_QOS, event_callbacks=matched)
                              for j in names.JOINT_NAMES]
         self._combined = False
         self._path_check = math.inf  # steady time to choose the command path again
