@@ -139,6 +139,33 @@ def test_messages_received_out_of_order_are_written_in_log_time_order(tmp_path):
         t for _, t, _ in written)
 
 
+def test_a_queue_taken_late_still_goes_in_before_what_came_after_it(tmp_path):
+    """A recorder at load: one queue is taken 300 ms after another, with flushes between.
+
+    It tells the writer up to when it had emptied every queue (``complete_until``); with
+    the window alone (50 ms) the late queue's messages would be written out of order."""
+    window, ms = 50 * 10**6, 10**6
+    complete = [START]
+    results = {}
+    for name, until in (('told', lambda: complete[0]), ('window', None)):
+        with BagWriter(tmp_path / name, reorder_window=window, complete_until=until) as writer:
+            first, late = (writer.add_topic(t, FLOAT64, [RELIABLE]) for t in ('/first', '/late'))
+            for i in range(400):  # /first taken as it comes, flushed every 100 ms
+                writer.write(first, float64_cdr(i), START + i * ms)
+                if i % 100 == 99:
+                    writer.flush()
+            for i in range(300):  # /late's queue, received during the first 300 ms
+                writer.write(late, float64_cdr(i), START + i * ms + ms // 2)
+            complete[0] = START + 400 * ms  # every queue emptied now
+            writer.flush()
+        results[name] = writer.late_messages
+        order = log_times_in_file_order(tmp_path / name / f'{name}_0.mcap')
+        assert len(order) == 700
+        if name == 'told':
+            assert order == sorted(order)
+    assert results == {'told': 0, 'window': 300}
+
+
 def test_a_flush_keeps_back_only_the_reorder_window(tmp_path):
     window = 50 * 10**6
     pid = os.fork()

@@ -235,7 +235,7 @@ def test_the_worst_run_asked_for_is_animated_and_linked(single_faults, checklist
     folder, _ = single_faults
     target = tmp_path / 'report'
     assert llrr(['faults', 'report', str(folder), '-o', str(target), '--animate', '1']) == 0
-    assert 'and 1 GIFs' in capsys.readouterr().out
+    assert capsys.readouterr().out.endswith(' and 1 GIF\n')
     data = json.loads((target / 'report.json').read_text())
     worst = [cell['worst'] for row in data['matrix'] for outcome, cell in row['cells'].items()
              if outcome != 'refused']

@@ -184,7 +184,7 @@ def test_the_worst_runs_asked_for_are_rerun_as_gifs_the_report_links(tmp_path, c
     short = {'exercise.repetitions': 1, 'exercise.hold_time': 0.2}
     folder = made_up_results(tmp_path, SECTION, fixed_set=short)
     assert trial_report([str(folder), '-o', str(tmp_path / 'r')], animate=1) == 0
-    assert '3 plots and 1 GIFs' in capsys.readouterr().out
+    assert '3 plots and 1 GIF\n' in capsys.readouterr().out
     data = json.loads((tmp_path / 'r/report.json').read_text())
     first, second = data['worst'][:2]
     assert first['animation'] == 'worst_1_run_207.gif' and 'animation' not in second

@@ -17,23 +17,23 @@ from collections.abc import Sequence
 from llrr_sim.model.warmup import Note, Warmup, ensure_compiled
 
 
-def _closed_loop() -> None:
-    # Imported here: the model's warm-up alone must not pay for importing the control layer.
-    from llrr_sim.control.batch import ExerciseCase, run_batch
-    from llrr_sim.control.closed_loop import run_exercise
-    from llrr_sim.loader import load
-
-    settings = load([])
-    plant, control, step = settings.plant.params, settings.control, settings.plant.integration_step
-    run_exercise(plant, control, step, duration=0.01)     # the logging loop (llrr-exercise)
-    run_batch([ExerciseCase(plant, control, step)])       # the metrics loop (llrr trial)
-
-
 def ensure_all_compiled(note: Note | None = None) -> Warmup:
     """Load or compile every kernel of the package; ``note`` as in :func:`ensure_compiled`."""
-    from llrr_sim.faults.live import warm_up as _live_faults
+    # Imported here: the model's warm-up alone must not pay for importing the control layer.
+    # Before the warm-up starts, so that it checks these modules' caches with the model's.
+    from llrr_sim.control.batch import ExerciseCase, run_batch
+    from llrr_sim.control.closed_loop import run_exercise
+    from llrr_sim.faults.live import warm_up as live_faults
+    from llrr_sim.loader import load
 
-    return ensure_compiled(note, also=(_closed_loop, _live_faults))
+    def closed_loop() -> None:
+        settings = load([])
+        plant, control = settings.plant.params, settings.control
+        step = settings.plant.integration_step
+        run_exercise(plant, control, step, duration=0.01)     # the logging loop (llrr-exercise)
+        run_batch([ExerciseCase(plant, control, step)])       # the metrics loop (llrr trial)
+
+    return ensure_compiled(note, also=(closed_loop, live_faults))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

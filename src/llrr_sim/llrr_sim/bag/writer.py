@@ -11,12 +11,16 @@ Every file is written in log-time order, as MCAP readers that play a file front 
 subscription queue after another, so they reach :meth:`BagWriter.write` slightly out of
 log-time order; the writer holds them back and writes them sorted. A message is kept back
 until it is ``reorder_window`` older than the newest one received, so one that arrives later
-through another queue with an earlier log time still goes in before it.
+through another queue with an earlier log time still goes in before it. A caller that knows
+up to when it has handed over everything (a recorder that has just emptied every queue) says
+so with ``complete_until``; then nothing later than that, less the window, is written before
+the caller says more, however late its queues were taken.
 """
 
 from __future__ import annotations
 
 import bisect
+import math
 import os
 import threading
 from collections.abc import Callable
@@ -40,8 +44,9 @@ LIBRARY = 'llrr_sim bag writer'
 DEFAULT_CHUNK_SIZE = 1024 * 1024
 _RECORD_OVERHEAD = 31  # bytes of an MCAP message record besides its data
 #: ``reorder_window`` for live recording, ns: a message waited up to 4 ms in one subscription
-#: queue while the recorder drained the others (1 kHz plant, 7 topics); small beside the
-#: ``flush_interval`` it adds to what a SIGKILL can lose.
+#: queue while the recorder drained the others (1 kHz plant, 7 topics); behind the
+#: recorder's ``complete_until`` it covers the middleware's time between stamping a message
+#: and queueing it. Small beside the ``flush_interval`` it adds to what a SIGKILL can lose.
 LIVE_REORDER_WINDOW = 50 * 10**6
 
 
@@ -138,13 +143,17 @@ class BagWriter:
         earlier log time (0: each batch is sorted, :meth:`flush` writes everything). A message
         arriving more than this late is still written, out of order, and counted in
         :attr:`late_messages`.
+    :param complete_until: returns a log time (ns) before which every message has been given
+        to :meth:`write` (``None``: always all of them); messages are written only up to the
+        earlier of it and the newest log time, less ``reorder_window``.
     :raises BagError: if the directory exists or cannot be created.
     """
 
     def __init__(self, bag_dir: Path | str, *, compression: str = 'none',
                  chunk_size: int = DEFAULT_CHUNK_SIZE, max_file_size: int = 0,
                  max_file_duration: int = 0, custom_data: dict[str, str] | None = None,
-                 reorder_window: int = 0) -> None:
+                 reorder_window: int = 0,
+                 complete_until: Callable[[], int] | None = None) -> None:
         if compression not in COMPRESSIONS:
             raise BagError(f'compression {compression!r} is not one of {sorted(COMPRESSIONS)}')
         if chunk_size <= 0 or max_file_size < 0 or max_file_duration < 0 or reorder_window < 0:
@@ -166,6 +175,7 @@ class BagWriter:
         self._files: list[FileInfo] = []
         self._custom_data = dict(custom_data or {})
         self._reorder_window = reorder_window
+        self._complete_until = complete_until
         self._pending: list[_Pending] = []
         self._pending_bytes = 0
         self._newest = 0  # the largest log time received
@@ -243,7 +253,12 @@ class BagWriter:
         self._newest = max(self._newest, log_time)
         self._pending_bytes += len(data) + _RECORD_OVERHEAD
         if self._pending_bytes >= 2 * self._chunk_size:
-            self._write_until(self._newest - self._reorder_window)
+            self._write_until(self._watermark())
+
+    def _watermark(self) -> float:
+        """Return the log time up to which the held messages are complete: writable."""
+        complete = math.inf if self._complete_until is None else self._complete_until()
+        return min(self._newest, complete) - self._reorder_window
 
     def _write_until(self, watermark: float) -> None:
         """Write the held messages with log times up to ``watermark``, oldest first."""
@@ -303,11 +318,12 @@ class BagWriter:
     def flush(self) -> None:
         """Write what was received so far to disk (ends the open chunk).
 
-        Messages within ``reorder_window`` of the newest one stay held for the next flush.
+        Messages within ``reorder_window`` of the newest one (or of ``complete_until``) stay
+        held for the next flush.
 
         :raises BagError: if the disk is full or the file cannot be written.
         """
-        self._write_until(self._newest - self._reorder_window)
+        self._write_until(self._watermark())
         self._guard(self._current().flush)
 
     def split(self) -> McapFile:

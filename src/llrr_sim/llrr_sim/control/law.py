@@ -459,23 +459,23 @@ def _monitor_motors(state: FloatArray, events: FloatArray, now: float, dt: float
         if mismatch and state[MODE] == FAULT:
             state[TARGET + j] = q  # no power to hold: when it returns, hold where the leg is
             state[UNPOWERED + j] = 1.0
-        # The motor's own motion from its voltage equation over the period (the back-EMF is
-        # a second, motor-side speed sensor): Ke Kg dq = integral of U - R i - L di/dt.
+        # The joint angle the motor turned over the period, from its voltage equation (the
+        # back-EMF is a second, motor-side speed sensor): Ke Kg dq = integral of U - R i - L di/dt.
         # Summed, fading over PLAUSIBILITY_WINDOW, while the position reading stays constant;
         # meaningless (reset) while the voltage does not reach the motor as commanded, and
         # at rest until the fault is reset once that was seen (a hold voltage too small for
         # the current rule would add up to a false frozen sensor on a leg without power).
-        emf = (voltage * dt - row[RESISTANCE] * 0.5 * (i + i_before) * dt
-               - row[INDUCTANCE] * (i - i_before)) / ke
-        state[MOTOR_SPEED + j] = emf / dt
+        motor_step = (voltage * dt - row[RESISTANCE] * 0.5 * (i + i_before) * dt
+                      - row[INDUCTANCE] * (i - i_before)) / ke
+        state[MOTOR_SPEED + j] = motor_step / dt
         frozen = 0.0
         if moved == 0.0 and not mismatch and state[UNPOWERED + j] == 0.0:
-            frozen = state[FROZEN_ANGLE + j] * (1.0 - dt / PLAUSIBILITY_WINDOW) + emf
+            frozen = state[FROZEN_ANGLE + j] * (1.0 - dt / PLAUSIBILITY_WINDOW) + motor_step
         state[FROZEN_ANGLE + j] = frozen
         # The dead-reckoned position: the reading while it moves and is trusted; the motor's
         # own motion added up while the reading stays constant, or once it is not trusted.
         blind = state[BLIND + j] == 1.0
-        state[ESTIMATE + j] = state[ESTIMATE + j] + emf if blind or moved == 0.0 else q
+        state[ESTIMATE + j] = state[ESTIMATE + j] + motor_step if blind or moved == 0.0 else q
         frozen_ratio = abs(frozen) / settings[PLAUSIBILITY_ANGLE]
         if not blind and frozen_ratio > 1.0:
             _blind(state, j)
@@ -485,7 +485,7 @@ def _monitor_motors(state: FloatArray, events: FloatArray, now: float, dt: float
         # joint's; the estimate goes on from the reading before it, by the motor's motion.
         step_ratio = abs(moved - speed * dt) / (0.5 * settings[MAX_ACCELERATION + j] * dt * dt)
         if not blind and step_ratio > 1.0:
-            state[ESTIMATE + j] = state[PREVIOUS_POSITION + j] + emf
+            state[ESTIMATE + j] = state[PREVIOUS_POSITION + j] + motor_step
             _blind(state, j)
         _check(state, events, now, IMPLAUSIBLE_POSITION, j, step_ratio, moved)
         heat = state[HEAT + j]

@@ -4,7 +4,10 @@ numba compiles a kernel on its first call in a process and, with ``cache=True``,
 machine code on disk: in ``NUMBA_CACHE_DIR`` when set, else in ``__pycache__`` beside the
 source when that is writable, else in the user-wide cache (``~/.cache/numba``); an entry is
 valid for one source path, mtime and size, argument types and CPU. A cold compile of
-these kernels takes 30-70 s on 2 cores, a warm load about 1 s (README, set-up).
+every kernel took 107 s on the quiet 2-core machine and about 3 min at load 2-9, a warm load
+about 1 s (README, set-up). numba does not notice an edit of a module whose kernels or
+constants a cached kernel compiled in: :func:`ensure_compiled` first empties such caches
+(:mod:`llrr_sim.model.kernel_cache`).
 
 :func:`ensure_compiled` calls every model kernel the entry points use, with the argument
 types they use (and the callables it is given: the layers above pass theirs), and calls
@@ -25,11 +28,12 @@ import numpy as np
 from numba.core import event
 
 from llrr_sim.model import sampling
+from llrr_sim.model.kernel_cache import drop_stale, loaded_kernel_modules
 from llrr_sim.model.params import PlantParams
 from llrr_sim.model.passive import PassiveMoments
 from llrr_sim.model.simulator import Simulator, passive_torque, simulate
 
-COMPILE_NOTE: Final = 'compiling the kernels (one time, about 2 min)'
+COMPILE_NOTE: Final = 'compiling the kernels (one time, 2-4 min on 2 cores)'
 
 Note = Callable[[str], None]
 
@@ -75,10 +79,12 @@ def ensure_compiled(note: Note | None = None,
 
     :param note: called with :data:`COMPILE_NOTE` before a compile starts (not on a warm
         cache), so that a caller can tell its user why it is busy.
-    :param also: more calls that load or compile kernels (of the layers above the model).
+    :param also: more calls that load or compile kernels (of the layers above the model);
+        their modules are imported by now, so that their caches are checked too.
     """
     start = time.perf_counter()
     with noting_compiles(lambda: note(COMPILE_NOTE) if note else None) as listener:
+        drop_stale(loaded_kernel_modules())
         params = PlantParams()
         simulator = Simulator(params)
         simulator.advance((0.0, 0.0, 0.0), 1)

@@ -13,6 +13,11 @@ queue directly (``take_message``) up to :data:`DRAIN_LIMIT` messages, so executo
 paid per wake-up, not per message. The ``EventsExecutor`` is not used: it crashed on
 callbacks taking ``MessageInfo`` (shared/PLATFORM.md) and would lose the publish time.
 
+Order: the queues are taken one after another, and at load one may wait long while another
+is drained. Each flush therefore first empties every queue; the bag writer then writes
+only messages received before that began (less ``LIVE_REORDER_WINDOW``), so every file is in
+log-time order however late a queue was taken.
+
 Shutdown: SIGINT and SIGTERM only set a flag; the node logs ``finishing bag ...``, takes what
 the middleware still holds, finishes the bag and writes ``metadata.yaml``, so nothing
 received is lost. The bag is flushed every ``flush_interval`` seconds, which bounds the loss
@@ -50,6 +55,8 @@ from llrr_sim.processes import first_message_line
 PROG: Final = 'llrr-recorder'
 #: Messages one callback takes from its queue before letting timers and other topics run.
 DRAIN_LIMIT: Final = 2000
+#: Messages a flush takes from one queue to empty it (a queue holds at most RECORD_DEPTH).
+SWEEP_LIMIT: Final = RECORD_DEPTH
 #: Topics left out when recording everything (ROS infrastructure, not experiment data).
 INFRASTRUCTURE_TOPICS: Final = frozenset({names.ROSOUT, names.PARAMETER_EVENTS})
 #: The QoS a topic is subscribed with before any publisher shows its offer: reliable, as our
@@ -83,6 +90,7 @@ class _Recorded:
         self.subscription: Any = None
         self.qos_key: tuple[int, int] | None = None
         self.index: int | None = None
+        self.keep: Callable[[bytes, dict[str, Any]], None] | None = None
 
 
 class RecorderNode(Node):
@@ -104,18 +112,19 @@ class RecorderNode(Node):
                                              self._apply, argv=argv)
         config = self.config
         self.bag_path = Path(config.bag_path) if config.bag_path else default_bag_path()
+        self._complete_ns = 0  # every message received before this was taken (ns, epoch)
         self.writer = BagWriter(
             self.bag_path, compression=config.compression, chunk_size=config.chunk_size,
             max_file_size=config.max_bag_size,
             max_file_duration=int(config.max_bag_duration * 1e9),
-            reorder_window=LIVE_REORDER_WINDOW)
+            reorder_window=LIVE_REORDER_WINDOW, complete_until=lambda: self._complete_ns)
         self.finished = False
         self._topics: dict[str, _Recorded] = {}
         self._skipped: set[str] = set()
         self._first_ns: int | None = None
         self._stop_ns = sys.maxsize
         self.create_timer(_DISCOVERY_PERIOD, self._discover)
-        self._flush_timer = self.create_timer(config.flush_interval, self.writer.flush)
+        self._flush_timer = self.create_timer(config.flush_interval, self.flush)
         self.get_logger().info(f'recording into {self.bag_path} ({self._what()})')
         start_parameter_services(self)  # last: the sign that every service is up
 
@@ -138,7 +147,7 @@ class RecorderNode(Node):
     def _apply(self, old: RecorderConfig, new: RecorderConfig, changed: tuple[str, ...]) -> None:
         if 'flush_interval' in changed:
             self.destroy_timer(self._flush_timer)
-            self._flush_timer = self.create_timer(new.flush_interval, self.writer.flush)
+            self._flush_timer = self.create_timer(new.flush_interval, self.flush)
         if 'max_duration' in changed:
             self._set_stop_time()
         if 'topics' in changed:
@@ -147,6 +156,14 @@ class RecorderNode(Node):
                 self.destroy_subscription(self._topics.pop(topic).subscription)
             self._skipped.clear()
         self.get_logger().info(', '.join(f'{n} = {getattr(new, n)}' for n in changed))
+
+    def flush(self) -> None:
+        """Take every message the middleware holds, then write what is complete and fsync."""
+        started = time.time_ns()
+        emptied = [_take_queued(recorded, SWEEP_LIMIT) for recorded in list(self._topics.values())]
+        if all(emptied):  # else a publisher outpaces us: hold on to the last promise
+            self._complete_ns = started
+        self.writer.flush()
 
     def stop_at(self, stop_ns: int) -> None:
         """Keep no message received at or after ``stop_ns`` (ns since the epoch)."""
@@ -229,14 +246,9 @@ class RecorderNode(Node):
 
         def receive(data: bytes, info: dict[str, Any]) -> None:
             keep(data, info)
-            handle = recorded.subscription.handle
-            with handle:
-                for _ in range(DRAIN_LIMIT):
-                    taken = handle.take_message(recorded.msg_class, True)
-                    if taken is None:
-                        break
-                    keep(*taken)
+            _take_queued(recorded, DRAIN_LIMIT)
 
+        recorded.keep = keep
         return receive
 
     def close(self) -> None:
@@ -245,6 +257,23 @@ class RecorderNode(Node):
         self.get_logger().info(
             f'wrote {info.message_count} messages on {len(info.topics)} topics '
             f'into {self.bag_path}')
+
+
+def _take_queued(recorded: _Recorded, limit: int) -> bool:
+    """Keep the messages waiting in ``recorded``'s queue, up to ``limit``.
+
+    :return: whether the queue was emptied.
+    """
+    if recorded.subscription is None or recorded.keep is None:
+        return True
+    handle = recorded.subscription.handle
+    with handle:
+        for _ in range(limit):
+            message = handle.take_message(recorded.msg_class, True)
+            if message is None:
+                return True
+            recorded.keep(*message)
+    return False
 
 
 def _take_remaining(executor: SingleThreadedExecutor, node: RecorderNode) -> None:

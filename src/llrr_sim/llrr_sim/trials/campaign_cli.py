@@ -68,6 +68,7 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
 def _report(args: argparse.Namespace, out: TextIO) -> int:
     try:
         from llrr_sim.trials.campaign_report import ReportError, write_report
+        from llrr_sim.trials.report_markdown import counted
     except ImportError as error:
         return _fail(f'needs the trials extra ({error.name} is missing): {INSTALL_HINT}')
     try:
@@ -78,7 +79,8 @@ def _report(args: argparse.Namespace, out: TextIO) -> int:
         return _fail(f'{error.filename or args.output}: {error.strerror or error}')
     print(f'llrr faults report: {report.runs} runs, {report.hazards} with a hazard '
           f'({report.cannot_meet} the robot cannot meet); wrote {report.markdown} and '
-          f'{len(report.plots)} plots and {len(report.animations)} GIFs', file=out)
+          f'{counted(len(report.plots), "plot")} and '
+          f'{counted(len(report.animations), "GIF")}', file=out)
     return 0
 
 

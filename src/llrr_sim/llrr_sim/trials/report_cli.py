@@ -57,7 +57,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     Errors are one line on stderr (status 2 wrong input, 1 the report cannot be written).
     """
     from llrr_sim.trials.report import ReportError, write_report
-    from llrr_sim.trials.report_markdown import percent
+    from llrr_sim.trials.report_markdown import counted, percent
 
     bar = None if args.rms_bar is None else (
         float(args.rms_bar) if _is_number(args.rms_bar) else args.rms_bar)
@@ -68,8 +68,8 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     except OSError as error:
         return _fail(f'{error.filename or args.output}: {error.strerror or error}', 1)
     print(f'{report.runs} runs, pass rate {percent(report.pass_rate)}; wrote '
-          f'{report.markdown}, {report.data.name}, {len(report.plots)} plots and '
-          f'{len(report.animations)} GIFs', file=out)
+          f'{report.markdown}, {report.data.name}, {counted(len(report.plots), "plot")} and '
+          f'{counted(len(report.animations), "GIF")}', file=out)
     return 0
 
 

@@ -61,6 +61,11 @@ def show(value: Any) -> str:
     return f'{value:.4g}' if isinstance(value, float) else str(value)
 
 
+def counted(count: int, noun: str) -> str:
+    """Return ``count`` and ``noun``, plural unless one: ``'1 GIF'``, ``'3 plots'``."""
+    return f'{count} {noun}' if count == 1 else f'{count} {noun}s'
+
+
 def percent(rate: float) -> str:
     """Return a rate in 0..1 as ``'12.5 %'``."""
     return f'{100 * rate:.1f} %'
