@@ -20,6 +20,7 @@ the first two checks; a plant that does not apply what it reports fails the thir
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import subprocess
 
@@ -72,7 +73,11 @@ def levels(column) -> list[float]:
 
 def wait_for_final_voltages(harness, samples_after: int) -> None:
     """Spin until the plant's telemetry has shown the last step of every staircase applied,
-    then ``samples_after`` more samples (the recorder takes them too before it stops)."""
+    then ``samples_after`` more samples (the recorder takes them too before it stops).
+
+    At most 60 s: a replay that never delivers them fails the checks that follow, which say
+    what the twin applied instead.
+    """
     from std_msgs.msg import Float64MultiArray
 
     from llrr_msgs_py.conversions import telemetry_rows
@@ -85,7 +90,8 @@ def wait_for_final_voltages(harness, samples_after: int) -> None:
             after.append(msg)
 
     sub = harness.node.create_subscription(Float64MultiArray, '/telemetry', note, 100)
-    harness.spin_until(lambda: len(after) > samples_after, timeout=120)
+    with contextlib.suppress(TimeoutError):
+        harness.spin_until(lambda: len(after) > samples_after, timeout=60)
     harness.node.destroy_subscription(sub)
 
 

@@ -84,8 +84,10 @@ def sources_hash(name: str, package: str = PACKAGE) -> str:
 def _cached_kernels(module: ModuleType) -> Iterator[Any]:
     """Yield the dispatchers defined in ``module`` with ``cache=True``."""
     for value in vars(module).values():
+        # A dispatcher's cache: numba's FunctionCache with cache=True, else a NullCache.
+        cache = getattr(value, '_cache', None)
         if isinstance(value, Dispatcher) and value.py_func.__module__ == module.__name__ \
-                and not isinstance(value._cache, NullCache):
+                and cache is not None and not isinstance(cache, NullCache):
             yield value
 
 
