@@ -13,6 +13,7 @@ first, so that its kernels compile again.
 from __future__ import annotations
 
 import ast
+import functools
 import hashlib
 import importlib.util
 import sys
@@ -44,15 +45,23 @@ def _origin(name: str) -> Path:
     return Path(spec.origin)
 
 
-def imported(name: str, package: str = PACKAGE) -> set[str]:
+def imported(name: str, package: str = PACKAGE) -> frozenset[str]:
     """Return the modules of ``package`` that module ``name`` imports at its top level.
 
     Imports inside functions are left out: they run when called, from Python, and a kernel
     cannot reach them. ``from pkg import name`` counts ``pkg`` and, if it is a module,
     ``pkg.name``.
     """
+    path = _origin(name)
+    stat = path.stat()
+    return _imports_in(str(path), stat.st_mtime_ns, stat.st_size, package)
+
+
+@functools.lru_cache(maxsize=1024)
+def _imports_in(path: str, mtime_ns: int, size: int, package: str) -> frozenset[str]:
+    """:func:`imported` of one version of a file (a plant checks the same files again)."""
     found: set[str] = set()
-    for node in ast.parse(_origin(name).read_bytes()).body:
+    for node in ast.parse(Path(path).read_bytes()).body:
         if isinstance(node, ast.Import):
             names = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
@@ -60,7 +69,7 @@ def imported(name: str, package: str = PACKAGE) -> set[str]:
         else:
             continue
         found.update(n for n in names if n.split('.')[0] == package and _is_module(n))
-    return found
+    return frozenset(found)
 
 
 def sources(name: str, package: str = PACKAGE) -> list[str]:
