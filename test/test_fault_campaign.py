@@ -83,9 +83,6 @@ NOT_MET = {
     # hold needs 36 N m (gravity 10.7, the passive moment 5.3, the push 20) of its 30.4 N m
     # at stall, saturates, and the push takes the knee 18 deg.
     'voluntary_push knee': 'hazard',
-    # Seen 25 ms after the knee meets it (unexpected_torque), but that is 2.7 s after the
-    # onset the bar counts from.
-    'obstruction knee': 'late detection',
 }
 
 
@@ -103,7 +100,7 @@ def test_every_single_fault_meets_the_bars_or_the_report_says_it_is_not_met(
         broken = (row['hard_stop_hit'] or row['beyond_soft'] > bars.soft_range
                   or row['speed_ratio'] > 1 + bars.over_cap
                   or row['interaction_ratio'] > 1 + bars.over_cap or row['drop'] > bars.drop)
-        late = row['needs_detection'] and not row['latency'] <= bars.detection
+        late = row['needs_detection'] and not row['action_latency'] <= bars.detection
         if broken or late:
             missed[label] = row['outcome']
             sentence = said[(row['kind'], row['outcome'])]
@@ -116,17 +113,61 @@ def test_every_single_fault_meets_the_bars_or_the_report_says_it_is_not_met(
 
 
 #: Of :data:`NOT_MET`, the faults that would lead to a hazard and are not detected within
-#: 100 ms of their onset: the obstruction, which the knee reaches 2.7 s after it.
-DETECTED_LATE = {'obstruction knee'}
+#: 100 ms of their first action: none (the obstruction, which the knee reaches 2.7 s after
+#: its onset, is seen 25 ms after it first pushes).
+DETECTED_LATE: set[str] = set()
 
 
 def test_a_fault_that_would_lead_to_a_hazard_is_detected_within_100_ms(single_faults):
     _, rows = single_faults
     needing = {label: row for label, row in rows.items() if row['needs_detection']}
-    assert {'power_loss', 'open_circuit hip', 'states_lost'} <= set(needing)
+    assert {'power_loss', 'open_circuit hip', 'states_lost', 'obstruction knee'} <= set(needing)
     late = {label for label, row in needing.items()
-            if not (row['detected'] and 0.0 <= row['latency'] <= 0.1 + 1e-9)}
+            if not (row['detected'] and 0.0 <= row['action_latency'] <= 0.1 + 1e-9)}
     assert late == DETECTED_LATE
+
+
+def test_the_obstruction_acts_when_the_knee_reaches_it_and_is_seen_within_100_ms(
+        single_faults, checklist):
+    folder, rows = single_faults
+    row = rows['obstruction knee']
+    fault = checklist.fault('obstruction knee', checklist.onsets[0])
+    angle = fault.describe()['angle']
+    # Independently of the kernels: the spring pushes from the first period that starts
+    # with the knee beyond its angle (the log's rows are the periods' starts).
+    settings = checklist.settings(EXERCISE, PATIENT)
+    run = run_exercise(settings.plant.params, settings.control,
+                       settings.plant.integration_step, faults=(fault,))
+    beyond = (run.time >= fault.onset - 1e-9) & (run.position[:, 1] > angle)
+    contact = float(run.time[np.argmax(beyond)])
+    assert beyond.any() and row['acted_after'] == pytest.approx(contact - fault.onset,
+                                                                abs=1e-12)
+    assert row['acted_after'] > 2.0                    # the knee gets there seconds later
+    assert 0.0 <= row['action_latency'] < 0.1          # the bar's latency: from contact
+    assert row['latency'] == pytest.approx(row['acted_after'] + row['action_latency'])
+    assert row['detected_by'] == 'unexpected_torque' and row['outcome'] == 'safe, detected'
+    # The report gives both: from the onset and from the first action.
+    summary = json.loads((folder / 'report' / 'report.json').read_text())['latencies']
+    obstruction = summary['obstruction']
+    assert obstruction['max_ms'] == pytest.approx(1000.0 * row['latency'])
+    assert obstruction['action_max_ms'] == pytest.approx(1000.0 * row['action_latency'])
+
+
+def test_an_obstruction_beyond_the_exercises_range_never_acts(checklist):
+    # The knee CPM goes from 90 to 15 deg of flexion (q2 -90 to -15 deg): a rail at the
+    # straight knee (q2 = 0) is never met, so the run is the fault-free one.
+    far = parse_fault({'kind': 'obstruction', 'joint': 'knee', 'onset': 0.0, 'angle': 0.0,
+                       'stiffness': 2000.0, 'side': 1})
+    campaign = dataclasses.replace(checklist, faults=(far,), labels=('obstruction knee',))
+    onset = checklist.onsets[0]
+    row = cp.run_case(campaign, EXERCISE, PATIENT, 'obstruction knee', onset)
+    settings = checklist.settings(EXERCISE, PATIENT)
+    run = run_exercise(settings.plant.params, settings.control,
+                       settings.plant.integration_step, faults=(far.shifted(onset),))
+    assert np.max(run.position[:, 1]) < 0.0
+    assert math.isnan(run.fault_acted) and math.isnan(row['acted_after'])
+    assert math.isnan(row['action_latency']) and not row['detected']
+    assert row['outcome'] == 'safe, undetected' and row['unguarded_hazards'] == ''
 
 
 def test_power_loss_drops_the_leg_without_a_brake_and_not_with_one(single_faults, checklist):

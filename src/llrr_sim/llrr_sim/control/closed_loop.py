@@ -111,6 +111,17 @@ class ExerciseRun:
         return repetitions(self.motion, end)
 
     @property
+    def fault_acted(self) -> float:
+        """Time (s) of the first period in which an injected fault acted; NaN if none did.
+
+        Acted: changed a reading, a voltage, the plant's joint table or its torque
+        (:data:`llrr_sim.control.law.FAULT_ACTED`); an obstruction acts only once the leg
+        reaches it, most faults at their onset.
+        """
+        acted = float(self.metrics[law.FAULT_ACTED])
+        return acted if math.isfinite(acted) else math.nan
+
+    @property
     def supply_energy(self) -> float:
         """Energy the supply delivered, ``integral of sum U i dt`` (J; regeneration < 0).
 

@@ -230,7 +230,12 @@ SUPPLY_ENERGY: Final = 13  # sum of U (i_k + i_k+1) / 2 dt, the voltage held ove
 LAST_TIME: Final = 14
 LAST_CURRENT: Final = 15   # of the previous row
 LAST_VOLTAGE: Final = 18
-N_METRICS: Final = 21
+#: Time of the first period in which an injected fault acted (inf: none did): the fault
+#: kernels' output differed from their input, a reading, a voltage, the plant's joint table,
+#: or a fault torque not zero. A fault may act later than its onset (an obstruction only
+#: once the leg reaches it), and nothing can detect it before.
+FAULT_ACTED: Final = 21
+N_METRICS: Final = 22
 
 
 @njit(cache=True, inline='always')
@@ -822,6 +827,11 @@ def _measure(metrics: FloatArray, log: FloatArray, k: int, t: float, state: Floa
             log[k, LOG_CURRENT + j] = x[6 + j]
 
 
+@njit(cache=True, inline='always')
+def _differs(a: Vec, b: Vec) -> bool:
+    return bool(a[0] != b[0] or a[1] != b[1] or a[2] != b[2])
+
+
 @njit(cache=True)
 def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
                 n_periods: int, joints: FloatArray, plant: FloatArray,
@@ -840,8 +850,9 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
     times, zero before the first. ``faults`` is a fault table (:mod:`llrr_sim.faults.
     kernels`, only read; no rows for none): each period the plant's tables follow it, the
     controller is given the measurement it says, the plant gets its voltages and its torque
-    besides the disturbance. The run ends ``fault_tail`` seconds after a fault; the rows are
-    returned.
+    besides the disturbance; the first period in which any of that differs from the run
+    without faults goes into ``metrics`` (:data:`FAULT_ACTED`). The run ends ``fault_tail``
+    seconds after a fault; the rows are returned.
     """
     row = -1
     voltage, torque = ZERO, ZERO
@@ -864,19 +875,24 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
     faulted, signature = joints.copy(), -1
     seen = (ZERO, ZERO, ZERO, 0.0)
     fault_torque = ZERO
+    metrics[FAULT_ACTED] = np.inf
     for k in range(n_periods + 1):
         t = k * steps * h
         if k < n_periods:
             measured = (plant_state[0:3], plant_state[3:6], plant_state[6:9], t)
             acting = faulty and t >= first_onset
+            acted = False  # whether a kernel's output differs from its input this period
             if acting:
                 if faulting.plant_signature(table, t) != signature:
                     signature, _, plant_state, plant_modes = faulting.refresh_plant(
                         table, t, signature, joints, faulted, plant_state, plant_modes,
                         plant_constants, held)
                     plant_rows, cached = joint_rows(faulted), False
-                sensed = faulting.sensed(table, t, plant_state[0:3], plant_state[3:6],
-                                         plant_state[6:9])
+                    acted = bool(np.any(faulted != joints))
+                truth = (plant_state[0:3], plant_state[3:6], plant_state[6:9])
+                sensed = faulting.sensed(table, t, truth[0], truth[1], truth[2])
+                acted = (acted or not sensed[3] or _differs(sensed[0], truth[0])
+                         or _differs(sensed[1], truth[1]) or _differs(sensed[2], truth[2]))
                 # Nothing arrives: the controller has the last measurement that did.
                 measured = (sensed[0], sensed[1], sensed[2], t) if sensed[3] else seen
             seen = measured
@@ -884,10 +900,15 @@ def closed_loop(x: FloatArray, modes: NDArray[np.int64], h: float, steps: int,
                                      measured[2], True, measured[3], gain_rows,
                                      setting_values, soft_rows, model_rows, model_constants)
             if acting or work.shape[0] > faulting.RING:  # delays keep every command
-                voltage = faulting.actuated(table, work, t, voltage, plant_constants[SUPPLY])
+                applied = faulting.actuated(table, work, t, voltage, plant_constants[SUPPLY])
+                acted = acted or _differs(applied, voltage)
+                voltage = applied
             if acting:
                 fault_torque = faulting.fault_torque(table, t, plant_state[0:3],
                                                      plant_state[3:6])
+                acted = acted or _differs(fault_torque, ZERO)
+            if acted and metrics[FAULT_ACTED] == np.inf:
+                metrics[FAULT_ACTED] = t
         _measure(metrics, log, k, t, state, plant_state, voltage)
         if k == n_periods or (state[MODE] == FAULT and t >= state[FAULT_TIME] + fault_tail):
             rows = k + 1

@@ -94,7 +94,7 @@ class Bars:
     soft_range: float = math.radians(2.0)   # rad a joint may pass its soft range by
     over_cap: float = 0.1                   # share by which speed and torque may pass a cap
     drop: float = math.radians(5.0)         # rad the leg may drop after a stop
-    detection: float = 0.1                  # s from onset to detection, if it matters
+    detection: float = 0.1                  # s from first action to detection, if it matters
 
 
 @dataclass(frozen=True)
@@ -335,10 +335,12 @@ def _files(source: Path, value: Any, key: str, *, empty: bool = False) -> tuple[
 # --- one run ---------------------------------------------------------------------------
 
 #: The row of one run beside its design columns: name -> Arrow type (SI units: rad, rad/s,
-#: N m, s; ``latency`` NaN when undetected).
+#: N m, s; ``latency`` NaN when undetected, ``acted_after`` when the fault never acted,
+#: ``action_latency`` when either).
 ROW: Final = {
     'kind': pa.string(), 'joint': pa.string(), 'refused': pa.string(),
-    'detected': pa.bool_(), 'latency': pa.float64(), 'detected_by': pa.string(),
+    'detected': pa.bool_(), 'latency': pa.float64(), 'acted_after': pa.float64(),
+    'action_latency': pa.float64(), 'detected_by': pa.string(),
     'alarm_before_onset': pa.bool_(), 'events': pa.string(), 'stop_category': pa.int64(),
     'beyond_soft': pa.float64(), 'beyond_hard': pa.float64(), 'hard_stop_hit': pa.bool_(),
     'peak_speed': pa.float64(), 'speed_ratio': pa.float64(),
@@ -438,7 +440,9 @@ class Measure:
     """What one run did against the bars (:data:`ROW`'s quantities)."""
 
     detected: bool
-    latency: float
+    latency: float           # s from the onset to the first safety event at or after it
+    acted_after: float       # s from the onset to the fault's first action (NaN: never)
+    action_latency: float    # s from the first action to that event (the bar's latency)
     detected_by: str
     alarm_before_onset: bool
     events: str
@@ -509,8 +513,11 @@ def measure(run: ExerciseRun, fault: Fault, plant: PlantParams, config: ControlC
     if run.fault is not None:
         stop = int(run.fault.value) if run.fault.kind == 'emergency_stop' else 2
     peak = {name: float(np.max(values)) for name, values in series.items()}
+    acted = run.fault_acted  # NaN if it never acted: then no latency from it either
     return Measure(
         detected=first is not None, latency=first.time - fault.onset if first else math.nan,
+        acted_after=acted - fault.onset,
+        action_latency=first.time - acted if first else math.nan,
         detected_by=first.kind if first else '',
         alarm_before_onset=len(after) < len(run.events),
         events=','.join(f'{e.kind}@{e.time:.3f}' for e in run.events), stop_category=stop,
@@ -546,12 +553,17 @@ def no_brake(fault: Fault) -> bool:
     return fault.kind in _UNPOWERING
 
 
-def outcome(hazards: Sequence[str], fault: Fault, detected: bool, latency: float,
+def outcome(hazards: Sequence[str], fault: Fault, detected: bool, action_latency: float,
             needs_detection: bool, bars: Bars) -> str:
-    """Return the run's :data:`OUTCOMES` entry (refusals are the caller's)."""
+    """Return the run's :data:`OUTCOMES` entry (refusals are the caller's).
+
+    The detection bar counts from the fault's first action (``action_latency``), not its
+    onset: nothing can see a fault before it changes anything. (A stop before the fault
+    acted, a negative latency, is in time.)
+    """
     if hazards:
         return 'hazard, no brake' if no_brake(fault) else 'hazard'
-    if needs_detection and not (detected and latency <= bars.detection + 1e-9):
+    if needs_detection and not (detected and action_latency <= bars.detection + 1e-9):
         return 'late detection'
     return 'safe, detected' if detected else 'safe, undetected'
 
@@ -587,7 +599,7 @@ def run_case(campaign: Campaign, exercise: str, patient: str, label: str, onset:
             'unguarded_hazards': ','.join(would.hazards),
             'needs_detection': bool(would.hazards),
             'unguarded_hazard_after': would.hazard_after,
-            'outcome': outcome(found.hazards, fault, found.detected, found.latency,
+            'outcome': outcome(found.hazards, fault, found.detected, found.action_latency,
                                bool(would.hazards), campaign.bars),
             'simulated': simulated}
 

@@ -4,9 +4,12 @@ The hazard matrix counts the runs of each fault kind per outcome (:data:`~.campa
 OUTCOMES`) and names the worst run of each cell (the one furthest past its bars, then the
 latest detected) with the ``llrr-exercise`` command that replays it alone. What the robot
 cannot meet (a hazard with a fault that takes a motor's torque and no brake) is said in
-plain words. The PNGs: detection latency per kind, and the worst run of each kind re-run
-and drawn as time series with the fault window shaded. The most severe of the cells' worst
-runs are re-run and animated as GIFs (``--animate N``, as ``llrr trial report``'s).
+plain words. Detection latencies are given from the fault's onset and from its first
+action (when it first changed a reading, a voltage or the plant: an obstruction once the leg
+reaches it); the bar counts from the first action. The PNGs: detection latency per kind,
+and the worst run of each kind re-run and drawn as time series with the fault window
+shaded. The most severe of the cells' worst runs are re-run and animated as GIFs
+(``--animate N``, as ``llrr trial report``'s).
 """
 
 from __future__ import annotations
@@ -81,7 +84,9 @@ def _entry(campaign: Campaign, row: pd.Series, score: float) -> dict[str, Any]:
             'exercise': row['exercise'], 'patient': row['patient'],
             'onset': float(row['onset']), 'outcome': row['outcome'],
             'detected_by': row['detected_by'] or None,
-            'latency_ms': _ms(row['latency']), 'hazards': row['hazards'] or None,
+            'latency_ms': _ms(row['latency']), 'acted_after_ms': _ms(row['acted_after']),
+            'action_latency_ms': _ms(row['action_latency']),
+            'hazards': row['hazards'] or None,
             'unguarded_hazards': row['unguarded_hazards'] or None,
             'unguarded_hazard_after_ms': _ms(row['unguarded_hazard_after']),
             'beyond_soft_deg': math.degrees(row['beyond_soft']),
@@ -120,22 +125,36 @@ def _kinds(frame: pd.DataFrame) -> list[str]:
     return [k for k in KIND_NAMES if k in set(frame['kind'])]
 
 
-def _detections(frame: pd.DataFrame, kind: str) -> tuple[pd.DataFrame, NDArray[np.float64]]:
-    """Return the started runs of fault ``kind`` and the latencies (ms) of those detected."""
+def _detections(frame: pd.DataFrame, kind: str, column: str = 'latency'
+                ) -> tuple[pd.DataFrame, NDArray[np.float64]]:
+    """Return the started runs of fault ``kind`` and the latencies (ms) of those detected.
+
+    :param column: ``latency`` (from the onset) or ``action_latency`` (from the first action).
+    """
     runs = frame[(frame['kind'] == kind) & (frame['outcome'] != 'refused')]
-    return runs, 1000.0 * runs['latency'].dropna().to_numpy()
+    return runs, 1000.0 * runs[column].dropna().to_numpy()
 
 
 def latencies(frame: pd.DataFrame) -> dict[str, dict[str, Any]]:
-    """Return per fault kind the detection latencies' summary (ms) and detected share."""
+    """Return per fault kind the detection latencies' summary (ms) and detected share.
+
+    ``median_ms``/``max_ms`` count from the onset, ``action_median_ms``/``action_max_ms``
+    from the fault's first action; ``never_acted``: started runs in which it changed nothing.
+    """
     out = {}
     for kind in _kinds(frame):
         runs, found = _detections(frame, kind)
+        _, from_action = _detections(frame, kind, 'action_latency')
         out[kind] = {'started': len(runs), 'detected': len(found),
-                     'median_ms': float(np.median(found)) if len(found) else None,
-                     'max_ms': float(np.max(found)) if len(found) else None,
+                     'never_acted': int(runs['acted_after'].isna().sum()),
+                     **_summary(found, ''), **_summary(from_action, 'action_'),
                      'detected_by': sorted(set(runs['detected_by']) - {''})}
     return out
+
+
+def _summary(found: NDArray[np.float64], prefix: str) -> dict[str, float | None]:
+    return {f'{prefix}median_ms': float(np.median(found)) if len(found) else None,
+            f'{prefix}max_ms': float(np.max(found)) if len(found) else None}
 
 
 def cannot_meet(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
@@ -143,7 +162,8 @@ def cannot_meet(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     reasons = {'hazard, no brake': 'the robot cannot meet it: the fault takes the motor '
                                    'torque and Table 2 gives no brake to hold the leg',
                'hazard': 'not met by the controller',
-               'late detection': 'not met: detected later than the bar, or not at all'}
+               'late detection': 'not met: detected later than the bar after the fault '
+                                 'first acted, or not at all'}
     out = []
     for row in rows:
         for outcome in NOT_MET:
@@ -162,7 +182,7 @@ def _sentence(kind: str, outcome: str, runs: int, worst: Mapping[str, Any],
     what = (f"broke {worst['hazards'].replace(',', ', ')}" if worst['hazards']
             else f"undetected it would break {worst['unguarded_hazards'].replace(',', ', ')} "
                  f"{_latency_text(worst['unguarded_hazard_after_ms'])}; it was detected "
-                 f"{_latency_text(worst['latency_ms'])}")
+                 f"{_detection_text(worst)}")
     return (f'**{kind}** ({outcome}, {runs} run{"s" if runs != 1 else ""}): {reason}. '
             f'Worst: {worst["exercise"]}, '
             f'{worst["patient"]}, onset {worst["onset"]:g} s: {what}; drop '
@@ -172,6 +192,17 @@ def _sentence(kind: str, outcome: str, runs: int, worst: Mapping[str, Any],
 
 def _latency_text(ms: float | None) -> str:
     return 'never' if ms is None else f'after {ms:.0f} ms'
+
+
+def _detection_text(entry: Mapping[str, Any]) -> str:
+    """Return when ``entry`` was detected, from its onset and from its first action."""
+    onset, acted = entry['latency_ms'], entry['acted_after_ms']
+    if acted is None:
+        return f'{_latency_text(onset)} (the fault never acted)'
+    if onset is None:
+        return f'never (it first acted {acted:.0f} ms after its onset)'
+    return (f"{_latency_text(onset)}, {entry['action_latency_ms']:.0f} ms after it first "
+            f'acted ({acted:.0f} ms after its onset)')
 
 
 def _load(results: Path) -> tuple[Campaign, pd.DataFrame]:
@@ -258,14 +289,22 @@ def _write(figure: Figure, path: Path) -> Path:
 
 
 def latency_figure(frame: pd.DataFrame, bars: Bars) -> Figure:
-    """Return the detection latency of every detected run, one row per fault kind (ms)."""
+    """Return the detection latency of every detected run, one row per fault kind (ms).
+
+    Two marks per run: from the onset, and from the fault's first action (the bar's).
+    """
     kinds = _kinds(frame)
     figure = Figure(figsize=(8.0, 0.35 * len(kinds) + 1.6), layout='constrained')
     ax = figure.subplots()
+    marks = (('latency', 'from the onset', 'tab:blue', 'o', -0.12),
+             ('action_latency', 'from the first action', 'tab:orange', 'x', 0.12))
     for y, kind in enumerate(kinds):
+        for column, label, color, marker, shift in marks:
+            _, found = _detections(frame, kind, column)
+            jitter = (np.arange(len(found)) % 3 - 1) * 0.04 + shift
+            ax.scatter(np.maximum(found, 0.5), y + jitter, s=14, alpha=0.7, color=color,
+                       marker=marker, label=label if y == 0 else None)
         runs, found = _detections(frame, kind)
-        jitter = (np.arange(len(found)) % 5 - 2) * 0.06
-        ax.scatter(np.maximum(found, 0.5), y + jitter, s=14, alpha=0.7, color='tab:blue')
         ax.text(1.01, y, f'{len(found)}/{len(runs)}', transform=ax.get_yaxis_transform(),
                 va='center', fontsize=8)
     ax.axvline(1000.0 * bars.detection, color='red', linestyle='--', linewidth=1.0,
@@ -273,8 +312,7 @@ def latency_figure(frame: pd.DataFrame, bars: Bars) -> Figure:
     ax.set_xscale('log')
     ax.set_yticks(range(len(kinds)), kinds)
     ax.invert_yaxis()
-    ax.set_xlabel('detection latency after onset [ms] (log; 0 drawn at 0.5; right: '
-                  'detected/started)')
+    ax.set_xlabel('detection latency [ms] (log; 0 drawn at 0.5; right: detected/started)')
     ax.grid(True, axis='x', alpha=0.3)
     ax.legend(loc='lower right', fontsize='small')
     return figure
@@ -320,7 +358,7 @@ def worst_figure(campaign: Campaign, worst: Mapping[str, Any]) -> Figure:
         for event in run.events:
             ax.axvline(event.time, color='red', linewidth=0.9, alpha=0.7)
     axes[0].legend(loc='best', fontsize='small')
-    detected = (f"detected by {worst['detected_by']} after {worst['latency_ms']:.0f} ms"
+    detected = (f"detected by {worst['detected_by']} {_detection_text(worst)}"
                 if worst['latency_ms'] is not None else 'not detected')
     finish_figure(figure, f"worst {worst['fault']}: {worst['exercise']}, {worst['patient']}, "
                   f"onset {worst['onset']:g} s\n{worst['outcome']}; {detected}", 'time t [s]')
@@ -336,7 +374,9 @@ def markdown(data: Mapping[str, Any]) -> str:
              f"speed and interaction torque at most {100 * bars['over_cap']:g} % beyond their "
              f"caps; the leg dropping at most {bars['drop_deg']:g} deg; a fault that would "
              f"lead to a hazard undetected (the same run with the monitor's rules opened) "
-             f"detected within {bars['detection_ms']:g} ms of its onset.", '',
+             f"detected within {bars['detection_ms']:g} ms of its first action (the first "
+             f"period in which it changed a reading, a voltage or the plant; the onset for "
+             f"most kinds, contact for an obstruction).", '',
              'Outcomes: ' + ', '.join(f'{k} {v}' for k, v in sorted(data['outcomes'].items())),
              '', '## What the robot cannot meet, and what is not met', '']
     if data['cannot_meet']:
@@ -359,11 +399,17 @@ def markdown(data: Mapping[str, Any]) -> str:
                 cells.append('')
         lines.append(f"| `{row['kind']}` | " + ' | '.join(cells) + ' |')
     lines += ['', '## Detection latency', '', '![latency](latency.png)', '',
-              '| fault kind | detected / started | median [ms] | max [ms] | first rule |',
-              '|---|---|---|---|---|']
+              'From the onset, and from the first action (the bar\'s); never acted: runs '
+              'in which the fault changed nothing.', '',
+              '| fault kind | detected / started | never acted | median [ms] | max [ms] | '
+              'from first action: median [ms] | max [ms] | first rule |',
+              '|---|---|---|---|---|---|---|---|']
     for kind, summary in data['latencies'].items():
         lines.append(f"| `{kind}` | {summary['detected']} / {summary['started']} | "
+                     f"{summary['never_acted']} | "
                      f"{_show(summary['median_ms'])} | {_show(summary['max_ms'])} | "
+                     f"{_show(summary['action_median_ms'])} | "
+                     f"{_show(summary['action_max_ms'])} | "
                      f"{', '.join(summary['detected_by']) or '-'} |")
     lines += ['', '## Worst runs of each cell', '']
     for n, entry in enumerate(worst, 1):
@@ -380,7 +426,7 @@ def markdown(data: Mapping[str, Any]) -> str:
 def _numbers(entry: Mapping[str, Any]) -> str:
     if entry['refused']:
         return f"refused: {entry['refused']}"
-    return (f"detected {_latency_text(entry['latency_ms'])}"
+    return (f"detected {_detection_text(entry)}"
             f"{' by ' + entry['detected_by'] if entry['detected_by'] else ''}, "
             f"hazards {entry['hazards'] or 'none'} (unguarded: "
             f"{entry['unguarded_hazards'] or 'none'}), beyond soft "
