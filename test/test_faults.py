@@ -107,6 +107,27 @@ def test_a_fault_that_never_acts_changes_no_bit_of_the_run():
         np.testing.assert_array_equal(getattr(idle, name), getattr(plain, name), err_msg=name)
 
 
+def test_a_fault_acts_from_the_first_period_it_changes_anything():
+    # The run without faults, or with one that never becomes active: no first action.
+    assert math.isnan(run()[1].fault_acted)
+    assert math.isnan(run({'kind': 'voluntary_push', 'joint': 'knee', 'onset': 1e6,
+                           'torque': 5.0})[1].fault_acted)
+    # An offset changes the reading at its onset; a clonus, A sin(2 pi f (t - onset)), is
+    # 0 N m in the onset's period and pushes from the next (1 ms at 1 kHz).
+    s, offset = run({'kind': 'encoder_offset', 'joint': 'knee', 'onset': 1.0, 'offset': 0.01})
+    assert offset.fault_acted == pytest.approx(1.0, abs=1e-9)
+    period = 1.0 / s.control.controller.control_rate
+    _, clonus = run({'kind': 'clonus', 'joint': 'knee', 'onset': 0.5, 'amplitude': 4.0,
+                     'frequency': 6.0}, duration=2.0)
+    assert clonus.fault_acted == pytest.approx(0.5 + period, abs=1e-9)
+    # A spastic catch resists only above its threshold speed: from the first period that
+    # starts with the knee faster (the log's rows are the periods' starts).
+    _, catch = run({'kind': 'spastic_catch', 'joint': 'knee', 'onset': 0.0, 'threshold': 0.3,
+                    'gain': 30.0})
+    faster = np.abs(catch.velocity[:, KNEE]) > 0.3
+    assert faster.any() and catch.fault_acted == catch.time[np.argmax(faster)]
+
+
 def test_a_voluntary_push_is_the_same_torque_as_a_disturbance():
     push = {'kind': 'voluntary_push', 'joint': 'knee', 'onset': 1.0, 'end': 1.5, 'torque': 6.0}
     _, faulted = run(push)
