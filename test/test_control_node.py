@@ -175,9 +175,12 @@ def test_motor_currents_reach_the_current_check(tmp_path):
         assert _call(harness, '/llrr_plant/resume').success
         # Holding the leg against gravity takes current: once the states are fresh, the
         # current is the violation still present.
-        answer = _reset_fault(harness, lambda answer: not any(
-            waiting in answer.message for waiting in ('stale_state', 'have not come yet')))
-        assert not answer.success and 'current' in answer.message, answer.message
+        # (A reset on the first fresh sample, before its current came, may succeed: the known
+        # defect of docs/safety.md; the next judged sample latches the fault again. Currents
+        # that never reach the check would let every reset succeed until the timeout.)
+        answer = _reset_fault(
+            harness, lambda answer: 'fault still present: current' in answer.message)
+        assert 'fault still present: current' in answer.message, answer.message
 
 
 def test_a_driver_with_only_the_per_joint_topics_gets_its_voltages_there(tmp_path):
