@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 from rosharness import CONFIG, ROOT, Harness, fresh_domain, node_process, ros_env
 
+from llrr_sim.model.kernel_cache import STAMP_SUFFIX
 from llrr_sim.model.warmup import COMPILE_NOTE
 
 pytestmark = pytest.mark.ros
@@ -22,11 +23,14 @@ COLCON = Path(sys.executable).with_name('colcon')
 
 
 def kernel_caches(**env: str) -> list[Path]:
-    """Ask numba where it keeps the model's and the control layer's kernels (``__pycache__``
-    beside them, or under ``NUMBA_CACHE_DIR``) for the package found with ``env``."""
+    """Ask numba where it keeps the kernels of the layers the warm-up compiles (model,
+    control, faults: ``__pycache__`` beside them, or under ``NUMBA_CACHE_DIR``) for the
+    package found with ``env``."""
     where = ('from llrr_sim.model import sampling; from llrr_sim.control import law; '
+             'from llrr_sim.faults import kernels; '
              'print(sampling.series_rows.stats.cache_path); '
-             'print(law.control_step.stats.cache_path)')
+             'print(law.control_step.stats.cache_path); '
+             'print(kernels.work_size.stats.cache_path)')
     found = subprocess.run([sys.executable, '-c', where], env=dict(os.environ, **env),
                            capture_output=True, text=True, timeout=120, check=True)
     return [Path(line) for line in found.stdout.splitlines()]
@@ -44,13 +48,17 @@ def test_colcon_build_installs_both_packages_for_ros2_run(tmp_path):
     copied = os.pathsep.join(str(tmp_path / 'src' / p) for p in ('llrr_sim', 'llrr_msgs_py'))
     for ours, theirs in zip(kernel_caches(), kernel_caches(PYTHONPATH=copied), strict=True):
         shutil.copytree(ours, theirs, dirs_exist_ok=True,
-                        ignore=lambda _, names: [n for n in names
-                                                 if not n.endswith(('.nbi', '.nbc'))])
+                        ignore=lambda _, names: [n for n in names if not n.endswith(
+                            ('.nbi', '.nbc', STAMP_SUFFIX))])
     result = subprocess.run(
         [str(COLCON), '--log-base', 'log', 'build', '--base-paths', 'src'],
         cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
     assert 'Summary: 2 packages finished' in result.stdout
+    # The install hook seeded the installed cache whole (hashes of the kernels' sources
+    # included), so the build's warm-up compiled nothing: a cold compile takes minutes.
+    build_log = (tmp_path / 'log' / 'latest_build' / 'llrr_sim' / 'stdout.log').read_text()
+    assert 'kernels loaded from the cache' in build_log, build_log
     install = tmp_path / 'install'
     scripts = sorted(p.name for p in (install / 'llrr_sim' / 'lib' / 'llrr_sim').iterdir())
     assert scripts == ['llrr', 'llrr-controller', 'llrr-exercise', 'llrr-plant', 'llrr-recorder',
@@ -70,7 +78,7 @@ def test_colcon_build_installs_both_packages_for_ros2_run(tmp_path):
     found = subprocess.run([sys.executable, '-c', 'import llrr_sim; print(llrr_sim.__file__)'],
                            env=env, capture_output=True, text=True, timeout=60, check=True)
     assert found.stdout.startswith(str(install))
-    model_cache, _ = kernel_caches(**env)
+    model_cache = kernel_caches(**env)[0]
     assert list(model_cache.glob('sampling.*.nbi')), model_cache
     log = tmp_path / 'plant.log'
     plant = install / 'llrr_sim' / 'lib' / 'llrr_sim' / 'llrr-plant'

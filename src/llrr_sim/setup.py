@@ -12,8 +12,12 @@ from setuptools.command.install import install
 
 package_name = 'llrr_sim'
 HERE = Path(__file__).resolve().parent
-# The folders whose modules hold numba kernels.
-KERNEL_LAYERS = [Path(package_name, layer) for layer in ('model', 'control')]
+# The package's folders: numba keeps a cache beside any of them whose modules hold kernels.
+KERNEL_LAYERS = sorted(p.parent.relative_to(HERE)
+                       for p in (HERE / package_name).glob('*/__init__.py'))
+# A cache's files: numba's index and code, and the sources' hash that
+# llrr_sim.model.kernel_cache keeps beside them (without it the cache counts as stale).
+CACHE_SUFFIXES = ('.nbi', '.nbc', '.kernel-sources')
 
 
 def kernel_cache(layer):
@@ -65,7 +69,7 @@ class InstallWarm(install):
             target = kernel_cache(Path(self.install_lib) / layer)
             if source.is_dir() and not any(target.glob('*.nbi')):
                 shutil.copytree(source, target, dirs_exist_ok=True, ignore=lambda _, names: [
-                    n for n in names if not n.endswith(('.nbi', '.nbc'))])
+                    n for n in names if not n.endswith(CACHE_SUFFIXES)])
         warm_kernels(self.install_lib)
 
 
