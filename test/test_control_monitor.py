@@ -382,10 +382,6 @@ def test_power_lost_is_detected_and_when_it_returns_the_leg_is_held_where_it_is(
     assert np.max(np.abs(np.array(loop.position[-500:]) - positions[0])) < math.radians(0.5)
 
 
-@pytest.mark.xfail(strict=True, reason='known defect (docs/safety.md): a reset right after a '
-                   'stale stretch may clear a current fault the rules have not judged again; '
-                   'refusing it needs motor states paired with their joint states far more '
-                   'often than the node achieves at 1 kHz under load')
 def test_a_fault_is_reset_only_after_a_sample_the_current_rules_judged():
     """The node pairs a joint state with the motor currents of its stamp; a period whose
     currents have not come leaves the current rules' flags as they were. After a stale

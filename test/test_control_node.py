@@ -175,12 +175,41 @@ def test_motor_currents_reach_the_current_check(tmp_path):
         assert _call(harness, '/llrr_plant/resume').success
         # Holding the leg against gravity takes current: once the states are fresh, the
         # current is the violation still present.
-        # (A reset on the first fresh sample, before its current came, may succeed: the known
-        # defect of docs/safety.md; the next judged sample latches the fault again. Currents
-        # that never reach the check would let every reset succeed until the timeout.)
-        answer = _reset_fault(
-            harness, lambda answer: 'fault still present: current' in answer.message)
+        # (Until the current rules judged a fresh sample the reset is asked again. Currents
+        # that never reach the check would let a reset succeed.)
+        answer = _reset_fault(harness, lambda answer: answer.success
+                              or 'fault still present: current' in answer.message)
         assert 'fault still present: current' in answer.message, answer.message
+
+
+def test_nearly_every_period_at_1_khz_is_judged_with_its_own_current(tmp_path):
+    """At 1 kHz in real time (a busy machine included), the node pairs the joint state it
+    controls with the motor state of the same stamp: the current rules judge nearly every
+    period (``/diagnostics``: ``periods without their current`` of ``control periods``).
+    Run on the arrival of each joint state, with the newest motor state, nearly none were."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from llrr_msgs_py.qos import DIAGNOSTICS_QOS
+
+    domain = fresh_domain()
+    plant = [script('llrr-plant'), *_ros_args(('publish_rate', 1000.0), *START)]
+    controller = [script('llrr-controller'), *_ros_args(*OVERRIDES)]
+    counts: list[tuple[int, int]] = []
+
+    def read(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            values = {v.key: v.value for v in status.values}
+            if 'control periods' in values:
+                counts.append((int(values['control periods']),
+                               int(values['periods without their current'])))
+
+    with node_process(plant, domain, log=tmp_path / 'plant.log'), \
+            node_process(controller, domain, log=tmp_path / 'controller.log'), \
+            Harness(domain) as harness:
+        harness.node.create_subscription(DiagnosticArray, '/diagnostics', read, DIAGNOSTICS_QOS)
+        harness.spin_until(lambda: counts and counts[-1][0] >= 3000, timeout=90.0)
+    periods, unpaired = counts[-1]
+    assert unpaired <= 0.02 * periods, f'{unpaired} of {periods} periods without their current'
 
 
 def test_a_driver_with_only_the_per_joint_topics_gets_its_voltages_there(tmp_path):

@@ -118,16 +118,17 @@ class PlantProbe:
         self.spin(0.1)
         self.client.spin_until(
             lambda: bool(self.states and self.motors and self.telemetry_log)
-            and min(self.motors[-1][0], self.telemetry_log[-1][0]) >= self.states[-1][0],
+            and self.motors[-1][1].time >= self.states[-1][1].time
+            and self.telemetry_log[-1][0] >= self.states[-1][0],
             what='the newest sample on every topic')
-        # A sample's three messages go out in this order, so its motor_states and telemetry
-        # are the first ones written at or after its joint_states. Not by position in the
-        # logs: a repeat's messages can fall on both sides of the clearing above.
+        # A sample's motor_states carry its stamp; its telemetry (no stamp) is the first
+        # written at or after its joint_states (the plant writes motor_states, joint_states,
+        # telemetry). Not by position in the logs: a repeat's messages can fall on both sides
+        # of the clearing above.
         states, motors, telemetry = [], [], []
         for written, state in self.states:
             if state.time > (states[-1].time if states else start):
-                motor = next(m for w, m in self.motors if w >= written)
-                assert motor.time == state.time
+                motor = next(m for _, m in self.motors if m.time == state.time)
                 states.append(state)
                 motors.append(motor)
                 telemetry.append(next(rows for w, rows in self.telemetry_log if w >= written))

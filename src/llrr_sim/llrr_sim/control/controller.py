@@ -73,6 +73,12 @@ class Controller:
         self.events_table = np.zeros((law.MAX_EVENTS, law.N_EVENT_COLUMNS))
         self.segments = hold_motion(np.zeros(3)).segments
         self.motion: Motion | None = None
+        # The current rules judge a sample only with its current and the one before it (and
+        # a later stamp); a reset waits until they judged one within the sensor timeout.
+        self._currents_reported = False
+        self._judged_at = -math.inf
+        self._newest = -math.inf
+        self._current_before = False
 
     def configure(self, config: ControlConfig) -> None:
         """Use ``config`` from the next period on; the state (and any fault) is kept."""
@@ -118,11 +124,16 @@ class Controller:
         A measurement with a non-finite value is rejected (:attr:`rejected`).
         """
         has_current = current is not None
+        taken = float(now if stamp is None else stamp)
+        self._currents_reported |= has_current
+        if has_current and self._current_before and taken > self._newest:
+            self._judged_at = taken
+        self._current_before, self._newest = has_current, max(self._newest, taken)
         return law.control_step(
             self.state, self.events_table, self.segments, float(now),
             _vector(position, 'position'), _vector(velocity, 'velocity'),
             _vector(current, 'current') if current is not None else np.zeros(3), has_current,
-            float(now if stamp is None else stamp), self.gains, self.settings, self.soft,
+            taken, self.gains, self.settings, self.soft,
             self.joints, self.plant_table)
 
     # Commands ----------------------------------------------------------------------------
@@ -200,12 +211,19 @@ class Controller:
     def reset_fault(self) -> None:
         """Leave a latched fault or stop and hold the current posture; nothing moves until a start.
 
-        :raises MotionRefused: if not in a fault, or a violation is still present.
+        :raises MotionRefused: if not in a fault, or a violation is still present (or, with
+            currents reported, the current rules judged no sample within the sensor timeout:
+            they keep their last verdict, which may predate the fault's end or its return).
         """
         if self.mode != 'fault':
             raise MotionRefused('no fault to reset')
         if self.state[law.ENGAGED]:
             raise MotionRefused('the emergency stop is engaged; release it first')
+        timeout = self.config.safety.sensor_timeout
+        if self._currents_reported and self._newest - self._judged_at > timeout:
+            raise MotionRefused(f'the motor currents of the latest samples have not come yet '
+                                f'(the current rules judged none of the last {timeout:g} s); '
+                                'ask again')
         present = self.state[law.VIOLATED:law.VIOLATED + law.N_KINDS * 3]
         if np.any(present):
             kinds = sorted({law.KIND_NAMES[int(k) // 3] for k in np.flatnonzero(present)})

@@ -25,7 +25,7 @@ holds the leg against gravity.
 
 Cost at 1 kHz (docs/control.md): states are read straight from their CDR bytes, commands
 go out pre-serialized (:mod:`llrr_msgs_py.serialized`), in one write per period where the
-driver takes ``voltages`` (:func:`combined_path`), ``motor_states`` is taken once per
+driver takes ``voltages`` (:func:`combined_path`), ``motor_states`` are taken once per
 period instead of dispatched per message (:class:`PolledSubscription`), and the monitor
 topics are published only while someone listens.
 """
@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence, Set
+from collections.abc import Callable, Iterator, Mapping, Sequence, Set
 from typing import Any, Final
 
 import numpy as np
@@ -87,6 +87,13 @@ ERROR_TOPIC: Final = '~/error'
 _DIAGNOSTICS_PERIOD: Final = 1.0
 #: Seconds of samples without their own motor state before the node warns.
 UNPAIRED_WARNING = 1.0
+#: Motor states kept to pair with the joint states of their stamp: a node this many samples
+#: behind its joint states still judges each with its current.
+MOTOR_STATE_DEPTH: Final = 16
+#: ``joint_states`` as the plant offers them, the newest kept.
+NEWEST_STATE_QOS: Final = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                     reliability=STATE_QOS.reliability,
+                                     durability=STATE_QOS.durability)
 #: ~/reference and ~/error go out every this many control periods (100 Hz at 1 kHz).
 _MONITOR_DIVIDER: Final = 10
 _ZEROS: Final = np.zeros(3)
@@ -165,8 +172,8 @@ class ControllerNode(Node):
         _load_kernels(self._plant, self._declared.config)
         self._position = np.full(3, math.nan)
         self._velocity = np.full(3, math.nan)
-        self._current: np.ndarray | None = None
-        self._current_stamp = -math.inf
+        self._currents: dict[float, np.ndarray] = {}  # by stamp, the newest last
+        self._has_motor_states = False
         self._unpaired = 0  # periods whose newest current was not of their sample
         self._paired_at = math.inf  # stamp of the last sample controlled with its current
         self._timing = PeriodClock(time.monotonic)
@@ -194,9 +201,12 @@ class ControllerNode(Node):
         self._pub_safety = self.create_publisher(String, names.SAFETY_TOPIC, DESCRIPTION_QOS)
         self._pub_diagnostics = self.create_publisher(
             DiagnosticArray, names.DIAGNOSTICS, DIAGNOSTICS_QOS)
+        # The newest joint state only: a node that fell behind (a loaded machine) controls the
+        # leg where it is now, not through a backlog of old samples.
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_states,
-                                 STATE_QOS, raw=True)
-        self._motor_states = PolledSubscription(self, JointState, names.MOTOR_STATES, STATE_QOS)
+                                 NEWEST_STATE_QOS, raw=True)
+        self._motor_states = PolledSubscription(self, JointState, names.MOTOR_STATES, STATE_QOS,
+                                                depth=MOTOR_STATE_DEPTH)
         self.create_subscription(JointTrajectory, names.JOINT_TRAJECTORY, self._on_trajectory,
                                  COMMAND_QOS)
         for service, action in ((names.START_SERVICE, self._start),
@@ -264,33 +274,40 @@ class ControllerNode(Node):
             self._control(stamp)
 
     def _take_motor_states(self) -> None:
-        data = self._motor_states.newest()
-        if data is None:
-            return
-        # The plant's motor_states carry the currents in effort.
-        read = self._reader.rows(data)
-        if read is not None:
-            self._current_stamp, self._current = read[0], read[1][2]
-            return
-        try:
-            arrays = read_joint_state(self._reader, data)
-        except MessageError:
-            return
-        self._current_stamp, self._current = arrays.time, arrays.effort
+        currents = self._currents
+        for data in self._motor_states.taken():
+            # The plant's motor_states carry the currents in effort.
+            read = self._reader.rows(data)
+            if read is not None:
+                currents[read[0]] = read[1][2]
+                continue
+            try:
+                arrays = read_joint_state(self._reader, data)
+            except MessageError:
+                continue
+            if arrays.effort is not None:
+                currents[arrays.time] = arrays.effort
+        if currents:
+            self._has_motor_states = True
+        while len(currents) > MOTOR_STATE_DEPTH:
+            del currents[next(iter(currents))]
 
     def _paired_current(self) -> np.ndarray | None:
-        """Return the newest current if it is of the sample being controlled, else None.
+        """Return the current of the sample being controlled, None if it has none (yet).
 
         ``motor_states`` comes on a topic of its own, which DDS does not order with
-        ``joint_states``: a period that runs before its sample's motor state has come would
-        take the last sample's current for this one's, and the current rules would see a
-        driver fault. Such a period runs without a current (its current rules rest once).
+        ``joint_states``: the node keeps the last :data:`MOTOR_STATE_DEPTH` motor states by
+        stamp, and judges a sample with the current of its own stamp. One whose motor state
+        has not come runs without a current (its current rules rest once): the last
+        sample's current would be judged as this one's, and look like a driver fault.
+        The plant publishes motor_states first, so that this is rare.
         """
         self._take_motor_states()
         stamp = self._timing.sample_time
-        if self._current is None or self._current_stamp == stamp:
+        current = self._currents.get(stamp)
+        if current is not None or not self._has_motor_states:
             self._paired_at = stamp
-            return self._current
+            return current
         self._unpaired += 1
         if stamp - self._paired_at > UNPAIRED_WARNING:
             self.get_logger().warning(
@@ -464,6 +481,7 @@ class ControllerNode(Node):
         values = [KeyValue(key='mode', value=controller.mode),
                   KeyValue(key='command topics', value=self._command_topics()),
                   KeyValue(key='rejected non-finite', value=str(controller.rejected)),
+                  KeyValue(key='control periods', value=str(self._periods)),
                   KeyValue(key='periods without their current', value=str(self._unpaired)),
                   KeyValue(key='safety events', value=str(len(controller.events)))]
         values += [KeyValue(key=f'{joint} error [rad]', value=f'{error:.6f}')
@@ -494,30 +512,42 @@ class ControllerNode(Node):
 
 
 class PolledSubscription:
-    """A subscription no executor dispatches: its node takes the newest message when needed.
+    """A subscription no executor dispatches: its node takes the messages when needed.
 
-    The node's ``motor_states`` feed only the current check of the next control period:
-    one take per period there costs a fraction of one executor dispatch per message (a
-    few percent of a core at 1 kHz). It is the node's own rcl subscription (remapped and
-    listed with the node) with rclpy's ``Subscription`` handle, minus the executor. It
-    keeps only the newest message (history depth 1), so one take gets it.
+    The node's ``motor_states`` feed only the current check of the control periods: one
+    take per period there costs a fraction of one executor dispatch per message (a few
+    percent of a core at 1 kHz). It is the node's own rcl subscription (remapped and listed
+    with the node) with rclpy's ``Subscription`` handle, minus the executor. It keeps the
+    last ``depth`` messages (history depth), the newest only by default.
     """
 
-    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
+    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile,
+                 depth: int = 1) -> None:
         """Subscribe ``node`` to ``topic`` with ``qos``'s reliability and durability."""
         self._msg_type = msg_type
         check_for_type_support(msg_type)  # rclpy's create_subscription does it; we bypass it
-        newest_only = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                                 reliability=qos.reliability, durability=qos.durability)
+        kept = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                          reliability=qos.reliability, durability=qos.durability)
         with node.handle:
             self._handle = rclpy_implementation.Subscription(
-                node.handle, msg_type, topic, newest_only.get_c_qos_profile())
+                node.handle, msg_type, topic, kept.get_c_qos_profile())
 
-    def newest(self) -> bytes | None:
-        """Return the bytes of the newest message not taken yet (None if none)."""
+    def _take(self) -> bytes | None:
         with self._handle:
             taken = self._handle.take_message(self._msg_type, True)
         return None if taken is None else taken[0]
+
+    def taken(self) -> Iterator[bytes]:
+        """Yield the bytes of the messages not taken yet, oldest first."""
+        while (data := self._take()) is not None:
+            yield data
+
+    def newest(self) -> bytes | None:
+        """Return the bytes of the newest message not taken yet (None if none)."""
+        newest = None
+        for data in self.taken():
+            newest = data
+        return newest
 
     def destroy(self) -> None:
         """Destroy the subscription (before its node)."""

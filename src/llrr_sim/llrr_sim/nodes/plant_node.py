@@ -272,14 +272,16 @@ class PlantNode(Node):
 
     def _publish(self, output: Output) -> None:
         simulated, rows = output.time, output.rows
-        if self._joint_states.readers:
-            self._joint_states.publisher.publish(self._joint_states_cdr.pack(
-                simulated, rows[sampling.POSITION], rows[sampling.VELOCITY],
-                rows[sampling.EFFORT]))
+        # motor_states first: a controller runs its period when the joint states come, and
+        # judges the sample with its current only if that is in by then.
         if self._motor_states.readers:
             self._motor_states.publisher.publish(self._motor_states_cdr.pack(
                 simulated, rows[sampling.MOTOR_POSITION], rows[sampling.MOTOR_VELOCITY],
                 rows[sampling.CURRENT]))
+        if self._joint_states.readers:
+            self._joint_states.publisher.publish(self._joint_states_cdr.pack(
+                simulated, rows[sampling.POSITION], rows[sampling.VELOCITY],
+                rows[sampling.EFFORT]))
         if self._telemetry.readers:
             self._telemetry.publisher.publish(self._telemetry_cdr.pack(output.telemetry_rows()))
         if self._sim_clock.readers:
