@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import itertools
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -23,6 +22,8 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+
+from llrr_sim.cli.children import stop
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
@@ -151,20 +152,15 @@ def ros_args(files: Sequence[Path], pairs: Sequence[tuple[str, object]] = ()) ->
 @contextmanager
 def node_process(argv: Sequence[str], domain: int, *, log: Path | None = None,
                  **extra_env: str) -> Iterator[subprocess.Popen[bytes]]:
-    """Run ``argv`` on ``domain``; on exit send SIGINT, then SIGKILL after 10 s."""
+    """Run ``argv`` on ``domain``; on exit stop it as ``llrr`` stops its children (SIGINT,
+    then SIGKILL after ``STOP_TIMEOUT``: a recorder closing its bag at load takes seconds)."""
     out = open(log, 'wb') if log else subprocess.DEVNULL  # noqa: SIM115
     proc = subprocess.Popen(list(argv), env=ros_env(domain, **extra_env), stdout=out,
                             stderr=subprocess.STDOUT)
     try:
         yield proc
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop(proc)
         if log:
             out.close()  # type: ignore[union-attr]
 
