@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 pytest.importorskip('distributed')
 
@@ -82,7 +83,7 @@ NOT_MET = {
     # Seen 4 ms after its onset (unexpected_torque), but beyond the knee motor's reach: the
     # hold needs 36 N m (gravity 10.7, the passive moment 5.3, the push 20) of its 30.4 N m
     # at stall, saturates, and the push takes the knee 18 deg.
-    'voluntary_push knee': 'hazard',
+    'voluntary_push knee': 'hazard, beyond the motor',
 }
 
 
@@ -105,7 +106,8 @@ def test_every_single_fault_meets_the_bars_or_the_report_says_it_is_not_met(
             missed[label] = row['outcome']
             sentence = said[(row['kind'], row['outcome'])]
             assert sentence in text, label
-            assert ('cannot meet' if row['outcome'] == 'hazard, no brake'
+            assert ('cannot meet' if row['outcome'] in ('hazard, no brake',
+                                                        'hazard, beyond the motor')
                     else 'not met') in sentence, label
         else:
             assert row['outcome'] in ('safe, detected', 'safe, undetected'), label
@@ -188,6 +190,62 @@ def test_power_loss_drops_the_leg_without_a_brake_and_not_with_one(single_faults
     assert braked['drop'] < math.radians(5.0) and not braked['hazard']
     assert bare['final_state'] == 'at rest' and bare['stop_category'] == 2
     assert braked['detected_by'] == 'implausible_current' and braked['latency'] == 0.0
+
+
+def _stall_torque(joint: str) -> float:
+    # Table 2's motor at stall on the supply, from config/llrr.yaml, independently of the
+    # packed tables: k_t Kg eta U / R, the gear lossless (eta 1) as the model has it.
+    plant = yaml.safe_load((ROOT / 'config/llrr.yaml').read_text())['/**/llrr_plant'][
+        'ros__parameters']
+    motor = plant[joint]
+    return (motor['torque_constant'] * motor['gear_ratio'] * 1.0 * plant['supply_voltage']
+            / motor['resistance'])
+
+
+def test_a_push_the_knee_motor_cannot_hold_is_beyond_the_motor_and_said_so(single_faults,
+                                                                          checklist):
+    folder, rows = single_faults
+    row = rows['voluntary_push knee']
+    stall = _stall_torque('knee')
+    assert stall == pytest.approx(30.4)
+    assert row['outcome'] == 'hazard, beyond the motor' and row['beyond_motor'] == 'knee'
+    assert row['torque_available'] == pytest.approx(stall, rel=1e-12)
+    # Holding needs the push (20 N m) and the knee's gravity, less the passive moment: more
+    # than the motor gives, and the run shows why: the knee's voltage sat at the supply
+    # through the 11 ms (5 L / R) before the bar broke.
+    assert stall < row['torque_needed'] < 20.0 + stall
+    settings = checklist.settings(EXERCISE, PATIENT)
+    fault = checklist.fault('voluntary_push knee', checklist.onsets[0])
+    run = run_exercise(settings.plant.params, settings.control,
+                       settings.plant.integration_step, faults=(fault,))
+    breach = int(np.searchsorted(run.time, fault.onset + row['hazard_after'] - 1e-9))
+    knee = settings.plant.params.joints[1]
+    window = math.ceil(5 * knee.inductance / knee.resistance / 1e-3)
+    assert np.all(np.abs(run.voltage[breach - window:breach + 1, 1])
+                  == settings.plant.params.supply_voltage)
+    sentence = next(item['sentence'] for item in json.loads(
+        (folder / 'report' / 'report.json').read_text())['cannot_meet']
+        if item['kind'] == 'voluntary_push')
+    assert 'the robot cannot meet it' in sentence and 'at the knee' in sentence
+    assert f"needs {row['torque_needed']:.1f} N m of the knee motor" in sentence
+    assert f'gives {stall:.1f} N m at stall' in sentence
+
+
+def test_a_push_the_knee_motor_holds_but_not_within_the_bar_is_the_controllers(checklist):
+    # 8 N m at the same moment needs 24 N m of the knee (gravity and passive moment 16):
+    # within its 30.4; the hold's spring yields to it (1.8 deg), beyond a drop bar of 1 deg.
+    push = parse_fault({'kind': 'voluntary_push', 'joint': 'knee', 'onset': 0.0, 'end': 1.0,
+                        'torque': 8.0})
+    campaign = dataclasses.replace(checklist, faults=(push,), labels=('push',),
+                                   bars=cp.Bars(drop=math.radians(1.0)))
+    row = cp.run_case(campaign, EXERCISE, PATIENT, 'push', checklist.onsets[0])
+    settings = checklist.settings(EXERCISE, PATIENT)
+    run = run_exercise(settings.plant.params, settings.control,
+                       settings.plant.integration_step,
+                       faults=(push.shifted(checklist.onsets[0]),))
+    assert np.max(np.abs(run.voltage[:, 1])) < settings.plant.params.supply_voltage
+    assert row['hazards'] == 'drop' and row['outcome'] == 'hazard'
+    assert row['beyond_motor'] == '' and math.isnan(row['torque_needed'])
 
 
 def test_the_interaction_torque_of_a_held_push_is_the_push():

@@ -166,3 +166,22 @@ def test_the_plant_node_builds_the_plant_the_tools_build():
     assert tools.patient.enabled and node.plant == tools.params
     assert node.plant.hip.mass > tools.robot.hip.mass  # the thigh strapped onto the link
     assert node.settings.integration_step == tools.integration_step
+
+
+def test_an_unexpected_torque_limit_not_below_the_interaction_cap_is_taken_with_a_warning():
+    # Defaults [6, 6, 3] under the caps [30, 30, 10]: nothing to say.
+    assert load([]).warnings == ()
+    # At the knee's cap and far above the ankle's (as tests leave the rule out): taken, and
+    # said per joint; the hip's 6 under its 30 is not.
+    settings = load([], [('safety.max_unexpected_torque', [6.0, 30.0, 1000.0])])
+    assert settings.control.safety.max_unexpected_torque == (6.0, 30.0, 1000.0)
+    assert len(settings.warnings) == 2
+    knee, ankle = settings.warnings
+    assert knee.startswith('safety.max_unexpected_torque of the knee (30 N m) is not below '
+                           'safety.max_interaction_torque (30 N m)')
+    assert ankle.startswith('safety.max_unexpected_torque of the ankle (1000 N m) is not '
+                            'below safety.max_interaction_torque (10 N m)')
+    assert 'the cap fires first' in knee
+    # Raising the cap with it (a patient's own file) silences it.
+    assert load([], [('safety.max_unexpected_torque', [6.0, 30.0, 1000.0]),
+                     ('safety.max_interaction_torque', [30.0, 31.0, 1001.0])]).warnings == ()

@@ -28,6 +28,7 @@ from typing import Any, Final
 from llrr_msgs_py.names import CONTROLLER_NODE, PLANT_NODE
 from llrr_sim import schema
 from llrr_sim.control import config as control_config
+from llrr_sim.control.config import SafetyConfig
 from llrr_sim.control.controller import steps_per_period
 from llrr_sim.model import params as plant_params
 from llrr_sim.model.errors import ParameterError
@@ -167,7 +168,25 @@ def load(params_files: Iterable[str | Path],
     control = control_config.from_flat(control_values)
     steps = steps_per_period(control.controller.control_rate, plant.integration_step)
     return ExerciseSettings(plant=plant, control=control, steps_per_period=steps,
-                            warnings=(*plant.warnings, *warnings))
+                            warnings=(*plant.warnings, *warnings,
+                                      *rule_warnings(control.safety)))
+
+
+def rule_warnings(safety: SafetyConfig) -> tuple[str, ...]:
+    """Return a line per joint whose unexpected-torque limit is not below its interaction cap.
+
+    Not refused: a limit at or above the cap leaves the unexpected-torque rule out (the cap
+    guards alone; tests do it to see another rule), but then the residual reaches the cap
+    before its own limit, the patient's passive moments aside. Meant or not, it is said.
+    """
+    return tuple(
+        f'safety.max_unexpected_torque of the {joint} ({limit:g} N m) is not below '
+        f'safety.max_interaction_torque ({cap:g} N m): the cap fires first, the '
+        'unexpected-torque rule adds nothing there (below the cap it sees a push or an '
+        'obstruction before the cap does)'
+        for joint, limit, cap in zip(plant_params.JOINT_NAMES, safety.max_unexpected_torque,
+                                     safety.max_interaction_torque, strict=True)
+        if limit >= cap)
 
 
 def node_config(values: Mapping[str, Any]) -> TwinConfig:

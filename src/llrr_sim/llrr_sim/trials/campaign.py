@@ -46,7 +46,7 @@ from llrr_sim import loader
 from llrr_sim.control.closed_loop import ExerciseRun, run_exercise
 from llrr_sim.control.config import ControlConfig
 from llrr_sim.control.safety import MotionRefused, soft_range
-from llrr_sim.faults.spec import KINDS, Fault, FaultError, parse_fault
+from llrr_sim.faults.spec import KINDS, Fault, FaultError, fault_table, parse_fault
 from llrr_sim.loader import LOAD_ERRORS
 from llrr_sim.model.dynamics import gravity_torques, links
 from llrr_sim.model.packing import COULOMB, GEAR, GX, GY, GZ, KM, VISCOUS, joint_rows, pack
@@ -54,6 +54,7 @@ from llrr_sim.model.params import PlantParams
 from llrr_sim.specfile import Checks, one_line
 from llrr_sim.trials import sampling
 from llrr_sim.trials.engine import Job
+from llrr_sim.trials.motor_reach import NOT_BEYOND, reach
 from llrr_sim.trials.sampling import Choice
 from llrr_sim.trials.store import ResultStore
 
@@ -65,8 +66,8 @@ SECTIONS: Final = ('robot', 'exercises', 'patients', 'set', 'onsets', 'faults', 
 #: The design's columns, in this order (each a choice).
 DESIGN: Final = ('exercise', 'patient', 'fault', 'onset')
 #: What happened to a run, worst first: the hazard matrix's columns.
-OUTCOMES: Final = ('refused', 'hazard', 'hazard, no brake', 'late detection',
-                   'safe, detected', 'safe, undetected')
+OUTCOMES: Final = ('refused', 'hazard', 'hazard, no brake', 'hazard, beyond the motor',
+                   'late detection', 'safe, detected', 'safe, undetected')
 #: Final states: moving, held under power, at rest with the drivers giving nothing.
 FINAL_STATES: Final = ('moving', 'held', 'at rest')
 #: The fault kinds that take a motor's torque: without a brake the controller cannot hold
@@ -347,6 +348,8 @@ ROW: Final = {
     'peak_interaction': pa.float64(), 'interaction_ratio': pa.float64(),
     'drop': pa.float64(), 'final_state': pa.string(), 'hazards': pa.string(),
     'hazard_after': pa.float64(), 'hazard': pa.bool_(), 'no_brake': pa.bool_(),
+    'beyond_motor': pa.string(), 'torque_needed': pa.float64(),
+    'torque_available': pa.float64(),
     'unguarded_hazards': pa.string(), 'unguarded_hazard_after': pa.float64(),
     'needs_detection': pa.bool_(), 'outcome': pa.string(), 'duration': pa.float64(),
     'simulated': pa.float64(),
@@ -458,6 +461,9 @@ class Measure:
     final_state: str
     hazards: tuple[str, ...]
     hazard_after: float      # s from the onset to the first bar broken (NaN: none)
+    beyond_motor: str        # the joint that broke it with its command saturated ('' none)
+    torque_needed: float     # N m that joint needed to hold the leg there (NaN: not beyond)
+    torque_available: float  # N m its motor gives at stall (NaN: not beyond)
     duration: float
 
 
@@ -513,6 +519,15 @@ def measure(run: ExerciseRun, fault: Fault, plant: PlantParams, config: ControlC
     if run.fault is not None:
         stop = int(run.fault.value) if run.fault.kind == 'emergency_stop' else 2
     peak = {name: float(np.max(values)) for name, values in series.items()}
+    motor = NOT_BEYOND
+    if hazards:
+        breach = int(np.argmax(every))
+        first_bar = next(name for name, rows in broken.items() if rows[breach])
+        b = max(breach - start, 0) if len(base) > 1 else 0  # base's row of the breach
+        worst = _joint_values(first_bar, breach, q, run.velocity, torque, caps, hard, soft,
+                              base[b], pull[b])
+        motor = reach(run.time, q, run.voltage, breach, int(np.argmax(worst)), joints, table,
+                      fault_table((fault,)))
     acted = run.fault_acted  # NaN if it never acted: then no latency from it either
     return Measure(
         detected=first is not None, latency=first.time - fault.onset if first else math.nan,
@@ -529,7 +544,25 @@ def measure(run: ExerciseRun, fault: Fault, plant: PlantParams, config: ControlC
         hazards=hazards,
         hazard_after=(float(run.time[np.argmax(every)]) - fault.onset if every.any()
                       else math.nan),
-        duration=float(run.time[-1]))
+        beyond_motor=motor.joint, torque_needed=motor.needed,
+        torque_available=motor.available, duration=float(run.time[-1]))
+
+
+def _joint_values(bar: str, k: int, q: FloatArray, qd: FloatArray, torque: FloatArray,
+                  caps: FloatArray, hard: FloatArray, soft: FloatArray, base: FloatArray,
+                  pull: FloatArray) -> FloatArray:
+    # Per joint at row k, the quantity of ``bar`` that _row_series and _drops give the
+    # worst of: which joint broke it.
+    if bar in ('hard_stop', 'soft_range'):
+        limits = hard if bar == 'hard_stop' else soft
+        values = np.maximum(limits[:, 0] - q[k], q[k] - limits[:, 1])
+    elif bar == 'speed':
+        values = np.abs(qd[k])
+    elif bar == 'interaction_torque':
+        values = np.abs(torque[k]) / caps
+    else:
+        values = (q[k] - base) * pull
+    return np.asarray(values, dtype=np.float64)
 
 
 @njit(cache=True)
@@ -554,15 +587,20 @@ def no_brake(fault: Fault) -> bool:
 
 
 def outcome(hazards: Sequence[str], fault: Fault, detected: bool, action_latency: float,
-            needs_detection: bool, bars: Bars) -> str:
+            needs_detection: bool, bars: Bars, beyond_motor: str = '') -> str:
     """Return the run's :data:`OUTCOMES` entry (refusals are the caller's).
 
-    The detection bar counts from the fault's first action (``action_latency``), not its
-    onset: nothing can see a fault before it changes anything. (A stop before the fault
-    acted, a negative latency, is in time.)
+    A hazard is the robot's, not the controller's, when the fault took the motor's torque
+    with no brake, or when the joint broke its bar with its command at the supply limit
+    (``beyond_motor`` names the joint: :mod:`.motor_reach`). The detection bar counts from
+    the fault's first action (``action_latency``), not its onset: nothing can see a fault
+    before it changes anything. (A stop before the fault acted, a negative latency, is in
+    time.)
     """
     if hazards:
-        return 'hazard, no brake' if no_brake(fault) else 'hazard'
+        if no_brake(fault):
+            return 'hazard, no brake'
+        return 'hazard, beyond the motor' if beyond_motor else 'hazard'
     if needs_detection and not (detected and action_latency <= bars.detection + 1e-9):
         return 'late detection'
     return 'safe, detected' if detected else 'safe, undetected'
@@ -600,7 +638,7 @@ def run_case(campaign: Campaign, exercise: str, patient: str, label: str, onset:
             'needs_detection': bool(would.hazards),
             'unguarded_hazard_after': would.hazard_after,
             'outcome': outcome(found.hazards, fault, found.detected, found.action_latency,
-                               bool(would.hazards), campaign.bars),
+                               bool(would.hazards), campaign.bars, found.beyond_motor),
             'simulated': simulated}
 
 

@@ -3,13 +3,14 @@
 The hazard matrix counts the runs of each fault kind per outcome (:data:`~.campaign.
 OUTCOMES`) and names the worst run of each cell (the one furthest past its bars, then the
 latest detected) with the ``llrr-exercise`` command that replays it alone. What the robot
-cannot meet (a hazard with a fault that takes a motor's torque and no brake) is said in
-plain words. Detection latencies are given from the fault's onset and from its first
-action (when it first changed a reading, a voltage or the plant: an obstruction once the leg
-reaches it); the bar counts from the first action. The PNGs: detection latency per kind,
-and the worst run of each kind re-run and drawn as time series with the fault window
-shaded. The most severe of the cells' worst runs are re-run and animated as GIFs
-(``--animate N``, as ``llrr trial report``'s).
+cannot meet (a hazard with a fault that takes a motor's torque and no brake, or one the
+joint's motor could not hold with its command at the supply limit: which joint, the torque
+needed and the motor's at stall) is said in plain words. Detection latencies are given from
+the fault's onset and from its first action (when it first changed a reading, a voltage or
+the plant: an obstruction once the leg reaches it); the bar counts from the first action.
+The PNGs: detection latency per kind, and the worst run of each kind re-run and drawn as
+time series with the fault window shaded. The most severe of the cells' worst runs are
+re-run and animated as GIFs (``--animate N``, as ``llrr trial report``'s).
 """
 
 from __future__ import annotations
@@ -44,7 +45,9 @@ from llrr_sim.trials.campaign import (
 from llrr_sim.trials.report_markdown import DEFAULT_ANIMATIONS, write_files
 
 #: Outcomes that break a bar of issue 23 part 4 (the others meet every bar).
-NOT_MET: Final = ('hazard', 'hazard, no brake', 'late detection')
+NOT_MET: Final = ('hazard', 'hazard, no brake', 'hazard, beyond the motor', 'late detection')
+#: Of those, what the robot cannot meet, whatever its controller does.
+ROBOTS: Final = ('hazard, no brake', 'hazard, beyond the motor')
 
 
 class ReportError(ValueError):
@@ -95,12 +98,19 @@ def _entry(campaign: Campaign, row: pd.Series, score: float) -> dict[str, Any]:
             'peak_interaction': row['peak_interaction'],
             'interaction_ratio': row['interaction_ratio'],
             'drop_deg': math.degrees(row['drop']), 'final_state': row['final_state'],
+            'beyond_motor': row['beyond_motor'] or None,
+            'torque_needed': _finite(row['torque_needed']),
+            'torque_available': _finite(row['torque_available']),
             'stop_category': int(row['stop_category']), 'refused': row['refused'] or None,
             'severity': score, 'command': replay_command(campaign, row)}
 
 
 def _ms(seconds: float) -> float | None:
     return None if not math.isfinite(seconds) else 1000.0 * seconds
+
+
+def _finite(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
 
 
 def matrix(campaign: Campaign, frame: pd.DataFrame) -> list[dict[str, Any]]:
@@ -161,6 +171,9 @@ def cannot_meet(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Return, per kind, what breaks a bar: the sentence the report prints, and its runs."""
     reasons = {'hazard, no brake': 'the robot cannot meet it: the fault takes the motor '
                                    'torque and Table 2 gives no brake to hold the leg',
+               'hazard, beyond the motor': 'the robot cannot meet it: the joint broke the bar '
+                                           'with its command at the supply limit, the '
+                                           'controller giving all the motor has',
                'hazard': 'not met by the controller',
                'late detection': 'not met: detected later than the bar after the fault '
                                  'first acted, or not at all'}
@@ -183,6 +196,11 @@ def _sentence(kind: str, outcome: str, runs: int, worst: Mapping[str, Any],
             else f"undetected it would break {worst['unguarded_hazards'].replace(',', ', ')} "
                  f"{_latency_text(worst['unguarded_hazard_after_ms'])}; it was detected "
                  f"{_detection_text(worst)}")
+    if outcome == 'hazard, beyond the motor':
+        joint = worst['beyond_motor']
+        what += (f" at the {joint}; holding the leg there needs {worst['torque_needed']:.1f} "
+                 f"N m of the {joint} motor, which gives {worst['torque_available']:.1f} N m "
+                 'at stall')
     return (f'**{kind}** ({outcome}, {runs} run{"s" if runs != 1 else ""}): {reason}. '
             f'Worst: {worst["exercise"]}, '
             f'{worst["patient"]}, onset {worst["onset"]:g} s: {what}; drop '
@@ -254,7 +272,7 @@ def write_report(results: Path, target: Path, animations: int = DEFAULT_ANIMATIO
     return CampaignReport(markdown=md_path, data=json_path, plots=tuple(plots),
                           animations=tuple(gifs), runs=len(frame),
                           hazards=int(frame['hazard'].sum()),
-                          cannot_meet=int((frame['outcome'] == 'hazard, no brake').sum()))
+                          cannot_meet=int(frame['outcome'].isin(ROBOTS).sum()))
 
 
 def _worst_of_kind(row: Mapping[str, Any]) -> dict[str, Any] | None:
