@@ -486,6 +486,32 @@ def test_the_live_twin_applies_the_same_faults():
     assert faulted.tick() == []  # paused, the sample not yet due again
 
 
+def test_the_live_twin_records_when_its_faults_first_act():
+    # A push from 45 ms after the injection acts in the first chunk that starts at or after
+    # it: chunks run from publish to publish (10 ms here), so at 50 ms; nothing before.
+    twin = _runtime()
+    twin.receive_all([0.0, 3.0, 0.0])
+    _step(twin)
+    start = twin.time
+    twin.inject_faults([parse_fault({'kind': 'voluntary_push', 'joint': 'knee',
+                                     'onset': 0.045, 'torque': 2.0})])
+    while twin.time < start + 0.045:
+        _step(twin)
+        assert math.isnan(twin.fault_acted)
+    _step(twin)
+    assert twin.fault_acted == pytest.approx(start + 0.05, abs=1e-9)
+    _step(twin)
+    assert twin.fault_acted == pytest.approx(start + 0.05, abs=1e-9)  # the first, kept
+    twin.clear_faults()
+    assert math.isnan(twin.fault_acted)
+    # A reading changed is an action too: an offset at once, in the next sample.
+    twin.inject_faults([parse_fault({'kind': 'encoder_offset', 'joint': 'hip', 'onset': 0.0,
+                                     'offset': 0.1})])
+    before = twin.time
+    _step(twin)
+    assert before <= twin.fault_acted <= twin.time
+
+
 def test_the_exercise_cli_takes_fault_files_and_entries(tmp_path, capsys):
     path = tmp_path / 'loss.yaml'
     path.write_text('{kind: states_lost, onset: 2.0}\n')

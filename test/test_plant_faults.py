@@ -35,13 +35,14 @@ def test_a_fault_injected_over_ros_shows_in_the_joint_states_until_cleared(tmp_p
         inject = node.create_publisher(String, private(names.INJECT_FAULT_TOPIC), COMMAND_QOS)
         client.spin_until(lambda: status and inject.get_subscription_count(),
                           what='the faults topic and the inject subscription')
-        assert status[-1] == {'faults': [], 'message': 'no faults'}
+        assert status[-1] == {'faults': [], 'message': 'no faults', 'acted': None}
 
         inject.publish(String(data='{kind: encoder_offset, joint: hip, onset: 0, '
                                    'offset: 0.25}'))
         client.spin_until(lambda: status[-1]['faults'], what='the fault in force')
         assert status[-1]['faults'] == [{'kind': 'encoder_offset', 'joint': 'hip',
                                          'onset': 0.0, 'offset': 0.25}]
+        assert status[-1]['acted'] is None  # paused: no sample read through it yet
         # The paused twin at 0 V from t = 0: the model's samples, the hip read 0.25 rad off;
         # the motor encoder is not the faulty one.
         expected = reference_run(file_params(FIG5_FILES), [0.0, 0.0, 0.0], 2)
@@ -51,6 +52,9 @@ def test_a_fault_injected_over_ros_shows_in_the_joint_states_until_cleared(tmp_p
                                    [e.position + offset for e in expected], rtol=0, atol=EXACT)
         np.testing.assert_allclose([m.position for m in motors],
                                    [e.motor_position for e in expected], rtol=0, atol=EXACT)
+        # The first sample read through the offset is its first action: said once.
+        client.spin_until(lambda: status[-1]['acted'] is not None, what='the first action')
+        assert status[-1]['message'] == f"faults first acted at t = {status[-1]['acted']:.9g} s"
 
         inject.publish(String(data='[{kind: clonus, joint: elbow, onset: 0, amplitude: 1}]'))
         client.spin_until(lambda: status[-1]['message'].startswith('refused'),

@@ -4,11 +4,13 @@
 Simulator` and applies it with the compiled functions of :mod:`llrr_sim.faults.kernels`, the
 ones the offline closed loop runs: before a chunk, :meth:`~LiveFaults.before_chunk` brings the
 plant's tables up to date and returns the voltages the motors get and the torque added;
-each sample to publish goes through :meth:`~LiveFaults.sense`.
+each sample to publish goes through :meth:`~LiveFaults.sense`. :attr:`~LiveFaults.acted`
+keeps when the faults first changed anything, as the offline loop's ``fault_acted`` does.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -37,12 +39,27 @@ class LiveFaults:
         self._faults: tuple[Fault, ...] = ()
         self._table = NO_FAULTS.copy()
         self._work = np.zeros(0)
+        self._acted = math.nan
         self.rebase(nominal)
 
     @property
     def faults(self) -> tuple[Fault, ...]:
         """The faults injected so far (onsets in simulated seconds), in order."""
         return self._faults
+
+    @property
+    def acted(self) -> float:
+        """Simulated s of the first chunk or sample a fault changed; NaN: none since a clear.
+
+        Changed: the plant's joint table, a voltage, the torque or a reading (one that does
+        not arrive too), as in the offline loop (``ExerciseRun.fault_acted``): an
+        obstruction acts once the leg reaches it, most faults at their onset.
+        """
+        return self._acted
+
+    def _note(self, t: float, changed: bool) -> None:
+        if changed and math.isnan(self._acted):
+            self._acted = t
 
     def __bool__(self) -> bool:
         return bool(self._faults) or self._signature != 0
@@ -67,6 +84,7 @@ class LiveFaults:
         self._faults = ()
         self._table = NO_FAULTS.copy()
         self._work = np.zeros(0)
+        self._acted = math.nan
 
     def before_chunk(self, t: float, command: FloatArray, external: FloatArray, supply: float
                      ) -> tuple[FloatArray, FloatArray]:
@@ -80,11 +98,14 @@ class LiveFaults:
             kernels.fault_plant(self._table, t, self._nominal, self._faulted, x)
             self._sim.override(self._faulted, x)
             self._signature = signature
+            self._note(t, bool(np.any(self._faulted != self._nominal)))
         x = self._sim.state
-        voltage = kernels.actuated(self._table, self._work, t,
-                                   (command[0], command[1], command[2]), supply)
-        torque = kernels.fault_torque(self._table, t, (x[0], x[1], x[2]), (x[3], x[4], x[5]))
-        return np.array(voltage), external + np.array(torque)
+        voltage = np.array(kernels.actuated(self._table, self._work, t,
+                                            (command[0], command[1], command[2]), supply))
+        torque = np.array(kernels.fault_torque(self._table, t, (x[0], x[1], x[2]),
+                                               (x[3], x[4], x[5])))
+        self._note(t, bool(np.any(voltage != command) or np.any(torque != 0.0)))
+        return voltage, external + torque
 
     def sense(self, t: float, rows: FloatArray) -> bool:
         """Change the joint states of a sample block (:mod:`~llrr_sim.model.sampling`) in place.
@@ -94,6 +115,8 @@ class LiveFaults:
         q, qd, i = rows[sampling.POSITION], rows[sampling.VELOCITY], rows[sampling.CURRENT]
         position, velocity, current, arrived = kernels.sensed(
             self._table, t, (q[0], q[1], q[2]), (qd[0], qd[1], qd[2]), (i[0], i[1], i[2]))
+        changed = np.array((position, velocity, current)) != np.array((q, qd, i))
+        self._note(t, not arrived or bool(np.any(changed)))
         rows[sampling.POSITION], rows[sampling.VELOCITY] = position, velocity
         rows[sampling.CURRENT] = current
         return bool(arrived)

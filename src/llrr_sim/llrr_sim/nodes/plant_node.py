@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -123,6 +124,7 @@ class PlantNode(Node):
         self._ready = False
         self._description_due = True
         self._logged_fault = ''
+        self._told_acted = math.nan  # the faults' first action last published on ~/faults
         self._joint_states_cdr, self._motor_states_cdr = JointStateBytes(), JointStateBytes()
         self._telemetry_cdr, self._clock_cdr = TelemetryBytes(), ClockBytes()
 
@@ -218,8 +220,11 @@ class PlantNode(Node):
         self._publish_faults(f'refused: {message}')
 
     def _publish_faults(self, message: str) -> None:
+        acted = self._twin.fault_acted
+        self._told_acted = acted
         self._pub_faults.publish(String(data=json.dumps(
-            {'faults': [fault.describe() for fault in self._twin.faults], 'message': message})))
+            {'faults': [fault.describe() for fault in self._twin.faults], 'message': message,
+             'acted': acted if math.isfinite(acted) else None})))
 
     def _service(self, request: Callable[[], Answer]
                  ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
@@ -254,6 +259,9 @@ class PlantNode(Node):
             self._pub_description.publish(String(data=urdf(self._twin.params)))
         for output in self._twin.tick():
             self._publish(output)
+        acted = self._twin.fault_acted
+        if math.isfinite(acted) and acted != self._told_acted:
+            self._publish_faults(f'faults first acted at t = {acted:.9g} s')
         fault = self._twin.fault
         if fault != self._logged_fault:
             self._logged_fault = fault

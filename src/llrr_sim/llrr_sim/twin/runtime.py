@@ -186,6 +186,11 @@ class TwinRuntime:
         return self._faults.faults
 
     @property
+    def fault_acted(self) -> float:
+        """Simulated s when the faults first changed anything (NaN: not yet, or none)."""
+        return self._faults.acted
+
+    @property
     def config(self) -> TwinConfig:
         """The configuration in force."""
         return self._config
