@@ -301,6 +301,10 @@ def test_the_current_check_reads_the_current_row_of_motor_states(tmp_path):
         fault = next(text for text in safety if text.startswith('fault'))
         assert fault.startswith('fault: current on knee: 15 at t = '), fault
         assert float(fault.split('t = ')[1].split()[0]) > switched[0]
+    # Its limits leave the unexpected-torque rule out: the node says so, per joint.
+    log = (tmp_path / 'controller.log').read_text()
+    for joint in ('hip', 'knee', 'ankle'):
+        assert f'safety.max_unexpected_torque of the {joint} (1000 N m) is not below' in log
 
 
 def test_the_stops_through_ros_latch_report_the_stopping_angle_and_never_restart(

@@ -73,7 +73,7 @@ from llrr_sim.control.controller import Controller, steps_per_period
 from llrr_sim.control.runtime import PeriodClock
 from llrr_sim.control.safety import MotionRefused
 from llrr_sim.control.trajectory import Motion, waypoint_motion
-from llrr_sim.loader import PlantSettings, load_plant
+from llrr_sim.loader import PlantSettings, load_plant, rule_warnings
 from llrr_sim.model import warmup
 from llrr_sim.model.params import PlantParams
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
@@ -169,6 +169,7 @@ class ControllerNode(Node):
             self, PARAMETER_SPECS, self._build, self._apply, argv=command_line_args,
             before_build=lambda: warmup.ensure_compiled(self.get_logger().info))
         self._controller = Controller(self._plant, self._declared.config)
+        self._warn_rules(self._declared.config)
         _load_kernels(self._plant, self._declared.config)
         self._position = np.full(3, math.nan)
         self._velocity = np.full(3, math.nan)
@@ -242,6 +243,11 @@ class ControllerNode(Node):
                changed: tuple[str, ...]) -> None:
         self._controller.configure(new)
         self.get_logger().info(f'parameters set: {", ".join(changed)}')
+        self._warn_rules(new)
+
+    def _warn_rules(self, config: control_config.ControlConfig) -> None:
+        for warning in rule_warnings(config.safety):
+            self.get_logger().warning(warning)
 
     # -- inputs -------------------------------------------------------------------------
     def _on_joint_states(self, data: bytes) -> None:
