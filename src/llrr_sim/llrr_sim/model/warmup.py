@@ -33,7 +33,7 @@ from llrr_sim.model.params import PlantParams
 from llrr_sim.model.passive import PassiveMoments
 from llrr_sim.model.simulator import Simulator, passive_torque, simulate
 
-COMPILE_NOTE: Final = 'compiling the kernels (one time, 2-4 min on 2 cores)'
+COMPILE_NOTE: Final = 'compiling the kernels (one time, 2-7 min on 2 cores)'
 
 Note = Callable[[str], None]
 
