@@ -16,7 +16,8 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from llrr_msgs_py.conversions import MessageError, joint_arrays, joint_state
 from llrr_msgs_py.serialized import Float64Bytes, JointStateBytes, JointStateReader, VoltagesBytes
-from llrr_sim.nodes.controller_node import combined_path, read_joint_state
+from llrr_sim.nodes.controller_node import combined_path
+from llrr_sim.nodes.polled import read_joint_state
 
 RNG = np.random.default_rng(7)
 

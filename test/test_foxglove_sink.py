@@ -1,16 +1,19 @@
-"""The Foxglove messages' numbers (llrr_sim.scene.foxglove_sink), without a server or ROS:
-quaternions against the rotation matrices they came from, plot messages against json."""
+"""The Foxglove messages' numbers (llrr_sim.scene.foxglove_sink), without ROS: quaternions
+against the rotation matrices they came from, plot messages against json; and which outputs
+the server says a plain WebSocket client subscribed to."""
 
 from __future__ import annotations
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
 
 pytest.importorskip('foxglove')
-from llrr_sim.scene.foxglove_sink import joints_json, quaternion  # noqa: E402
+from llrr_sim.scene.foxglove_sink import FoxgloveSink, joints_json, quaternion  # noqa: E402
+from llrr_sim.scene.live import OUTPUTS  # noqa: E402
 
 
 def rotation_of(x, y, z, w):
@@ -52,3 +55,48 @@ def test_plot_message_writes_non_finite_values_as_null():
     for values in ((math.nan, 1.0, 2.0), (1.0, math.inf, -math.inf), (1e308, 1e308, 0.5)):
         expected = [v if math.isfinite(v) else None for v in values]
         assert list(json.loads(joints_json(values)).values()) == expected
+
+
+def wait_until(predicate, timeout=30.0):
+    """Poll ``predicate`` until it holds (the server handles a client's ops on its own
+    threads); fail after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, 'never held'
+        time.sleep(0.01)
+
+
+def test_sink_tells_which_outputs_viewers_are_subscribed_to():
+    connect = pytest.importorskip('websockets.sync.client').connect
+    sink = FoxgloveSink(port=0)
+    try:
+        assert sink.subscribed() == frozenset()
+        with connect(f'ws://127.0.0.1:{sink.port}', subprotocols=['foxglove.sdk.v1']) as socket:
+            channels: dict[str, int] = {}
+            while len(channels) < len(OUTPUTS):
+                message = json.loads(socket.recv(timeout=30))
+                if message['op'] == 'advertise':
+                    channels.update({c['topic']: c['id'] for c in message['channels']})
+            # The outputs by the channels that carry them (docs/view.md, Channels).
+            output_of = {'/llrr/transforms': 'frames', '/llrr/scene': 'entities',
+                         '/llrr/angles': 'angles', '/llrr/voltages': 'voltages',
+                         '/llrr/currents': 'currents',
+                         '/llrr/tracking_error': 'tracking_error'}
+            assert set(channels) == set(output_of)
+
+            def subscribe(topics, first_id):
+                socket.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                    {'id': first_id + k, 'channelId': channels[topic]}
+                    for k, topic in enumerate(topics)]}))
+
+            subscribe(['/llrr/currents'], 0)
+            wait_until(lambda: sink.subscribed() == {'currents'})
+            others = [topic for topic in output_of if topic != '/llrr/currents']
+            subscribe(others, 1)
+            wait_until(lambda: sink.subscribed() == set(output_of.values()))
+            assert sink.subscribed() == set(OUTPUTS)
+            socket.send(json.dumps({'op': 'unsubscribe', 'subscriptionIds': [0]}))
+            wait_until(lambda: sink.subscribed() == set(OUTPUTS) - {'currents'})
+        wait_until(lambda: sink.subscribed() == frozenset())  # the viewer went
+    finally:
+        sink.stop()

@@ -23,7 +23,7 @@ from llrr_sim.scene.leg import (
     build_scene,
     leg_from_values,
 )
-from llrr_sim.scene.live import NS_PER_S, LiveView, Player, safety_from_text
+from llrr_sim.scene.live import NS_PER_S, OUTPUTS, LiveView, Player, safety_from_text
 from llrr_sim.scene.run import Run
 
 PATIENT = {'patient.enabled': True, 'patient.height': 1.75}
@@ -44,6 +44,7 @@ class Recorder:
 
     def __init__(self):
         self.sent = []
+        self.shown = frozenset()
 
     def frames(self, frames, stamp_ns):
         self.sent.append(('frames', stamp_ns, frames))
@@ -56,6 +57,44 @@ class Recorder:
 
     def of(self, kind):
         return [item for item in self.sent if item[0] == kind]
+
+    def subscribed(self):
+        return self.shown
+
+
+def test_live_view_wants_only_the_inputs_a_subscribed_output_shows():
+    sink = Recorder()
+    view = LiveView(leg_from_values(PATIENT), sink, display_rate=50.0)
+    # Written out from what each output draws: currents and voltages have a plot each, the
+    # torque its arrows in the entities, the reference a ghost (frames, entities) and the
+    # tracking error; the angles plot needs the joint state alone.
+    for shown, wanted in (((), ()), (('angles',), ()), (('currents',), ('currents',)),
+                          (('voltages', 'angles'), ('voltages',)),
+                          (('frames',), ('reference',)),
+                          (('tracking_error',), ('reference',)),
+                          (('entities',), ('torque', 'reference')),
+                          (OUTPUTS, ('currents', 'voltages', 'torque', 'reference'))):
+        sink.shown = frozenset(shown)
+        assert view.demand() == frozenset(wanted), shown
+
+
+def test_live_view_forgets_an_input_no_viewer_is_shown_any_more():
+    sink = Recorder()
+    view = LiveView(leg_from_values(PATIENT), sink, display_rate=50.0)
+    sink.shown = frozenset(OUTPUTS)
+    view.demand()
+    view.state(0, (-1.5, -0.2, 1.6))
+    view.currents((1.0, 2.0, 3.0))
+    view.voltages((4.0, 5.0, 6.0))
+    view.torque((7.0, 0.0, 0.0))
+    view.reference((-1.4, -0.2, 1.6))
+    sink.shown = frozenset({'angles', 'voltages'})
+    view.demand()
+    view.tick(0)
+    plots = sink.of('plots')[0][2]
+    assert plots.currents is None and plots.tracking_error is None  # stale: not sent
+    assert plots.voltages == (4.0, 5.0, 6.0)
+    assert view.posture().torque is None and view.posture().reference is None
 
 
 def test_link_frames_are_the_dh_forward_kinematics_with_the_patients_lengths():

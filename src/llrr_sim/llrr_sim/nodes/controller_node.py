@@ -26,7 +26,8 @@ holds the leg against gravity.
 Cost at 1 kHz (docs/control.md): states are read straight from their CDR bytes, commands
 go out pre-serialized (:mod:`llrr_msgs_py.serialized`), in one write per period where the
 driver takes ``voltages`` (:func:`combined_path`), ``motor_states`` are taken once per
-period instead of dispatched per message (:class:`PolledSubscription`), and the monitor
+period instead of dispatched per message (:class:`~llrr_sim.nodes.polled.PolledSubscription`),
+and the monitor
 topics are published only while someone listens.
 """
 
@@ -35,25 +36,22 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence, Set
+from collections.abc import Callable, Mapping, Sequence, Set
 from typing import Any, Final
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
-from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import HistoryPolicy, QoSProfile
-from rclpy.serialization import deserialize_message
-from rclpy.type_support import check_for_type_support
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from llrr_msgs_py import names
-from llrr_msgs_py.conversions import JointArrays, MessageError, joint_arrays, seconds
+from llrr_msgs_py.conversions import MessageError, seconds
 from llrr_msgs_py.qos import (
     COMMAND_QOS,
     COMMAND_WRITER_QOS,
@@ -77,6 +75,7 @@ from llrr_sim.loader import PlantSettings, load_plant, rule_warnings
 from llrr_sim.model import warmup
 from llrr_sim.model.params import PlantParams
 from llrr_sim.nodes.declare import DeclaredParameters, NodeHelp, command_line, ros_arguments
+from llrr_sim.nodes.polled import PolledSubscription, read_joint_state
 from llrr_sim.nodes.shutdown import events_executor, start_node
 from llrr_sim.nodes.startup import start_parameter_services
 from llrr_sim.paramfile import ParamsFileError
@@ -517,49 +516,6 @@ class ControllerNode(Node):
         self._pub_diagnostics.publish(msg)
 
 
-class PolledSubscription:
-    """A subscription no executor dispatches: its node takes the messages when needed.
-
-    The node's ``motor_states`` feed only the current check of the control periods: one
-    take per period there costs a fraction of one executor dispatch per message (a few
-    percent of a core at 1 kHz). It is the node's own rcl subscription (remapped and listed
-    with the node) with rclpy's ``Subscription`` handle, minus the executor. It keeps the
-    last ``depth`` messages (history depth), the newest only by default.
-    """
-
-    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile,
-                 depth: int = 1) -> None:
-        """Subscribe ``node`` to ``topic`` with ``qos``'s reliability and durability."""
-        self._msg_type = msg_type
-        check_for_type_support(msg_type)  # rclpy's create_subscription does it; we bypass it
-        kept = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                          reliability=qos.reliability, durability=qos.durability)
-        with node.handle:
-            self._handle = rclpy_implementation.Subscription(
-                node.handle, msg_type, topic, kept.get_c_qos_profile())
-
-    def _take(self) -> bytes | None:
-        with self._handle:
-            taken = self._handle.take_message(self._msg_type, True)
-        return None if taken is None else taken[0]
-
-    def taken(self) -> Iterator[bytes]:
-        """Yield the bytes of the messages not taken yet, oldest first."""
-        while (data := self._take()) is not None:
-            yield data
-
-    def newest(self) -> bytes | None:
-        """Return the bytes of the newest message not taken yet (None if none)."""
-        newest = None
-        for data in self.taken():
-            newest = data
-        return newest
-
-    def destroy(self) -> None:
-        """Destroy the subscription (before its node)."""
-        self._handle.destroy_when_not_in_use()
-
-
 def combined_path(combined: Set[tuple[str, str]],
                   per_joint: Sequence[Set[tuple[str, str]]]) -> bool:
     """Return whether a period's voltages go out on ``voltages`` alone.
@@ -573,18 +529,6 @@ def combined_path(combined: Set[tuple[str, str]],
     :param per_joint: for each ``<joint>/voltage``, the nodes subscribing it.
     """
     return bool(combined) and all(nodes <= combined for nodes in per_joint)
-
-
-def read_joint_state(reader: JointStateReader, data: bytes) -> JointArrays:
-    """Return the arrays of a serialized ``JointState``, read from the bytes if possible.
-
-    Laid out as the plant's, it is read straight from them; anything else (other names,
-    order, a frame) is deserialized.
-
-    :raises MessageError: if a joint is missing or a field's length differs from the names.
-    """
-    arrays = reader.read(data)
-    return joint_arrays(deserialize_message(data, JointState)) if arrays is None else arrays
 
 
 def _trajectory_motion(msg: JointTrajectory,

@@ -1,13 +1,16 @@
 """``llrr view`` on a running twin (or a real driver): its topics into a :class:`LiveView`.
 
 A thin adapter. The states come from subscriptions no executor dispatches
-(:class:`~llrr_sim.nodes.controller_node.PolledSubscription`, newest message only): a
+(:class:`~llrr_sim.nodes.polled.PolledSubscription`, newest message only): a
 timer at the display rate takes the newest ``joint_states``, ``motor_states`` (currents),
 ``telemetry`` (voltages, external torques) and the controller's ``~/reference``, so a
-1 kHz twin costs 60 takes a second, not 1000 dispatches. The leg's parameters are the
-plant node's: read once through its ``~/get_parameters`` service, then followed on
-``/parameter_events`` (a patient's height set at run time redraws the leg). The safety
-state is the controller's ``~/safety`` text (namespaced, unlike ``/diagnostics``).
+1 kHz twin costs 60 takes a second, not 1000 dispatches. All but ``joint_states`` are
+subscribed only while a viewer is shown what they carry (:meth:`LiveView.demand`): DDS
+delivering a 1 kHz topic costs the process about 1 % of a core, read or not, and a
+plant or controller publishes a topic only while someone subscribes it. The leg's
+parameters are the plant node's: read once through its ``~/get_parameters`` service, then
+followed on ``/parameter_events`` (a patient's height set at run time redraws the leg). The
+safety state is the controller's ``~/safety`` text (namespaced, unlike ``/diagnostics``).
 Deciding what to send and when is :class:`~llrr_sim.scene.live.LiveView`'s.
 """
 
@@ -34,7 +37,7 @@ from llrr_msgs_py.qos import DESCRIPTION_QOS, STATE_QOS
 from llrr_msgs_py.serialized import Floats, JointStateReader, TelemetryReader
 from llrr_sim.model.errors import ParameterError
 from llrr_sim.model.params import known_names as plant_names
-from llrr_sim.nodes.controller_node import PolledSubscription, read_joint_state
+from llrr_sim.nodes.polled import PolledSubscription, read_joint_state
 from llrr_sim.nodes.shutdown import events_executor, start_node
 from llrr_sim.nodes.startup import start_parameter_services
 from llrr_sim.patient.params import known_names as patient_names
@@ -61,12 +64,14 @@ class ViewNode(Node):
         self._reader = JointStateReader()
         self._telemetry = TelemetryReader()
         self._polled = {
-            'joints': PolledSubscription(self, JointState, names.JOINT_STATES, STATE_QOS),
-            'motors': PolledSubscription(self, JointState, names.MOTOR_STATES, STATE_QOS),
-            'telemetry': PolledSubscription(self, Float64MultiArray, names.TELEMETRY,
-                                            STATE_QOS),
-            'reference': PolledSubscription(self, JointState, f'{controller_node}/reference',
-                                            STATE_QOS)}
+            'joints': PolledSubscription(self, JointState, names.JOINT_STATES, STATE_QOS)}
+        #: The other topics: the view's inputs each gives, its type and its name.
+        self._on_demand: dict[str, tuple[frozenset[str], type, str]] = {
+            'motors': (frozenset({'currents'}), JointState, names.MOTOR_STATES),
+            'telemetry': (frozenset({'voltages', 'torque'}), Float64MultiArray,
+                          names.TELEMETRY),
+            'reference': (frozenset({'reference'}), JointState,
+                          f'{controller_node}/reference')}
         namespace = self.get_namespace().rstrip('/')
         self._plant = f'{namespace}/{plant_node}'
         self._get = self.create_client(GetParameters, f'{self._plant}/get_parameters')
@@ -98,14 +103,27 @@ class ViewNode(Node):
                 self.get_logger().warning(
                     f'{self._plant} has not answered ~/get_parameters: drawing the leg of '
                     'Table 2 until it does')
+        self._follow_demand()
         self._take('joints', self._on_joint_state)
         self._take('motors', lambda data: self._view.currents(self._effort(data)))
         self._take('telemetry', self._on_telemetry)
         self._take('reference', lambda data: self._view.reference(self._positions(data)))
         self._view.tick(time.monotonic_ns())
 
+    def _follow_demand(self) -> None:
+        """Subscribe the topics whose values a viewer is shown, drop the others."""
+        wanted = self._view.demand()
+        for which, (inputs, msg_type, topic) in self._on_demand.items():
+            polled = self._polled.get(which)
+            if polled is None and inputs & wanted:
+                self._polled[which] = PolledSubscription(self, msg_type, topic, STATE_QOS)
+            elif polled is not None and not inputs & wanted:
+                del self._polled[which]
+                polled.destroy()
+
     def _take(self, which: str, use: Callable[[bytes], None]) -> None:
-        data = self._polled[which].newest()
+        polled = self._polled.get(which)
+        data = None if polled is None else polled.newest()
         if data is not None:
             use(data)
 

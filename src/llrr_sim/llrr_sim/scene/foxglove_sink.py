@@ -211,6 +211,11 @@ class FoxgloveSink:
         self._scene = SceneUpdateChannel(SCENE_TOPIC)
         self._plots = {topic: foxglove.Channel(topic, schema=_JOINT_SCHEMA)
                        for topic in PLOT_TOPICS}
+        # Each output by its name in live.OUTPUTS (a plot's: its topic's last part).
+        self._outputs: dict[str, FrameTransformsChannel | SceneUpdateChannel | foxglove.Channel]
+        self._outputs = {'frames': self._transforms, 'entities': self._scene,
+                         **{topic.rsplit('/', 1)[1]: channel
+                            for topic, channel in self._plots.items()}}
 
     @property
     def port(self) -> int:
@@ -235,6 +240,10 @@ class FoxgloveSink:
             channel = self._plots[topic]
             if data is not None and channel.has_sinks():
                 channel.log(joints_json(data), log_time=stamp_ns)
+
+    def subscribed(self) -> frozenset[str]:
+        """Return the outputs whose channel some viewer is subscribed to."""
+        return frozenset(name for name, channel in self._outputs.items() if channel.has_sinks())
 
     def _state(self, request_id: str | None, did_seek: bool) -> PlaybackState:
         player = self._player

@@ -33,6 +33,14 @@ from llrr_sim.scene.leg import (
 from llrr_sim.scene.run import Run
 
 NS_PER_S: Final = 1_000_000_000
+#: What a sink shows, each of which a viewer may or may not be subscribed to
+#: (:meth:`Sink.subscribed`): the frames, the entities, and each plot.
+OUTPUTS: Final = ('frames', 'entities', 'angles', 'voltages', 'currents', 'tracking_error')
+#: Each input of a :class:`LiveView` besides the joint state, and the outputs showing it: no
+#: viewer subscribed to one of them, the source need not give it (:meth:`LiveView.demand`).
+SHOWN_IN: Final = {'currents': frozenset({'currents'}), 'voltages': frozenset({'voltages'}),
+                   'torque': frozenset({'entities'}),
+                   'reference': frozenset({'frames', 'entities', 'tracking_error'})}
 DEFAULT_DISPLAY_RATE: Final = 60.0
 #: Entities go out again after this long without a change (ns): late viewers get them.
 ENTITY_REFRESH: Final = NS_PER_S
@@ -59,6 +67,9 @@ class Sink(Protocol):
 
     def plots(self, values: PlotValues, stamp_ns: int) -> None:
         """Send the plot channels' values."""
+
+    def subscribed(self) -> frozenset[str]:
+        """Return the :data:`OUTPUTS` some viewer is subscribed to now."""
 
 
 class LiveView:
@@ -121,6 +132,22 @@ class LiveView:
     def safety(self, state: SafetyState | None) -> None:
         """Take the safety monitor's state (``None``: no monitor, no text)."""
         self._safety = state
+
+    def demand(self) -> frozenset[str]:
+        """Return the inputs of :data:`SHOWN_IN` some viewer is shown now; forget the others.
+
+        A live source gives only these (it subscribes their topics while they are wanted:
+        three 1 kHz topics cost the view's process a few percent of a core even when their
+        values are never sent). Those no longer shown are forgotten, so a viewer that
+        subscribes again gets none of their stale values, only the next ones.
+        """
+        shown = self._sink.subscribed()
+        wanted = frozenset(name for name, outputs in SHOWN_IN.items() if outputs & shown)
+        forget = {'currents': self.currents, 'voltages': self.voltages, 'torque': self.torque,
+                  'reference': self.reference}
+        for name in SHOWN_IN.keys() - wanted:
+            forget[name](None)
+        return wanted
 
     def posture(self) -> Posture:
         """Return what would be drawn now."""
