@@ -140,12 +140,23 @@ class FoxgloveClient:
                     channels[channel['topic']] = channel
         assert set(topics) <= set(channels), f'advertised: {sorted(channels)}'
         self.channels = channels
-        self.by_subscription = {k: topic for k, topic in enumerate(topics)}
-        self.socket.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-            {'id': k, 'channelId': channels[topic]['id']}
-            for k, topic in self.by_subscription.items()]}))
+        self.by_subscription: dict[int, str] = {}
+        self.subscribe(topics)
         self.thread = threading.Thread(target=self._read, daemon=True)
         self.thread.start()
+
+    def subscribe(self, topics: tuple[str, ...]) -> None:
+        """Subscribe to ``topics`` (advertised ones), a new subscription id each."""
+        first = len(self.by_subscription)
+        new = {first + k: topic for k, topic in enumerate(topics)}
+        self.by_subscription.update(new)
+        self.socket.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+            {'id': k, 'channelId': self.channels[topic]['id']} for k, topic in new.items()]}))
+
+    def unsubscribe(self, topic: str) -> None:
+        """End every subscription to ``topic``."""
+        ids = [k for k, subscribed in self.by_subscription.items() if subscribed == topic]
+        self.socket.send(json.dumps({'op': 'unsubscribe', 'subscriptionIds': ids}))
 
     def _read(self) -> None:
         try:
@@ -269,3 +280,78 @@ def test_link_frames_follow_the_forward_kinematics_and_a_height_change(tmp_path)
             for link, end in zip(LINK_FRAMES, URDF_FRAMES, strict=True):
                 translation = (frames['paper_base'][1] @ frames[link][1])[:3, 3]
                 np.testing.assert_allclose(translation, taller[end], rtol=0, atol=1e-9)
+
+
+def test_currents_flow_once_a_viewer_plots_them_and_only_then_is_motor_states_read(tmp_path):
+    """The view subscribes ``motor_states`` (and ``telemetry``) only while a viewer is
+    subscribed to a channel showing them; the currents plot then carries the plant's
+    currents, exactly as its ``motor_states`` had them."""
+    from sensor_msgs.msg import JointState
+
+    from llrr_msgs_py.qos import STATE_QOS
+    from llrr_sim.client import PlantClient
+
+    domain = fresh_domain()
+    plant_argv = [script('llrr-plant'), '--ros-args', '-r', f'__ns:={NAMESPACE}',
+                  '--params-file', str(CONFIG / 'llrr.yaml'),
+                  '--params-file', str(CONFIG / 'patient_median.yaml'),
+                  '-p', 'start_paused:=true']
+    view_log = tmp_path / 'view.log'
+    with node_process(plant_argv, domain, log=tmp_path / 'plant.log'), \
+            node_process([script('llrr'), 'view', '-n', NAMESPACE, '--port', '0'], domain,
+                         log=view_log) as view, Harness(domain) as harness:
+        currents: set[tuple[float, ...]] = set()  # every motor state's efforts (A)
+        harness.node.create_subscription(
+            JointState, f'{NAMESPACE}/motor_states',
+            lambda msg: currents.add(tuple(msg.effort)), STATE_QOS)
+        plant = PlantClient(harness.node, harness.executor, namespace=NAMESPACE, timeout=60.0)
+
+        def view_reads(topic: str) -> bool:
+            return any(info.node_name == 'llrr_view' for info in
+                       harness.node.get_subscriptions_info_by_topic(f'{NAMESPACE}/{topic}'))
+
+        def url():
+            assert view.poll() is None, view_log.read_text()
+            found = re.search(r'ws://[\d.]+:(\d+)', view_log.read_text())
+            return found and f'ws://127.0.0.1:{found[1]}'
+
+        address = harness.spin_until(url, timeout=120)
+        with websockets_sync.connect(address, subprotocols=[SUBPROTOCOL],
+                                     max_size=None, open_timeout=30) as socket:
+            client = FoxgloveClient(socket, ('/llrr/angles',))
+
+            def plotted(topic: str, accept=lambda values: True):
+                """Step the plant until the view sends ``topic`` with accepted values."""
+                def sent():
+                    # Voltages before each step: the plant holds a command only so long.
+                    plant.publish_voltages({'hip': 12.0, 'knee': -9.0, 'ankle': 6.0})
+                    plant.wait_for_delivery()
+                    plant.step(400)
+                    try:
+                        return client.wait_for(lambda t, payload: t == topic and accept(
+                            values := tuple(json.loads(payload).values())) and values,
+                            timeout=2.0)
+                    except TimeoutError:
+                        return None
+                return harness.spin_until(sent, timeout=90)
+
+            plotted('/llrr/angles')  # the view is live and ticking, a viewer connected
+            # Its last service is in the graph, so all it subscribed at start is too.
+            harness.spin_until(lambda: any(
+                name == 'llrr_view' and f'{NAMESPACE}/llrr_view/set_parameters' in {
+                    n for n, _ in harness.node.get_service_names_and_types_by_node(
+                        name, namespace)}
+                for name, namespace in harness.node.get_node_names_and_namespaces()),
+                timeout=30)
+            assert view_reads('joint_states')
+            assert not view_reads('motor_states') and not view_reads('telemetry')
+
+            client.subscribe(('/llrr/currents',))
+            harness.spin_until(lambda: view_reads('motor_states'), timeout=30)
+            assert not view_reads('telemetry')
+            # Voltages on every joint: currents, not the zeros of the start.
+            plotted('/llrr/currents',
+                    lambda values: values in currents and max(map(abs, values)) > 0.01)
+
+            client.unsubscribe('/llrr/currents')
+            harness.spin_until(lambda: not view_reads('motor_states'), timeout=30)
