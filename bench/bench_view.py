@@ -1,12 +1,13 @@
 """CPU of ``llrr view`` beside a 1 kHz plant, against the plant's own, measured in one run.
 
-    python bench/bench_view.py [--duration 60] [--rate 60]
+    python bench/bench_view.py [--duration 60] [--rate 60] [--channels /llrr/transforms ...]
 
 Starts ``llrr-plant`` (config/llrr.yaml + config/patient_median.yaml, publish_rate 1000 Hz,
 real time) and ``llrr view`` on it in a namespace of their own, on the caller's
 ROS_DOMAIN_ID (LOCALHOST), the view on a free loopback port; a WebSocket client in this
 process subscribes to every channel the view advertises (a viewer connected, so every
-message is encoded and sent). From the first transforms it receives, after a 5 s warm-up,
+message is encoded and sent; ``--channels`` for some only: the view then reads only the
+topics those show). From the first transforms it receives, after a 5 s warm-up,
 it reads both processes' CPU time from
 /proc over ``--duration`` s and prints each as a share of one core, the view's against the
 plant's, the view's share per thread name (Python, DDS, the WebSocket server: where its
@@ -79,16 +80,20 @@ def by_name(before: dict[tuple[int, str], float], after: dict[tuple[int, str], f
     return dict(spent)
 
 
-def subscribe_all(url: str, counts: Counter[str], stop: threading.Event) -> None:
+def subscribe(url: str, wanted: list[str] | None, counts: Counter[str],
+              stop: threading.Event) -> None:
+    """Subscribe to the channels ``wanted`` (None: all), count what arrives until ``stop``."""
     with connect(url, subprotocols=['foxglove.sdk.v1'], max_size=None) as socket:
         channels: dict[int, str] = {}
         while len(channels) < 6:
             message = json.loads(socket.recv(timeout=30))
             if message['op'] == 'advertise':
                 channels.update({c['id']: c['topic'] for c in message['channels']})
-        topics = dict(enumerate(channels.values()))
+        chosen = [(channel, topic) for channel, topic in channels.items()
+                  if wanted is None or topic in wanted]
+        topics = {k: topic for k, (_, topic) in enumerate(chosen)}
         socket.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-            {'id': k, 'channelId': channel} for k, channel in enumerate(channels)]}))
+            {'id': k, 'channelId': channel} for k, (channel, _) in enumerate(chosen)]}))
         while not stop.is_set():
             try:
                 frame = socket.recv(timeout=0.5)
@@ -102,7 +107,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=60.0)
     parser.add_argument('--rate', type=float, default=60.0, help='the view\'s display rate')
+    parser.add_argument('--channels', nargs='+', metavar='TOPIC',
+                        help=f'subscribe to these channels only (default: all; it needs '
+                             f'{TRANSFORMS}, from whose first message the bench measures)')
     args = parser.parse_args()
+    if args.channels is not None and TRANSFORMS not in args.channels:
+        parser.error(f'--channels needs {TRANSFORMS}')
     config = ROOT / 'config'
     plant_argv = [script('llrr-plant'), '--ros-args', '-r', f'__ns:={NAMESPACE}',
                   '--params-file', str(config / 'llrr.yaml'),
@@ -118,8 +128,9 @@ def main() -> None:
         counts: Counter[str] = Counter()
         stop = threading.Event()
         try:
-            client = threading.Thread(target=subscribe_all,
-                                      args=(view_url(log, view), counts, stop), daemon=True)
+            client = threading.Thread(target=subscribe,
+                                      args=(view_url(log, view), args.channels, counts, stop),
+                                      daemon=True)
             client.start()
             # From the first transforms on (the leg's parameters arrived, the kinematics
             # loaded: a first run compiles them, which is no cost of viewing), then warm.

@@ -11,6 +11,7 @@ JSON on :data:`PLOT_TOPICS`. Nothing here knows ROS.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 from typing import Final
 
@@ -37,6 +38,8 @@ from foxglove.messages import (
 )
 from foxglove.websocket import (
     Capability,
+    ChannelView,
+    Client,
     PlaybackCommand,
     PlaybackControlRequest,
     PlaybackState,
@@ -62,6 +65,9 @@ SCENE_TOPIC: Final = '/llrr/scene'
 #: Plot channel -> its unit, one number per joint (hip, knee, ankle).
 PLOT_TOPICS: Final = {'/llrr/angles': 'deg', '/llrr/voltages': 'V', '/llrr/currents': 'A',
                       '/llrr/tracking_error': 'deg'}
+#: Each channel's output, by its name in live.OUTPUTS (a plot's: its topic's last part).
+OUTPUT_OF: Final = {TRANSFORMS_TOPIC: 'frames', SCENE_TOPIC: 'entities',
+                    **{topic: topic.rsplit('/', 1)[1] for topic in PLOT_TOPICS}}
 DEFAULT_HOST: Final = '127.0.0.1'
 DEFAULT_PORT: Final = 8765
 _JOINT_SCHEMA: Final = {'type': 'object', 'properties': {
@@ -198,24 +204,19 @@ class FoxgloveSink:
         :raises RuntimeError: if the server cannot listen there (port taken).
         """
         self._player = playback
-        options: dict[str, object] = {}
+        self._listener = _Listener(playback, self._state)
+        options: dict[str, object] = {'server_listener': self._listener}
         if playback is not None:
             run = playback.run
             options['playback_time_range'] = (
                 round(run.start * NS_PER_S), round((run.start + run.duration) * NS_PER_S))
             options['capabilities'] = [Capability.PlaybackControl, Capability.Time]
-            options['server_listener'] = _PlaybackListener(playback, self._state)
         self.server: WebSocketServer = foxglove.start_server(
             name='llrr view', host=host, port=port, **options)  # type: ignore[arg-type]
         self._transforms = FrameTransformsChannel(TRANSFORMS_TOPIC)
         self._scene = SceneUpdateChannel(SCENE_TOPIC)
         self._plots = {topic: foxglove.Channel(topic, schema=_JOINT_SCHEMA)
                        for topic in PLOT_TOPICS}
-        # Each output by its name in live.OUTPUTS (a plot's: its topic's last part).
-        self._outputs: dict[str, FrameTransformsChannel | SceneUpdateChannel | foxglove.Channel]
-        self._outputs = {'frames': self._transforms, 'entities': self._scene,
-                         **{topic.rsplit('/', 1)[1]: channel
-                            for topic, channel in self._plots.items()}}
 
     @property
     def port(self) -> int:
@@ -242,8 +243,12 @@ class FoxgloveSink:
                 channel.log(joints_json(data), log_time=stamp_ns)
 
     def subscribed(self) -> frozenset[str]:
-        """Return the outputs whose channel some viewer is subscribed to."""
-        return frozenset(name for name, channel in self._outputs.items() if channel.has_sinks())
+        """Return the outputs whose channel some viewer is subscribed to.
+
+        The same object until a viewer subscribes or unsubscribes (kept by the server's
+        callbacks, so asking it at every update costs nothing).
+        """
+        return self._listener.subscribed
 
     def _state(self, request_id: str | None, did_seek: bool) -> PlaybackState:
         player = self._player
@@ -259,16 +264,43 @@ class FoxgloveSink:
         self.server.stop()
 
 
-class _PlaybackListener:
-    """The viewer's playback controls, applied to the player (a time slider in Foxglove)."""
+class _Listener:
+    """The server's callbacks (from its own threads): which channels viewers subscribe to.
 
-    def __init__(self, player: Player,
+    When a run is played, also the viewer's playback controls, applied to the player (a
+    time slider in Foxglove).
+    """
+
+    def __init__(self, player: Player | None,
                  state: Callable[[str | None, bool], PlaybackState]) -> None:
         self._player, self._state = player, state
+        self._lock = threading.Lock()
+        self._viewers: dict[str, set[int]] = {}  # topic -> ids of the clients subscribed
+        #: The outputs of the channels some viewer is subscribed to.
+        self.subscribed: frozenset[str] = frozenset()
+
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:
+        with self._lock:
+            self._viewers.setdefault(channel.topic, set()).add(client.id)
+            self._update()
+
+    def on_unsubscribe(self, client: Client, channel: ChannelView) -> None:
+        with self._lock:
+            viewers = self._viewers.get(channel.topic, set())
+            viewers.discard(client.id)
+            if not viewers:
+                self._viewers.pop(channel.topic, None)
+            self._update()
+
+    def _update(self) -> None:
+        self.subscribed = frozenset(OUTPUT_OF[topic] for topic in self._viewers
+                                    if topic in OUTPUT_OF)
 
     def on_playback_control_request(self, request: PlaybackControlRequest
                                     ) -> PlaybackState | None:
         player = self._player
+        if player is None:  # nothing played: the server does not offer the capability
+            return None
         if request.seek_time is not None:
             player.seek(request.seek_time / NS_PER_S)
         if request.playback_speed > 0:

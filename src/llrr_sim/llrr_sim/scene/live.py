@@ -97,6 +97,8 @@ class LiveView:
         self._next_ns: float | None = None  # clock reading when the next update may go out
         self._entities_sent: tuple[Any, ...] | None = None
         self._entities_ns = 0
+        self._shown: frozenset[str] | None = None  # the sink's outputs at the last demand
+        self._wanted: frozenset[str] = frozenset()
 
     @property
     def leg(self) -> Leg:
@@ -142,11 +144,14 @@ class LiveView:
         subscribes again gets none of their stale values, only the next ones.
         """
         shown = self._sink.subscribed()
+        if shown == self._shown:  # as at the last update (most often the same object)
+            return self._wanted
         wanted = frozenset(name for name, outputs in SHOWN_IN.items() if outputs & shown)
         forget = {'currents': self.currents, 'voltages': self.voltages, 'torque': self.torque,
                   'reference': self.reference}
         for name in SHOWN_IN.keys() - wanted:
             forget[name](None)
+        self._shown, self._wanted = shown, wanted
         return wanted
 
     def posture(self) -> Posture:
