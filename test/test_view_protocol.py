@@ -14,12 +14,14 @@ publishes on ``robot_description``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import queue
 import re
 import struct
 import threading
 import time
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -182,6 +184,27 @@ class FoxgloveClient:
 
 
 
+@contextlib.contextmanager
+def paused_twin_with_view(tmp_path) -> Iterator[tuple[Harness, str]]:
+    """A paused plant with the median patient (the test steps it), ``llrr view`` on it and
+    the test's harness; yields the harness and the view's ``ws://`` address."""
+    domain = fresh_domain()
+    plant_argv = [script('llrr-plant'), '--ros-args', '-r', f'__ns:={NAMESPACE}',
+                  '--params-file', str(CONFIG / 'llrr.yaml'),
+                  '--params-file', str(CONFIG / 'patient_median.yaml'),
+                  '-p', 'start_paused:=true']
+    view_log = tmp_path / 'view.log'
+    with node_process(plant_argv, domain, log=tmp_path / 'plant.log'), \
+            node_process([script('llrr'), 'view', '-n', NAMESPACE, '--port', '0'], domain,
+                         log=view_log) as view, Harness(domain) as harness:
+        def url():
+            assert view.poll() is None, view_log.read_text()
+            found = re.search(r'ws://[\d.]+:(\d+)', view_log.read_text())
+            return found and f'ws://127.0.0.1:{found[1]}'
+
+        yield harness, harness.spin_until(url, timeout=120)
+
+
 def link_ends(urdf: str, q: np.ndarray) -> dict[str, np.ndarray]:
     """Pinocchio's forward kinematics of the URDF: each link's distal end in base_link."""
     model = pin.buildModelFromXML(urdf)
@@ -198,15 +221,7 @@ def test_link_frames_follow_the_forward_kinematics_and_a_height_change(tmp_path)
     from llrr_msgs_py.qos import DESCRIPTION_QOS, STATE_QOS
     from llrr_sim.client import PlantClient
 
-    domain = fresh_domain()
-    plant_argv = [script('llrr-plant'), '--ros-args', '-r', f'__ns:={NAMESPACE}',
-                  '--params-file', str(CONFIG / 'llrr.yaml'),
-                  '--params-file', str(CONFIG / 'patient_median.yaml'),
-                  '-p', 'start_paused:=true']
-    view_log = tmp_path / 'view.log'
-    with node_process(plant_argv, domain, log=tmp_path / 'plant.log'), \
-            node_process([script('llrr'), 'view', '-n', NAMESPACE, '--port', '0'], domain,
-                         log=view_log) as view, Harness(domain) as harness:
+    with paused_twin_with_view(tmp_path) as (harness, address):
         states: dict[int, np.ndarray] = {}
         descriptions: list[str] = []
         harness.node.create_subscription(
@@ -218,13 +233,6 @@ def test_link_frames_follow_the_forward_kinematics_and_a_height_change(tmp_path)
             String, f'{NAMESPACE}/robot_description',
             lambda msg: descriptions.append(msg.data), DESCRIPTION_QOS)
         plant = PlantClient(harness.node, harness.executor, namespace=NAMESPACE, timeout=60.0)
-
-        def url():
-            assert view.poll() is None, view_log.read_text()
-            found = re.search(r'ws://[\d.]+:(\d+)', view_log.read_text())
-            return found and f'ws://127.0.0.1:{found[1]}'
-
-        address = harness.spin_until(url, timeout=120)
         with websockets_sync.connect(address, subprotocols=[SUBPROTOCOL, OLD_SUBPROTOCOL],
                                      max_size=None, open_timeout=30) as socket:
             client = FoxgloveClient(socket, ('/llrr/transforms', '/llrr/scene'))
@@ -291,15 +299,7 @@ def test_currents_flow_once_a_viewer_plots_them_and_only_then_is_motor_states_re
     from llrr_msgs_py.qos import STATE_QOS
     from llrr_sim.client import PlantClient
 
-    domain = fresh_domain()
-    plant_argv = [script('llrr-plant'), '--ros-args', '-r', f'__ns:={NAMESPACE}',
-                  '--params-file', str(CONFIG / 'llrr.yaml'),
-                  '--params-file', str(CONFIG / 'patient_median.yaml'),
-                  '-p', 'start_paused:=true']
-    view_log = tmp_path / 'view.log'
-    with node_process(plant_argv, domain, log=tmp_path / 'plant.log'), \
-            node_process([script('llrr'), 'view', '-n', NAMESPACE, '--port', '0'], domain,
-                         log=view_log) as view, Harness(domain) as harness:
+    with paused_twin_with_view(tmp_path) as (harness, address):
         currents: set[tuple[float, ...]] = set()  # every motor state's efforts (A)
         harness.node.create_subscription(
             JointState, f'{NAMESPACE}/motor_states',
@@ -309,31 +309,32 @@ def test_currents_flow_once_a_viewer_plots_them_and_only_then_is_motor_states_re
         def view_reads(topic: str) -> bool:
             return any(info.node_name == 'llrr_view' for info in
                        harness.node.get_subscriptions_info_by_topic(f'{NAMESPACE}/{topic}'))
-
-        def url():
-            assert view.poll() is None, view_log.read_text()
-            found = re.search(r'ws://[\d.]+:(\d+)', view_log.read_text())
-            return found and f'ws://127.0.0.1:{found[1]}'
-
-        address = harness.spin_until(url, timeout=120)
         with websockets_sync.connect(address, subprotocols=[SUBPROTOCOL],
                                      max_size=None, open_timeout=30) as socket:
             client = FoxgloveClient(socket, ('/llrr/angles',))
 
-            def plotted(topic: str, accept=lambda values: True):
-                """Step the plant until the view sends ``topic`` with accepted values."""
-                def sent():
+            def plotted(topic: str, accept=lambda values: True) -> None:
+                """Step the plant until the view has sent ``topic`` with accepted values.
+
+                Each check comes after the harness spun: the view may send a state
+                before the harness has taken it in.
+                """
+                sent: list[tuple[float, ...]] = []
+
+                def found() -> bool:
+                    if any(map(accept, sent)):
+                        return True
                     # Voltages before each step: the plant holds a command only so long.
                     plant.publish_voltages({'hip': 12.0, 'knee': -9.0, 'ankle': 6.0})
                     plant.wait_for_delivery()
                     plant.step(400)
                     try:
-                        return client.wait_for(lambda t, payload: t == topic and accept(
-                            values := tuple(json.loads(payload).values())) and values,
-                            timeout=2.0)
+                        sent.append(client.wait_for(lambda t, payload: t == topic and tuple(
+                            json.loads(payload).values()), timeout=2.0))
                     except TimeoutError:
-                        return None
-                return harness.spin_until(sent, timeout=90)
+                        pass
+                    return False
+                harness.spin_until(found, timeout=90)
 
             plotted('/llrr/angles')  # the view is live and ticking, a viewer connected
             # Its last service is in the graph, so all it subscribed at start is too.
