@@ -307,10 +307,46 @@ def test_the_coarse_fit_from_good_friction_and_far_inertias_fits_the_inertias_fi
     factors = np.array([LIVE_INERTIA_ERRORS.get(name.partition('.')[2], (1.0,) * 3)[
         ('hip', 'knee', 'ankle').index(name.partition('.')[0])] for name in problem.names])
     start = Start('far inertias', problem.variables(exact * factors), inertia_first=True)
-    found = coarse_fit(problem, start, options.max_evaluations)
+    end = coarse_fit(problem, start, options.max_evaluations)
     # A robot's bag (encoder, current noise) ends near 1 noise floor at the truth.
-    assert problem.misfit(found) <= 2.0
-    np.testing.assert_allclose(problem.values(found), exact, rtol=0.05)
+    assert end.converged and end.explains
+    assert end.misfit == pytest.approx(problem.misfit(end.point)) and end.misfit <= 2.0
+    np.testing.assert_allclose(problem.values(end.point), exact, rtol=0.05)
+
+
+@pytest.mark.parametrize(('ends', 'chosen'), [
+    # Residuals below the restart bound, but trf stopped on its way (a live bag's coarse fit
+    # stopped so 6 % off in a static friction): the next start, which converges, goes on.
+    (((0.5, False), (3.0, True), (0.1, True)), ('the base values', 2)),
+    # No start converges within the bound: all three are tried and the best goes on.
+    (((0.5, False), (30.0, True), (0.2, False)), ('the linear start with base masses', 3)),
+])
+def test_the_coarse_fit_restarts_until_a_start_converges_within_the_bound(
+        robot_bags, monkeypatch, ends, chosen):
+    from llrr_sim.identify import fit
+
+    truth, (train, _) = robot_bags
+    recording = load_recording(train)
+    short = recording.window(0, len(recording.time) // 8)
+    scripted = iter(ends)
+
+    def coarse_fit(problem, start, evaluations):  # ends as scripted, at the start itself
+        misfit, converged = next(scripted)
+        return fit.CoarseEnd(start, start.point, misfit, converged,
+                             7 if converged else evaluations)
+
+    monkeypatch.setattr(fit, 'coarse_fit', coarse_fit)
+    lines: list[str] = []
+    result, _ = identify([short], NOMINAL, ['knee.coulomb_friction', 'knee.mass'],
+                         FitOptions(final_evaluations=1), log=lines.append)
+    assert (result.start, result.start_count) == chosen
+    coarse = [line for line in lines if line.startswith('coarse fit on')]
+    assert len(coarse) == chosen[1]
+    for line, (_, converged) in zip(coarse, ends, strict=False):
+        assert line.endswith('converged in 7 evaluations' if converged else
+                             f'stopped at its limit of {FitOptions().max_evaluations} '
+                             'evaluations'), line
+    assert f'going on from {chosen[0]} ({chosen[1]} of 3 starts tried)' in lines
 
 
 def test_a_joint_that_never_moves_is_reported_unidentified_not_guessed(robot_bags):

@@ -157,16 +157,6 @@ def test_excite_raises_the_publish_rate_for_the_recording_and_identify_uses_tele
                      identified['out'], re.MULTILINE), identified['out']
 
 
-#: Seen to fail: the fit may still end in a local minimum on a live bag. The coarse fit from
-#: the linear start fits the inertias first (which reached the truth on six saved live bags),
-#: but on a recording of the full suite at load the coarse fit from the base values reached
-#: 0.9 noise floors on its 0.25 s segments and the fit on all segments then ended at 45
-#: floors, most parameters unidentified (docs/identification.md, Known limits).
-LOCAL_MINIMUM = pytest.mark.xfail(reason='the fit may end in a local minimum on a live bag '
-                                  '(docs/identification.md, Known limits)', strict=False)
-
-
-@LOCAL_MINIMUM
 def test_live_calibration_is_within_5_percent_and_3_sigma_with_honest_sigmas(
         live_bags, identified):
     truth = live_bags['truth']
@@ -188,7 +178,6 @@ def test_live_calibration_is_within_5_percent_and_3_sigma_with_honest_sigmas(
     assert float(np.mean(np.square(ratios))) <= 4.0, ratios
 
 
-@LOCAL_MINIMUM
 def test_live_validation_is_within_1_5_times_the_noise_floor_of_a_robot(identified):
     """The validation bag (another excitation) is predicted within 1.5x a robot's noise floor.
 

@@ -727,19 +727,21 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
     end = 'nothing to fit: every parameter is fixed'
     chosen_start, start_count = '', 0
     if names:
-        # Restarted from the next start while the coarse fit does not explain the bags.
-        tried = []
+        # Restarted from the next start while the coarse fit does not explain the bags or
+        # stopped at its evaluation limit (then where it stopped says nothing of its basin).
+        tried: list[CoarseEnd] = []
         for tried_start in starts(problem, start):
-            found = coarse_fit(problem, tried_start, options.max_evaluations)
-            tried.append((problem.misfit(found), tried_start.label, found))
+            tried.append(coarse_fit(problem, tried_start, options.max_evaluations))
             log(f'coarse fit on {problem.segments.count} segments of '
                 f'{options.segment / COARSE_SHORTENING:g} s from {tried_start.label}'
                 f'{" (inertia first)" if tried_start.inertia_first else ""}: residuals '
-                f'{tried[-1][0]:.3g} times their noise floor')
-            if tried[-1][0] <= RESTART_MISFIT:
+                f'{tried[-1].misfit:.3g} times their noise floor, '
+                + (f'converged in {tried[-1].evaluations} evaluations' if tried[-1].converged
+                   else f'stopped at its limit of {options.max_evaluations} evaluations'))
+            if tried[-1].explains:
                 break
-        _, chosen_start, relative = min(tried, key=lambda t: t[0])
-        start_count = len(tried)
+        chosen = min(tried, key=lambda end: (not end.explains, end.misfit))
+        chosen_start, relative, start_count = chosen.start.label, chosen.point, len(tried)
         log(f'going on from {chosen_start} ({start_count} of {len(starts(problem, start))} '
             'starts tried)')
         pinned = _at_bound(problem, relative)
@@ -1097,8 +1099,27 @@ def starts(problem: Problem, linear: FloatArray) -> list[Start]:
     return found
 
 
-def coarse_fit(problem: Problem, start: Start, evaluations: int) -> FloatArray:
-    """Return the variables the coarse fit reaches from ``start``.
+@dataclass(frozen=True)
+class CoarseEnd:
+    """Where the coarse fit from one start ended."""
+
+    start: Start
+    point: FloatArray
+    #: The rms of the weighted residuals there, in noise floors (:meth:`Problem.misfit`).
+    misfit: float
+    #: Whether trf met its tolerances (else it stopped at its evaluation limit).
+    converged: bool
+    #: trf's evaluations in its last stage.
+    evaluations: int
+
+    @property
+    def explains(self) -> bool:
+        """Converged within :data:`RESTART_MISFIT`: the fit may go on from here."""
+        return self.converged and self.misfit <= RESTART_MISFIT
+
+
+def coarse_fit(problem: Problem, start: Start, evaluations: int) -> CoarseEnd:
+    """Return where the coarse fit from ``start`` ends, at most ``evaluations`` per stage.
 
     Inertia first: the masses, centres of mass and link inertias alone, the friction and
     the motor circuit held at the start's values, then every free parameter from there.
@@ -1121,8 +1142,9 @@ def coarse_fit(problem: Problem, start: Start, evaluations: int) -> FloatArray:
         values = problem.values(point)
         values[inertial] = held.values(found)
         point = problem.variables(values)
-    solution: FloatArray = _solve(problem, point, evaluations).x
-    return solution
+    solution = _solve(problem, point, evaluations)
+    return CoarseEnd(start, solution.x, problem.misfit(solution.x), solution.status > 0,
+                     int(solution.nfev))
 
 
 def _carry(problem: Problem, names: list[str], segments: Segments) -> Problem:

@@ -57,7 +57,10 @@ class FitOptions:
 
     segment: float = 1.0
     integration_step: float = 1.0e-3
-    max_evaluations: int = 25
+    #: trf's evaluations per stage of the coarse fit. On live bags trf converged in 13-47
+    #: (78 from one start); at 25 it had stopped on the way, once 6 % off in a static
+    #: friction.
+    max_evaluations: int = 60
     residual_period: float = 0.01
     #: Evaluations of the fit on all segments, after the coarse fit on short ones.
     final_evaluations: int = 8
