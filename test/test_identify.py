@@ -317,9 +317,11 @@ def test_the_coarse_fit_from_good_friction_and_far_inertias_fits_the_inertias_fi
 @pytest.mark.parametrize(('ends', 'chosen'), [
     # Residuals below the restart bound, but trf stopped on its way (a live bag's coarse fit
     # stopped so 6 % off in a static friction): the next start, which converges, goes on.
-    (((0.5, False), (3.0, True), (0.1, True)), ('the base values', 2)),
-    # No start converges within the bound: all three are tried and the best goes on.
+    (((3.0, False), (0.5, True), (0.1, True)), ('the base values', 2)),
+    # No start converges within the bound: all three are tried and the lowest goes on.
     (((0.5, False), (30.0, True), (0.2, False)), ('the linear start with base masses', 3)),
+    # The third converges within the bound, but the first, stopped at its limit, is lower.
+    (((0.5, False), (30.0, True), (3.0, True)), ('the linear start', 3)),
 ])
 def test_the_coarse_fit_restarts_until_a_start_converges_within_the_bound(
         robot_bags, monkeypatch, ends, chosen):

@@ -740,7 +740,9 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
                    else f'stopped at its limit of {options.max_evaluations} evaluations'))
             if tried[-1].explains:
                 break
-        chosen = min(tried, key=lambda end: (not end.explains, end.misfit))
+        # The lowest residuals go on: a start that crawled (the static frictions' cost is
+        # not smooth) may be nearer the truth than one converged in a minimum of its own.
+        chosen = min(tried, key=lambda end: end.misfit)
         chosen_start, relative, start_count = chosen.start.label, chosen.point, len(tried)
         log(f'going on from {chosen_start} ({start_count} of {len(starts(problem, start))} '
             'starts tried)')
