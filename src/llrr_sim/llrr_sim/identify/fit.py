@@ -742,8 +742,8 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
                 break
         # The lowest residuals go on: a start that crawled (the static frictions' cost is
         # not smooth) may be nearer the truth than one converged in a minimum of its own.
-        chosen = min(tried, key=lambda end: end.misfit)
-        chosen_start, relative, start_count = chosen.start.label, chosen.point, len(tried)
+        best = min(tried, key=lambda end: end.misfit)
+        chosen_start, relative, start_count = best.start.label, best.point, len(tried)
         log(f'going on from {chosen_start} ({start_count} of {len(starts(problem, start))} '
             'starts tried)')
         pinned = _at_bound(problem, relative)
