@@ -13,7 +13,7 @@ relative values (value / base value; a static friction freed with its Coulomb fr
 difference, so that ``Fs >= Fc`` holds), from a few deterministic starts (:func:`starts`: the
 regressor's linear least squares, :mod:`llrr_sim.identify.regressor`, fitted inertia first
 (:func:`coarse_fit`), the base values, and a mix; the next only while the fit from the last does
-not explain the bags), first on segments
+not explain the bags or stopped at its evaluation limit), first on segments
 :data:`COARSE_SHORTENING` times shorter (on long ones the cost far from the optimum is a narrow
 valley that trf stops in), then on all. Uncertainty (:func:`covariance`): the Gauss-Newton
 covariance ``s^2 (J^T J)^-1`` at the optimum, ``s^2`` the residual variance, inflated by the
@@ -91,7 +91,8 @@ RESOLUTION: Final = 1.0e-6
 #: minimum (hip static friction 36 % off at 5.6 sigma before this widening).
 MAX_MISFIT: Final = 10.0
 #: The coarse fit restarts from the next start while its weighted residuals (rms, in noise
-#: floors) are larger: then the fit would not explain the bags (:data:`MAX_MISFIT`). Not
+#: floors) are larger, or while trf stopped at its evaluation limit (where it stopped says
+#: nothing of its basin): then the fit would not explain the bags (:data:`MAX_MISFIT`). Not
 #: lower: on a live bag whose coarse fit ended at 9.65 from the linear start, the restarts
 #: ended at 4.4-5.4, and the best of them went on to values 1.1 % off at 41 sigma (without
 #: the restart: 45 floors on all segments, most parameters honestly unidentified).
@@ -1080,8 +1081,8 @@ def starts(problem: Problem, linear: FloatArray) -> list[Start]:
     """Return the coarse fit's starts in the order tried, duplicates dropped.
 
     The coarse fit goes on to the next while its residuals exceed :data:`RESTART_MISFIT`
-    noise floors (it does not explain the bags), and keeps the start whose fit explains them
-    best.
+    noise floors (it does not explain the bags) or it stopped at its evaluation limit
+    (:attr:`CoarseEnd.explains`), and keeps the start whose fit has the lowest residuals.
 
     The regressor's linear start (exact equations for friction and the motor circuit, the
     masses and centres of mass from filtered accelerations), fitted inertia first; the base
