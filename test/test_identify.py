@@ -351,6 +351,30 @@ def test_the_coarse_fit_restarts_until_a_start_converges_within_the_bound(
     assert f'going on from {chosen[0]} ({chosen[1]} of 3 starts tried)' in lines
 
 
+def test_a_linear_start_on_a_rods_fold_does_not_drop_its_centre_of_mass(robot_bags, monkeypatch):
+    """At ``c = l / sqrt(12)`` a rod's centre of mass moves the link as its mass does (the
+    inertia ``m (c^2 + l^2 / 12)`` and the moment ``m c`` change alike); a live bag's linear
+    start came out there for the ankle. The free set is chosen at the base values."""
+    import math
+
+    from llrr_sim.identify import fit
+
+    truth, (train, _) = robot_bags
+    short = load_recording(train).window(0, len(load_recording(train).time) // 8)
+
+    def on_the_fold(base, names, recordings, params_at):  # the regressor (relative values)
+        flat = to_flat(base)
+        fold = flat['ankle.length'] / math.sqrt(12.0) / flat['ankle.com_distance']
+        return np.array([fold if n == 'ankle.com_distance' else 1.0 for n in names])
+
+    monkeypatch.setattr(fit, 'linear_start', on_the_fold)
+    lines: list[str] = []
+    identify([short], NOMINAL, options=FitOptions(max_evaluations=1, final_evaluations=1),
+             log=lines.append)
+    count = len(fit.candidates(NOMINAL, short.moving()))
+    assert f'identifiable from these bags: {count} of {count} candidates' in lines, lines
+
+
 def test_a_joint_that_never_moves_is_reported_unidentified_not_guessed(robot_bags):
     truth, (train, _) = robot_bags
     recording = load_recording(train)

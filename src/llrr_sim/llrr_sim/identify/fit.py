@@ -22,7 +22,7 @@ segment-clustered sandwich if larger, plus the model's discretization error
 (:func:`discretization_bias`, when the recording shows it) and the start-state error
 (:func:`segmentation_spread`), and the Gauss-Newton steps still to come (:func:`finish` ends the
 fit with such steps); no sigma below :data:`RESOLUTION` of its value.
-The default free set is chosen from the central-difference Jacobian at the start:
+The default free set is chosen from the central-difference Jacobian at the base values:
 candidates in the order of :data:`CANDIDATE_FIELDS`, each kept when its column is not
 (within :data:`MIN_INDEPENDENCE`) a combination of the columns kept before it; the others
 are reported unidentified, with the combination of kept parameters that mimics them and its
@@ -398,7 +398,6 @@ class Problem:
         self.evaluations = 0
         self.simulated_seconds = 0.0
         self._cache: tuple[FloatArray, FloatArray, tuple[FloatArray, FloatArray]] | None = None
-        self._seeded: tuple[FloatArray, FloatArray] | None = None
         self._frozen: tuple[FloatArray, FloatArray] | None = None
 
     def values(self, relative: FloatArray) -> FloatArray:
@@ -529,12 +528,6 @@ class Problem:
         assert self._cache is not None
         self._frozen = self._cache[2]
 
-    def seed(self, relative: FloatArray, other: Problem, jac: FloatArray) -> None:
-        """Reuse ``other``'s residuals and a Jacobian at ``relative`` (same free set)."""
-        if other._cache is not None and np.array_equal(other._cache[0], relative):
-            self._cache = other._cache
-            self._seeded = (relative.copy(), jac)
-
     def misfit(self, relative: FloatArray) -> float:
         """Return the rms of the weighted residuals at ``relative``, in noise floors.
 
@@ -553,8 +546,6 @@ class Problem:
 
     def jacobian(self, relative: FloatArray) -> FloatArray:
         """Forward-difference Jacobian of :meth:`residuals`, the runs in one batch."""
-        if self._seeded is not None and np.array_equal(self._seeded[0], relative):
-            return self._seeded[1]
         r0, projector = self._at(relative)
         states = self._run([relative + _RELATIVE_STEP * e for e in np.eye(len(relative))])
         columns = [(self._projected(self.segment_residuals(states[k]), projector)
@@ -713,16 +704,17 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
         dropped_notes.update({f'{joint}.{field}': note for joint, moves in
                               zip(JOINT_NAMES, moving, strict=True) if moves
                               for field, note in NOT_DEFAULT.items()})
-        jac = problem.central_jacobian(start)
+        # At the base values, not the linear start: the regressor's clip may put a rod's
+        # centre of mass on its fold (l / sqrt(12), where it moves the link as its mass
+        # does): on a live bag the ankle's at 1.007 times the fold, and the ankle's centre
+        # of mass, dropped as a combination of its mass, kept the fit 90 floors off.
+        jac = problem.central_jacobian(problem.variables(problem.base_values.copy()))
         kept, dropped = select_free(chosen, jac)
         for k in dropped:
             dropped_notes[chosen[k]] = mimicry(chosen, jac, kept, k)
         log(f'identifiable from these bags: {len(kept)} of {len(chosen)} candidates')
         carried = _carry(problem, [chosen[k] for k in kept], problem.segments)
-        if len(kept) == len(chosen):
-            carried.seed(start, problem, jac)  # the selection's Jacobian starts the fit
-        else:
-            start = carried.variables(problem.values(start)[kept])
+        start = carried.variables(problem.values(start)[kept])
         problem = carried
     names = problem.names
     end = 'nothing to fit: every parameter is fixed'
