@@ -307,10 +307,72 @@ def test_the_coarse_fit_from_good_friction_and_far_inertias_fits_the_inertias_fi
     factors = np.array([LIVE_INERTIA_ERRORS.get(name.partition('.')[2], (1.0,) * 3)[
         ('hip', 'knee', 'ankle').index(name.partition('.')[0])] for name in problem.names])
     start = Start('far inertias', problem.variables(exact * factors), inertia_first=True)
-    found = coarse_fit(problem, start, options.max_evaluations)
+    end = coarse_fit(problem, start, options.max_evaluations)
     # A robot's bag (encoder, current noise) ends near 1 noise floor at the truth.
-    assert problem.misfit(found) <= 2.0
-    np.testing.assert_allclose(problem.values(found), exact, rtol=0.05)
+    assert end.converged and end.explains
+    assert end.misfit == pytest.approx(problem.misfit(end.point)) and end.misfit <= 2.0
+    np.testing.assert_allclose(problem.values(end.point), exact, rtol=0.05)
+
+
+@pytest.mark.parametrize(('ends', 'chosen'), [
+    # Residuals below the restart bound, but trf stopped on its way (a live bag's coarse fit
+    # stopped so 6 % off in a static friction): the next start, which converges, goes on.
+    (((3.0, False), (0.5, True), (0.1, True)), ('the base values', 2)),
+    # No start converges within the bound: all three are tried and the lowest goes on.
+    (((0.5, False), (30.0, True), (0.2, False)), ('the linear start with base masses', 3)),
+    # The third converges within the bound, but the first, stopped at its limit, is lower.
+    (((0.5, False), (30.0, True), (3.0, True)), ('the linear start', 3)),
+])
+def test_the_coarse_fit_restarts_until_a_start_converges_within_the_bound(
+        robot_bags, monkeypatch, ends, chosen):
+    from llrr_sim.identify import fit
+
+    truth, (train, _) = robot_bags
+    recording = load_recording(train)
+    short = recording.window(0, len(recording.time) // 8)
+    scripted = iter(ends)
+
+    def coarse_fit(problem, start, evaluations):  # ends as scripted, at the start itself
+        misfit, converged = next(scripted)
+        return fit.CoarseEnd(start, start.point, misfit, converged,
+                             7 if converged else evaluations)
+
+    monkeypatch.setattr(fit, 'coarse_fit', coarse_fit)
+    lines: list[str] = []
+    result, _ = identify([short], NOMINAL, ['knee.coulomb_friction', 'knee.mass'],
+                         FitOptions(final_evaluations=1), log=lines.append)
+    assert (result.start, result.start_count) == chosen
+    coarse = [line for line in lines if line.startswith('coarse fit on')]
+    assert len(coarse) == chosen[1]
+    for line, (_, converged) in zip(coarse, ends, strict=False):
+        assert line.endswith('converged in 7 evaluations' if converged else
+                             f'stopped at its limit of {FitOptions().max_evaluations} '
+                             'evaluations'), line
+    assert f'going on from {chosen[0]} ({chosen[1]} of 3 starts tried)' in lines
+
+
+def test_a_linear_start_on_a_rods_fold_does_not_drop_its_centre_of_mass(robot_bags, monkeypatch):
+    """At ``c = l / sqrt(12)`` a rod's centre of mass moves the link as its mass does (the
+    inertia ``m (c^2 + l^2 / 12)`` and the moment ``m c`` change alike); a live bag's linear
+    start came out there for the ankle. The free set is chosen at the base values."""
+    import math
+
+    from llrr_sim.identify import fit
+
+    truth, (train, _) = robot_bags
+    short = load_recording(train).window(0, len(load_recording(train).time) // 8)
+
+    def on_the_fold(base, names, recordings, params_at):  # the regressor (relative values)
+        flat = to_flat(base)
+        fold = flat['ankle.length'] / math.sqrt(12.0) / flat['ankle.com_distance']
+        return np.array([fold if n == 'ankle.com_distance' else 1.0 for n in names])
+
+    monkeypatch.setattr(fit, 'linear_start', on_the_fold)
+    lines: list[str] = []
+    identify([short], NOMINAL, options=FitOptions(max_evaluations=1, final_evaluations=1),
+             log=lines.append)
+    count = len(fit.candidates(NOMINAL, short.moving()))
+    assert f'identifiable from these bags: {count} of {count} candidates' in lines, lines
 
 
 def test_a_joint_that_never_moves_is_reported_unidentified_not_guessed(robot_bags):

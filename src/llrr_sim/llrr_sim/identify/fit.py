@@ -13,7 +13,7 @@ relative values (value / base value; a static friction freed with its Coulomb fr
 difference, so that ``Fs >= Fc`` holds), from a few deterministic starts (:func:`starts`: the
 regressor's linear least squares, :mod:`llrr_sim.identify.regressor`, fitted inertia first
 (:func:`coarse_fit`), the base values, and a mix; the next only while the fit from the last does
-not explain the bags), first on segments
+not explain the bags or stopped at its evaluation limit), first on segments
 :data:`COARSE_SHORTENING` times shorter (on long ones the cost far from the optimum is a narrow
 valley that trf stops in), then on all. Uncertainty (:func:`covariance`): the Gauss-Newton
 covariance ``s^2 (J^T J)^-1`` at the optimum, ``s^2`` the residual variance, inflated by the
@@ -22,7 +22,7 @@ segment-clustered sandwich if larger, plus the model's discretization error
 (:func:`discretization_bias`, when the recording shows it) and the start-state error
 (:func:`segmentation_spread`), and the Gauss-Newton steps still to come (:func:`finish` ends the
 fit with such steps); no sigma below :data:`RESOLUTION` of its value.
-The default free set is chosen from the central-difference Jacobian at the start:
+The default free set is chosen from the central-difference Jacobian at the base values:
 candidates in the order of :data:`CANDIDATE_FIELDS`, each kept when its column is not
 (within :data:`MIN_INDEPENDENCE`) a combination of the columns kept before it; the others
 are reported unidentified, with the combination of kept parameters that mimics them and its
@@ -91,7 +91,8 @@ RESOLUTION: Final = 1.0e-6
 #: minimum (hip static friction 36 % off at 5.6 sigma before this widening).
 MAX_MISFIT: Final = 10.0
 #: The coarse fit restarts from the next start while its weighted residuals (rms, in noise
-#: floors) are larger: then the fit would not explain the bags (:data:`MAX_MISFIT`). Not
+#: floors) are larger, or while trf stopped at its evaluation limit (where it stopped says
+#: nothing of its basin): then the fit would not explain the bags (:data:`MAX_MISFIT`). Not
 #: lower: on a live bag whose coarse fit ended at 9.65 from the linear start, the restarts
 #: ended at 4.4-5.4, and the best of them went on to values 1.1 % off at 41 sigma (without
 #: the restart: 45 floors on all segments, most parameters honestly unidentified).
@@ -397,7 +398,6 @@ class Problem:
         self.evaluations = 0
         self.simulated_seconds = 0.0
         self._cache: tuple[FloatArray, FloatArray, tuple[FloatArray, FloatArray]] | None = None
-        self._seeded: tuple[FloatArray, FloatArray] | None = None
         self._frozen: tuple[FloatArray, FloatArray] | None = None
 
     def values(self, relative: FloatArray) -> FloatArray:
@@ -528,12 +528,6 @@ class Problem:
         assert self._cache is not None
         self._frozen = self._cache[2]
 
-    def seed(self, relative: FloatArray, other: Problem, jac: FloatArray) -> None:
-        """Reuse ``other``'s residuals and a Jacobian at ``relative`` (same free set)."""
-        if other._cache is not None and np.array_equal(other._cache[0], relative):
-            self._cache = other._cache
-            self._seeded = (relative.copy(), jac)
-
     def misfit(self, relative: FloatArray) -> float:
         """Return the rms of the weighted residuals at ``relative``, in noise floors.
 
@@ -552,8 +546,6 @@ class Problem:
 
     def jacobian(self, relative: FloatArray) -> FloatArray:
         """Forward-difference Jacobian of :meth:`residuals`, the runs in one batch."""
-        if self._seeded is not None and np.array_equal(self._seeded[0], relative):
-            return self._seeded[1]
         r0, projector = self._at(relative)
         states = self._run([relative + _RELATIVE_STEP * e for e in np.eye(len(relative))])
         columns = [(self._projected(self.segment_residuals(states[k]), projector)
@@ -712,34 +704,39 @@ def identify(recordings: Sequence[Recording], base: PlantParams,
         dropped_notes.update({f'{joint}.{field}': note for joint, moves in
                               zip(JOINT_NAMES, moving, strict=True) if moves
                               for field, note in NOT_DEFAULT.items()})
-        jac = problem.central_jacobian(start)
+        # At the base values, not the linear start: the regressor's clip may put a rod's
+        # centre of mass on its fold (l / sqrt(12), where it moves the link as its mass
+        # does): on a live bag the ankle's at 1.007 times the fold, and the ankle's centre
+        # of mass, dropped as a combination of its mass, kept the fit 90 floors off.
+        jac = problem.central_jacobian(problem.variables(problem.base_values.copy()))
         kept, dropped = select_free(chosen, jac)
         for k in dropped:
             dropped_notes[chosen[k]] = mimicry(chosen, jac, kept, k)
         log(f'identifiable from these bags: {len(kept)} of {len(chosen)} candidates')
         carried = _carry(problem, [chosen[k] for k in kept], problem.segments)
-        if len(kept) == len(chosen):
-            carried.seed(start, problem, jac)  # the selection's Jacobian starts the fit
-        else:
-            start = carried.variables(problem.values(start)[kept])
+        start = carried.variables(problem.values(start)[kept])
         problem = carried
     names = problem.names
     end = 'nothing to fit: every parameter is fixed'
     chosen_start, start_count = '', 0
     if names:
-        # Restarted from the next start while the coarse fit does not explain the bags.
-        tried = []
+        # Restarted from the next start while the coarse fit does not explain the bags or
+        # stopped at its evaluation limit (then where it stopped says nothing of its basin).
+        tried: list[CoarseEnd] = []
         for tried_start in starts(problem, start):
-            found = coarse_fit(problem, tried_start, options.max_evaluations)
-            tried.append((problem.misfit(found), tried_start.label, found))
+            tried.append(coarse_fit(problem, tried_start, options.max_evaluations))
             log(f'coarse fit on {problem.segments.count} segments of '
                 f'{options.segment / COARSE_SHORTENING:g} s from {tried_start.label}'
                 f'{" (inertia first)" if tried_start.inertia_first else ""}: residuals '
-                f'{tried[-1][0]:.3g} times their noise floor')
-            if tried[-1][0] <= RESTART_MISFIT:
+                f'{tried[-1].misfit:.3g} times their noise floor, '
+                + (f'converged in {tried[-1].evaluations} evaluations' if tried[-1].converged
+                   else f'stopped at its limit of {options.max_evaluations} evaluations'))
+            if tried[-1].explains:
                 break
-        _, chosen_start, relative = min(tried, key=lambda t: t[0])
-        start_count = len(tried)
+        # The lowest residuals go on: a start that crawled (the static frictions' cost is
+        # not smooth) may be nearer the truth than one converged in a minimum of its own.
+        best = min(tried, key=lambda end: end.misfit)
+        chosen_start, relative, start_count = best.start.label, best.point, len(tried)
         log(f'going on from {chosen_start} ({start_count} of {len(starts(problem, start))} '
             'starts tried)')
         pinned = _at_bound(problem, relative)
@@ -1076,8 +1073,8 @@ def starts(problem: Problem, linear: FloatArray) -> list[Start]:
     """Return the coarse fit's starts in the order tried, duplicates dropped.
 
     The coarse fit goes on to the next while its residuals exceed :data:`RESTART_MISFIT`
-    noise floors (it does not explain the bags), and keeps the start whose fit explains them
-    best.
+    noise floors (it does not explain the bags) or it stopped at its evaluation limit
+    (:attr:`CoarseEnd.explains`), and keeps the start whose fit has the lowest residuals.
 
     The regressor's linear start (exact equations for friction and the motor circuit, the
     masses and centres of mass from filtered accelerations), fitted inertia first; the base
@@ -1097,8 +1094,27 @@ def starts(problem: Problem, linear: FloatArray) -> list[Start]:
     return found
 
 
-def coarse_fit(problem: Problem, start: Start, evaluations: int) -> FloatArray:
-    """Return the variables the coarse fit reaches from ``start``.
+@dataclass(frozen=True)
+class CoarseEnd:
+    """Where the coarse fit from one start ended."""
+
+    start: Start
+    point: FloatArray
+    #: The rms of the weighted residuals there, in noise floors (:meth:`Problem.misfit`).
+    misfit: float
+    #: Whether trf met its tolerances (else it stopped at its evaluation limit).
+    converged: bool
+    #: trf's evaluations in its last stage.
+    evaluations: int
+
+    @property
+    def explains(self) -> bool:
+        """Converged within :data:`RESTART_MISFIT`: the fit may go on from here."""
+        return self.converged and self.misfit <= RESTART_MISFIT
+
+
+def coarse_fit(problem: Problem, start: Start, evaluations: int) -> CoarseEnd:
+    """Return where the coarse fit from ``start`` ends, at most ``evaluations`` per stage.
 
     Inertia first: the masses, centres of mass and link inertias alone, the friction and
     the motor circuit held at the start's values, then every free parameter from there.
@@ -1121,8 +1137,9 @@ def coarse_fit(problem: Problem, start: Start, evaluations: int) -> FloatArray:
         values = problem.values(point)
         values[inertial] = held.values(found)
         point = problem.variables(values)
-    solution: FloatArray = _solve(problem, point, evaluations).x
-    return solution
+    solution = _solve(problem, point, evaluations)
+    return CoarseEnd(start, solution.x, problem.misfit(solution.x), solution.status > 0,
+                     int(solution.nfev))
 
 
 def _carry(problem: Problem, names: list[str], segments: Segments) -> Problem:
