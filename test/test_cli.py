@@ -31,10 +31,20 @@ pytestmark = pytest.mark.ros
 
 
 def llrr(domain: int, *args: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
-    result = subprocess.run([script('llrr'), '--timeout', '10', *args], capture_output=True,
-                            text=True, timeout=timeout, env=ros_env(domain), cwd=ROOT)
-    assert 'Traceback' not in result.stderr, result.stderr
-    return result
+    """Run ``llrr`` and return what it did; one that outlives ``timeout`` fails the test with
+    the Python stacks of all its threads (faulthandler on SIGABRT): where it hung."""
+    argv = [script('llrr'), '--timeout', '10', *args]
+    with subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          env=ros_env(domain, PYTHONFAULTHANDLER='1'), cwd=ROOT) as proc:
+        try:
+            out, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGABRT)
+            out, err = proc.communicate()
+            pytest.fail(f'{" ".join(args)}: still running after {timeout:g} s; '
+                        f'stdout: {out!r}; its stacks: {err}')
+    assert 'Traceback' not in err, err
+    return subprocess.CompletedProcess(argv, proc.returncode, out, err)
 
 
 def reference(files, voltage, duration):
