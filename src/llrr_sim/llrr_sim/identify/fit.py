@@ -83,8 +83,10 @@ MAX_SIGMA: Final = 0.05
 #: precision places its minimum no closer than its square root, 1.5e-8). Measured on the
 #: twin's own bags, where the fit gets there: values 1e-11 to 1.2e-7 of themselves off,
 #: with residual statistics giving sigmas down to 1e-14 (the ankle's back-EMF constant at
-#: 94 sigma; with the floor at 1.5e-8 the ankle's viscous friction at 3.4 sigma).
-RESOLUTION: Final = 1.0e-6
+#: 94 sigma; with the floor at 1.5e-8 the ankle's viscous friction at 3.4 sigma); a live
+#: bag whose coarse fits and fit on all segments all stopped at their limits left the knee's
+#: mass 7.6e-6 of itself off, 7.5 sigma at a floor of 1e-6.
+RESOLUTION: Final = 1.0e-5
 #: Weighted residuals (in noise floors) whose rms is larger at the end of the fit mean the
 #: model does not explain the recording: the sigmas are widened by that rms. A robot's bag
 #: ends near 1, the twin's own below 0.2; one live bag ended at 300-1500 in a local
