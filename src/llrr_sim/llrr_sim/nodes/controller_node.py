@@ -173,8 +173,7 @@ class ControllerNode(Node):
         self._position = np.full(3, math.nan)
         self._velocity = np.full(3, math.nan)
         self._currents: dict[float, np.ndarray] = {}  # by stamp, the newest last
-        self._has_motor_states = False
-        self._unpaired = 0  # periods whose newest current was not of their sample
+        self._unpaired = 0  # periods without the current of their own stamp
         self._paired_at = math.inf  # stamp of the last sample controlled with its current
         self._timing = PeriodClock(time.monotonic)
         self._safety_text = ''
@@ -292,8 +291,6 @@ class ControllerNode(Node):
                 continue
             if arrays.effort is not None:
                 currents[arrays.time] = arrays.effort
-        if currents:
-            self._has_motor_states = True
         while len(currents) > MOTOR_STATE_DEPTH:
             del currents[next(iter(currents))]
 
@@ -310,7 +307,7 @@ class ControllerNode(Node):
         self._take_motor_states()
         stamp = self._timing.sample_time
         current = self._currents.get(stamp)
-        if current is not None or not self._has_motor_states:
+        if current is not None or not self._currents:  # none: a driver without them
             self._paired_at = stamp
             return current
         self._unpaired += 1
